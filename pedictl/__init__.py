@@ -1,0 +1,1 @@
+"""pedictl package."""

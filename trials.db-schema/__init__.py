@@ -1,0 +1,1 @@
+"""Alembic migrations of the pedictl trial database (ships as pedictl._schema)."""
