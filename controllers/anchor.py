@@ -1,0 +1,156 @@
+"""Anchoring templates in Minitaur: body wrench -> toe forces (QP) -> motor torques (J^T f).
+
+The templates ask for a body wrench in the sagittal plane; :class:`LegDriver` turns it into
+forces at the front and rear virtual toes through the allocation QP, splits each virtual
+leg's force evenly between its left and right legs, adds a small roll/yaw correction that
+shifts vertical and fore-aft force between left and right (nothing in the sagittal templates
+holds roll or yaw), and maps each physical leg's force to its two motor torques
+(tau = -J^T f). Legs not in stance are servoed in joint space to a posture (r, theta).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from controllers.allocation import AllocationProblem, AllocationResult, Allocator
+from robots.backend import Observation
+from robots.minitaur import constants as C
+from robots.minitaur import kinematics as K
+from robots.minitaur import motor as M
+
+# Allocation leg order (FL, FR, RL, RR) -> observation leg index (FL=0, RL=1, FR=2, RR=3).
+_ALLOC_TO_OBS = (0, 2, 1, 3)
+#: Posture (r [m], world angle [rad]) of a leg lifted during stance when none is given.
+DEFAULT_SWING = (0.20, 0.0)
+
+
+@dataclasses.dataclass
+class LateralGains:
+    """Roll and yaw PD [N*m/rad, N*m*s/rad] of the left/right force shift."""
+
+    kp_roll: float = 50.0
+    kd_roll: float = 3.5
+    kp_yaw: float = 30.0
+    kd_yaw: float = 2.0
+
+
+@dataclasses.dataclass
+class PostureGains:
+    """Joint-space PD on motor angles for legs held at a posture [N*m/rad, N*m*s/rad]."""
+
+    kp: float = 30.0
+    kd: float = 0.6
+
+
+class LegDriver:
+    """Per-tick map from template requests to the 8 motor torques (our sign convention)."""
+
+    def __init__(
+        self,
+        allocator: Allocator | None = None,
+        mu: float = 0.5,
+        f_min_n: float = 2.0,
+        lateral: LateralGains | None = None,
+        posture: PostureGains | None = None,
+    ) -> None:
+        self.allocator = allocator or Allocator()
+        self.mu = mu
+        self.f_min_n = f_min_n
+        self.lateral = lateral or LateralGains()
+        self.posture = posture or PostureGains()
+        self.tau = [0.0] * 8
+        self.f = [0.0, 0.0, 0.0, 0.0]  # last allocated (f_fx, f_fz, f_rx, f_rz) [N]
+        self.last: AllocationResult | None = None
+        self.yaw_ref = 0.0
+        self._jt = [[[0.0, 0.0], [0.0, 0.0]] for _ in range(4)]
+        self._lo = [[0.0, 0.0] for _ in range(4)]
+        self._hi = [[0.0, 0.0] for _ in range(4)]
+
+    def reset(self, obs: Observation) -> None:
+        self.allocator.reset()
+        self.yaw_ref = obs.yaw
+        self.last = None
+        self.f = [0.0, 0.0, 0.0, 0.0]
+
+    # -- stance through the QP --------------------------------------------------------
+    def stance(
+        self,
+        o: Observation,
+        wrench: tuple[float, float, float],
+        contact_front: bool,
+        contact_rear: bool,
+        swing_front: tuple[float, float] | None = None,
+        swing_rear: tuple[float, float] | None = None,
+    ) -> AllocationResult:
+        """Fill ``self.tau`` so the legs in contact produce ``wrench`` (F_x, F_z, M nose-up).
+
+        A virtual leg not in contact is held at its swing posture (r [m], world angle [rad]).
+        """
+        phi = o.phi
+        tp = o.toe_pos
+        pf = (0.5 * (tp[0][0] + tp[2][0]) - o.x, 0.5 * (tp[0][2] + tp[2][2]) - o.z)
+        pr = (0.5 * (tp[1][0] + tp[3][0]) - o.x, 0.5 * (tp[1][2] + tp[3][2]) - o.z)
+        q, qd = o.q, o.qd
+        for k in range(4):
+            li = _ALLOC_TO_OBS[k]
+            t00, t01, t10, t11 = K.torque_matrix(q[2 * li], q[2 * li + 1], C.LEG_SIDE[li], phi)
+            jt = self._jt[k]
+            jt[0][0], jt[0][1], jt[1][0], jt[1][1] = t00, t01, t10, t11
+            for j in range(2):
+                self._lo[k][j], self._hi[k][j] = M.torque_bounds(qd[2 * li + j])
+        prob = AllocationProblem(
+            wrench=wrench, p_front=pf, p_rear=pr, contact=(contact_front, contact_rear),
+            jt=self._jt, tau_lo=self._lo, tau_hi=self._hi, mu=self.mu, f_min=self.f_min_n,
+        )
+        res = self.allocator.solve(prob)
+        self.last = res
+        f = res.f
+        f0, f1, f2, f3 = float(f[0]), float(f[1]), float(f[2]), float(f[3])
+        self.f = [f0, f1, f2, f3]
+        # Lateral correction: shift force between the left and right leg of each pair.
+        lat = self.lateral
+        n_pairs = int(contact_front) + int(contact_rear)
+        if n_pairs:
+            m_roll = -lat.kp_roll * o.roll - lat.kd_roll * o.roll_rate
+            yaw_err = math.remainder(o.yaw - self.yaw_ref, math.tau)
+            m_yaw = -lat.kp_yaw * yaw_err - lat.kd_yaw * o.yaw_rate
+            dz = m_roll / (2.0 * C.HIP_Y_M * n_pairs)
+            dx = -m_yaw / (2.0 * C.HIP_Y_M * n_pairs)
+        else:
+            dz = dx = 0.0
+        for li in range(4):
+            front = C.LEG_IS_FRONT[li]
+            if (front and not contact_front) or (not front and not contact_rear):
+                swing = swing_front if front else swing_rear
+                if swing is None:
+                    swing = DEFAULT_SWING
+                self.hold_leg(o, li, swing[0], swing[1] - phi)
+                continue
+            side = C.LEG_SIDE[li]
+            fx = 0.5 * (f0 if front else f2) + side * dx
+            fz = 0.5 * (f1 if front else f3) + side * dz
+            self.tau[2 * li], self.tau[2 * li + 1] = K.motor_torques_for_force(
+                q[2 * li], q[2 * li + 1], side, phi, fx, fz
+            )
+        return res
+
+    # -- joint-space posture ----------------------------------------------------------
+    def hold_leg(self, o: Observation, li: int, r: float, theta: float) -> None:
+        """PD the leg ``li`` to extension r [m] and body-frame angle theta [rad]."""
+        ql, qr = K.motor_angles(r, theta, C.LEG_SIDE[li])
+        g = self.posture
+        k = 2 * li
+        self.tau[k] = g.kp * (ql - o.q[k]) - g.kd * o.qd[k]
+        self.tau[k + 1] = g.kp * (qr - o.q[k + 1]) - g.kd * o.qd[k + 1]
+
+    def hold_posture(self, o: Observation, r_front: float, th_a_front: float, r_rear: float, th_a_rear: float) -> None:
+        """All four legs to (r, world angle) postures; clears the recorded forces (flight)."""
+        phi = o.phi
+        for li in range(4):
+            if C.LEG_IS_FRONT[li]:
+                self.hold_leg(o, li, r_front, th_a_front - phi)
+            else:
+                self.hold_leg(o, li, r_rear, th_a_rear - phi)
+        self.f = [0.0, 0.0, 0.0, 0.0]
+        self.last = None

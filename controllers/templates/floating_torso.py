@@ -1,0 +1,58 @@
+"""Floating torso (FT) template, paper eq. 1, as servoed in mode DSG by eq. 4.
+
+The body's pitch is held by a fast PD; the control affordance left over drives the COM as a
+point mass. The paper prints eq. 1 with -k_P(phi* - phi), which would push pitch *away* from
+its target; the controller it composes (eq. 4, u_phi = k_p (phi* - phi) - k_d phi_dot) has the
+stabilising sign, and that is the one implemented and tested here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from robots.minitaur.constants import GRAVITY_MPS2, MASS_KG, PITCH_INERTIA_KGM2
+
+
+@dataclasses.dataclass
+class FTGains:
+    """Pitch PD [1/s^2, 1/s] and horizontal velocity P [1/s] (eq. 4)."""
+
+    kp_phi: float = 4900.0
+    kd_phi: float = 140.0
+    kp_x: float = 60.0
+
+
+def ft_pitch_dynamics(phi: float, phid: float, phi_target: float, kp: float, kd: float) -> float:
+    """Closed-loop pitch acceleration [rad/s^2] of the template (eq. 1 with eq. 4's signs)."""
+    return kp * (phi_target - phi) - kd * phid
+
+
+def ft_wrench(
+    phi: float,
+    phid: float,
+    xd: float,
+    phi_target: float,
+    xd_target: float,
+    zdd_target: float,
+    gains: FTGains,
+    mass_kg: float = MASS_KG,
+    inertia_kgm2: float = PITCH_INERTIA_KGM2,
+) -> tuple[float, float, float]:
+    """Body wrench (F_x [N], F_z [N], M [N*m], nose-up) that realises eq. 4.
+
+    u_phi = kp_phi (phi* - phi) - kd_phi phi_dot   -> M = i_b u_phi
+    u_x   = kp_x (xd* - xd)                        -> F_x = m u_x
+    u_z   = zdd*  (constant acceleration)          -> F_z = m (g + zdd*)
+    At the target (phi = phi*, phi_dot = 0, xd = xd*) only gravity and zdd* remain.
+    """
+    u_phi = ft_pitch_dynamics(phi, phid, phi_target, gains.kp_phi, gains.kd_phi)
+    u_x = gains.kp_x * (xd_target - xd)
+    return mass_kg * u_x, mass_kg * (GRAVITY_MPS2 + zdd_target), inertia_kgm2 * u_phi
+
+
+def basin_margin(
+    phi: float, xd: float, zd: float, phi_t: float, xd_t: float, zd_t: float,
+    eps_phi: float, eps_x: float, eps_z: float,
+) -> float:
+    """Signed margin of guard (5): > 0 inside the task-target basin (every error within eps)."""
+    return min(eps_phi - abs(phi_t - phi), eps_x - abs(xd_t - xd), eps_z - abs(zd_t - zd))

@@ -1,0 +1,129 @@
+"""Runs trials: the runner owns time, the backend the world, the behavior the episode.
+
+One trial: derive its seed from the run's seed, build its scene, reset the backend and the
+behavior, then tick at the control rate until the behavior reaches a terminal mode (it is
+*terminated* and judged), the time limit passes (*truncated*), or the backend fails
+(*error*). Every trial is handed to ``on_trial`` as soon as it ends so the caller can commit
+it in its own transaction.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable
+
+import numpy as np
+
+from controllers.behaviors.base import Behavior
+from pedictl.recorder import Recorder
+from pedictl.records import Outcome, TrialRecord
+from robots.backend import Backend, BackendError, OperatorStop
+
+
+def trial_seed(run_seed: int, index: int) -> int:
+    """The seed of trial ``index`` of a run: independent streams via numpy's SeedSequence."""
+    return int(np.random.SeedSequence([run_seed, index]).generate_state(1, dtype=np.uint64)[0] >> 1)
+
+
+@dataclasses.dataclass
+class TrialSettings:
+    """Per-trial limits: simulated time limit [s] and whether to keep the trajectory."""
+
+    max_time_s: float = 6.0
+    keep_trajectory: bool = True
+
+
+def run_trial(
+    backend: Backend,
+    behavior: Behavior,
+    case: str,
+    index: int,
+    seed: int,
+    settings: TrialSettings | None = None,
+    extra_params: dict | None = None,
+) -> TrialRecord:
+    """Run one trial to its end and return its judged record (never raises on a backend
+    failure: that becomes an ``error`` outcome; KeyboardInterrupt propagates)."""
+    settings = settings or TrialSettings()
+    rng = np.random.default_rng(seed)
+    scene, draws = behavior.scene(rng)
+    dt = backend.control_dt_s
+    max_ticks = int(math.ceil(settings.max_time_s / dt)) + 1
+    rec = Recorder(max_ticks, behavior.extra_channels())
+    started = time.time()
+    wall0 = time.perf_counter()
+    truncated = False
+    error: str | None = None
+    perf = time.perf_counter
+    try:
+        obs = backend.reset(scene)
+        behavior.reset(obs)
+        driver = getattr(behavior, "driver", None)
+        system = behavior.system
+        for _tick in range(max_ticks):
+            t0 = perf()
+            obs = backend.read()
+            tau_cmd = behavior.control(obs)
+            tau = backend.apply(tau_cmd)
+            res = driver.last if driver is not None else None
+            rec.append(
+                obs,
+                driver.f if driver is not None else [0.0] * 4,
+                res.status.value if res is not None else None,
+                res.iterations if res is not None else 0,
+                res.solve_time_s if res is not None else 0.0,
+                list(tau_cmd), list(tau), system.mode_index, 0.0, behavior.extra_row(),
+            )
+            rec.set_last_tick_time(perf() - t0)
+            if behavior.done:
+                break
+            backend.step()
+        else:
+            truncated = True
+    except (BackendError, OperatorStop) as exc:
+        error = f"{type(exc).__name__}: {exc}"
+    duration = time.perf_counter() - wall0
+    traj = rec.trajectory()
+    transitions = list(behavior.system.transitions)
+    predictions = list(behavior.system.predictions)
+    if error is not None:
+        outcome, reason, metrics = Outcome.ERROR, error, {}
+        if isinstance(error, str) and error.startswith("OperatorStop"):
+            outcome = Outcome.TRUNCATED
+    else:
+        j = behavior.judge(traj, transitions, predictions, truncated)
+        outcome, reason, metrics = j.outcome, j.reason, j.metrics
+    metrics.update(loop_metrics(traj, duration))
+    params = {**behavior.params(), "draws": draws, "engine": backend.engine_info(), **(extra_params or {})}
+    return TrialRecord(
+        case=case, backend=backend.name, index=index, seed=seed, outcome=outcome, reason=reason,
+        started_at=started, duration_s=duration, sim_time_s=float(len(traj) * dt), metrics=metrics,
+        params=params, transitions=transitions, predictions=predictions,
+        trajectory=traj if settings.keep_trajectory else None,
+    )
+
+
+def loop_metrics(traj, duration_s: float) -> dict[str, float]:
+    """Control-loop figures of one trial: compute per tick, torque use, QP health."""
+    out: dict[str, float] = {}
+    if len(traj) == 0:
+        return out
+    tick = traj.get("tick_compute").astype(float)
+    out["tick_p50_us"] = float(np.percentile(tick, 50) * 1e6)
+    out["tick_p99_us"] = float(np.percentile(tick, 99) * 1e6)
+    out["tick_max_us"] = float(tick.max() * 1e6)
+    out["realtime_factor"] = float(len(traj) * 0.001 / duration_s) if duration_s > 0 else float("nan")
+    taus = np.stack([traj.get(n) for n in traj.names() if n.startswith("tau.")]).astype(float)
+    out["peak_torque_frac"] = float(np.abs(taus).max() / 3.5)
+    status = traj.get("qp_status")
+    qp_ticks = status > 0
+    out["qp_ticks"] = float(qp_ticks.sum())
+    out["qp_clipped_ticks"] = float((status == 3).sum())
+    out["qp_fallback_ticks"] = float((status >= 5).sum())
+    qpt = traj.get("qp_time").astype(float)[qp_ticks]
+    if qpt.size:
+        out["qp_time_p50_us"] = float(np.percentile(qpt, 50) * 1e6)
+        out["qp_time_p99_us"] = float(np.percentile(qpt, 99) * 1e6)
+    return out

@@ -1,0 +1,56 @@
+"""Minitaur's DC motor model: PWM in [-1, 1] -> shaft torque, with back-EMF and saturation.
+
+The same physics as pybullet_envs' ``MotorModel`` in torque mode: net voltage
+V = pwm * 16 V - k_t * omega (clipped at 50 V), current I = V / R, torque from the measured
+current-torque table (0..60 A -> 0..3.5 N*m, flat beyond). Controllers ask for a torque; the
+driver turns it into the PWM that would produce it and the model returns what the motor
+actually gives, so saturation and back-EMF are never bypassed.
+"""
+
+from __future__ import annotations
+
+import bisect
+
+from robots.minitaur.constants import (
+    MOTOR_CURRENT_TABLE_A as _I,
+    MOTOR_RESISTANCE_OHM as _R,
+    MOTOR_TORQUE_CONSTANT_NM_PER_A as _KT,
+    MOTOR_TORQUE_TABLE_NM as _T,
+    MOTOR_VOLTAGE_CLIP_V as _VCLIP,
+    MOTOR_VOLTAGE_V as _V,
+)
+
+
+def _interp(x: float, xs: tuple[float, ...], ys: tuple[float, ...]) -> float:
+    """Piecewise-linear interpolation clamped at both ends (scalar np.interp)."""
+    if x <= xs[0]:
+        return ys[0]
+    if x >= xs[-1]:
+        return ys[-1]
+    i = bisect.bisect_right(xs, x)
+    x0, x1 = xs[i - 1], xs[i]
+    return ys[i - 1] + (ys[i] - ys[i - 1]) * (x - x0) / (x1 - x0)
+
+
+def torque_from_pwm(pwm: float, omega: float) -> float:
+    """Shaft torque [N*m] for duty cycle pwm (clipped to [-1, 1]) at shaft speed omega [rad/s]."""
+    pwm = -1.0 if pwm < -1.0 else (1.0 if pwm > 1.0 else pwm)
+    v = pwm * _V - _KT * omega
+    v = -_VCLIP if v < -_VCLIP else (_VCLIP if v > _VCLIP else v)
+    i = v / _R
+    t = _interp(abs(i), _I, _T)
+    return t if i >= 0.0 else -t
+
+
+def pwm_for_torque(tau: float, omega: float) -> float:
+    """Duty cycle [-1, 1] that asks the motor for torque tau [N*m] at speed omega [rad/s]."""
+    i = _interp(abs(tau), _T, _I)
+    if tau < 0.0:
+        i = -i
+    pwm = (i * _R + _KT * omega) / _V
+    return -1.0 if pwm < -1.0 else (1.0 if pwm > 1.0 else pwm)
+
+
+def torque_bounds(omega: float) -> tuple[float, float]:
+    """(lowest, highest) torque [N*m] the motor can give at speed omega [rad/s] (pwm -1, +1)."""
+    return torque_from_pwm(-1.0, omega), torque_from_pwm(1.0, omega)

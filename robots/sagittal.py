@@ -1,0 +1,70 @@
+"""The extended sagittal-plane biped, the anchor of every template (paper section 2).
+
+q = (x, z, phi, r_f, r_r, theta_f, theta_r): body COM position [m], pitch [rad, nose-up
+positive], front/rear virtual-leg extensions [m] and body-frame leg angles [rad, toe forward
+positive]. A virtual leg is a pair of physical legs (front pair, rear pair) commanded alike;
+its extension and angle are the means of the pair's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from robots.backend import Observation
+from robots.minitaur import constants as C
+from robots.minitaur import kinematics as K
+
+FRONT_LEGS = (0, 2)  # FL, FR in observation leg order
+REAR_LEGS = (1, 3)  # RL, RR
+
+
+@dataclasses.dataclass
+class SagittalState:
+    """The sagittal biped's state, refreshed in place from an observation each tick."""
+
+    x: float = 0.0
+    z: float = 0.0
+    phi: float = 0.0
+    xd: float = 0.0
+    zd: float = 0.0
+    phid: float = 0.0
+    r_f: float = 0.0
+    r_r: float = 0.0
+    theta_f: float = 0.0
+    theta_r: float = 0.0
+    # Per physical leg (FL, RL, FR, RR): extension [m] and body-frame angle [rad].
+    r: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)
+    theta: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)
+
+    def update(self, o: Observation) -> "SagittalState":
+        self.x, self.z, self.phi = o.x, o.z, o.phi
+        self.xd, self.zd, self.phid = o.xd, o.zd, o.phid
+        q = o.q
+        for li in range(4):
+            self.r[li], self.theta[li] = K.leg_polar(q[2 * li], q[2 * li + 1], C.LEG_SIDE[li])
+        self.r_f = 0.5 * (self.r[0] + self.r[2])
+        self.r_r = 0.5 * (self.r[1] + self.r[3])
+        self.theta_f = 0.5 * (self.theta[0] + self.theta[2])
+        self.theta_r = 0.5 * (self.theta[1] + self.theta[3])
+        return self
+
+    @property
+    def theta_a_f(self) -> float:
+        """Front leg angle in the world frame [rad] (theta + phi)."""
+        return self.theta_f + self.phi
+
+    @property
+    def theta_a_r(self) -> float:
+        """Rear leg angle in the world frame [rad]."""
+        return self.theta_r + self.phi
+
+    def hip(self, front: bool, d: float = C.HIP_X_M) -> tuple[float, float]:
+        """World (x, z) of the front or rear hip [m]: (x, z) +- d (cos phi, sin phi)."""
+        s = d if front else -d
+        return self.x + s * math.cos(self.phi), self.z + s * math.sin(self.phi)
+
+    def hip_velocity(self, front: bool, d: float = C.HIP_X_M) -> tuple[float, float]:
+        """World (x_dot, z_dot) of a hip [m/s]."""
+        s = d if front else -d
+        return self.xd - s * math.sin(self.phi) * self.phid, self.zd + s * math.cos(self.phi) * self.phid
