@@ -1,0 +1,984 @@
+"""The trial database: SQLAlchemy 2 models and the :class:`Store` that reads and writes them.
+
+Layout (see ``trials.db-schema/schema.sql`` for the exact DDL):
+
+- ``runs``: one row per campaign (provenance: command, resolved config and its hash, package
+  versions, git commit, host, start/end times [unix s], status).
+- ``trials``: one row per trial, scalar columns only; index on (case, backend, outcome).
+- ``metrics``: one row per scalar metric of a trial (never one row per sample).
+- ``transitions`` / ``predictions``: the hybrid-mode switches and the reset-map predictions.
+- ``trajectories``: each trial's recorded channels as ONE compressed blob
+  (:mod:`pedictl.trajectory_codec`) with the channel names, units and dtypes beside it.
+
+The schema is managed by Alembic (revisions in ``trials.db-schema/versions``, shipped as the
+package ``pedictl._schema``); a database is recognised as pedictl's by its ``alembic_version``
+table holding one of our revision ids (all prefixed ``pedictl_``).
+
+Everything here works from Python without the CLI; failures are the small named exceptions
+below (all subclasses of :class:`StoreError`), each with a one-line message.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import enum
+import functools
+import importlib.resources
+import json
+import math
+import os
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy import event
+from sqlalchemy.engine import URL, Engine, make_url
+from sqlalchemy.orm import (
+    DeclarativeBase,
+    Mapped,
+    Session,
+    mapped_column,
+    relationship,
+    sessionmaker,
+)
+from sqlalchemy.pool import NullPool, StaticPool
+
+from pedictl import trajectory_codec
+from pedictl.records import (
+    Outcome,
+    PredictionRecord,
+    RunInfo,
+    RunStatus,
+    Trajectory,
+    TransitionRecord,
+    TrialRecord,
+)
+
+SQLITE_BUSY_TIMEOUT_MS = 30_000  # a reader waits this long for the single writer [ms]
+SQLITE_HEADER = b"SQLite format 3\x00"  # first 16 bytes of every SQLite 3 database file
+REVISION_PREFIX = "pedictl_"  # every Alembic revision id of ours starts with this
+
+
+# --------------------------------------------------------------------------- errors
+
+
+class StoreError(Exception):
+    """Base of every error raised by the store. ``str(e)`` is a one-line message."""
+
+
+class DatabaseNotFound(StoreError):
+    """A read-only open (``create=False``) of a database file that does not exist."""
+
+
+class NotAPedictlDatabase(StoreError):
+    """The file or database exists but is not a pedictl trial database; it was not modified."""
+
+
+class SchemaTooNew(StoreError):
+    """The database's schema revision is unknown to this pedictl (written by a newer one)."""
+
+
+class SchemaOutdated(StoreError):
+    """A read-only open found an older schema revision; a writable open would upgrade it."""
+
+
+class DatabaseUnwritable(StoreError):
+    """The database (or the directory that would hold it) cannot be created or written."""
+
+
+class DatabaseError(StoreError):
+    """Any other failure of the database engine (locked past the busy timeout, I/O, ...)."""
+
+
+class TrialNotSaved(StoreError):
+    """save_trial failed; nothing of that trial was written (the transaction rolled back)."""
+
+
+class TrialNotFound(StoreError, LookupError):
+    """No trial with that id."""
+
+
+class RunNotFound(StoreError, LookupError):
+    """No run with that id."""
+
+
+class NoTrajectory(StoreError, LookupError):
+    """The trial exists but was saved without a trajectory."""
+
+
+# --------------------------------------------------------------------------- models
+
+
+def _json_default(obj: Any) -> Any:
+    """JSON fallback for what the runner naturally puts in params/config: numpy scalars and
+    arrays, enums, paths. Anything else is a caller bug and raises TypeError."""
+    import numpy as np  # local: only needed on this slow path
+
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, (Path, os.PathLike)):
+        return os.fspath(obj)
+    raise TypeError(f"{type(obj).__name__} is not JSON serializable")
+
+
+_json_dumps = functools.partial(json.dumps, default=_json_default)
+
+
+def _enum_values(e: type[enum.Enum]) -> list[str]:
+    return [m.value for m in e]
+
+
+# Enums are stored by value ("success", not "SUCCESS") as VARCHAR + CHECK, readable in sqlite3.
+_OutcomeType = sa.Enum(
+    Outcome, name="outcome", native_enum=False, create_constraint=True,
+    values_callable=_enum_values, length=16, validate_strings=True,
+)
+_RunStatusType = sa.Enum(
+    RunStatus, name="run_status", native_enum=False, create_constraint=True,
+    values_callable=_enum_values, length=16, validate_strings=True,
+)
+
+
+class Base(DeclarativeBase):
+    """Declarative base of the trial database models (``Base.metadata`` is the schema)."""
+
+    metadata = sa.MetaData(
+        naming_convention={
+            "ix": "ix_%(table_name)s_%(column_0_N_name)s",
+            "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+            "ck": "ck_%(table_name)s_%(constraint_name)s",
+            "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+            "pk": "pk_%(table_name)s",
+        }
+    )
+
+
+class RunRow(Base):
+    """One campaign of trials started by one command."""
+
+    __tablename__ = "runs"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    command: Mapped[str] = mapped_column(sa.Text)
+    case: Mapped[str] = mapped_column(sa.String(200))
+    backend: Mapped[str] = mapped_column(sa.String(50))
+    seed: Mapped[int] = mapped_column(sa.BigInteger)
+    n_trials: Mapped[int] = mapped_column(sa.Integer)
+    config: Mapped[dict[str, Any]] = mapped_column(sa.JSON)
+    config_hash: Mapped[str] = mapped_column(sa.String(64))
+    versions: Mapped[dict[str, str]] = mapped_column(sa.JSON)
+    git_commit: Mapped[str | None] = mapped_column(sa.String(64))
+    host: Mapped[str] = mapped_column(sa.String(255))
+    started_at: Mapped[float] = mapped_column(sa.Float)  # unix time [s]
+    ended_at: Mapped[float | None] = mapped_column(sa.Float)  # unix time [s]; NULL while running
+    status: Mapped[RunStatus] = mapped_column(_RunStatusType)
+
+    trials: Mapped[list[TrialRow]] = relationship(
+        back_populates="run", cascade="all, delete-orphan", passive_deletes=True
+    )
+
+
+class TrialRow(Base):
+    """One trial: scalar columns only (metrics, transitions, ... live in child tables)."""
+
+    __tablename__ = "trials"
+    __table_args__ = (
+        sa.Index("ix_trials_case_backend_outcome", "case", "backend", "outcome"),
+        sa.UniqueConstraint("run_id", "idx"),  # a trial's index is its position in its run
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(sa.ForeignKey("runs.id", ondelete="CASCADE"))
+    case: Mapped[str] = mapped_column(sa.String(200))
+    backend: Mapped[str] = mapped_column(sa.String(50))
+    idx: Mapped[int] = mapped_column(sa.Integer)  # 0-based position in its run
+    seed: Mapped[int] = mapped_column(sa.BigInteger)
+    outcome: Mapped[Outcome] = mapped_column(_OutcomeType)
+    reason: Mapped[str] = mapped_column(sa.Text)
+    started_at: Mapped[float] = mapped_column(sa.Float)  # unix time [s]
+    duration_s: Mapped[float] = mapped_column(sa.Float)  # wall time [s]
+    sim_time_s: Mapped[float] = mapped_column(sa.Float)  # simulated / robot time [s]
+    params: Mapped[dict[str, Any]] = mapped_column(sa.JSON)
+    n_ticks: Mapped[int] = mapped_column(sa.Integer)  # samples per channel; 0 if no trajectory
+
+    run: Mapped[RunRow] = relationship(back_populates="trials")
+
+
+class MetricRow(Base):
+    """One scalar metric of one trial (NaN is stored as NULL: SQLite has no NaN)."""
+
+    __tablename__ = "metrics"
+    __table_args__ = (sa.Index("ix_metrics_name", "name"),)
+
+    trial_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("trials.id", ondelete="CASCADE"), primary_key=True
+    )
+    name: Mapped[str] = mapped_column(sa.String(200), primary_key=True)
+    value: Mapped[float | None] = mapped_column(sa.Float)
+
+
+class TransitionRow(Base):
+    """One hybrid-mode switch ``src -> dst`` fired by ``guard`` at ``t_s`` [s]."""
+
+    __tablename__ = "transitions"
+
+    trial_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("trials.id", ondelete="CASCADE"), primary_key=True
+    )
+    seq: Mapped[int] = mapped_column(sa.Integer, primary_key=True)  # order within the trial
+    t_s: Mapped[float] = mapped_column(sa.Float)
+    src: Mapped[str] = mapped_column(sa.String(100))
+    dst: Mapped[str] = mapped_column(sa.String(100))
+    guard: Mapped[str] = mapped_column(sa.String(100))
+    state: Mapped[dict[str, float]] = mapped_column(sa.JSON)
+
+
+class PredictionRow(Base):
+    """A reset-map prediction and what the physics then did (``actual`` NULL if it never
+    happened). Values in SI units given by ``unit``."""
+
+    __tablename__ = "predictions"
+
+    trial_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("trials.id", ondelete="CASCADE"), primary_key=True
+    )
+    seq: Mapped[int] = mapped_column(sa.Integer, primary_key=True)  # order within the trial
+    name: Mapped[str] = mapped_column(sa.String(200))
+    t_s: Mapped[float] = mapped_column(sa.Float)
+    quantity: Mapped[str] = mapped_column(sa.String(200))
+    unit: Mapped[str] = mapped_column(sa.String(50))
+    predicted: Mapped[float | None] = mapped_column(sa.Float)  # NULL only for a NaN prediction
+    actual: Mapped[float | None] = mapped_column(sa.Float)
+
+
+class TrajectoryRow(Base):
+    """A trial's recorded channels as one blob; ``channels`` = [{name, unit, dtype}, ...]."""
+
+    __tablename__ = "trajectories"
+
+    trial_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("trials.id", ondelete="CASCADE"), primary_key=True
+    )
+    codec: Mapped[str] = mapped_column(sa.String(32))
+    n_ticks: Mapped[int] = mapped_column(sa.Integer)
+    channels: Mapped[list[dict[str, str]]] = mapped_column(sa.JSON)
+    data: Mapped[bytes] = mapped_column(sa.LargeBinary)
+
+
+# --------------------------------------------------------------------------- read results
+
+
+def _finite_or_none(v: float | None) -> float | None:
+    """For JSON output: NaN and ±inf have no JSON spelling."""
+    return None if v is None or not math.isfinite(v) else v
+
+
+@dataclasses.dataclass
+class RunSummary:
+    """A run as read back (times in unix seconds)."""
+
+    id: int
+    command: str
+    case: str
+    backend: str
+    seed: int
+    n_trials: int  # planned
+    config: dict[str, Any]
+    config_hash: str
+    versions: dict[str, str]
+    git_commit: str | None
+    host: str
+    started_at: float
+    ended_at: float | None
+    status: RunStatus
+    n_saved: int  # trials actually in the database
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["status"] = self.status.value
+        return d
+
+
+@dataclasses.dataclass
+class TrialSummary:
+    """One row of :meth:`Store.list_trials`. ``metrics`` holds only the names asked for."""
+
+    id: int
+    run_id: int
+    case: str
+    backend: str
+    idx: int
+    seed: int
+    outcome: Outcome
+    reason: str
+    started_at: float  # unix time [s]
+    duration_s: float  # wall time [s]
+    sim_time_s: float  # simulated time [s]
+    n_ticks: int
+    metrics: dict[str, float] = dataclasses.field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["outcome"] = self.outcome.value
+        d["metrics"] = {k: _finite_or_none(v) for k, v in self.metrics.items()}
+        return d
+
+
+@dataclasses.dataclass
+class TrialDetail:
+    """Everything about one trial but its trajectory (see :meth:`Store.get_trajectory`)."""
+
+    id: int
+    run_id: int
+    case: str
+    backend: str
+    idx: int
+    seed: int
+    outcome: Outcome
+    reason: str
+    started_at: float  # unix time [s]
+    duration_s: float  # wall time [s]
+    sim_time_s: float  # simulated time [s]
+    n_ticks: int
+    metrics: dict[str, float]  # NaN where a NaN was saved
+    params: dict[str, Any]
+    transitions: list[TransitionRecord]
+    predictions: list[PredictionRecord]
+    channels: list[dict[str, str]]  # [{name, unit, dtype}], empty if no trajectory
+    run: RunSummary
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON view; predictions gain ``error`` = actual - predicted (None if unknown)."""
+        preds = []
+        for p in self.predictions:
+            err = None if p.actual is None else p.actual - p.predicted
+            preds.append(
+                {**dataclasses.asdict(p), "predicted": _finite_or_none(p.predicted),
+                 "actual": _finite_or_none(p.actual), "error": _finite_or_none(err)}
+            )
+        return {
+            "id": self.id, "run_id": self.run_id, "case": self.case, "backend": self.backend,
+            "idx": self.idx, "seed": self.seed, "outcome": self.outcome.value,
+            "reason": self.reason, "started_at": self.started_at,
+            "duration_s": self.duration_s, "sim_time_s": self.sim_time_s,
+            "n_ticks": self.n_ticks,
+            "metrics": {k: _finite_or_none(v) for k, v in self.metrics.items()},
+            "params": self.params,
+            "transitions": [dataclasses.asdict(t) for t in self.transitions],
+            "predictions": preds,
+            "channels": self.channels,
+            "run": self.run.to_dict(),
+        }
+
+
+@dataclasses.dataclass
+class OutcomeCount:
+    """Number of trials of one (case, backend) that ended with ``outcome``."""
+
+    case: str
+    backend: str
+    outcome: Outcome
+    count: int
+
+
+# --------------------------------------------------------------------------- schema files
+
+
+@contextlib.contextmanager
+def schema_dir() -> Iterator[Path]:
+    """Filesystem path of the Alembic script directory (package ``pedictl._schema``)."""
+    with importlib.resources.as_file(importlib.resources.files("pedictl._schema")) as p:
+        yield Path(p)
+
+
+def _alembic_config(script_location: Path, connection: sa.Connection | None = None) -> Any:
+    from alembic.config import Config
+
+    cfg = Config()
+    cfg.set_main_option("script_location", str(script_location))
+    if connection is not None:
+        cfg.attributes["connection"] = connection  # env.py migrates on this connection
+    return cfg
+
+
+@functools.lru_cache(maxsize=1)
+def known_revisions() -> tuple[str, frozenset[str]]:
+    """(head revision id, every revision id) of the migrations shipped with this pedictl."""
+    from alembic.script import ScriptDirectory
+
+    with schema_dir() as d:
+        script = ScriptDirectory.from_config(_alembic_config(d))
+        head = script.get_current_head()
+        assert head is not None, "no Alembic revisions in pedictl._schema/versions"
+        return head, frozenset(s.revision for s in script.walk_revisions())
+
+
+def schema_sql() -> str:
+    """Readable DDL of the schema the models define, as SQLite spells it (the content of
+    ``trials.db-schema/schema.sql``; a test checks that file against a migrated database)."""
+    from sqlalchemy.dialects import sqlite
+    from sqlalchemy.schema import CreateIndex, CreateTable
+
+    def ddl(element: Any) -> str:
+        text = str(element.compile(dialect=sqlite.dialect())).strip()
+        return "\n".join(line.rstrip() for line in text.splitlines()) + ";\n"
+
+    out = [
+        "-- pedictl trial database schema (SQLite), generated from the models in\n"
+        "-- pedictl/store.py.\n"
+        "-- Regenerate with:\n"
+        "--   python -c 'from pedictl.store import schema_sql; print(schema_sql(), end=\"\")' \\\n"
+        "--       > trials.db-schema/schema.sql\n"
+        "-- A migrated database also holds Alembic's alembic_version table (one row: the revision\n"
+        "-- id, prefixed pedictl_). Times are unix seconds [s]; enums are stored by value.\n"
+    ]
+    for table in Base.metadata.sorted_tables:
+        out.append(ddl(CreateTable(table)))
+        for index in sorted(table.indexes, key=lambda i: i.name or ""):
+            out.append(ddl(CreateIndex(index)))
+    return "\n".join(out)
+
+
+# --------------------------------------------------------------------------- opening
+
+
+def _display(url_or_path: str | os.PathLike[str], url: URL) -> str:
+    """How to name the database in messages: the path as given, or the URL sans password."""
+    if isinstance(url_or_path, os.PathLike) or "://" not in str(url_or_path):
+        return os.fspath(url_or_path)
+    return url.render_as_string(hide_password=True)
+
+
+def _to_url(url_or_path: str | os.PathLike[str]) -> URL:
+    """A plain path becomes ``sqlite:///path``; anything with ``://`` is a SQLAlchemy URL."""
+    if isinstance(url_or_path, os.PathLike) or "://" not in str(url_or_path):
+        # URL.create, not string formatting: paths may hold '?', '#', '%'.
+        return URL.create("sqlite", database=os.fspath(url_or_path))
+    return make_url(str(url_or_path))
+
+
+def _sqlite_file(url: URL) -> Path | None:
+    """The database file of a file-backed SQLite URL; None for memory / URI / other backends."""
+    if url.get_backend_name() != "sqlite":
+        return None
+    db = url.database
+    if not db or db == ":memory:" or db.startswith("file:") or url.query.get("mode") == "memory":
+        return None
+    return Path(db)
+
+
+def _is_sqlite_memory(url: URL) -> bool:
+    return url.get_backend_name() == "sqlite" and (
+        not url.database or url.database == ":memory:" or url.query.get("mode") == "memory"
+    )
+
+
+def _precheck_sqlite_file(path: Path, shown: str, create: bool) -> bool:
+    """Refuse, before SQLite touches anything, files that cannot be our database.
+
+    Returns True if the file exists and is non-empty (an existing database to identify).
+    """
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        if not create:
+            raise DatabaseNotFound(f"{shown}: no such database file") from None
+        parent = path.parent if str(path.parent) else Path(".")
+        if not parent.is_dir():
+            raise DatabaseUnwritable(
+                f"cannot create database {shown}: directory {parent} does not exist"
+            ) from None
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise DatabaseUnwritable(
+                f"cannot create database {shown}: directory {parent} is not writable"
+            ) from None
+        return False
+    except OSError as exc:
+        raise DatabaseUnwritable(f"cannot access database {shown}: {exc.strerror}") from None
+    if path.is_dir():
+        raise NotAPedictlDatabase(f"{shown} is not a pedictl database (it is a directory)")
+    if st.st_size == 0:
+        if not create:
+            raise NotAPedictlDatabase(f"{shown} is not a pedictl database (empty file)")
+        return False
+    try:
+        with open(path, "rb") as f:
+            header = f.read(16)
+    except OSError as exc:
+        raise DatabaseUnwritable(f"cannot read database {shown}: {exc.strerror}") from None
+    if header != SQLITE_HEADER:
+        raise NotAPedictlDatabase(f"{shown} is not a pedictl database (not an SQLite file)")
+    if create:
+        # SQLite needs the file and, for WAL's -wal/-shm files, its directory writable.
+        parent = path.parent if str(path.parent) else Path(".")
+        if not os.access(path, os.W_OK) or not os.access(parent, os.W_OK | os.X_OK):
+            raise DatabaseUnwritable(f"database {shown} is not writable (file or its directory)")
+    return True
+
+
+def _install_sqlite_pragmas(engine: Engine, *, wal: bool, query_only: bool) -> None:
+    """Per-connection SQLite settings, applied by a connect listener to every new connection.
+
+    WAL lets readers (report, show) run while the runner writes; the busy timeout makes a
+    connection wait for the lock instead of failing at once. SQLAlchemy, not the sqlite3
+    module, emits BEGIN, so every transaction (DDL included) is a real one.
+    """
+
+    @event.listens_for(engine, "connect")
+    def _on_connect(dbapi_conn: Any, _record: Any) -> None:
+        dbapi_conn.isolation_level = None  # sqlite3 module: stop emitting its own BEGINs
+        cur = dbapi_conn.cursor()
+        try:
+            cur.execute(f"PRAGMA busy_timeout = {SQLITE_BUSY_TIMEOUT_MS}")
+            cur.execute("PRAGMA foreign_keys = ON")
+            if wal:
+                cur.execute("PRAGMA journal_mode = WAL")
+            if query_only:
+                cur.execute("PRAGMA query_only = ON")  # enforce "read commands never write"
+        finally:
+            cur.close()
+
+    @event.listens_for(engine, "begin")
+    def _on_begin(conn: sa.Connection) -> None:
+        # Writers take the write lock up front (waiting up to the busy timeout) rather than
+        # upgrading a read transaction later, which in WAL mode fails at once if it is stale.
+        write = conn.get_execution_options().get("pedictl_write", False)
+        conn.exec_driver_sql("BEGIN IMMEDIATE" if write else "BEGIN")
+
+
+def _make_engine(url: URL, *, wal: bool, query_only: bool, probe: bool = False) -> Engine:
+    kwargs: dict[str, Any] = {"json_serializer": _json_dumps}
+    is_sqlite = url.get_backend_name() == "sqlite"
+    if _is_sqlite_memory(url):
+        # One shared connection, or each checkout would see a fresh empty in-memory database.
+        kwargs["poolclass"] = StaticPool
+        kwargs["connect_args"] = {"check_same_thread": False}
+    elif probe:
+        kwargs["poolclass"] = NullPool
+    engine = sa.create_engine(url, **kwargs)
+    if is_sqlite:
+        _install_sqlite_pragmas(engine, wal=wal, query_only=query_only)
+    return engine
+
+
+@dataclasses.dataclass
+class _Identity:
+    kind: str  # "empty" | "pedictl" | "foreign"
+    revision: str | None = None
+    detail: str = ""
+
+
+def _identify(conn: sa.Connection, known: frozenset[str]) -> _Identity:
+    """Classify a database from its table list and alembic_version, reading only."""
+    tables = set(sa.inspect(conn).get_table_names())
+    if not tables:
+        return _Identity("empty")
+    if "alembic_version" not in tables:
+        return _Identity("foreign", detail="no alembic_version table")
+    revs = [r for (r,) in conn.execute(sa.text("SELECT version_num FROM alembic_version"))]
+    if not revs and tables == {"alembic_version"}:
+        return _Identity("empty")  # an Alembic database at base (e.g. downgraded): nothing to lose
+    if len(revs) != 1:
+        return _Identity("foreign", detail=f"alembic_version holds {len(revs)} revisions")
+    rev = revs[0]
+    if rev in known:
+        return _Identity("pedictl", revision=rev)
+    if rev.startswith(REVISION_PREFIX) or {"runs", "trials"} <= tables:
+        return _Identity("pedictl", revision=rev)  # ours, but from a newer pedictl
+    return _Identity("foreign", detail=f"alembic revision {rev!r} is not a pedictl revision")
+
+
+# --------------------------------------------------------------------------- the store
+
+
+class Store:
+    """The trial database. Open with :meth:`Store.open`; use as a context manager or close().
+
+    Writes (the runner, the single writer): :meth:`begin_run`, :meth:`save_trial` (one
+    transaction per trial), :meth:`end_run`. Reads return plain dataclasses, never ORM objects.
+    """
+
+    def __init__(self, engine: Engine, name: str, *, readonly: bool, revision: str) -> None:
+        self._engine = engine
+        self._session = sessionmaker(engine, expire_on_commit=False)
+        self._write_session = sessionmaker(
+            engine.execution_options(pedictl_write=True), expire_on_commit=False
+        )
+        self.name = name  # path as given, or URL without password (for messages)
+        self.readonly = readonly
+        self.revision = revision
+
+    # ---- opening
+
+    @classmethod
+    def open(cls, url_or_path: str | os.PathLike[str], create: bool = True) -> Store:
+        """Open (and if needed create and migrate) a trial database.
+
+        ``url_or_path``: a file path (becomes ``sqlite:///path``) or any SQLAlchemy URL.
+
+        ``create=True`` (writers): a missing or empty database is created at the head
+        revision; an older pedictl schema is upgraded with Alembic.
+        ``create=False`` (read commands): nothing is created or written: a missing file raises
+        :class:`DatabaseNotFound`, an older schema :class:`SchemaOutdated`, and SQLite
+        connections are ``query_only``.
+
+        Whatever ``create`` is, a database that is not pedictl's raises
+        :class:`NotAPedictlDatabase` and a newer schema :class:`SchemaTooNew`, both before
+        anything is written. Unwritable locations raise :class:`DatabaseUnwritable`.
+        """
+        url = _to_url(url_or_path)
+        shown = _display(url_or_path, url)
+        path = _sqlite_file(url)
+        existing = not _is_sqlite_memory(url)
+        if path is not None:
+            existing = _precheck_sqlite_file(path, shown, create)
+        head, known = known_revisions()
+
+        identity = _Identity("empty")
+        if existing:
+            # Identify through a query_only, unpooled engine that sets no persistent pragma
+            # (journal_mode=WAL would rewrite a foreign file's header).
+            probe = _make_engine(url, wal=False, query_only=True, probe=True)
+            try:
+                with _translate_errors(shown), probe.connect() as conn:
+                    identity = _identify(conn, known)
+            finally:
+                probe.dispose()
+        if identity.kind == "foreign":
+            raise NotAPedictlDatabase(f"{shown} is not a pedictl database ({identity.detail})")
+        if identity.kind == "pedictl" and identity.revision not in known:
+            raise SchemaTooNew(
+                f"{shown} has schema revision {identity.revision!r}, unknown to this pedictl "
+                f"(newest known {head!r}); upgrade pedictl to read it"
+            )
+        if not create:
+            if identity.kind == "empty":
+                raise NotAPedictlDatabase(f"{shown} is not a pedictl database (no pedictl tables)")
+            if identity.revision != head:
+                raise SchemaOutdated(
+                    f"{shown} has schema revision {identity.revision!r}, this pedictl needs "
+                    f"{head!r}; open it once for writing (e.g. pedictl run) to upgrade it"
+                )
+            engine = _make_engine(url, wal=False, query_only=True)
+            return cls(engine, shown, readonly=True, revision=head)
+
+        engine = _make_engine(url, wal=True, query_only=False)
+        try:
+            if identity.revision != head:
+                cls._migrate(engine, shown)
+        except BaseException:
+            engine.dispose()
+            raise
+        return cls(engine, shown, readonly=False, revision=head)
+
+    @staticmethod
+    def _migrate(engine: Engine, shown: str) -> None:
+        """Upgrade to head in one transaction (SQLite has transactional DDL)."""
+        from alembic import command
+
+        with _translate_errors(shown), schema_dir() as d, engine.begin() as conn:
+            command.upgrade(_alembic_config(d, conn), "head")
+
+    def close(self) -> None:
+        """Close every pooled connection."""
+        self._engine.dispose()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def engine(self) -> Engine:
+        """The SQLAlchemy engine (for tests and ad-hoc queries)."""
+        return self._engine
+
+    @contextlib.contextmanager
+    def _tx(self, write: bool = False) -> Iterator[Session]:
+        """A session in one transaction: commit on success, roll back on any exception."""
+        if write and self.readonly:
+            raise DatabaseUnwritable(f"database {self.name} was opened read-only")
+        maker = self._write_session if write else self._session
+        with _translate_errors(self.name), maker() as s, s.begin():
+            yield s
+
+    # ---- writes
+
+    def begin_run(self, info: RunInfo) -> int:
+        """Record a new run (status running) in its own transaction; returns its id."""
+        row = RunRow(
+            command=info.command, case=info.case, backend=info.backend, seed=info.seed,
+            n_trials=info.n_trials, config=info.config, config_hash=info.config_hash,
+            versions=info.versions, git_commit=info.git_commit, host=info.host,
+            started_at=info.started_at, ended_at=None, status=RunStatus.RUNNING,
+        )
+        with self._tx(write=True) as s:
+            s.add(row)
+            s.flush()
+            return row.id
+
+    def save_trial(self, run_id: int, record: TrialRecord) -> int:
+        """Save one trial in ONE transaction: the trial row, its metrics, transitions,
+        predictions and trajectory blob are all written or (on any error) none is.
+
+        Returns the new trial id. Raises :class:`RunNotFound` for a bad ``run_id`` and
+        :class:`TrialNotSaved` if the record cannot be stored (bad data, duplicate index).
+        """
+        # Encode first: CPU work outside the write transaction keeps the lock short.
+        encoded = None
+        if record.trajectory is not None:
+            try:
+                encoded = trajectory_codec.encode(record.trajectory)
+            except trajectory_codec.CodecError as exc:
+                raise TrialNotSaved(f"trial {record.case}#{record.index} not saved: {exc}") from exc
+        try:
+            with self._tx(write=True) as s:
+                if s.get(RunRow, run_id) is None:
+                    raise RunNotFound(f"no run with id {run_id} in {self.name}")
+                trial = TrialRow(
+                    run_id=run_id, case=record.case, backend=record.backend, idx=record.index,
+                    seed=record.seed, outcome=Outcome(record.outcome), reason=record.reason,
+                    started_at=record.started_at, duration_s=record.duration_s,
+                    sim_time_s=record.sim_time_s, params=record.params,
+                    n_ticks=len(record.trajectory) if record.trajectory is not None else 0,
+                )
+                s.add(trial)
+                s.flush()  # assigns trial.id for the child rows
+                tid = trial.id
+                s.add_all(
+                    MetricRow(trial_id=tid, name=k, value=_nan_to_null(v))
+                    for k, v in record.metrics.items()
+                )
+                s.add_all(
+                    TransitionRow(trial_id=tid, seq=i, t_s=tr.t_s, src=tr.src, dst=tr.dst,
+                                  guard=tr.guard, state=tr.state)
+                    for i, tr in enumerate(record.transitions)
+                )
+                s.add_all(
+                    PredictionRow(trial_id=tid, seq=i, name=p.name, t_s=p.t_s,
+                                  quantity=p.quantity, unit=p.unit,
+                                  predicted=_nan_to_null(p.predicted), actual=p.actual)
+                    for i, p in enumerate(record.predictions)
+                )
+                if encoded is not None:
+                    codec, meta, blob = encoded
+                    s.add(TrajectoryRow(trial_id=tid, codec=codec, n_ticks=len(record.trajectory),
+                                        channels=list(meta), data=blob))
+                s.flush()
+                return tid
+        except (RunNotFound, DatabaseUnwritable):
+            raise
+        except (DatabaseError, TypeError, ValueError) as exc:
+            raise TrialNotSaved(
+                f"trial {record.case}#{record.index} not saved: {_one_line(exc)}"
+            ) from exc
+
+    def end_run(self, run_id: int, status: RunStatus, ended_at: float) -> None:
+        """Mark a run finished with ``status`` at ``ended_at`` [unix s]."""
+        with self._tx(write=True) as s:
+            run = s.get(RunRow, run_id)
+            if run is None:
+                raise RunNotFound(f"no run with id {run_id} in {self.name}")
+            run.status = RunStatus(status)
+            run.ended_at = ended_at
+
+    # ---- reads
+
+    def list_runs(self) -> list[RunSummary]:
+        """Every run, oldest first, with its number of saved trials."""
+        n_saved = (
+            sa.select(sa.func.count(TrialRow.id)).where(TrialRow.run_id == RunRow.id)
+            .correlate(RunRow).scalar_subquery()
+        )
+        with self._tx() as s:
+            return [_run_summary(r, n) for r, n in s.execute(
+                sa.select(RunRow, n_saved).order_by(RunRow.id))]
+
+    def get_run(self, run_id: int) -> RunSummary:
+        """One run (:class:`RunNotFound` if absent)."""
+        with self._tx() as s:
+            run = s.get(RunRow, run_id)
+            if run is None:
+                raise RunNotFound(f"no run with id {run_id} in {self.name}")
+            n = s.scalar(sa.select(sa.func.count(TrialRow.id)).where(TrialRow.run_id == run_id))
+            return _run_summary(run, n or 0)
+
+    def list_trials(
+        self,
+        case: str | None = None,
+        outcome: Outcome | str | None = None,
+        run_id: int | None = None,
+        backend: str | None = None,
+        limit: int | None = None,
+        metrics: Sequence[str] = (),
+    ) -> list[TrialSummary]:
+        """Trials matching every given filter, oldest first.
+
+        ``limit``: keep only the newest ``limit`` matches (still listed oldest first).
+        ``metrics``: metric names to include in each row's ``metrics`` (absent ones omitted).
+        """
+        q = sa.select(TrialRow)
+        if case is not None:
+            q = q.where(TrialRow.case == case)
+        if outcome is not None:
+            q = q.where(TrialRow.outcome == Outcome(outcome))
+        if run_id is not None:
+            q = q.where(TrialRow.run_id == run_id)
+        if backend is not None:
+            q = q.where(TrialRow.backend == backend)
+        if limit is not None:
+            q = q.order_by(TrialRow.id.desc()).limit(limit)
+        else:
+            q = q.order_by(TrialRow.id)
+        with self._tx() as s:
+            rows = list(s.scalars(q))
+            if limit is not None:
+                rows.reverse()
+            out = [_trial_summary(r) for r in rows]
+            if metrics and out:
+                by_id = {t.id: t for t in out}
+                # Select the trials again as a subquery rather than binding every id: a long
+                # list would exceed SQLite's limit on bound parameters.
+                listed = q.with_only_columns(TrialRow.id).subquery()
+                mq = sa.select(MetricRow).where(
+                    MetricRow.trial_id.in_(sa.select(listed.c.id)),
+                    MetricRow.name.in_(list(metrics)),
+                )
+                for m in s.scalars(mq):
+                    by_id[m.trial_id].metrics[m.name] = _null_to_nan(m.value)
+            return out
+
+    def get_trial(self, trial_id: int) -> TrialDetail:
+        """Everything about one trial except its trajectory, with its run's provenance."""
+        with self._tx() as s:
+            t = s.get(TrialRow, trial_id)
+            if t is None:
+                raise TrialNotFound(f"no trial with id {trial_id} in {self.name}")
+            metrics = {
+                m.name: _null_to_nan(m.value)
+                for m in s.scalars(sa.select(MetricRow).where(MetricRow.trial_id == trial_id)
+                                   .order_by(MetricRow.name))
+            }
+            transitions = [
+                TransitionRecord(t_s=r.t_s, src=r.src, dst=r.dst, guard=r.guard, state=r.state)
+                for r in s.scalars(sa.select(TransitionRow)
+                                   .where(TransitionRow.trial_id == trial_id)
+                                   .order_by(TransitionRow.seq))
+            ]
+            predictions = [
+                PredictionRecord(name=r.name, t_s=r.t_s, quantity=r.quantity, unit=r.unit,
+                                 predicted=_null_to_nan(r.predicted), actual=r.actual)
+                for r in s.scalars(sa.select(PredictionRow)
+                                   .where(PredictionRow.trial_id == trial_id)
+                                   .order_by(PredictionRow.seq))
+            ]
+            channels = s.scalar(
+                sa.select(TrajectoryRow.channels).where(TrajectoryRow.trial_id == trial_id)
+            ) or []
+            n = s.scalar(sa.select(sa.func.count(TrialRow.id)).where(TrialRow.run_id == t.run_id))
+            base = _trial_summary(t)
+            return TrialDetail(
+                id=base.id, run_id=base.run_id, case=base.case, backend=base.backend,
+                idx=base.idx, seed=base.seed, outcome=base.outcome, reason=base.reason,
+                started_at=base.started_at, duration_s=base.duration_s,
+                sim_time_s=base.sim_time_s, n_ticks=base.n_ticks, metrics=metrics,
+                params=t.params, transitions=transitions, predictions=predictions,
+                channels=list(channels), run=_run_summary(t.run, n or 0),
+            )
+
+    def get_trajectory(self, trial_id: int) -> Trajectory:
+        """The trial's recorded channels, decoded (:class:`NoTrajectory` if none was saved)."""
+        with self._tx() as s:
+            row = s.get(TrajectoryRow, trial_id)
+            if row is None:
+                if s.get(TrialRow, trial_id) is None:
+                    raise TrialNotFound(f"no trial with id {trial_id} in {self.name}")
+                raise NoTrajectory(f"trial {trial_id} was saved without a trajectory")
+            codec, meta, blob, n = row.codec, row.channels, row.data, row.n_ticks
+        try:
+            return trajectory_codec.decode(meta, blob, n, codec=codec)
+        except trajectory_codec.CodecError as exc:
+            raise DatabaseError(f"trial {trial_id} in {self.name}: {exc}") from exc
+
+    def count_outcomes(
+        self, case: str | None = None, backend: str | None = None, run_id: int | None = None
+    ) -> list[OutcomeCount]:
+        """Trials per (case, backend, outcome) matching the filters, sorted by case, backend."""
+        q = sa.select(TrialRow.case, TrialRow.backend, TrialRow.outcome, sa.func.count())
+        if case is not None:
+            q = q.where(TrialRow.case == case)
+        if backend is not None:
+            q = q.where(TrialRow.backend == backend)
+        if run_id is not None:
+            q = q.where(TrialRow.run_id == run_id)
+        q = q.group_by(TrialRow.case, TrialRow.backend, TrialRow.outcome).order_by(
+            TrialRow.case, TrialRow.backend
+        )
+        with self._tx() as s:
+            return [OutcomeCount(c, b, Outcome(o), int(n)) for c, b, o, n in s.execute(q)]
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _nan_to_null(v: float | None) -> float | None:
+    """SQLite stores NaN as NULL anyway; make that explicit (and valid on other backends)."""
+    if v is None:
+        return None
+    v = float(v)
+    return None if math.isnan(v) else v
+
+
+def _null_to_nan(v: float | None) -> float:
+    return math.nan if v is None else v
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def _run_summary(r: RunRow, n_saved: int) -> RunSummary:
+    return RunSummary(
+        id=r.id, command=r.command, case=r.case, backend=r.backend, seed=r.seed,
+        n_trials=r.n_trials, config=r.config, config_hash=r.config_hash, versions=r.versions,
+        git_commit=r.git_commit, host=r.host, started_at=r.started_at, ended_at=r.ended_at,
+        status=r.status, n_saved=int(n_saved),
+    )
+
+
+def _trial_summary(t: TrialRow) -> TrialSummary:
+    return TrialSummary(
+        id=t.id, run_id=t.run_id, case=t.case, backend=t.backend, idx=t.idx, seed=t.seed,
+        outcome=t.outcome, reason=t.reason, started_at=t.started_at, duration_s=t.duration_s,
+        sim_time_s=t.sim_time_s, n_ticks=t.n_ticks,
+    )
+
+
+_READONLY_HINTS = ("readonly database", "read-only", "unable to open database file")
+
+
+@contextlib.contextmanager
+def _translate_errors(shown: str) -> Iterator[None]:
+    """Turn SQLAlchemy/driver errors into one-line :class:`StoreError` subclasses."""
+    try:
+        yield
+    except StoreError:
+        raise
+    except sa.exc.StatementError as exc:
+        orig = getattr(exc, "orig", None)
+        msg = _one_line(orig if orig is not None else exc)
+        if isinstance(exc, sa.exc.OperationalError) and any(h in msg for h in _READONLY_HINTS):
+            raise DatabaseUnwritable(f"database {shown} is not writable: {msg}") from exc
+        if isinstance(exc, sa.exc.DatabaseError) and "file is not a database" in msg:
+            raise NotAPedictlDatabase(f"{shown} is not a pedictl database ({msg})") from exc
+        raise DatabaseError(f"database {shown}: {msg}") from exc
+    except sa.exc.SQLAlchemyError as exc:
+        raise DatabaseError(f"database {shown}: {_one_line(exc)}") from exc
