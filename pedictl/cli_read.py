@@ -1,0 +1,387 @@
+"""Read-only CLI commands over the trial database: ``trials``, ``show``, ``report``, ``export``.
+
+Each command validates its options, opens the store read-only (``create=False``: nothing is
+created or written), calls one library function and formats the result: rich tables on
+stdout, or plain JSON with ``--json``. Errors are one line on stderr.
+
+Exit codes: 0 done (and any ``--min-success`` gate passed); 1 a gate failed, or the asked-for
+trial does not exist / has no trajectory; 2 usage error (click's own); 3 database or harness
+error (missing or foreign database, schema too new, I/O).
+
+The commands are plain ``click.Command`` objects; register them on the main group with
+``register(group)`` or ``group.add_command(cmd)`` for ``cmd`` in ``COMMANDS``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import json
+import math
+from collections.abc import Callable, Iterator
+from typing import Any, TextIO, TypeVar
+
+import click
+from rich.console import Console
+from rich.table import Table
+from rich.text import Text
+
+from pedictl import export as export_lib
+from pedictl import report as report_lib
+from pedictl.records import Outcome
+from pedictl.store import (
+    NoTrajectory,
+    RunNotFound,
+    Store,
+    StoreError,
+    TrialDetail,
+    TrialNotFound,
+)
+
+DEFAULT_DB = "./trials.db"
+EXIT_GATE_FAILED = 1
+EXIT_HARNESS_ERROR = 3
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+# --------------------------------------------------------------------------- errors
+
+
+class HarnessError(click.ClickException):
+    """A database or harness failure at the CLI edge: one line on stderr, exit code 3."""
+
+    exit_code = EXIT_HARNESS_ERROR
+
+
+def to_click_error(exc: StoreError) -> click.ClickException:
+    """Map a store error to its CLI exception: a missing trial/run is the user's lookup
+    (exit 1); everything else is the database's or harness's (exit 3)."""
+    if isinstance(exc, (TrialNotFound, RunNotFound, NoTrajectory)):
+        return click.ClickException(str(exc))
+    return HarnessError(str(exc))
+
+
+@contextlib.contextmanager
+def store_errors() -> Iterator[None]:
+    """Convert :class:`StoreError` raised inside into the matching click exception."""
+    try:
+        yield
+    except StoreError as exc:
+        raise to_click_error(exc) from exc
+
+
+@contextlib.contextmanager
+def open_readonly(db: str) -> Iterator[Store]:
+    """The store at ``db`` (path or URL), opened without creating or writing anything."""
+    with store_errors():
+        store = Store.open(db, create=False)
+        try:
+            yield store
+        finally:
+            store.close()
+
+
+def db_option(f: F) -> F:
+    """The ``--db`` option shared by every command."""
+    return click.option(
+        "--db", default=DEFAULT_DB, show_default=True, metavar="PATH|URL",
+        help="Trial database: a file path or an SQLAlchemy URL.",
+    )(f)
+
+
+def json_option(f: F) -> F:
+    return click.option("--json", "as_json", is_flag=True, help="Print plain JSON instead.")(f)
+
+
+# --------------------------------------------------------------------------- formatting
+
+
+def _jsonable(obj: Any) -> Any:
+    """NaN and ±inf have no JSON spelling: write them as null."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+def _echo_json(obj: Any) -> None:
+    click.echo(json.dumps(_jsonable(obj), indent=2, allow_nan=False))
+
+
+def _console() -> Console:
+    # Built per call so it writes to the current sys.stdout (click's CliRunner swaps it).
+    # Piped output gets a wide virtual terminal instead of rich's 80 columns, so that tables
+    # are not cut into ellipses for grep/less; tables only grow as wide as their content.
+    console = Console(highlight=False, soft_wrap=False)
+    if not console.is_terminal:
+        console = Console(highlight=False, soft_wrap=False, width=200)
+    return console
+
+
+def _num(v: Any, fmt: str = "{:.6g}") -> str:
+    """A number for a table cell; None (unknown) as a dash, non-numbers as their text."""
+    if v is None:
+        return "—"
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return str(v)
+    if isinstance(v, float) and math.isnan(v):
+        return "nan"
+    return fmt.format(v)
+
+
+def _time(unix_s: float | None) -> str:
+    if unix_s is None:
+        return "—"
+    return _dt.datetime.fromtimestamp(unix_s).astimezone().strftime("%Y-%m-%d %H:%M:%S %z")
+
+
+_OUTCOME_STYLE = {
+    Outcome.SUCCESS: "green", Outcome.FAILURE: "red",
+    Outcome.TRUNCATED: "yellow", Outcome.ERROR: "magenta",
+}
+
+
+def _outcome(o: Outcome) -> Text:
+    return Text(o.value, style=_OUTCOME_STYLE.get(o, ""))
+
+
+def _t(v: Any) -> Text:
+    """Cell text taken literally (units like "[m]" must not be read as rich markup)."""
+    return Text(str(v))
+
+
+def _flatten(d: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """{"target": {"x_m": 0.4}} -> [("target.x_m", 0.4)] for a two-column params table."""
+    out: list[tuple[str, Any]] = []
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and v:
+            out.extend(_flatten(v, key + "."))
+        else:
+            out.append((key, v))
+    return out
+
+
+# --------------------------------------------------------------------------- trials
+
+
+@click.command("trials")
+@click.option("--case", help="Only this case (catalog name).")
+@click.option("--outcome", type=click.Choice([o.value for o in Outcome]), help="Only this outcome.")
+@click.option("--run", "run_id", type=int, metavar="RUN_ID", help="Only trials of this run.")
+@click.option("--backend", help="Only this backend (pybullet, hardware).")
+@click.option("--limit", type=click.IntRange(min=1), metavar="N", help="Only the newest N.")
+@click.option("--metric", "metrics", multiple=True, metavar="NAME",
+              help="Add a column with this metric (repeatable).")
+@json_option
+@db_option
+def trials_command(
+    case: str | None, outcome: str | None, run_id: int | None, backend: str | None,
+    limit: int | None, metrics: tuple[str, ...], as_json: bool, db: str,
+) -> None:
+    """List trials, oldest first, with their outcome and reason."""
+    with open_readonly(db) as store:
+        rows = store.list_trials(case=case, outcome=outcome, run_id=run_id, backend=backend,
+                                 limit=limit, metrics=metrics)
+    if as_json:
+        _echo_json([r.to_dict() for r in rows])
+        return
+    console = _console()
+    if not rows:
+        console.print("No trials match.")
+        return
+    table = Table(title=_t(f"{len(rows)} trial(s) in {db}"), title_justify="left")
+    for col, just in [("id", "right"), ("run", "right"), ("case", "left"), ("backend", "left"),
+                      ("idx", "right"), ("seed", "right"), ("outcome", "left"),
+                      ("wall [s]", "right")]:
+        table.add_column(_t(col), justify=just)  # type: ignore[arg-type]
+    for m in metrics:
+        table.add_column(_t(m), justify="right")
+    table.add_column("reason", overflow="fold")
+    for r in rows:
+        table.add_row(
+            str(r.id), str(r.run_id), _t(r.case), _t(r.backend), str(r.idx), str(r.seed),
+            _outcome(r.outcome), f"{r.duration_s:.2f}",
+            *[_num(r.metrics.get(m)) for m in metrics], _t(r.reason),
+        )
+    console.print(table)
+
+
+# --------------------------------------------------------------------------- show
+
+
+@click.command("show")
+@click.argument("trial_id", metavar="TRIAL", type=int)
+@json_option
+@db_option
+def show_command(trial_id: int, as_json: bool, db: str) -> None:
+    """Show one trial: outcome, provenance, metrics, params, transitions, predictions."""
+    with open_readonly(db) as store:
+        detail = store.get_trial(trial_id)
+    if as_json:
+        _echo_json(detail.to_dict())
+        return
+    _print_detail(_console(), detail)
+
+
+def _print_detail(console: Console, d: TrialDetail) -> None:
+    head = Table.grid(padding=(0, 2))
+    head.add_column(style="bold")
+    head.add_column()
+    run = d.run
+    for k, v in [
+        ("trial", f"{d.id}  ({d.case} / {d.backend}, index {d.idx} of run {d.run_id})"),
+        ("outcome", _outcome(d.outcome)),
+        ("reason", _t(d.reason or "—")),
+        ("seed", str(d.seed)),
+        ("started", _time(d.started_at)),
+        ("wall time [s]", f"{d.duration_s:.3f}"),
+        ("sim time [s]", f"{d.sim_time_s:.3f}"),
+        ("trajectory", f"{d.n_ticks} ticks x {len(d.channels)} channels" if d.channels else "—"),
+        ("command", _t(run.command)),
+        ("run", f"{run.id}  {run.status.value}, {run.n_saved}/{run.n_trials} trials saved"),
+        ("git commit", run.git_commit or "—"),
+        ("host", _t(run.host)),
+        ("config hash", run.config_hash),
+        ("versions", _t(", ".join(f"{k} {v}" for k, v in sorted(run.versions.items())))),
+    ]:
+        head.add_row(k, v if isinstance(v, Text) else _t(v))
+    console.print(head)
+
+    if d.metrics:
+        t = Table(title="metrics", title_justify="left")
+        t.add_column("name")
+        t.add_column("value", justify="right")
+        for name, value in d.metrics.items():
+            t.add_row(_t(name), _num(value))
+        console.print(t)
+
+    if d.params:
+        t = Table(title="params", title_justify="left")
+        t.add_column("name")
+        t.add_column("value")
+        for name, value in _flatten(d.params):
+            t.add_row(_t(name), _t(json.dumps(_jsonable(value))))
+        console.print(t)
+
+    if d.transitions:
+        t = Table(title="transitions", title_justify="left")
+        for col, just in [("#", "right"), ("t [s]", "right"), ("from", "left"), ("to", "left"),
+                          ("guard", "left"), ("state", "left")]:
+            t.add_column(_t(col), justify=just)  # type: ignore[arg-type]
+        for i, tr in enumerate(d.transitions):
+            state = ", ".join(f"{k}={_num(v, '{:.4g}')}" for k, v in tr.state.items())
+            t.add_row(str(i), f"{tr.t_s:.4f}", _t(tr.src), _t(tr.dst), _t(tr.guard), _t(state))
+        console.print(t)
+
+    if d.predictions:
+        t = Table(title="predictions (error = actual - predicted)", title_justify="left")
+        for col, just in [("name", "left"), ("t [s]", "right"), ("quantity", "left"),
+                          ("unit", "left"), ("predicted", "right"), ("actual", "right"),
+                          ("error", "right")]:
+            t.add_column(_t(col), justify=just)  # type: ignore[arg-type]
+        for p in d.predictions:
+            err = None if p.actual is None else p.actual - p.predicted
+            t.add_row(_t(p.name), f"{p.t_s:.4f}", _t(p.quantity), _t(p.unit),
+                      _num(p.predicted), _num(p.actual), _num(err))
+        console.print(t)
+
+
+# --------------------------------------------------------------------------- report
+
+
+@click.command("report")
+@click.option("--case", help="Only this case.")
+@click.option("--backend", help="Only this backend.")
+@click.option("--run", "run_id", type=int, metavar="RUN_ID", help="Only trials of this run.")
+@click.option("--min-success", type=click.FloatRange(0.0, 1.0), metavar="R",
+              help="Exit 1 if any group's success rate is below R (0..1), or nothing was judged.")
+@json_option
+@db_option
+def report_command(
+    case: str | None, backend: str | None, run_id: int | None, min_success: float | None,
+    as_json: bool, db: str,
+) -> None:
+    """Success rate per (case, backend) with 95 % Wilson intervals.
+
+    Error trials (harness failures) are counted but left out of the rate; truncated trials
+    count as not successful.
+    """
+    with open_readonly(db) as store:
+        groups = report_lib.success_table(store, case=case, backend=backend, run_id=run_id)
+    failing = report_lib.below_threshold(groups, min_success) if min_success is not None else []
+
+    if as_json:
+        _echo_json({
+            "groups": [g.to_dict() for g in groups],
+            "min_success": min_success,
+            "below_min_success": [f"{g.case}/{g.backend}" for g in failing],
+        })
+    else:
+        _print_report(_console(), groups, db)
+
+    if min_success is None:
+        return
+    if not groups:
+        raise click.ClickException(f"no trials to judge against --min-success {min_success:g}")
+    if failing:
+        raise click.ClickException(
+            f"success rate below {min_success:g} in {len(failing)} group(s): "
+            + "; ".join(
+                f"{g.case}/{g.backend} "
+                + (f"{g.rate:.3f} ({g.successes}/{g.n})" if g.rate is not None
+                   else "no judged trials")
+                for g in failing
+            )
+        )
+
+
+def _print_report(console: Console, groups: list[report_lib.GroupStats], db: str) -> None:
+    if not groups:
+        console.print("No trials match.")
+        return
+    table = Table(title=_t(f"Success rates in {db} (errors excluded from n)"),
+                  title_justify="left")
+    for col, just in [("case", "left"), ("backend", "left"), ("n", "right"),
+                      ("success", "right"), ("failure", "right"), ("truncated", "right"),
+                      ("error", "right"), ("rate", "right"), ("95% CI", "right")]:
+        table.add_column(_t(col), justify=just)  # type: ignore[arg-type]
+    for g in groups:
+        table.add_row(
+            _t(g.case), _t(g.backend), str(g.n), str(g.successes), str(g.failures),
+            str(g.truncated), str(g.errors), _num(g.rate, "{:.3f}"),
+            _t(f"[{g.lower:.3f}, {g.upper:.3f}]"),
+        )
+    console.print(table)
+
+
+# --------------------------------------------------------------------------- export
+
+
+@click.command("export")
+@click.argument("trial_id", metavar="TRIAL", type=int)
+@click.option("--format", "fmt", type=click.Choice(["csv"]), default="csv", show_default=True,
+              help="Output format.")
+@click.option("-o", "--output", "out", type=click.File("w", lazy=True, encoding="utf-8"),
+              default="-", metavar="FILE", help="Write here instead of stdout.")
+@db_option
+def export_command(trial_id: int, fmt: str, out: TextIO, db: str) -> None:
+    """Export a trial's trajectory: one column per channel ("name [unit]"), one row per tick."""
+    # The file is opened lazily, at the first write, so a bad TRIAL leaves no empty file behind.
+    with open_readonly(db) as store:
+        n_rows = export_lib.export_csv(store, trial_id, out)
+    if getattr(out, "name", "-") not in ("-", "<stdout>"):
+        click.echo(f"wrote {n_rows} rows to {out.name}", err=True)
+
+
+COMMANDS: list[click.Command] = [trials_command, show_command, report_command, export_command]
+
+
+def register(group: click.Group) -> None:
+    """Add every read command to ``group``."""
+    for cmd in COMMANDS:
+        group.add_command(cmd)
