@@ -238,9 +238,18 @@ class QPMatrices:
 
 
 def _flat(x: Any) -> list[float]:
+    """Flatten a vector or nested list/tuple/array to Python floats (fast for the usual cases:
+    an ndarray, or a list/tuple of numbers or of lists of numbers)."""
     if isinstance(x, np.ndarray):
         return x.ravel().tolist()
-    return np.asarray(x, dtype=float).ravel().tolist()
+    try:  # elements used as they are: ints and numpy scalars compute like floats
+        if isinstance(x[0], (list, tuple)):
+            if isinstance(x[0][0], (list, tuple)):
+                return [v for a in x for b in a for v in b]
+            return [v for a in x for v in a]
+        return list(x)
+    except TypeError:  # ragged or exotic: let numpy decide
+        return np.asarray(x, dtype=float).ravel().tolist()
 
 
 class _Scalars:
@@ -272,9 +281,7 @@ class _Scalars:
         w = p.weights
         self.wx, self.wz, self.wm = float(w[0]), float(w[1]), float(w[2])
         self.lam = float(p.regularisation) * 0.5 * (self.wx + self.wz)
-        j = p.jt
-        self.J = (j * 0.5).ravel().tolist() if isinstance(j, np.ndarray) else \
-            [0.5 * v for v in _flat(j)]
+        self.J = [0.5 * v for v in _flat(p.jt)]
         self.lo = _flat(p.tau_lo)
         self.hi = _flat(p.tau_hi)
         if len(self.J) != 16 or len(self.lo) != 8 or len(self.hi) != 8:

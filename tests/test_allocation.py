@@ -410,3 +410,18 @@ def test_settings_validate():
         AllocatorSettings(backend="osqp")
     with pytest.raises(ValueError):
         AllocatorSettings(max_iter=0)
+
+
+def test_plain_python_inputs_equal_array_inputs():
+    """Callers may pass tuples and nested lists (as the anchor does) instead of arrays."""
+    rng = np.random.default_rng(11)
+    for _ in range(30):
+        p = random_problem(rng)
+        q = dataclasses.replace(
+            p, wrench=tuple(p.wrench.tolist()), p_front=tuple(p.p_front.tolist()),
+            p_rear=list(p.p_rear.tolist()), jt=p.jt.tolist(), tau_lo=p.tau_lo.tolist(),
+            tau_hi=p.tau_hi.tolist())
+        a, b = Allocator().solve(p), Allocator().solve(q)
+        assert a.status is b.status
+        np.testing.assert_array_equal(a.f, b.f)
+        np.testing.assert_array_equal(build_qp(p).G, build_qp(q).G)
