@@ -62,6 +62,7 @@ class LegDriver:
         self.tau = [0.0] * 8
         self.f = [0.0, 0.0, 0.0, 0.0]  # last allocated (f_fx, f_fz, f_rx, f_rz) [N]
         self.last: AllocationResult | None = None
+        self.contact = (False, False)  # the contact set the last QP was given (front, rear)
         self.yaw_ref = 0.0
         self._jt = [[[0.0, 0.0], [0.0, 0.0]] for _ in range(4)]
         self._lo = [[0.0, 0.0] for _ in range(4)]
@@ -105,6 +106,7 @@ class LegDriver:
         )
         res = self.allocator.solve(prob)
         self.last = res
+        self.contact = (contact_front, contact_rear)
         f = res.f
         f0, f1, f2, f3 = float(f[0]), float(f[1]), float(f[2]), float(f[3])
         self.f = [f0, f1, f2, f3]
@@ -154,3 +156,4 @@ class LegDriver:
                 self.hold_leg(o, li, r_rear, th_a_rear - phi)
         self.f = [0.0, 0.0, 0.0, 0.0]
         self.last = None
+        self.contact = (False, False)

@@ -37,6 +37,7 @@ def base_channels() -> list[tuple[str, str, str]]:
     ch += [(f"toe_object_fn.{a}", "N", "f4") for a in LEG_ABBREV]
     ch += [("other_ground_contact", "bool", "b1"), ("other_object_contact", "bool", "b1")]
     ch += [(n, "N", "f4") for n in ("f_fx", "f_fz", "f_rx", "f_rz")]
+    ch += [("qp_contact_front", "bool", "b1"), ("qp_contact_rear", "bool", "b1")]
     ch += [("qp_status", "code", "i1"), ("qp_iter", "", "i2"), ("qp_time", "s", "f4")]
     ch += [(f"tau_cmd.{m}", "N*m", "f4") for m in _MOTOR]
     ch += [(f"tau.{m}", "N*m", "f4") for m in _MOTOR]
@@ -48,11 +49,13 @@ class Recorder:
     """Collects rows for up to ``max_ticks`` ticks."""
 
     def __init__(self, max_ticks: int, extra: list[tuple[str, str]] | None = None) -> None:
-        self.channels = base_channels() + [(n, u, "f8") for n, u in (extra or [])]
+        base = base_channels()
+        self._tick_col = len(base) - 1  # "tick_compute" closes the base channels
+        self.channels = base + [(n, u, "f8") for n, u in (extra or [])]
         self.buf = np.zeros((max_ticks, len(self.channels)), dtype=np.float64)
         self.n = 0
 
-    def append(self, o: Observation, f: list[float], qp_status: str | None, qp_iter: int,
+    def append(self, o: Observation, f: list[float], qp_contact: tuple[bool, bool], qp_status: str | None, qp_iter: int,
                qp_time_s: float, tau_cmd: list[float], tau: list[float], mode: int,
                tick_s: float, extra: list[float]) -> None:
         tp = o.toe_pos
@@ -69,6 +72,7 @@ class Recorder:
         row += o.toe_object_fn
         row += (o.other_ground_contact, o.other_object_contact)
         row += f
+        row += qp_contact
         row += (QP_STATUS_CODES.get(qp_status, 7), qp_iter, qp_time_s)
         row += tau_cmd
         row += tau
@@ -79,7 +83,7 @@ class Recorder:
 
     def set_last_tick_time(self, tick_s: float) -> None:
         """Overwrite the last row's compute time (known only after the row was written)."""
-        self.buf[self.n - 1, len(base_channels()) - 1] = tick_s
+        self.buf[self.n - 1, self._tick_col] = tick_s
 
     def trajectory(self) -> Trajectory:
         data = self.buf[: self.n]

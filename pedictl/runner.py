@@ -71,6 +71,7 @@ def run_trial(
             rec.append(
                 obs,
                 driver.f if driver is not None else [0.0] * 4,
+                driver.contact if driver is not None else (False, False),
                 res.status.value if res is not None else None,
                 res.iterations if res is not None else 0,
                 res.solve_time_s if res is not None else 0.0,

@@ -112,13 +112,6 @@ class Backend(abc.ABC):
     def close(self) -> None:
         """Release the world (disconnect the engine, close the link)."""
 
-    def motor_torque_bounds(self, out_lo: list[float], out_hi: list[float]) -> None:
-        """Fill per-motor available torque bounds [N*m] at the current speeds."""
-        raise NotImplementedError
-
-    def bare_step_rate(self, n_steps: int) -> float:  # pragma: no cover - bench only
-        """Steps per second of the same world with no controller (benchmark reference)."""
-        raise NotImplementedError
 
 
 def as_array(values: Sequence[float]) -> np.ndarray:

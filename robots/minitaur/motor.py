@@ -21,15 +21,28 @@ from robots.minitaur.constants import (
 )
 
 
-def _interp(x: float, xs: tuple[float, ...], ys: tuple[float, ...]) -> float:
-    """Piecewise-linear interpolation clamped at both ends (scalar np.interp)."""
-    if x <= xs[0]:
-        return ys[0]
-    if x >= xs[-1]:
-        return ys[-1]
-    i = bisect.bisect_right(xs, x)
-    x0, x1 = xs[i - 1], xs[i]
-    return ys[i - 1] + (ys[i] - ys[i - 1]) * (x - x0) / (x1 - x0)
+# The current table is evenly spaced (every 10 A), so the torque lookup indexes directly.
+_DI = _I[1] - _I[0]
+_SLOPE = tuple((_T[k + 1] - _T[k]) / _DI for k in range(len(_T) - 1))
+_I_MAX = _I[-1]
+_T_MAX = _T[-1]
+
+
+def _torque_of_current(i_abs: float) -> float:
+    """Torque [N*m] for current magnitude i_abs [A]: the table, linear between points, flat
+    beyond 60 A (np.interp's clamping)."""
+    if i_abs >= _I_MAX:
+        return _T_MAX
+    k = int(i_abs / _DI)
+    return _T[k] + _SLOPE[k] * (i_abs - _I[k])
+
+
+def _current_of_torque(t_abs: float) -> float:
+    """Inverse of :func:`_torque_of_current` on [0, 3.5] N*m (clamped at 60 A)."""
+    if t_abs >= _T_MAX:
+        return _I_MAX
+    k = bisect.bisect_right(_T, t_abs) - 1
+    return _I[k] + (t_abs - _T[k]) / _SLOPE[k]
 
 
 def torque_from_pwm(pwm: float, omega: float) -> float:
@@ -38,13 +51,13 @@ def torque_from_pwm(pwm: float, omega: float) -> float:
     v = pwm * _V - _KT * omega
     v = -_VCLIP if v < -_VCLIP else (_VCLIP if v > _VCLIP else v)
     i = v / _R
-    t = _interp(abs(i), _I, _T)
+    t = _torque_of_current(i if i >= 0.0 else -i)
     return t if i >= 0.0 else -t
 
 
 def pwm_for_torque(tau: float, omega: float) -> float:
     """Duty cycle [-1, 1] that asks the motor for torque tau [N*m] at speed omega [rad/s]."""
-    i = _interp(abs(tau), _T, _I)
+    i = _current_of_torque(tau if tau >= 0.0 else -tau)
     if tau < 0.0:
         i = -i
     pwm = (i * _R + _KT * omega) / _V

@@ -10,19 +10,41 @@ through Minitaur's motor model (:mod:`robots.minitaur.motor`).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from typing import Any, Sequence
 
+
 import pybullet
 import pybullet_data
-from pybullet_utils import bullet_client
 
 from robots.backend import Backend, BackendError, Observation, Scene
 from robots.minitaur import constants as C
 from robots.minitaur import kinematics as K
 from robots.minitaur import motor as M
 from robots.minitaur.urdf import STOCK_URDF, untilted_urdf_path
+
+
+class Engine:
+    """One pybullet physics client: ``engine.f(...)`` calls ``pybullet.f(..., physicsClientId=id)``.
+
+    Like pybullet_utils' BulletClient, without its connect options (which print
+    "argv[0]=" on stdout and would spoil ``--json`` output)."""
+
+    def __init__(self, mode: int) -> None:
+        self.client_id = pybullet.connect(mode)
+        if self.client_id < 0:
+            raise BackendError("pybullet: cannot connect to a physics server")
+
+    def __getattr__(self, name: str) -> Any:
+        attr = getattr(pybullet, name)
+        if callable(attr):
+            return functools.partial(attr, physicsClientId=self.client_id)
+        return attr
+
+    def disconnect(self) -> None:
+        pybullet.disconnect(physicsClientId=self.client_id)
 
 
 class PybulletBackend(Backend):
@@ -50,7 +72,8 @@ class PybulletBackend(Backend):
         self.knee_constraint_force_n = knee_constraint_force_n
         self.untilted = untilted
         self._gui = gui
-        self._pb = bullet_client.BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        self._pb = Engine(pybullet.GUI if gui else pybullet.DIRECT)
+        self._bind_hot_calls()
         self._obs = Observation()
         self._robot = -1
         self._plane = -1
@@ -61,6 +84,19 @@ class PybulletBackend(Backend):
         self._t = 0.0
         self.last_other_ground_link: int | None = None
         self._build_world()
+
+    def _bind_hot_calls(self) -> None:
+        """Module functions bound to our client: BulletClient's ``__getattr__`` costs ~1 µs a
+        call, and the loop makes about ten calls a tick."""
+        cid = self._pb.client_id
+        bind = functools.partial
+        self._get_base_pose = bind(pybullet.getBasePositionAndOrientation, physicsClientId=cid)
+        self._get_base_vel = bind(pybullet.getBaseVelocity, physicsClientId=cid)
+        self._get_joint_states = bind(pybullet.getJointStates, physicsClientId=cid)
+        self._get_link_states = bind(pybullet.getLinkStates, physicsClientId=cid)
+        self._get_contacts = bind(pybullet.getContactPoints, physicsClientId=cid)
+        self._set_motors = bind(pybullet.setJointMotorControlArray, physicsClientId=cid)
+        self._step_sim = bind(pybullet.stepSimulation, physicsClientId=cid)
 
     # -- world construction -------------------------------------------------------------
     def _build_world(self) -> None:
@@ -106,6 +142,9 @@ class PybulletBackend(Backend):
         self._pb.changeDynamics(self._plane, -1, lateralFriction=mu)
 
     def reset(self, scene: Scene) -> Observation:
+        # A fresh world every trial: bullet keeps warm-start and contact caches across
+        # steps, so reusing a world would make a trial depend on the one before it.
+        self._build_world()
         pb = self._pb
         rob = self._robot
         r0, th0 = scene.start_extension_m, scene.start_leg_angle_rad
@@ -131,31 +170,31 @@ class PybulletBackend(Backend):
         self._t = 0.0
         self._tau = [0.0] * 8
         self._pwm = [0.0] * 8
-        # Contacts are those of the last step until collision detection runs again: refresh
-        # them so the first observation does not report the previous trial's contacts.
+        # Contact points exist only after collision detection: run it so the first
+        # observation already reports the toes' contacts.
         pb.performCollisionDetection()
         return self.read()
 
     # -- per tick ----------------------------------------------------------------------
     def read(self) -> Observation:
-        pb, rob, o = self._pb, self._robot, self._obs
+        rob, o = self._robot, self._obs
         o.t_s = self._t
-        pos, orn = pb.getBasePositionAndOrientation(rob)
-        lin, ang = pb.getBaseVelocity(rob)
-        roll, pitch, yaw = pb.getEulerFromQuaternion(orn)
+        pos, orn = self._get_base_pose(rob)
+        lin, ang = self._get_base_vel(rob)
+        roll, pitch, yaw = pybullet.getEulerFromQuaternion(orn)
         o.x, o.y, o.z = pos
         o.phi = -pitch  # pybullet's rotation about +y is nose-down
         o.roll, o.yaw = roll, yaw
         o.xd, o.yd, o.zd = lin
         o.phid = -ang[1]
         o.roll_rate, o.yaw_rate = ang[0], ang[2]
-        states = pb.getJointStates(rob, self._motor_ids)
+        states = self._get_joint_states(rob, self._motor_ids)
         dirs = C.MOTOR_DIRECTIONS
         for k in range(8):
             s = states[k]
             o.q[k] = dirs[k] * s[0]
             o.qd[k] = dirs[k] * s[1]
-        for li, ls in enumerate(pb.getLinkStates(rob, self._toe_link, computeForwardKinematics=1)):
+        for li, ls in enumerate(self._get_link_states(rob, self._toe_link, computeForwardKinematics=1)):
             (px, py, pz), (qx, qy, qz, qw) = ls[4], ls[5]
             tip = C.TOE_IN_LOWER_LEG[2]
             tp = o.toe_pos[li]
@@ -172,7 +211,7 @@ class PybulletBackend(Backend):
         o.other_ground_contact = False
         o.other_object_contact = False
         leg_of = self._lower_leg_of
-        for c in pb.getContactPoints(bodyA=rob):
+        for c in self._get_contacts(bodyA=rob):
             link, body, fn = c[3], c[2], c[9]
             li = leg_of.get(link)
             if body == self._plane:
@@ -190,11 +229,6 @@ class PybulletBackend(Backend):
                     o.toe_object_fn[li] += fn
         return o
 
-    def motor_torque_bounds(self, out_lo: list[float], out_hi: list[float]) -> None:
-        qd = self._obs.qd
-        for k in range(8):
-            out_lo[k], out_hi[k] = M.torque_bounds(qd[k])
-
     def apply(self, tau_cmd: Sequence[float]) -> Sequence[float]:
         # The driver turns each request into a duty cycle and holds it for the control
         # period; what the motor gives follows from the model at the shaft's speed.
@@ -206,19 +240,20 @@ class PybulletBackend(Backend):
         return self._tau
 
     def step(self) -> None:
-        pb, rob = self._pb, self._robot
+        rob, ids = self._robot, self._motor_ids
         dirs = C.MOTOR_DIRECTIONS
         raw = self._raw
+        set_motors, step_sim, ctrl = self._set_motors, self._step_sim, pybullet.TORQUE_CONTROL
         try:
             for sub in range(self._substeps):
                 if sub:  # later substeps: the shaft speed has changed under the held PWM
-                    js = pb.getJointStates(rob, self._motor_ids)
+                    js = self._get_joint_states(rob, ids)
                     for k in range(8):
                         self._tau[k] = M.torque_from_pwm(self._pwm[k], dirs[k] * js[k][1])
                 for k in range(8):
                     raw[k] = dirs[k] * self._tau[k]
-                pb.setJointMotorControlArray(rob, self._motor_ids, pybullet.TORQUE_CONTROL, forces=raw)
-                pb.stepSimulation()
+                set_motors(rob, ids, ctrl, forces=raw)
+                step_sim()
         except pybullet.error as exc:  # the engine went away
             raise BackendError(f"pybullet: {exc}") from exc
         self._t += self.control_dt_s
@@ -240,19 +275,26 @@ class PybulletBackend(Backend):
     def robot_id(self) -> int:
         return self._robot
 
-    def client(self) -> bullet_client.BulletClient:
+    def client(self) -> "Engine":
         """The engine handle, for tests and object placement (never for controllers)."""
         return self._pb
 
-    def bare_step_rate(self, n_steps: int) -> float:
-        """Steps/s of this same world with fixed zero torques and no controller or reads."""
-        pb, rob, ids = self._pb, self._robot, self._motor_ids
-        zeros = [0.0] * 8
+    def bare_step_rate(self, raw_torques: Sequence[Sequence[float]]) -> float:
+        """Steps/s of this same world with no controller: the given per-step raw joint
+        torques (e.g. a trial's recorded applied torques) are replayed open loop, so the
+        engine sees a comparable motion and contact load; no reads, no motor model."""
+        rob, ids = self._robot, self._motor_ids
+        set_motors, step_sim, ctrl = self._set_motors, self._step_sim, pybullet.TORQUE_CONTROL
         t0 = time.perf_counter()
-        for _ in range(n_steps):
-            pb.setJointMotorControlArray(rob, ids, pybullet.TORQUE_CONTROL, forces=zeros)
-            pb.stepSimulation()
-        return n_steps / (time.perf_counter() - t0)
+        for raw in raw_torques:
+            for _ in range(self._substeps):
+                set_motors(rob, ids, ctrl, forces=raw)
+                step_sim()
+        return len(raw_torques) / (time.perf_counter() - t0)
+
+    def raw_torques(self, tau: Sequence[float]) -> list[float]:
+        """Our-convention motor torques [N*m] -> pybullet's joint torques (direction signs)."""
+        return [d * t for d, t in zip(C.MOTOR_DIRECTIONS, tau)]
 
     def close(self) -> None:
         try:

@@ -1,0 +1,5 @@
+"""``python -m pedictl``."""
+
+from pedictl.cli import main
+
+main()

@@ -1,0 +1,59 @@
+"""``pedictl bench``: speed of the trial loop against bare stepping of the same world.
+
+Measured in one process, back to back: a few hop-level trials (with recording, the QP and
+the motor model), then the same backend reset to each trial's start and stepped with that
+trial's recorded applied torques replayed open loop, with no reads and no controller: the
+same model, engine settings and a comparable motion and contact load. (Stepping with zero
+torques instead lets the robot collapse onto its chassis, and the extra contacts make the
+"bare" world slower than the real loop.) The ratio of steps per second is the figure of merit (machines here are shared and noisy, so
+only ratios and medians measured in one run are quoted).
+"""
+
+from __future__ import annotations
+
+import statistics
+from typing import Any
+
+import numpy as np
+
+from pedictl.catalog import get_case
+from pedictl.records import Outcome
+from pedictl.runner import run_trial, trial_seed
+from robots.minitaur.pybullet_backend import PybulletBackend
+
+
+def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]:
+    case = get_case(case_name)
+    backend = PybulletBackend()
+    try:
+        ticks: list[np.ndarray] = []
+        rtf, steps, wall, ok = [], 0, 0.0, 0
+        bare_steps, bare_wall = 0, 0.0
+        for i in range(n_trials):
+            seed = trial_seed(0, i)
+            rec = run_trial(backend, case.make(), case.name, i, seed)
+            traj = rec.trajectory
+            ticks.append(traj.get("tick_compute").astype(float))
+            rtf.append(rec.metrics["realtime_factor"])
+            steps += len(traj)
+            wall += rec.duration_s
+            ok += rec.outcome is Outcome.SUCCESS
+            # The same start, the same torques, no controller.
+            taus = np.stack([traj.get(n) for n in traj.names() if n.startswith("tau.")], axis=1)
+            raw = [backend.raw_torques(row.tolist()) for row in taus.astype(float)]
+            backend.reset(case.make().scene(np.random.default_rng(seed))[0])
+            rate = backend.bare_step_rate(raw)
+            bare_steps += len(raw)
+            bare_wall += len(raw) / rate
+    finally:
+        backend.close()
+    bare = bare_steps / bare_wall
+    all_ticks = np.concatenate(ticks)
+    loop_rate = steps / wall
+    return {
+        "case": case_name, "trials": n_trials, "ticks": int(all_ticks.size), "successes": ok,
+        "realtime_factor_median": statistics.median(rtf),
+        "tick_p50_us": float(np.percentile(all_ticks, 50) * 1e6),
+        "tick_p99_us": float(np.percentile(all_ticks, 99) * 1e6),
+        "loop_steps_per_s": loop_rate, "bare_steps_per_s": bare, "ratio": loop_rate / bare,
+    }
