@@ -65,6 +65,7 @@ class LegDriver:
         self.contact = (False, False)  # the contact set the last QP was given (front, rear)
         self.yaw_ref = 0.0
         self._jt = [[[0.0, 0.0], [0.0, 0.0]] for _ in range(4)]
+        self._tm: list[tuple[float, float, float, float]] = [(0.0, 0.0, 0.0, 0.0)] * 4  # per obs leg
         self._lo = [[0.0, 0.0] for _ in range(4)]
         self._hi = [[0.0, 0.0] for _ in range(4)]
 
@@ -93,11 +94,12 @@ class LegDriver:
         pf = (0.5 * (tp[0][0] + tp[2][0]) - o.x, 0.5 * (tp[0][2] + tp[2][2]) - o.z)
         pr = (0.5 * (tp[1][0] + tp[3][0]) - o.x, 0.5 * (tp[1][2] + tp[3][2]) - o.z)
         q, qd = o.q, o.qd
+        tm = self._tm
         for k in range(4):
             li = _ALLOC_TO_OBS[k]
-            t00, t01, t10, t11 = K.torque_matrix(q[2 * li], q[2 * li + 1], C.LEG_SIDE[li], phi)
+            t = tm[li] = K.torque_matrix(q[2 * li], q[2 * li + 1], C.LEG_SIDE[li], phi)
             jt = self._jt[k]
-            jt[0][0], jt[0][1], jt[1][0], jt[1][1] = t00, t01, t10, t11
+            jt[0][0], jt[0][1], jt[1][0], jt[1][1] = t
             for j in range(2):
                 self._lo[k][j], self._hi[k][j] = M.torque_bounds(qd[2 * li + j])
         prob = AllocationProblem(
@@ -132,9 +134,9 @@ class LegDriver:
             side = C.LEG_SIDE[li]
             fx = 0.5 * (f0 if front else f2) + side * dx
             fz = 0.5 * (f1 if front else f3) + side * dz
-            self.tau[2 * li], self.tau[2 * li + 1] = K.motor_torques_for_force(
-                q[2 * li], q[2 * li + 1], side, phi, fx, fz
-            )
+            t00, t01, t10, t11 = tm[li]  # the QP's own map: tau = T f (= -J_w^T f)
+            self.tau[2 * li] = t00 * fx + t01 * fz
+            self.tau[2 * li + 1] = t10 * fx + t11 * fz
         return res
 
     # -- joint-space posture ----------------------------------------------------------

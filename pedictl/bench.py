@@ -36,7 +36,7 @@ def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]
             ticks.append(traj.get("tick_compute").astype(float))
             rtf.append(rec.metrics["realtime_factor"])
             steps += len(traj)
-            wall += rec.duration_s
+            wall += rec.metrics["loop_s"]
             ok += rec.outcome is Outcome.SUCCESS
             # The same start, the same torques, no controller.
             taus = np.stack([traj.get(n) for n in traj.names() if n.startswith("tau.")], axis=1)

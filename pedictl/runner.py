@@ -56,12 +56,14 @@ def run_trial(
     wall0 = time.perf_counter()
     truncated = False
     error: str | None = None
+    loop_s = float("nan")
     perf = time.perf_counter
     try:
         obs = backend.reset(scene)
         behavior.reset(obs)
         driver = getattr(behavior, "driver", None)
         system = behavior.system
+        loop0 = perf()
         for _tick in range(max_ticks):
             t0 = perf()
             obs = backend.read()
@@ -83,6 +85,7 @@ def run_trial(
             backend.step()
         else:
             truncated = True
+        loop_s = perf() - loop0
     except (BackendError, OperatorStop) as exc:
         error = f"{type(exc).__name__}: {exc}"
     duration = time.perf_counter() - wall0
@@ -96,7 +99,7 @@ def run_trial(
     else:
         j = behavior.judge(traj, transitions, predictions, truncated)
         outcome, reason, metrics = j.outcome, j.reason, j.metrics
-    metrics.update(loop_metrics(traj, duration))
+    metrics.update(loop_metrics(traj, loop_s))
     params = {**behavior.params(), "draws": draws, "engine": backend.engine_info(), **(extra_params or {})}
     return TrialRecord(
         case=case, backend=backend.name, index=index, seed=seed, outcome=outcome, reason=reason,
@@ -106,8 +109,10 @@ def run_trial(
     )
 
 
-def loop_metrics(traj, duration_s: float) -> dict[str, float]:
-    """Control-loop figures of one trial: compute per tick, torque use, QP health."""
+def loop_metrics(traj, loop_s: float) -> dict[str, float]:
+    """Control-loop figures of one trial: compute per tick, torque use, QP health.
+
+    loop_s: wall time of the tick loop alone [s] (world building and judging excluded)."""
     out: dict[str, float] = {}
     if len(traj) == 0:
         return out
@@ -115,7 +120,8 @@ def loop_metrics(traj, duration_s: float) -> dict[str, float]:
     out["tick_p50_us"] = float(np.percentile(tick, 50) * 1e6)
     out["tick_p99_us"] = float(np.percentile(tick, 99) * 1e6)
     out["tick_max_us"] = float(tick.max() * 1e6)
-    out["realtime_factor"] = float(len(traj) * 0.001 / duration_s) if duration_s > 0 else float("nan")
+    out["loop_s"] = float(loop_s)
+    out["realtime_factor"] = float(len(traj) * 0.001 / loop_s) if loop_s > 0 else float("nan")
     taus = np.stack([traj.get(n) for n in traj.names() if n.startswith("tau.")]).astype(float)
     out["peak_torque_frac"] = float(np.abs(taus).max() / 3.5)
     status = traj.get("qp_status")

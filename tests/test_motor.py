@@ -32,6 +32,11 @@ def test_matches_pybullet_envs_model() -> None:
         assert M.torque_from_pwm(pwm, w) == pytest.approx(expected, abs=1e-12)
 
 
+def test_bounds_are_the_model_at_full_duty_cycle() -> None:
+    for w in np.linspace(-400, 400, 801):
+        assert M.torque_bounds(w) == (M.torque_from_pwm(-1.0, w), M.torque_from_pwm(1.0, w))
+
+
 def test_saturates_at_3_5_nm_and_back_emf_cuts_torque() -> None:
     assert M.torque_from_pwm(1.0, 0.0) == pytest.approx(3.5)
     assert M.torque_from_pwm(-1.0, 0.0) == pytest.approx(-3.5)

@@ -65,5 +65,15 @@ def pwm_for_torque(tau: float, omega: float) -> float:
 
 
 def torque_bounds(omega: float) -> tuple[float, float]:
-    """(lowest, highest) torque [N*m] the motor can give at speed omega [rad/s] (pwm -1, +1)."""
-    return torque_from_pwm(-1.0, omega), torque_from_pwm(1.0, omega)
+    """(lowest, highest) torque [N*m] the motor can give at speed omega [rad/s] (pwm -1, +1).
+
+    The same as ``torque_from_pwm(-+1, omega)``, written out: it runs 8 times a tick."""
+    emf = _KT * omega
+    v_hi = _V - emf
+    v_lo = -_V - emf
+    v_hi = _VCLIP if v_hi > _VCLIP else (-_VCLIP if v_hi < -_VCLIP else v_hi)
+    v_lo = _VCLIP if v_lo > _VCLIP else (-_VCLIP if v_lo < -_VCLIP else v_lo)
+    i_hi, i_lo = v_hi / _R, v_lo / _R
+    hi = _torque_of_current(i_hi) if i_hi >= 0.0 else -_torque_of_current(-i_hi)
+    lo = _torque_of_current(i_lo) if i_lo >= 0.0 else -_torque_of_current(-i_lo)
+    return lo, hi
