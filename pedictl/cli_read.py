@@ -4,8 +4,8 @@ Each command validates its options, opens the store read-only (``create=False``:
 created or written), calls one library function and formats the result: rich tables on
 stdout, or plain JSON with ``--json``. Errors are one line on stderr.
 
-Exit codes: 0 done (and any ``--min-success`` gate passed); 1 a gate failed, or the asked-for
-trial does not exist / has no trajectory; 2 usage error (click's own); 3 database or harness
+Exit codes: 0 done (and any ``--min-success`` gate passed); 1 a gate failed; 2 usage error
+(click's own) or an asked-for trial/run that does not exist or has no trajectory; 3 database or harness
 error (missing or foreign database, schema too new, I/O).
 
 The commands are plain ``click.Command`` objects; register them on the main group with
@@ -40,6 +40,7 @@ from pedictl.store import (
 
 DEFAULT_DB = "./trials.db"
 EXIT_GATE_FAILED = 1
+EXIT_BAD_REFERENCE = 2
 EXIT_HARNESS_ERROR = 3
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -54,11 +55,18 @@ class HarnessError(click.ClickException):
     exit_code = EXIT_HARNESS_ERROR
 
 
+class BadReference(click.ClickException):
+    """A trial or run id that names nothing: bad input, exit 2 like click's usage errors
+    (exit 1 is kept for failed gates, so a script can tell the two apart)."""
+
+    exit_code = EXIT_BAD_REFERENCE
+
+
 def to_click_error(exc: StoreError) -> click.ClickException:
-    """Map a store error to its CLI exception: a missing trial/run is the user's lookup
-    (exit 1); everything else is the database's or harness's (exit 3)."""
+    """Map a store error to its CLI exception: a missing trial/run is the user's bad input
+    (exit 2); everything else is the database's or harness's (exit 3)."""
     if isinstance(exc, (TrialNotFound, RunNotFound, NoTrajectory)):
-        return click.ClickException(str(exc))
+        return BadReference(str(exc))
     return HarnessError(str(exc))
 
 

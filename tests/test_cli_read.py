@@ -132,7 +132,7 @@ def test_show_table(filled: dict[str, Any]) -> None:
 
 def test_show_missing_trial(filled: dict[str, Any]) -> None:
     r = run("show", "9999", "--db", filled["db"])
-    assert r.exit_code == 1
+    assert r.exit_code == 2
     assert "no trial with id 9999" in one_line_error(r)
     assert run("show", "abc", "--db", filled["db"]).exit_code == 2
 
@@ -221,7 +221,7 @@ def test_export_csv_to_file(filled: dict[str, Any], tmp_path: Path) -> None:
 
     missing = tmp_path / "none.csv"
     bad = run("export", "9999", "-o", str(missing), "--db", filled["db"])
-    assert bad.exit_code == 1 and "no trial" in one_line_error(bad)
+    assert bad.exit_code == 2 and "no trial" in one_line_error(bad)
     assert not missing.exists()  # nothing written for a bad id
     assert run("export", str(tid), "--format", "parquet", "--db", filled["db"]).exit_code == 2
 
