@@ -79,6 +79,7 @@ def run_campaign(
     settings: TrialSettings | None = None,
     command: str = "",
     on_trial: Callable[[TrialRecord, int], None] | None = None,
+    overrides: dict[str, str] | None = None,
 ) -> RunResult:
     """Run ``n_trials`` of ``case_name`` and save each to ``store`` as it ends.
 
@@ -87,10 +88,12 @@ def run_campaign(
     if n_trials < 1:
         raise ValueError("the number of trials must be at least 1")
     case = get_case(case_name)
+    params = case.resolve(overrides)  # validated before anything is written
+    changed = {k: v for k, v in params.items() if v != case.params[k]}
     settings = settings or TrialSettings()
     backend = make_backend(backend_name, **(backend_options or {}))
     config = {
-        "case": case.name, "behavior_params": case.params, "backend": backend.engine_info(),
+        "case": case.name, "behavior_params": params, "overrides": changed, "backend": backend.engine_info(),
         "n_trials": n_trials, "seed": seed, "trial_settings": dataclasses.asdict(settings),
         "seed_derivation": "numpy SeedSequence([run_seed, trial_index])",
     }
@@ -101,7 +104,7 @@ def run_campaign(
     result = RunResult(run_id, RunStatus.RUNNING, [], [])
     try:
         for i in range(n_trials):
-            rec = run_trial(backend, case.make(), case.name, i, trial_seed(seed, i), settings)
+            rec = run_trial(backend, case.make(changed), case.name, i, trial_seed(seed, i), settings)
             tid = store.save_trial(run_id, rec)
             result.trials.append(rec)
             result.trial_ids.append(tid)

@@ -25,19 +25,44 @@ class UnknownCase(KeyError):
         return f"unknown case {self.name!r}; valid cases: {', '.join(self.valid)}"
 
 
+class BadOverride(ValueError):
+    """A ``--set KEY=VALUE`` that names no parameter of the case or has a bad value."""
+
+
 @dataclasses.dataclass(frozen=True)
 class Case:
-    """A named, fully parameterised behavior instance."""
+    """A named, fully parameterised behavior instance.
+
+    make(overrides) builds a fresh behavior (one per trial); ``params`` are the defaults of
+    the case, ``resolve(overrides)`` the parameters a run will actually use.
+    """
 
     name: str
     description: str
-    make: Callable[[], Behavior]
+    make: Callable[..., Behavior]
     params: dict[str, Any]
+
+    def resolve(self, overrides: dict[str, str] | None = None) -> dict[str, Any]:
+        """The case's parameters with ``overrides`` (text values, as typed) applied."""
+        out = dict(self.params)
+        for key, text in (overrides or {}).items():
+            if key not in out:
+                raise BadOverride(f"{self.name} has no parameter {key!r}; parameters: {', '.join(sorted(out))}")
+            kind = type(out[key])
+            try:
+                out[key] = float(text) if kind is float else kind(text)
+            except ValueError:
+                raise BadOverride(f"{key}={text!r} is not a valid {kind.__name__}") from None
+        return out
 
 
 def _hop(name: str, description: str, **targets: float) -> Case:
     params = dataclasses.asdict(HopParams(**targets))
-    return Case(name, description, lambda: Hop(HopParams(**targets)), params)
+
+    def make(overrides: dict[str, Any] | None = None) -> Behavior:
+        return Hop(HopParams(**{**params, **(overrides or {})}))
+
+    return Case(name, description, make, params)
 
 
 CASES: dict[str, Case] = {

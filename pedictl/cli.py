@@ -59,13 +59,26 @@ def _trial_line(rec: TrialRecord, tid: int) -> str:
               help="Per-trial limit of simulated time [s]; reaching it truncates the trial.")
 @click.option("--min-success", type=click.FloatRange(0.0, 1.0), default=None,
               help="Exit 1 unless at least this fraction of the judged trials succeeded.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a case parameter, e.g. --set ground_friction=0.8 (repeatable).")
 @click.option("--json", "as_json", is_flag=True, help="Print the run's summary as JSON on stdout.")
 def run(case: str, n_trials: int, seed: int, db: str, backend: str, gui: bool, max_time_s: float,
-        min_success: float | None, as_json: bool) -> None:
+        min_success: float | None, overrides: tuple[str, ...], as_json: bool) -> None:
     """Run TRIALS trials of CASE (default hop-level) and record them in the database."""
     from pedictl.campaign import run_campaign
+    from pedictl.catalog import BadOverride, get_case
     from pedictl.store import Store
 
+    sets: dict[str, str] = {}
+    for item in overrides:
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise click.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="'--set'")
+        sets[key.strip()] = value.strip()
+    try:
+        get_case(case).resolve(sets)
+    except BadOverride as exc:
+        raise click.BadParameter(str(exc), param_hint="'--set'") from None
     err = Console(stderr=True)
     with store_errors():
         store = Store.open(db, create=True)
@@ -73,6 +86,8 @@ def run(case: str, n_trials: int, seed: int, db: str, backend: str, gui: bool, m
     parts = ["pedictl", "run", case, "--trials", str(n_trials), "--seed", str(seed), "--db", db,
              "--backend", backend, "--max-time", repr(max_time_s)]
     parts += ["--gui"] * gui + (["--min-success", repr(min_success)] if min_success is not None else [])
+    for key, value in sets.items():
+        parts += ["--set", f"{key}={value}"]
     command = " ".join(shlex.quote(a) for a in parts)
     lines: list[str] = []
     result = None
@@ -91,6 +106,7 @@ def run(case: str, n_trials: int, seed: int, db: str, backend: str, gui: bool, m
             result = run_campaign(
                 store, case, n_trials, seed, backend_name=backend, backend_options={"gui": gui},
                 settings=TrialSettings(max_time_s=max_time_s), command=command, on_trial=on_trial,
+                overrides=sets,
             )
     except KeyboardInterrupt:
         err.print("interrupted: finished trials are kept; the run is marked interrupted")

@@ -49,6 +49,9 @@ def test_min_success_gate_exit_codes(tmp_path) -> None:
         (["run", "hop-level", "--backend", "gazebo"], "pybullet"),
         (["run", "hop-level", "--trials", "0"], "--trials"),
         (["run", "hop-level", "--min-success", "1.5"], "--min-success"),
+        (["run", "hop-level", "--set", "zd_target=2"], "zd_target_mps"),
+        (["run", "hop-level", "--set", "ground_friction=slippery"], "ground_friction"),
+        (["run", "hop-level", "--set", "novalue"], "KEY=VALUE"),
     ],
 )
 def test_bad_usage_exits_2_naming_what_is_wrong(tmp_path, args, needle) -> None:
@@ -94,3 +97,14 @@ def test_ctrl_c_keeps_finished_trials_and_exits_130(tmp_path, monkeypatch) -> No
         run = store.list_runs()[0]
         assert run.status == RunStatus.INTERRUPTED.value
         assert len(store.list_trials(run_id=run.id)) == 1
+
+
+def test_set_overrides_a_parameter_and_is_recorded(tmp_path) -> None:
+    db = tmp_path / "t.db"
+    res = _run("run", "hop-level", "--trials", "1", "--db", str(db), "--set", "ground_friction=0.8")
+    assert res.exit_code == 0, res.output
+    with Store.open(db, create=False) as store:
+        run = store.list_runs()[0]
+        assert "--set ground_friction=0.8" in run.command
+        detail = store.get_trial(store.list_trials(run_id=run.id)[0].id)
+        assert detail.params["ground_friction"] == 0.8

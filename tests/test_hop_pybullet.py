@@ -135,3 +135,21 @@ def test_catalog_targets_are_the_papers() -> None:
     assert t["hop-level"] == (0.65, 1.5, 0.0) and t["hop-pitch"] == (0.65, 1.5, 0.2)
     assert t["hop-steep"] == (0.65, 1.6, 0.2) and t["hop-high"] == (1.1, 2.0, 0.0)
     assert all(c.params["mu"] == 0.5 for c in CASES.values())
+
+
+def test_two_kilohertz_physics_under_one_kilohertz_control() -> None:
+    b = PybulletBackend(physics_hz=2000)
+    try:
+        rec = run_trial(b, get_case("hop-level").make(), "hop-level", 0, trial_seed(0, 0))
+    finally:
+        b.close()
+    assert rec.params["engine"]["physics_hz"] == 2000
+    assert rec.outcome is Outcome.SUCCESS, rec.reason
+
+
+def test_ground_friction_reaches_the_world(backend) -> None:
+    hop = get_case("hop-level").make({"ground_friction": 0.7})
+    rec = run_trial(backend, hop, "hop-level", 0, trial_seed(0, 0))
+    assert rec.params["ground_friction"] == 0.7
+    dyn = backend.client().getDynamicsInfo(backend._plane, -1)
+    assert dyn[1] == pytest.approx(0.7)  # lateral friction of the plane

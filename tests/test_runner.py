@@ -50,7 +50,7 @@ def test_trial_seeds_are_reproducible_and_distinct() -> None:
 @pytest.fixture
 def fake_world(monkeypatch):
     monkeypatch.setitem(backends.BACKENDS, "fake", lambda **kw: FakeBackend())
-    case = catalog.Case("push", "fake push", lambda: PushBehavior(), {"goal_m": 0.01})
+    case = catalog.Case("push", "fake push", lambda overrides=None: PushBehavior(**(overrides or {})), {"goal_m": 0.01})
     monkeypatch.setitem(catalog.CASES, "push", case)
 
 
