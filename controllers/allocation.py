@@ -125,7 +125,8 @@ class AllocationProblem:
     tau_lo, tau_hi: (4, 2) available motor torque bounds [N*m] (velocity dependent); finite,
         and normally tau_lo <= 0 <= tau_hi (false only beyond the motors' no-load speed).
     mu: friction bound, one value or (front, rear). mu = 0 pins that leg's f_x to 0.
-    f_min: minimum normal force of a leg in contact [N] (keeps the toe pinned).
+    f_min: minimum normal force of a leg in contact [N] (keeps the toe pinned), one value or
+        (front, rear): a pre-grasp squeeze loads the front toes harder than the rear.
     weights: (w_Fx, w_Fz, w_M) > 0 on the squared wrench errors (F in N, M in N*m).
         The default weights M like a force at ~0.3 m lever (1/0.3^2 ~ 10): pitch is kept over
         F_x/F_z when the constraints force a choice.
@@ -140,7 +141,7 @@ class AllocationProblem:
     tau_lo: Sequence[Any] | np.ndarray
     tau_hi: Sequence[Any] | np.ndarray
     mu: float | tuple[float, float] = 0.5
-    f_min: float = 2.0
+    f_min: float | tuple[float, float] = 2.0
     weights: tuple[float, float, float] = (1.0, 1.0, 10.0)
     regularisation: float = 1e-3
 
@@ -262,7 +263,7 @@ class _Scalars:
     """
 
     __slots__ = (
-        "Fx", "Fz", "M", "pxf", "pzf", "pxr", "pzr", "cf", "cr", "muf", "mur", "fmin",
+        "Fx", "Fz", "M", "pxf", "pzf", "pxr", "pzr", "cf", "cr", "muf", "mur", "fminf", "fminr",
         "wx", "wz", "wm", "lam", "J", "lo", "hi",
     )
 
@@ -277,7 +278,11 @@ class _Scalars:
             self.muf = self.mur = float(mu)
         else:
             self.muf, self.mur = float(mu[0]), float(mu[1])
-        self.fmin = float(p.f_min)
+        fm = p.f_min
+        if isinstance(fm, (int, float)):
+            self.fminf = self.fminr = float(fm)
+        else:
+            self.fminf, self.fminr = float(fm[0]), float(fm[1])
         w = p.weights
         self.wx, self.wz, self.wm = float(w[0]), float(w[1]), float(w[2])
         self.lam = float(p.regularisation) * 0.5 * (self.wx + self.wz)
@@ -295,7 +300,7 @@ class _Scalars:
 
     def constraint_sum(self) -> float:
         """Finite iff every number the constraints use is finite."""
-        return self.muf + self.mur + self.fmin + sum(self.J) + sum(self.lo) + sum(self.hi)
+        return self.muf + self.mur + self.fminf + self.fminr + sum(self.J) + sum(self.lo) + sum(self.hi)
 
 
 # Rows of a leg in the air. Its variables are fixed at 0 (x_l = x_u = 0), so G f = 0 on those
@@ -367,7 +372,7 @@ def _fill(s: _Scalars, q: _QPBuffers, o: Sequence[float] = (0.0, 0.0, 0.0, 0.0))
                           J[4] * o0 + J[5] * o1, J[6] * o0 + J[7] * o1)
         fl = (-a, -inf, lo[0] - g4, lo[1] - g5, lo[2] - g6, lo[3] - g7)
         fu = (inf, -b, hi[0] - g4, hi[1] - g5, hi[2] - g6, hi[3] - g7)
-        fxl, fxu = (-inf, s.fmin - o1), (inf, inf)
+        fxl, fxu = (-inf, s.fminf - o1), (inf, inf)
     else:  # air leg: its force fixed at 0 (o is 0 there too), so its rows read 0
         fl = (_AIR_LO,) * 6
         fu = (inf,) * 6
@@ -378,7 +383,7 @@ def _fill(s: _Scalars, q: _QPBuffers, o: Sequence[float] = (0.0, 0.0, 0.0, 0.0))
                             J[12] * o2 + J[13] * o3, J[14] * o2 + J[15] * o3)
         rl = (-a, -inf, lo[4] - g8, lo[5] - g9, lo[6] - g10, lo[7] - g11)
         ru = (inf, -b, hi[4] - g8, hi[5] - g9, hi[6] - g10, hi[7] - g11)
-        rxl, rxu = (-inf, s.fmin - o3), (inf, inf)
+        rxl, rxu = (-inf, s.fminr - o3), (inf, inf)
     else:
         rl = (_AIR_LO,) * 6
         ru = (inf,) * 6
@@ -413,7 +418,7 @@ def _leg_rows(s: _Scalars, leg: int) -> list[tuple[float, float, float, float]]:
     two friction rows, f_z >= f_min, four motor rows."""
     mu = s.muf if leg == 0 else s.mur
     J, lo, hi = s.J, s.lo, s.hi
-    rows = [(1.0, mu, 0.0, _INF), (1.0, -mu, -_INF, 0.0), (0.0, 1.0, s.fmin, _INF)]
+    rows = [(1.0, mu, 0.0, _INF), (1.0, -mu, -_INF, 0.0), (0.0, 1.0, s.fminf if leg == 0 else s.fminr, _INF)]
     for r in range(4):
         rows.append((J[8 * leg + 2 * r], J[8 * leg + 2 * r + 1], lo[4 * leg + r], hi[4 * leg + r]))
     return rows
@@ -422,7 +427,7 @@ def _leg_rows(s: _Scalars, leg: int) -> list[tuple[float, float, float, float]]:
 def _leg_violation(s: _Scalars, leg: int, fx: float, fz: float) -> float:
     """Largest violation of one contact leg's rows [N or N*m]; may be <= 0; NaN if f is NaN."""
     mu = s.muf if leg == 0 else s.mur
-    v = s.fmin - fz
+    v = (s.fminf if leg == 0 else s.fminr) - fz
     t = -fx - mu * fz
     if t > v:
         v = t
@@ -510,7 +515,7 @@ def _axis_point(s: _Scalars, leg: int) -> tuple[float, float]:
             return (0.0, 0.0)
     if not zlo <= zhi:
         return (0.0, 0.0)
-    return (0.0, min(max(s.fmin, zlo), zhi))
+    return (0.0, min(max(s.fminf if leg == 0 else s.fminr, zlo), zhi))
 
 
 def _fallback_leg(s: _Scalars, leg: int, cx: float, cz: float) -> tuple[float, float]:
@@ -736,7 +741,7 @@ class Allocator:
             s = _Scalars(problem, check=False)
             last = self._last_f
             if math.isfinite(s.constraint_sum()):
-                f = _fallback(s, last if last is not None else (0.0, s.fmin, 0.0, s.fmin))
+                f = _fallback(s, last if last is not None else (0.0, s.fminf, 0.0, s.fminr))
             elif last is not None:
                 f = (last[0] * s.cf, last[1] * s.cf, last[2] * s.cr, last[3] * s.cr)
             if not all(math.isfinite(v) for v in f):

@@ -425,3 +425,17 @@ def test_plain_python_inputs_equal_array_inputs():
         assert a.status is b.status
         np.testing.assert_array_equal(a.f, b.f)
         np.testing.assert_array_equal(build_qp(p).G, build_qp(q).G)
+
+
+def test_per_leg_minimum_normal_force() -> None:
+    """A squeeze: the front pair must carry at least 30 N, the rear 2 N."""
+    rng = np.random.default_rng(11)
+    alloc = Allocator()
+    for _ in range(50):
+        p = random_problem(rng, contact=(True, True))
+        p.f_min = (30.0, 2.0)
+        res = alloc.solve(p)
+        assert np.all(np.isfinite(res.f))
+        if res.ok:
+            assert res.f[1] >= 30.0 - 1e-6 and res.f[3] >= 2.0 - 1e-6
+        assert constraint_violation(p, res.f) <= 1e-6 or not res.ok
