@@ -66,6 +66,30 @@ class Observation:
     # contact with the ground / with an object this tick.
     other_ground_contact: bool = False
     other_object_contact: bool = False
+    # Ground truth of the scene's object (zeros without one): pose of its frame (origin on
+    # the floor under its centre) [m, rad] and twist [m/s, rad/s], and a bitmask of the robot
+    # links touching it (bit k: link k, bit 31: the base; names in engine_info()).
+    obj_x: float = 0.0
+    obj_y: float = 0.0
+    obj_z: float = 0.0
+    obj_yaw: float = 0.0
+    obj_xd: float = 0.0
+    obj_yd: float = 0.0
+    obj_yaw_rate: float = 0.0
+    object_contact_links: int = 0
+
+
+@dataclasses.dataclass
+class SceneObject:
+    """An object placed in the world: its spec (objects.ObjectSpec), where, and randomised
+    dynamics (mass scale, lateral friction of its surfaces or None for the spec's)."""
+
+    spec: Any
+    x_m: float
+    y_m: float = 0.0
+    yaw_rad: float = 0.0
+    mass_scale: float = 1.0
+    lateral_friction: float | None = None
 
 
 @dataclasses.dataclass
@@ -78,7 +102,7 @@ class Scene:
     start_yaw_rad: float = 0.0
     start_extension_m: float = 0.117
     start_leg_angle_rad: float = 0.0
-    objects: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    objects: list[SceneObject] = dataclasses.field(default_factory=list)
 
 
 class Backend(abc.ABC):

@@ -83,6 +83,8 @@ class PybulletBackend(Backend):
         self._raw = [0.0] * 8
         self._t = 0.0
         self.last_other_ground_link: int | None = None
+        self.placed: list[Any] = []
+        self._obj_main: Any = None
         self._build_world()
 
     def _bind_hot_calls(self) -> None:
@@ -167,6 +169,7 @@ class PybulletBackend(Backend):
         pb.resetBasePositionAndOrientation(rob, [scene.start_x_m, 0.0, z0], quat)
         pb.resetBaseVelocity(rob, [0, 0, 0], [0, 0, 0])
         self.set_ground_friction(scene.ground_friction)
+        self._place_objects(scene)
         self._t = 0.0
         self._tau = [0.0] * 8
         self._pwm = [0.0] * 8
@@ -174,6 +177,17 @@ class PybulletBackend(Backend):
         # observation already reports the toes' contacts.
         pb.performCollisionDetection()
         return self.read()
+
+    def _place_objects(self, scene: Scene) -> None:
+        self.placed = []
+        if scene.objects:
+            from objects.world import place_object
+        for so in scene.objects:
+            placed = place_object(self._pb, so.spec, so.x_m, so.y_m, so.yaw_rad)
+            placed.set_dynamics(mass_scale=so.mass_scale, lateral_friction=so.lateral_friction)
+            self.placed.append(placed)
+        self._object_ids = [p.body_id for p in self.placed]
+        self._obj_main = self.placed[0] if self.placed else None
 
     # -- per tick ----------------------------------------------------------------------
     def read(self) -> Observation:
@@ -210,6 +224,7 @@ class PybulletBackend(Backend):
             o.toe_object_fn[li] = 0.0
         o.other_ground_contact = False
         o.other_object_contact = False
+        mask = 0
         leg_of = self._lower_leg_of
         for c in self._get_contacts(bodyA=rob):
             link, body, fn = c[3], c[2], c[9]
@@ -222,11 +237,17 @@ class PybulletBackend(Backend):
                     o.toe_ground[li] = True
                     o.toe_ground_fn[li] += fn
             elif body != rob:
+                mask |= 1 << (link if link >= 0 else 31)
                 if li is None:
                     o.other_object_contact = True
                 else:
                     o.toe_object[li] = True
                     o.toe_object_fn[li] += fn
+        o.object_contact_links = mask
+        if self._obj_main is not None:
+            st = self._obj_main.state()
+            o.obj_x, o.obj_y, o.obj_z, o.obj_yaw = st.x, st.y, st.z, st.yaw
+            o.obj_xd, o.obj_yd, o.obj_yaw_rate = st.xd, st.yd, st.yaw_rate
         return o
 
     def apply(self, tau_cmd: Sequence[float]) -> Sequence[float]:
@@ -270,7 +291,15 @@ class PybulletBackend(Backend):
             "solver_iterations": self.solver_iterations,
             "knee_constraint_force_n": self.knee_constraint_force_n,
             "urdf": "minitaur.urdf, side-chassis tilt removed" if self.untilted else "minitaur.urdf (stock)",
+            "contact_link_bits": self.link_names(),
         }
+
+    def link_names(self) -> dict[int, str]:
+        """Bit of ``Observation.object_contact_links`` -> robot link name."""
+        n = self._pb.getNumJoints(self._robot)
+        names = {i: self._pb.getJointInfo(self._robot, i)[12].decode() for i in range(n)}
+        names[31] = "base_chassis_link"
+        return names
 
     def robot_id(self) -> int:
         return self._robot
