@@ -1,0 +1,78 @@
+"""``pedictl plot``: the paper's Fig. 6 (pitch, x_dot, z_dot through take-off) of recorded cases.
+
+Read-only like the other read commands: the store is opened with ``create=False``, one
+library call (:func:`pedictl.plot.plot_case`) draws and writes the file, and a one-line
+summary goes to stdout (skipped trials, one line each, to stderr).
+
+Exit codes: 0 written; 2 bad input (a case without trials, a missing run, a missing output
+directory, an unsupported suffix, an empty window); 3 database or I/O error.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from pedictl import plot as plot_lib
+from pedictl.cli_read import (
+    DEFAULT_DB,
+    EXIT_BAD_REFERENCE,
+    BadReference,
+    HarnessError,
+    open_readonly,
+)
+
+
+class BadOutput(click.ClickException):
+    """An output file or window that cannot be used: one line on stderr, exit 2 (click's
+    own usage errors would print the usage block too)."""
+
+    exit_code = EXIT_BAD_REFERENCE
+
+
+@click.command("plot")
+@click.argument("cases", metavar="CASE [CASE ...]", nargs=-1, required=True)
+@click.option("--run", "run_id", type=int, metavar="RUN_ID", help="Only trials of this run.")
+@click.option("-o", "--output", "out", required=True, metavar="FILE",
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="Figure file; the format follows the suffix: "
+                   + ", ".join(f".{f}" for f in plot_lib.FORMATS) + ".")
+@click.option("--db", default=DEFAULT_DB, show_default=True, metavar="PATH|URL",
+              help="Trial database: a file path or an SQLAlchemy URL.")
+@click.option("--window", "window_s", type=(float, float), metavar="T0 T1",
+              default=plot_lib.DEFAULT_WINDOW_S, show_default=True,
+              help="Time window [s] around the take-off mode entry.")
+def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, db: str,
+                 window_s: tuple[float, float]) -> None:
+    """Plot pitch, ẋ and ż of every trial of each CASE around take-off (paper Fig. 6).
+
+    Time runs from each trial's entry into the take-off mode (DSG), so repetitions overlay;
+    shaded bands are each case's basin of guard (5), target ± eps; dots mark the exit from
+    the mode (behavior termination), the cyan band spans those exits.
+    """
+    try:
+        plot_lib.output_format(out)
+    except ValueError as exc:
+        raise BadOutput(str(exc)) from None
+    if not out.parent.is_dir():
+        raise BadOutput(f"output directory {str(out.parent)!r} does not exist")
+    if window_s[0] >= window_s[1]:
+        raise BadOutput(f"--window needs T0 < T1, got {window_s[0]:g} {window_s[1]:g}")
+    with open_readonly(db) as store:
+        try:
+            summary = plot_lib.plot_case(store, list(cases), out, run_id=run_id,
+                                         window_s=window_s)
+        except plot_lib.NoTrialsForCase as exc:
+            raise BadReference(str(exc)) from None
+        except OSError as exc:
+            raise HarnessError(f"cannot write {str(out)!r}: {exc.strerror or exc}") from None
+    for s in summary.skipped:
+        click.echo(f"skipped trial {s.trial_id} ({s.case}): {s.reason}", err=True)
+    click.echo(
+        f"wrote {summary.path}: {', '.join(summary.cases)}; {summary.trials_drawn} trial(s) "
+        f"drawn, {summary.trials_skipped} skipped"
+    )
+
+
+COMMANDS: list[click.Command] = [plot_command]
