@@ -84,10 +84,19 @@ class LegDriver:
         contact_rear: bool,
         swing_front: tuple[float, float] | None = None,
         swing_rear: tuple[float, float] | None = None,
+        mu: float | tuple[float, float] | None = None,
+        f_min: float | tuple[float, float] | None = None,
+        yaw_pairs: tuple[bool, bool] = (True, True),
+        swing_torques: bool = True,
     ) -> AllocationResult:
         """Fill ``self.tau`` so the legs in contact produce ``wrench`` (F_x, F_z, M nose-up).
 
-        A virtual leg not in contact is held at its swing posture (r [m], world angle [rad]).
+        A virtual leg not in contact is held at its swing posture (r [m], world angle [rad])
+        unless ``swing_torques`` is False (the caller commands it). ``mu`` and ``f_min`` override
+        the driver's per call, each one value or (front, rear): mu = 0 makes a pair push
+        straight down (toes on a rolling object). ``yaw_pairs`` says which pairs may carry the
+        left/right fore-aft shift that holds yaw (not toes on a rolling object: the shift
+        would turn it).
         """
         phi = o.phi
         tp = o.toe_pos
@@ -104,7 +113,8 @@ class LegDriver:
                 self._lo[k][j], self._hi[k][j] = M.torque_bounds(qd[2 * li + j])
         prob = AllocationProblem(
             wrench=wrench, p_front=pf, p_rear=pr, contact=(contact_front, contact_rear),
-            jt=self._jt, tau_lo=self._lo, tau_hi=self._hi, mu=self.mu, f_min=self.f_min_n,
+            jt=self._jt, tau_lo=self._lo, tau_hi=self._hi,
+            mu=self.mu if mu is None else mu, f_min=self.f_min_n if f_min is None else f_min,
         )
         res = self.allocator.solve(prob)
         self.last = res
@@ -120,19 +130,22 @@ class LegDriver:
             yaw_err = math.remainder(o.yaw - self.yaw_ref, math.tau)
             m_yaw = -lat.kp_yaw * yaw_err - lat.kd_yaw * o.yaw_rate
             dz = m_roll / (2.0 * C.HIP_Y_M * n_pairs)
-            dx = -m_yaw / (2.0 * C.HIP_Y_M * n_pairs)
+            n_yaw = int(contact_front and yaw_pairs[0]) + int(contact_rear and yaw_pairs[1])
+            dx = -m_yaw / (2.0 * C.HIP_Y_M * n_yaw) if n_yaw else 0.0
         else:
             dz = dx = 0.0
         for li in range(4):
             front = C.LEG_IS_FRONT[li]
             if (front and not contact_front) or (not front and not contact_rear):
+                if not swing_torques:
+                    continue
                 swing = swing_front if front else swing_rear
                 if swing is None:
                     swing = DEFAULT_SWING
                 self.hold_leg(o, li, swing[0], swing[1] - phi)
                 continue
             side = C.LEG_SIDE[li]
-            fx = 0.5 * (f0 if front else f2) + side * dx
+            fx = 0.5 * (f0 if front else f2) + (side * dx if yaw_pairs[0 if front else 1] else 0.0)
             fz = 0.5 * (f1 if front else f3) + side * dz
             t00, t01, t10, t11 = tm[li]  # the QP's own map: tau = T f (= -J_w^T f)
             self.tau[2 * li] = t00 * fx + t01 * fz

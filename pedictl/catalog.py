@@ -11,6 +11,7 @@ from typing import Any, Callable
 
 from controllers.behaviors.base import Behavior
 from controllers.behaviors.hop import Hop, HopParams
+from controllers.behaviors.mount import Mount, MountParams
 
 
 class UnknownCase(KeyError):
@@ -65,6 +66,19 @@ def _hop(name: str, description: str, **targets: float) -> Case:
     return Case(name, description, make, params)
 
 
+def _mount(name: str, description: str, object_name: str, **targets: float) -> Case:
+    params = {**dataclasses.asdict(MountParams(**targets)), "object": object_name}
+
+    def make(overrides: dict[str, Any] | None = None) -> Behavior:
+        from objects import load_object
+
+        merged = {**params, **(overrides or {})}
+        spec = load_object(merged.pop("object"))
+        return Mount(MountParams(**merged), spec)
+
+    return Case(name, description, make, params)
+
+
 CASES: dict[str, Case] = {
     c.name: c
     for c in (
@@ -78,6 +92,12 @@ CASES: dict[str, Case] = {
         # z_dot* = 2.0 m/s at the default 13 m/s^2.
         _hop("hop-high", "DSG leap to (1.1 m/s, 2.0 m/s, 0) and land (the leap's hardest take-off)",
              xd_target_mps=1.1, zd_target_mps=2.0, phi_target_rad=0.0, zdd_target_mps2=15.0),
+        _mount("mount-stool-level", "leap the front toes into the stool's basin, (0.65 m/s, 1.5 m/s, 0)",
+               "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.0),
+        _mount("mount-stool-pitch", "leap into the stool's basin, (0.65 m/s, 1.5 m/s, +0.2 rad)",
+               "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.2),
+        _mount("mount-cart", "leap over the low cart's lip onto its shelf, (0.65 m/s, 1.6 m/s, +0.2 rad)",
+               "low_cart", xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2),
     )
 }
 

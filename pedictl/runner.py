@@ -60,6 +60,7 @@ def run_trial(
     perf = time.perf_counter
     try:
         obs = backend.reset(scene)
+        behavior.engine_info = backend.engine_info()
         behavior.reset(obs)
         driver = getattr(behavior, "driver", None)
         system = behavior.system

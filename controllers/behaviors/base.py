@@ -35,6 +35,9 @@ class Behavior(abc.ABC):
 
     name: str = "abstract"
     system: HybridSystem
+    #: The backend's engine_info() of the trial (set by the runner before reset): lets a
+    #: judge name robot links from contact bitmasks.
+    engine_info: dict[str, Any] = {}
 
     @abc.abstractmethod
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:

@@ -118,6 +118,12 @@ class DSGBehavior(Behavior):
     def _airborne(self) -> bool:
         return not self._any_contact()
 
+    def _clear_of_ground(self, height_m: float = 0.02) -> bool:
+        """Every toe at least ``height_m`` above the floor: a real lift-off, not the toes
+        skimming the ground in the milliseconds after take-off."""
+        tp = self.o.toe_pos
+        return tp[0][2] > height_m and tp[1][2] > height_m and tp[2][2] > height_m and tp[3][2] > height_m
+
     def _pair_contact(self) -> tuple[bool, bool]:
         """(front, rear): either toe of the pair touches the ground or an object."""
         g, k = self.o.toe_ground, self.o.toe_object
@@ -137,6 +143,18 @@ class DSGBehavior(Behavior):
         s, p = self.s, self.p
         w = ft_wrench(s.phi, s.phid, s.xd, p.phi_target_rad, p.xd_target_mps, p.zdd_target_mps2, self.gains)
         self.driver.stance(self.o, w, True, True)
+
+    def release_until_liftoff(self, max_s: float = 0.03) -> bool:
+        """After the guard the toes stay on the ground for a few ms: command no torque then,
+        so that moving the legs to their flight posture does not brake the body (True while
+        releasing, at most ``max_s`` [s] after the guard)."""
+        if self.system.time_in_mode(self) >= max_s:
+            return False
+        self.driver.tau[:] = [0.0] * 8
+        self.driver.f = [0.0, 0.0, 0.0, 0.0]
+        self.driver.last = None
+        self.driver.contact = (False, False)
+        return True
 
     def _guard5(self, b: Any) -> float:
         s, p = self.s, self.p

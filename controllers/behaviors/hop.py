@@ -90,7 +90,7 @@ class Hop(DSGBehavior):
 
     def _flight(self, b: "Hop") -> None:
         p = self.p
-        if self._airborne():
+        if self._airborne() and self._clear_of_ground():
             self._lifted = True
         self.driver.hold_posture(self.o, p.flight_extension_m, p.flight_angle_front_rad,
                                  p.flight_extension_m, p.flight_angle_rear_rad)

@@ -78,12 +78,23 @@ def leg_pd_torques(q_l: float, q_r: float, qd_l: float, qd_r: float, side: int, 
     return 0.5 * (f_r * dr + side * t_th), 0.5 * (f_r * dr - side * t_th)
 
 
-def approach_point(toe_x: float, x_over: float, z_over: float, x_cage: float, z_cage: float) -> tuple[float, float]:
-    """Where the toe should head for, in the world (x, z) [m]: over the rim or lip first
-    (height z_over until the toe is past x_over), then down into the cage at (x_cage, z_cage)."""
-    if toe_x < x_over:
-        return x_cage, z_over
-    return x_cage, z_cage
+def approach_point(toe_x: float, toe_z: float, hip_x: float, x_outer: float, x_over: float,
+                   z_over: float, x_cage: float, z_cage: float, lead_m: float) -> tuple[float, float]:
+    """Where the toe should head for, in the world (x, z) [m], in three phases:
+
+    1. rise: while the toe is below the crossing height and short of the rim's or lip's
+       outer face ``x_outer``, go up to ``z_over`` without passing ``x_outer`` minus 2 cm and
+       at most ``lead_m`` ahead of the hip (reaching straight for the cage would fling the
+       toe into the rim from outside);
+    2. cross: at height, go forward over the rim to the cage's x;
+    3. descend: once past ``x_over`` (the inner face plus a margin), down onto
+       (x_cage, z_cage).
+    """
+    if toe_x >= x_over:
+        return x_cage, z_cage
+    if toe_z < z_over - 0.01 and toe_x < x_outer:
+        return min(x_outer - 0.02, hip_x + lead_m), z_over
+    return x_cage, z_over
 
 
 __all__ = ["PGCGains", "approach_point", "leg_pd_torques", "leg_target_for_point", "to_object_frame",
