@@ -139,8 +139,13 @@ def _stool(spec: ObjectSpec) -> tuple[list[Link], list[Joint]]:
     p = spec.p
     R, f, th = p("base.radius_m"), p("base.floor_top_m"), p("base.thickness_m")
     h, t, n_seg = p("base.rim_height_m"), p("base.rim_thickness_m"), int(p("base.rim_segments"))
-    base = [Shape("cylinder", (R, th), (0.0, 0.0, f - th / 2))]
     seg_len = 2.0 * R * math.tan(math.pi / n_seg)  # adjacent segments meet at the outside
+    # The basin plate is a regular polygon built of radial boxes (each covers its wedge; they
+    # overlap near the centre): a toe pressing on a box face gets one clean upward normal,
+    # where a thin cylinder gave bullet's box-cylinder contact spurious downward normals and
+    # wedged the toe (large internal forces that dragged the stool).
+    base = [Shape("box", (R, seg_len, th), (0.5 * R * math.cos(a), 0.5 * R * math.sin(a), f - th / 2), (0.0, 0.0, a))
+            for a in (math.pi + 2.0 * math.pi * k / n_seg for k in range(n_seg))]
     for k in range(n_seg):
         a = math.pi + 2.0 * math.pi * k / n_seg  # segment 0 faces the robot (-x)
         rc = R - t / 2

@@ -97,7 +97,9 @@ CASES: dict[str, Case] = {
         _mount("mount-stool-pitch", "leap into the stool's basin, (0.65 m/s, 1.5 m/s, +0.2 rad)",
                "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.2),
         _mount("mount-cart", "leap over the low cart's lip onto its shelf, (0.65 m/s, 1.6 m/s, +0.2 rad)",
-               "low_cart", xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2),
+               # The cart's near lip is 0.30 m from its centre: a longer standoff than the stool's
+               # keeps the crouched front legs 0.14 m clear of it.
+               "low_cart", xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2, standoff_m=0.44),
     )
 }
 

@@ -16,7 +16,8 @@ object and close a pre-grasp cage without pushing the object away.
   push straight down (friction bound 0 in the QP, no yaw shift): casters resist nothing
   horizontally, so only the rear toes on the ground brake the body.
 * DSS: the squeeze: the front pair's minimum normal force ramps up to ``squeeze_n``; the body
-  holds the height and pitch it landed at; after ``hold_s`` the behavior ends in HELD.
+  holds the height and pitch it landed at; once the body has been still with both front
+  toes on the object for 1 s the behavior ends in HELD (after 3 s without, it ends too).
 
 The controller knows the object's nominal placement and geometry (the paper's "sensed
 parameters"); it never sees the randomised draws (placement error, friction, mass).
@@ -62,6 +63,7 @@ class MountParams(TakeoffParams):
     cage_inset_m: float = 0.03  # cage point: this far inside the rim's inner face
     cage_depth_below_m: float = 0.01  # aim below the landing surface so the leg reaches it
     approach_lead_m: float = 0.05  # how far ahead of its hip the toe may be while rising
+    sync_descent: float = 1.0  # 1: front toes descend in step with the rear toes; 0: at once
     # Stance after touchdown.
     land_kz: float = 100.0  # [1/s^2]
     land_dz: float = 16.0  # [1/s]
@@ -73,7 +75,8 @@ class MountParams(TakeoffParams):
     squeeze_ramp_s: float = 0.1
     dss_kp_x: float = 25.0  # [1/s^2] COM to where the front pair carries squeeze_n
     dss_kd_x: float = 10.0  # [1/s]
-    hold_s: float = 1.3  # DSS duration before HELD (the judge needs >= 1 s of grasp)
+    held_body_speed_mps: float = 0.03  # body "still" for the grasp_held guard
+    grasp_timeout_s: float = 3.0  # DSS without a held grasp ends here (judged a failure)
     flight_timeout_s: float = 0.8
     landing_timeout_s: float = 1.0
     # --randomize: per-trial draws (uniform), the controller never sees them.
@@ -129,7 +132,8 @@ class Mount(DSGBehavior):
             Transition("TD_REAR", "HELD", "landing_timeout", lambda b: b.system.time_in_mode(b) - b.p.landing_timeout_s),
             Transition("TD_FRONT", "DSS", "rear_touchdown", lambda b: 1.0 if b._pair_contact()[1] else -1.0),
             Transition("TD_FRONT", "HELD", "landing_timeout", lambda b: b.system.time_in_mode(b) - b.p.landing_timeout_s),
-            Transition("DSS", "HELD", "grasp_held", lambda b: b.system.time_in_mode(b) - b.p.hold_s),
+            Transition("DSS", "HELD", "grasp_held", self._held_margin),
+            Transition("DSS", "HELD", "grasp_timeout", lambda b: b.system.time_in_mode(b) - b.p.grasp_timeout_s),
         ]
         return HybridSystem(modes, edges, "CROUCH", snapshot=self._snapshot, clock=lambda b: b.t)
 
@@ -186,7 +190,11 @@ class Mount(DSGBehavior):
         o, s, p = self.o, self.s, self.p
         hx, hz = s.hip(True)
         z_over = self.spec.clear_height_m + p.over_clearance_m
-        z_cage = self.spec.landing_height_m - p.cage_depth_below_m
+        # Descend in step with the rear toes (as high above the landing surface as they are
+        # above the floor) so both pairs land together: a pair landing alone pivots the body.
+        tp = o.toe_pos
+        rear_height = 0.0 if self._landed_r else max(0.0, min(tp[1][2], tp[3][2]))
+        z_cage = self.spec.landing_height_m - p.cage_depth_below_m + p.sync_descent * rear_height
         for li in FRONT:
             toe = o.toe_pos[li]
             x_in = self._inner_face_x(toe[1])
@@ -236,9 +244,23 @@ class Mount(DSGBehavior):
             for li in REAR:
                 self.driver.hold_leg(self.o, li, p.rear_flight_extension_m, p.rear_flight_angle_rad - self.o.phi)
 
+    def _held_margin(self, b: "Mount") -> float:
+        """> 0 once the body has been still, with both front toes on the object, for
+        grasp_hold_s (the robot's own view: body twist and toe contacts, not the object)."""
+        o, p = self.o, self.p
+        still = (math.sqrt(o.xd * o.xd + o.yd * o.yd + o.zd * o.zd) < p.held_body_speed_mps
+                 and o.toe_object[0] and o.toe_object[2])
+        if not still:
+            self._still_since = None
+            return -1.0
+        if self._still_since is None:
+            self._still_since = self.t
+        return (self.t - self._still_since) - p.grasp_hold_s
+
     def _enter_dss(self, b: "Mount") -> None:
         o = self.o
         self._t_dss = self.t
+        self._still_since: float | None = None
         # Hold the height the body landed at and the pitch that makes the pairs equally long.
         zf = 0.5 * (o.toe_pos[0][2] + o.toe_pos[2][2])
         zr = 0.5 * (o.toe_pos[1][2] + o.toe_pos[3][2])
