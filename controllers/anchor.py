@@ -152,6 +152,10 @@ class LegDriver:
             self.tau[2 * li + 1] = t10 * fx + t11 * fz
         return res
 
+    def torque_map(self, li: int) -> tuple[float, float, float, float]:
+        """The last stance tick's tau = T f map of observation leg ``li`` (row-major)."""
+        return self._tm[li]
+
     # -- joint-space posture ----------------------------------------------------------
     def hold_leg(self, o: Observation, li: int, r: float, theta: float) -> None:
         """PD the leg ``li`` to extension r [m] and body-frame angle theta [rad]."""

@@ -51,10 +51,24 @@ class Case:
                 raise BadOverride(f"{self.name} has no parameter {key!r}; parameters: {', '.join(sorted(out))}")
             kind = type(out[key])
             try:
-                out[key] = float(text) if kind is float else kind(text)
+                out[key] = _parse(kind, text)
             except ValueError:
                 raise BadOverride(f"{key}={text!r} is not a valid {kind.__name__}") from None
         return out
+
+
+def _parse(kind: type, text: Any) -> Any:
+    """A parameter value from its text (or an already typed value)."""
+    if not isinstance(text, str):
+        return kind(text)
+    if kind is bool:
+        low = text.strip().lower()
+        if low in ("1", "true", "yes", "on"):
+            return True
+        if low in ("0", "false", "no", "off"):
+            return False
+        raise ValueError(text)
+    return float(text) if kind is float else kind(text)
 
 
 def _hop(name: str, description: str, **targets: float) -> Case:
@@ -97,9 +111,8 @@ CASES: dict[str, Case] = {
         _mount("mount-stool-pitch", "leap into the stool's basin, (0.65 m/s, 1.5 m/s, +0.2 rad)",
                "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.2),
         _mount("mount-cart", "leap over the low cart's lip onto its shelf, (0.65 m/s, 1.6 m/s, +0.2 rad)",
-               # The cart's near lip is 0.30 m from its centre: a longer standoff than the stool's
-               # keeps the crouched front legs 0.14 m clear of it.
-               "low_cart", xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2, standoff_m=0.44),
+               # Lip 0.14 m ahead of the front hip: with the cart's 0.30 m half-length, L0 = 0.44 m.
+               "low_cart", xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2, approach_gap_m=0.14),
     )
 }
 

@@ -63,9 +63,14 @@ def _trial_line(rec: TrialRecord, tid: int) -> str:
               help="Exit 1 unless at least this fraction of the judged trials succeeded.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override a case parameter, e.g. --set ground_friction=0.8 (repeatable).")
+@click.option("--object-file", type=click.Path(dir_okay=False), default=None,
+              help="A TOML file describing the object to mount (see README: Objects).")
+@click.option("--randomize", is_flag=True,
+              help="Per-trial draws of object placement, friction and mass (mount cases).")
 @click.option("--json", "as_json", is_flag=True, help="Print the run's summary as JSON on stdout.")
 def run(case: str, n_trials: int, seed: int, db: str, backend: str, gui: bool, max_time_s: float,
-        min_success: float | None, overrides: tuple[str, ...], as_json: bool) -> None:
+        min_success: float | None, overrides: tuple[str, ...], object_file: str | None,
+        randomize: bool, as_json: bool) -> None:
     """Run TRIALS trials of CASE (default hop-level) and record them in the database."""
     from pedictl.campaign import run_campaign
     from pedictl.catalog import BadOverride, get_case
@@ -77,10 +82,24 @@ def run(case: str, n_trials: int, seed: int, db: str, backend: str, gui: bool, m
         if not eq or not key:
             raise click.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="'--set'")
         sets[key.strip()] = value.strip()
+    the_case = get_case(case)
+    for flag, key, value in (("--object-file", "object", object_file), ("--randomize", "randomize", "true" if randomize else None)):
+        if value is None:
+            continue
+        if key not in the_case.params:
+            raise click.BadParameter(f"{case} takes no {flag}", param_hint=f"'{flag}'")
+        sets[key] = value
     try:
-        get_case(case).resolve(sets)
+        the_case.resolve(sets)
     except BadOverride as exc:
         raise click.BadParameter(str(exc), param_hint="'--set'") from None
+    if "object" in sets:
+        from objects import ObjectFileError, load_object
+
+        try:
+            load_object(sets["object"])
+        except ObjectFileError as exc:
+            raise click.BadParameter(str(exc), param_hint="'--object-file'") from None
     err = Console(stderr=True)
     with store_errors():
         store = Store.open(db, create=True)

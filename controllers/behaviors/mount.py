@@ -38,7 +38,9 @@ from controllers.behaviors.dsg import (
 )
 from controllers.hybrid import HybridSystem, Mode, Transition
 from controllers.templates.floating_torso import FTGains
-from controllers.templates.pregrasp_cage import PGCGains, approach_point, leg_pd_torques, leg_target_for_point, toe_in_cage
+from controllers.templates.pregrasp_cage import (
+    PGCGains, approach_point, leg_pd_torques, leg_target_for_point, leg_target_rates, toe_in_cage,
+)
 from pedictl.records import Outcome, PredictionRecord, TransitionRecord, Trajectory
 from robots.backend import Observation, Scene, SceneObject
 from robots.minitaur import constants as C
@@ -52,7 +54,10 @@ REAR = (1, 3)
 class MountParams(TakeoffParams):
     """Targets and settings of one mount case (SI units)."""
 
-    standoff_m: float = 0.36  # L0: front hip (at the start) to the object's centre
+    # The standoff L0 (front hip at the start to the object's centre) follows from the object:
+    # its near rim/lip outer face is placed approach_gap_m ahead of the front hip, so that the
+    # crouched front knees (~0.1 m ahead of the hips) clear it whatever the object's size.
+    approach_gap_m: float = 0.17
     # Flight: rear posture; front toes over the rim/lip, then into the cage.
     rear_flight_extension_m: float = 0.20
     rear_flight_angle_rad: float = 0.30  # world frame, toe forward: brakes on landing
@@ -60,10 +65,19 @@ class MountParams(TakeoffParams):
     front_max_extension_m: float = 0.27
     over_clearance_m: float = 0.03  # toe height above the rim/lip top while crossing it
     over_margin_m: float = 0.015  # how far past the rim's inner face before descending
-    cage_inset_m: float = 0.03  # cage point: this far inside the rim's inner face
+    # Cage point: this far inside the rim's inner face. The toe lands ~1.6 cm deeper than it
+    # aims (measured on the stool: it is still moving forward when it meets the floor), so
+    # aiming at 1.5 cm puts touchdown near the middle of a 6 cm cage.
+    cage_inset_m: float = 0.015
     cage_depth_below_m: float = 0.01  # aim below the landing surface so the leg reaches it
     approach_lead_m: float = 0.05  # how far ahead of its hip the toe may be while rising
     sync_descent: float = 1.0  # 1: front toes descend in step with the rear toes; 0: at once
+    pgc_rate_ff: bool = False  # track the target's rates: the toe arrives still in the world
+    # The cage hold: toes on the object stick to it, so their world motion is the object's;
+    # a small fore-aft P-D on it, per front toe, stops the object (0 disables it).
+    hold_kp: float = 300.0  # [N/m]
+    hold_kd: float = 30.0  # [N*s/m]
+    hold_max_n: float = 8.0
     # Stance after touchdown.
     land_kz: float = 100.0  # [1/s^2]
     land_dz: float = 16.0  # [1/s]
@@ -138,9 +152,14 @@ class Mount(DSGBehavior):
         return HybridSystem(modes, edges, "CROUCH", snapshot=self._snapshot, clock=lambda b: b.t)
 
     # -- episode ----------------------------------------------------------------------
+    @property
+    def standoff_m(self) -> float:
+        """L0: front hip (at the start) to the object's centre [m]."""
+        return self.p.approach_gap_m - self.spec.near_outer_x_m
+
     def object_x_nominal(self) -> float:
         """World x of the object's centre for a robot starting at x = 0 [m]."""
-        return C.HIP_X_M + self.p.standoff_m
+        return C.HIP_X_M + self.standoff_m
 
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
         p = self.p
@@ -189,6 +208,7 @@ class Mount(DSGBehavior):
         """PGC approach: each front toe over the rim, then down onto the cage point."""
         o, s, p = self.o, self.s, self.p
         hx, hz = s.hip(True)
+        hxd, hzd = s.hip_velocity(True)
         z_over = self.spec.clear_height_m + p.over_clearance_m
         # Descend in step with the rear toes (as high above the landing surface as they are
         # above the floor) so both pairs land together: a pair landing alone pivots the body.
@@ -202,9 +222,10 @@ class Mount(DSGBehavior):
             tx, tz = approach_point(toe[0], toe[2], hx, x_out, x_in + p.over_margin_m, z_over,
                                     x_in + p.cage_inset_m, z_cage, p.approach_lead_m)
             r_t, th_t = leg_target_for_point(hx, hz, s.phi, tx, tz, p.front_tuck_extension_m, p.front_max_extension_m)
+            rd_t, thd_t = leg_target_rates(hx, hz, hxd, hzd, s.phid, tx, tz) if p.pgc_rate_ff else (0.0, 0.0)
             k = 2 * li
             self.driver.tau[k], self.driver.tau[k + 1] = leg_pd_torques(
-                o.q[k], o.q[k + 1], o.qd[k], o.qd[k + 1], C.LEG_SIDE[li], r_t, th_t, self.pgc)
+                o.q[k], o.q[k + 1], o.qd[k], o.qd[k + 1], C.LEG_SIDE[li], r_t, th_t, self.pgc, rd_t, thd_t)
 
     def _flight(self, b: "Mount") -> None:
         p = self.p
@@ -261,6 +282,9 @@ class Mount(DSGBehavior):
         o = self.o
         self._t_dss = self.t
         self._still_since: float | None = None
+        self._hold_x0: list[float | None] = [None, None]
+        self._hold_prev: list[float] = [0.0, 0.0]
+        self._hold_t: float | None = None
         # Hold the height the body landed at and the pitch that makes the pairs equally long.
         zf = 0.5 * (o.toe_pos[0][2] + o.toe_pos[2][2])
         zr = 0.5 * (o.toe_pos[1][2] + o.toe_pos[3][2])
@@ -268,6 +292,29 @@ class Mount(DSGBehavior):
         xr = 0.5 * (o.toe_pos[1][0] + o.toe_pos[3][0])
         self._phi_hold = math.atan2(zf - zr, xf - xr)
         self._z_hold = max(self.s.z, 0.5 * (zf + zr) + 0.16)
+
+    def _cage_hold(self) -> None:
+        """Add the cage hold's fore-aft force to each front toe on the object (after the QP,
+        which gave them vertical force only)."""
+        p, o = self.p, self.o
+        if p.hold_kp <= 0.0 and p.hold_kd <= 0.0:
+            return
+        dt = self.t - self._hold_t if self._hold_t is not None else 0.0
+        for j, li in enumerate(FRONT):
+            x = o.toe_pos[li][0]
+            if self._hold_x0[j] is None:
+                self._hold_x0[j] = x
+                self._hold_prev[j] = x
+            v = (x - self._hold_prev[j]) / dt if dt > 0 else 0.0
+            self._hold_prev[j] = x
+            fx = -p.hold_kp * (x - self._hold_x0[j]) - p.hold_kd * v
+            fx = max(-p.hold_max_n, min(p.hold_max_n, fx))
+            # Force on the robot at the toe is -fx on the object: push the object back.
+            fx = -fx
+            t00, t01, t10, t11 = self.driver.torque_map(li)
+            self.driver.tau[2 * li] += t00 * fx
+            self.driver.tau[2 * li + 1] += t10 * fx
+        self._hold_t = self.t
 
     def _dss(self, b: "Mount") -> None:
         p, o = self.p, self.o
@@ -281,6 +328,7 @@ class Mount(DSGBehavior):
         w = self._stance_wrench(self._z_hold, self._phi_hold, xr + share * (xf - xr))
         self.driver.stance(self.o, w, True, True, mu=(0.0, p.mu), f_min=(f_front, self.driver.f_min_n),
                            yaw_pairs=(False, True))
+        self._cage_hold()
 
     def _predict(self, b: "Mount") -> list[PredictionRecord]:
         p, s = self.p, self.s
@@ -299,7 +347,8 @@ class Mount(DSGBehavior):
 
     def params(self) -> dict[str, Any]:
         return {**super().params(), "object": self.spec.to_dict(),
-                "L": self.spec.l_params(self.p.standoff_m), "object_x_nominal_m": self.object_x_nominal()}
+                "standoff_m": self.standoff_m, "L": self.spec.l_params(self.standoff_m),
+                "object_x_nominal_m": self.object_x_nominal()}
 
 
 def draws_start(draws: dict[str, float]) -> dict[str, float]:

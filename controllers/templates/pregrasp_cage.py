@@ -59,13 +59,27 @@ def leg_target_for_point(hip_x: float, hip_z: float, phi: float, tx: float, tz: 
     return min(max(r, r_min), r_max), theta_a - phi
 
 
-def leg_pd_torques(q_l: float, q_r: float, qd_l: float, qd_r: float, side: int, r_t: float,
-                   theta_t: float, g: PGCGains) -> tuple[float, float]:
-    """Motor torques [N*m] of the leg-space P-D toward (r_t, theta_t).
+def leg_target_rates(hip_x: float, hip_z: float, hip_xd: float, hip_zd: float, phid: float,
+                     tx: float, tz: float) -> tuple[float, float]:
+    """(r_dot*, theta_dot*) [m/s, rad/s] that keep the toe on a fixed world point (tx, tz)
+    while the hip moves: the P-D tracks them so the toe arrives with no velocity of its own
+    in the world (it would otherwise shove a rolling object on touchdown)."""
+    dx, dz = tx - hip_x, tz - hip_z
+    r2 = dx * dx + dz * dz
+    if r2 < 1e-8:
+        return 0.0, 0.0
+    r = math.sqrt(r2)
+    return -(dx * hip_xd + dz * hip_zd) / r, (dz * hip_xd - dx * hip_zd) / r2 - phid
 
-    F_r = kp_r (r* - r) - kd_r r_dot and tau_theta = kp_th (theta* - theta) - kd_th theta_dot are
-    generalized forces on (r, theta); with r = r(q_m), q_m = (q_L+q_R)/2 and
-    theta = side (q_L - q_R)/2 the motor torques are tau_L,R = (F_r r' +- side tau_theta) / 2.
+
+def leg_pd_torques(q_l: float, q_r: float, qd_l: float, qd_r: float, side: int, r_t: float,
+                   theta_t: float, g: PGCGains, rd_t: float = 0.0, thetad_t: float = 0.0) -> tuple[float, float]:
+    """Motor torques [N*m] of the leg-space P-D toward (r_t, theta_t) at rates (rd_t, thetad_t).
+
+    F_r = kp_r (r* - r) + kd_r (r_dot* - r_dot) and tau_th = kp_th (theta* - theta) +
+    kd_th (theta_dot* - theta_dot) are generalized forces on (r, theta); with r = r(q_m),
+    q_m = (q_L+q_R)/2 and theta = side (q_L - q_R)/2 the motor torques are
+    tau_L,R = (F_r r' +- side tau_theta) / 2.
     """
     qm = 0.5 * (q_l + q_r)
     dr = K.extension_rate(qm)
@@ -73,8 +87,8 @@ def leg_pd_torques(q_l: float, q_r: float, qd_l: float, qd_r: float, side: int, 
     rdot = dr * 0.5 * (qd_l + qd_r)
     th = side * 0.5 * (q_l - q_r)
     thdot = side * 0.5 * (qd_l - qd_r)
-    f_r = g.kp_r * (r_t - r) - g.kd_r * rdot
-    t_th = g.kp_theta * (theta_t - th) - g.kd_theta * thdot
+    f_r = g.kp_r * (r_t - r) + g.kd_r * (rd_t - rdot)
+    t_th = g.kp_theta * (theta_t - th) + g.kd_theta * (thetad_t - thdot)
     return 0.5 * (f_r * dr + side * t_th), 0.5 * (f_r * dr - side * t_th)
 
 
@@ -97,5 +111,5 @@ def approach_point(toe_x: float, toe_z: float, hip_x: float, x_outer: float, x_o
     return x_cage, z_over
 
 
-__all__ = ["PGCGains", "approach_point", "leg_pd_torques", "leg_target_for_point", "to_object_frame",
+__all__ = ["PGCGains", "approach_point", "leg_pd_torques", "leg_target_for_point", "leg_target_rates", "to_object_frame",
            "toe_in_cage", "LEG_SIDE"]
