@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -108,3 +109,37 @@ def test_set_overrides_a_parameter_and_is_recorded(tmp_path) -> None:
         assert "--set ground_friction=0.8" in run.command
         detail = store.get_trial(store.list_trials(run_id=run.id)[0].id)
         assert detail.params["ground_friction"] == 0.8
+
+
+def test_bad_object_file_names_the_key_and_exits_2(tmp_path) -> None:
+    bad = tmp_path / "my_stool.toml"
+    text = (Path(__file__).resolve().parent.parent / "examples" / "objects" / "wide_stool.toml").read_text()
+    bad.write_text(text.replace("rim_height_m = 0.025", "rim_height_m = 0.5"))
+    before = bad.read_bytes()
+    db = tmp_path / "t.db"
+    res = _run("run", "mount-stool-level", "--trials", "1", "--object-file", str(bad), "--db", str(db))
+    assert res.exit_code == 2
+    assert "base.rim_height_m" in res.output and "out of range" in res.output
+    assert bad.read_bytes() == before and not db.exists()
+    res = _run("run", "mount-stool-level", "--object-file", str(tmp_path / "missing.toml"), "--db", str(db))
+    assert res.exit_code == 2 and "missing.toml" in res.output
+
+
+def test_object_options_on_a_case_without_an_object_exit_2(tmp_path) -> None:
+    res = _run("run", "hop-level", "--randomize", "--db", str(tmp_path / "t.db"))
+    assert res.exit_code == 2 and "--randomize" in res.output
+
+
+def test_mount_with_a_user_object_file_is_recorded(tmp_path) -> None:
+    db = tmp_path / "t.db"
+    obj = Path(__file__).resolve().parent.parent / "examples" / "objects" / "wide_stool.toml"
+    res = _run("run", "mount-stool-level", "--trials", "1", "--object-file", str(obj), "--db", str(db), "--json")
+    assert res.exit_code == 0, res.output
+    with Store.open(db, create=False) as store:
+        detail = store.get_trial(store.list_trials()[0].id)
+        assert detail.params["object"]["name"] == "wide_stool"
+        assert detail.params["object"]["params"]["base"]["radius_m"] == 0.22
+    out = tmp_path / "fig6.png"
+    plot = _run("plot", "mount-stool-level", "--db", str(db), "-o", str(out))
+    assert plot.exit_code == 0, plot.output
+    assert out.stat().st_size > 10_000

@@ -1,0 +1,60 @@
+"""Layer 1: the pre-grasp cage template on hand-made states."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from controllers.templates.pregrasp_cage import (
+    PGCGains, approach_point, leg_pd_torques, leg_target_for_point, leg_target_rates, to_object_frame, toe_in_cage,
+)
+from objects import load_object
+from robots.minitaur import kinematics as K
+
+
+def test_object_frame_and_cage_membership() -> None:
+    spec = load_object("stool")
+    cage = spec.cage_region()
+    x_in = cage.near_face_x(0.09)
+    inside = (x_in + 0.02, 0.09, spec.landing_height_m + 0.005)
+    # An object at x = 0.7 turned by 90 deg: its +x axis is the world's +y.
+    pose = (0.7, 0.0, 0.0, math.pi / 2)
+    world = (0.7 - inside[1], inside[0], inside[2])
+    assert to_object_frame(*world, *pose) == pytest.approx(inside)
+    assert toe_in_cage(world, pose, cage)
+    assert not toe_in_cage((world[0], world[1] - 0.05, world[2]), pose, cage)  # outside the rim
+    assert not toe_in_cage((world[0], world[1], world[2] + 0.1), pose, cage)  # in the air
+
+
+def test_leg_target_reaches_the_point() -> None:
+    r, th = leg_target_for_point(0.3, 0.25, 0.1, 0.35, 0.06, 0.08, 0.3)
+    tx, tz = K.toe_in_body(r, th)
+    c, s = math.cos(0.1), math.sin(0.1)
+    assert (0.3 + c * tx - s * tz, 0.25 + s * tx + c * tz) == pytest.approx((0.35, 0.06), abs=1e-12)
+    assert leg_target_for_point(0.3, 0.25, 0.0, 0.3, 0.24, 0.12, 0.3)[0] == 0.12  # clamped
+
+
+def test_leg_pd_is_zero_at_its_target_and_restoring_away_from_it() -> None:
+    g = PGCGains()
+    ql, qr = K.motor_angles(0.18, 0.2, 1)
+    assert leg_pd_torques(ql, qr, 0.0, 0.0, 1, 0.18, 0.2, g) == pytest.approx((0.0, 0.0), abs=1e-12)
+    tl, tr = leg_pd_torques(ql, qr, 0.0, 0.0, 1, 0.20, 0.2, g)
+    assert tl > 0 and tr > 0  # extending the leg means raising the mean motor angle
+    tl, tr = leg_pd_torques(ql, qr, 0.0, 0.0, 1, 0.18, 0.3, g)
+    assert tl > 0 > tr  # swinging forward on a left leg: q_L up, q_R down
+
+
+def test_rates_keep_a_moving_hip_pointed_at_a_fixed_toe_point() -> None:
+    hx, hz, vx, vz, tx, tz, dt = 0.3, 0.25, 0.6, -0.4, 0.4, 0.06, 1e-6
+    rd, thd = leg_target_rates(hx, hz, vx, vz, 0.0, tx, tz)
+    r0, th0 = leg_target_for_point(hx, hz, 0.0, tx, tz, 0.0, 1.0)
+    r1, th1 = leg_target_for_point(hx + vx * dt, hz + vz * dt, 0.0, tx, tz, 0.0, 1.0)
+    assert rd == pytest.approx((r1 - r0) / dt, rel=1e-4) and thd == pytest.approx((th1 - th0) / dt, rel=1e-4)
+
+
+def test_approach_rises_then_crosses_then_descends() -> None:
+    args = dict(hip_x=0.30, x_outer=0.38, x_over=0.405, z_over=0.11, x_cage=0.41, z_cage=0.05, lead_m=0.05)
+    assert approach_point(toe_x=0.30, toe_z=0.02, **args) == (0.35, 0.11)  # rise, behind the rim
+    assert approach_point(toe_x=0.37, toe_z=0.105, **args) == (0.41, 0.11)  # cross at height
+    assert approach_point(toe_x=0.41, toe_z=0.11, **args) == (0.41, 0.05)  # past it: descend
