@@ -19,8 +19,10 @@ object and close a pre-grasp cage without pushing the object away.
   holds the height and pitch it landed at; once the body has been still with both front
   toes on the object for 1 s the behavior ends in HELD (after 3 s without, it ends too).
 
-The controller knows the object's nominal placement and geometry (the paper's "sensed
-parameters"); it never sees the randomised draws (placement error, friction, mass).
+The controller plans with the object's geometry and its *sensed* placement (the paper's
+"sensed parameters {L_i}"): where the object really stands, read once before the trial with a
+sensing error (uniform, +-sense_error_m). With --randomize the placement varies by +-2 cm;
+the controller never knows the friction or the mass.
 """
 
 from __future__ import annotations
@@ -93,7 +95,9 @@ class MountParams(TakeoffParams):
     grasp_timeout_s: float = 3.0  # DSS without a held grasp ends here (judged a failure)
     flight_timeout_s: float = 0.8
     landing_timeout_s: float = 1.0
-    # --randomize: per-trial draws (uniform), the controller never sees them.
+    sense_error_m: float = 0.005  # +- error of the sensed object placement (drawn per trial)
+    # --randomize: per-trial draws (uniform) of the world; the controller senses the
+    # placement (with sense_error_m), never the friction or the mass.
     randomize: bool = False
     rand_object_dx_m: float = 0.02
     rand_friction_lo: float = 0.4
@@ -121,7 +125,8 @@ class Mount(DSGBehavior):
         self.cage = spec.cage_region()
         self._lifted = False
         self._landed_f = self._landed_r = False
-        self._obj_x = 0.0  # nominal object position the controller plans with [m]
+        self._obj_x = 0.0  # the object's sensed position, which the controller plans with [m]
+        self._obj_x_sensed = 0.0
         self._z_hold = self._phi_hold = 0.0
         self._t_dss = 0.0
         self._cage_flags = [0.0, 0.0]
@@ -173,11 +178,14 @@ class Mount(DSGBehavior):
             mass = float(rng.uniform(1.0 - p.rand_mass_frac, 1.0 + p.rand_mass_frac))
             obj = SceneObject(self.spec, obj.x_m + dx, mass_scale=mass, lateral_friction=obj_mu)
             draws.update(object_dx_m=dx, ground_friction=ground_mu, object_friction=obj_mu, object_mass_scale=mass)
+        err = float(rng.uniform(-p.sense_error_m, p.sense_error_m))
+        draws["object_sense_error_m"] = err
+        self._obj_x_sensed = obj.x_m + err
         return Scene(ground_friction=ground_mu, objects=[obj], **draws_start(draws)), draws
 
     def reset(self, obs: Observation) -> None:
         super().reset(obs)
-        self._obj_x = self.object_x_nominal()
+        self._obj_x = self._obj_x_sensed
         self._lifted = False
         self._landed_f = self._landed_r = False
         self._cage_flags = [0.0, 0.0]
@@ -194,7 +202,7 @@ class Mount(DSGBehavior):
         f[1] = float(o.toe_object[2] and toe_in_cage(o.toe_pos[2], pose, self.cage))
         return f
 
-    # -- geometry the controller plans with (object frame -> world, nominal placement) ---
+    # -- geometry the controller plans with (object frame -> world, sensed placement) ----
     def _inner_face_x(self, y: float) -> float:
         """World x of the rim/lip's inner face at lateral offset y [m]."""
         return self._obj_x + self.cage.near_face_x(y)
