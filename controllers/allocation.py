@@ -373,6 +373,9 @@ def _fill(s: _Scalars, q: _QPBuffers, o: Sequence[float] = (0.0, 0.0, 0.0, 0.0))
         fl = (-a, -inf, lo[0] - g4, lo[1] - g5, lo[2] - g6, lo[3] - g7)
         fu = (inf, -b, hi[0] - g4, hi[1] - g5, hi[2] - g6, hi[3] - g7)
         fxl, fxu = (-inf, s.fminf - o1), (inf, inf)
+        if muf == 0.0:  # f_x pinned by its bounds: friction rows would be a degenerate equality
+            fl, fu = (_AIR_LO, _AIR_LO) + fl[2:], (inf, inf) + fu[2:]
+            fxl, fxu = (-o0, fxl[1]), (-o0, fxu[1])
     else:  # air leg: its force fixed at 0 (o is 0 there too), so its rows read 0
         fl = (_AIR_LO,) * 6
         fu = (inf,) * 6
@@ -384,6 +387,9 @@ def _fill(s: _Scalars, q: _QPBuffers, o: Sequence[float] = (0.0, 0.0, 0.0, 0.0))
         rl = (-a, -inf, lo[4] - g8, lo[5] - g9, lo[6] - g10, lo[7] - g11)
         ru = (inf, -b, hi[4] - g8, hi[5] - g9, hi[6] - g10, hi[7] - g11)
         rxl, rxu = (-inf, s.fminr - o3), (inf, inf)
+        if mur == 0.0:
+            rl, ru = (_AIR_LO, _AIR_LO) + rl[2:], (inf, inf) + ru[2:]
+            rxl, rxu = (-o2, rxl[1]), (-o2, rxu[1])
     else:
         rl = (_AIR_LO,) * 6
         ru = (inf,) * 6
@@ -458,19 +464,22 @@ def _max_violation(s: _Scalars, f0: float, f1: float, f2: float, f3: float) -> f
 
 
 def _least_squares(s: _Scalars) -> tuple[float, float, float, float]:
-    """Exact minimiser of |A f - w*|_W^2 + lam |f|^2 with air legs' f = 0.
+    """Exact minimiser of |A f - w*|_W^2 + lam |f|^2 with air legs' f = 0 and the f_x of a
+    contact leg with mu = 0 pinned to 0.
 
     Push-through identity: f = A^T y with (A A^T + lam W^-1) y = w*, a symmetric 3x3 system
-    (A's air-leg columns zeroed) whose (0,1) entry is 0; solved by cofactors in scalars.
+    (A's fixed columns zeroed) whose (0,1) entry is 0; solved by cofactors in scalars.
     """
-    nf = 1.0 if s.cf else 0.0
-    nr = 1.0 if s.cr else 0.0
+    zf = 1.0 if s.cf else 0.0
+    zr = 1.0 if s.cr else 0.0
+    xf = zf if s.muf > 0.0 else 0.0
+    xr = zr if s.mur > 0.0 else 0.0
     pxf, pzf, pxr, pzr = s.pxf, s.pzf, s.pxr, s.pzr
-    a = nf + nr + s.lam / s.wx
-    b = nf + nr + s.lam / s.wz
-    d = -(nf * pzf + nr * pzr)
-    e = nf * pxf + nr * pxr
-    c = nf * (pxf * pxf + pzf * pzf) + nr * (pxr * pxr + pzr * pzr) + s.lam / s.wm
+    a = xf + xr + s.lam / s.wx
+    b = zf + zr + s.lam / s.wz
+    d = -(xf * pzf + xr * pzr)
+    e = zf * pxf + zr * pxr
+    c = xf * pzf * pzf + zf * pxf * pxf + xr * pzr * pzr + zr * pxr * pxr + s.lam / s.wm
     C00 = b * c - e * e
     C01 = e * d
     C02 = -b * d
@@ -482,11 +491,7 @@ def _least_squares(s: _Scalars) -> tuple[float, float, float, float]:
     y0 = (C00 * Fx + C01 * Fz + C02 * M) / det
     y1 = (C01 * Fx + C11 * Fz + C12 * M) / det
     y2 = (C02 * Fx + C12 * Fz + C22 * M) / det
-    if not s.cf:
-        return (0.0, 0.0, y0 - pzr * y2, y1 + pxr * y2)
-    if not s.cr:
-        return (y0 - pzf * y2, y1 + pxf * y2, 0.0, 0.0)
-    return (y0 - pzf * y2, y1 + pxf * y2, y0 - pzr * y2, y1 + pxr * y2)
+    return (xf * (y0 - pzf * y2), zf * (y1 + pxf * y2), xr * (y0 - pzr * y2), zr * (y1 + pxr * y2))
 
 
 def _residual(s: _Scalars, f0: float, f1: float, f2: float, f3: float) -> tuple[float, float, float]:
@@ -668,12 +673,16 @@ class Allocator:
         else:
             dx, status, iters = self._solve_qpsolvers()
         x = None
-        if dx is not None:  # air legs exactly 0 (piqp's iterate only approaches x_l = x_u)
+        if dx is not None:  # fixed variables exactly 0 (piqp's iterate only approaches x_l = x_u)
             x = [ls[0] + dx[0], ls[1] + dx[1], ls[2] + dx[2], ls[3] + dx[3]]
+            if not s.cf or s.muf == 0.0:
+                x[0] = 0.0
             if not s.cf:
-                x[0] = x[1] = 0.0
+                x[1] = 0.0
+            if not s.cr or s.mur == 0.0:
+                x[2] = 0.0
             if not s.cr:
-                x[2] = x[3] = 0.0
+                x[3] = 0.0
 
         ok = x is not None and all(math.isfinite(v) for v in x)
         if not ok:

@@ -439,3 +439,21 @@ def test_per_leg_minimum_normal_force() -> None:
         if res.ok:
             assert res.f[1] >= 30.0 - 1e-6 and res.f[3] >= 2.0 - 1e-6
         assert constraint_violation(p, res.f) <= 1e-6 or not res.ok
+
+
+def test_a_zero_friction_bound_pins_f_x_and_matches_the_qpsolvers_path() -> None:
+    """Toes on a rolling object push straight down (mu = 0 for that pair): f_x is pinned by
+    its bounds, the fast path still applies, and the answer agrees with qpsolvers."""
+    rng = np.random.default_rng(12)
+    dense, ref = Allocator(), Allocator(AllocatorSettings(backend="qpsolvers"))
+    fast = 0
+    for _ in range(200):
+        p = random_problem(rng, contact=(True, True))
+        p.mu = (0.0, 0.5)
+        a, b = dense.solve(p), ref.solve(p)
+        assert a.f[0] == 0.0
+        assert constraint_violation(p, a.f) <= 1e-6
+        if a.ok and b.ok:
+            assert np.allclose(a.f, b.f, atol=5e-3)
+        fast += a.status is AllocationStatus.UNCONSTRAINED
+    assert fast > 0
