@@ -227,6 +227,15 @@ def judge_takeoff(p: TakeoffParams, traj: Trajectory, transitions: Sequence[Tran
     return i_lift
 
 
+def clear_of_ground_tick(traj: Trajectory, i_lift: int | None, height_m: float = 0.02) -> int | None:
+    """First tick at or after lift-off with every toe at least ``height_m`` above the floor:
+    touchdowns are looked for from there (the toes may skim the ground just after lift-off)."""
+    if i_lift is None:
+        return None
+    z = np.stack([traj.get(f"toe_z.{a}") for a in C.LEG_ABBREV]).min(axis=0)
+    return first(z > height_m, i_lift)
+
+
 def fill_touchdown_predictions(predictions: Sequence[PredictionRecord], traj: Trajectory,
                                i_rear: int | None, i_front: int | None, i_td: int | None,
                                metrics: dict[str, float]) -> None:
@@ -246,6 +255,10 @@ def fill_touchdown_predictions(predictions: Sequence[PredictionRecord], traj: Tr
     for pr in predictions:
         if pr.quantity == key and pr.actual is not None:
             metrics["touchdown_pred_err_m"] = float(pr.actual - pr.predicted)
+        if pr.quantity == "touchdown_x_rear_hip" and pr.actual is not None:
+            metrics["touchdown_rear_pred_err_m"] = float(pr.actual - pr.predicted)
+        if pr.quantity == "touchdown_x_front_hip" and pr.actual is not None:
+            metrics["touchdown_front_pred_err_m"] = float(pr.actual - pr.predicted)
         if pr.quantity == "touchdown_t" and pr.actual is not None:
             metrics["touchdown_t_pred_err_s"] = float(pr.actual - pr.predicted)
 

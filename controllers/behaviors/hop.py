@@ -19,7 +19,8 @@ import numpy as np
 from controllers.anchor import LegDriver
 from controllers.behaviors.base import Judgement
 from controllers.behaviors.dsg import (
-    DSGBehavior, TakeoffParams, fill_touchdown_predictions, first, judge_takeoff, predict_touchdown,
+    DSGBehavior, TakeoffParams, clear_of_ground_tick, fill_touchdown_predictions, first, judge_takeoff,
+    predict_touchdown,
 )
 from controllers.hybrid import HybridSystem, Mode, Transition
 from controllers.templates.floating_torso import FTGains
@@ -152,9 +153,10 @@ def judge_leap_and_land(p: HopParams, traj: Trajectory, transitions: Sequence[Tr
     reasons: list[str] = []
     metrics: dict[str, float] = {}
     i_lift = judge_takeoff(p, traj, transitions, reasons, metrics)
-    i_td = first(any_ground, i_lift) if i_lift is not None else None
+    i_clear = clear_of_ground_tick(traj, i_lift)
+    i_td = first(any_ground, i_clear) if i_clear is not None else None
     if i_lift is not None and i_td is None:
-        reasons.append("no touchdown before the trial ended")
+        reasons.append("no flight with every toe clear of the ground, or no touchdown after it")
     if i_td is not None:
         metrics["touchdown_t_s"] = float(t[i_td])
         metrics["flight_s"] = float(t[i_td] - t[i_lift])
@@ -173,8 +175,8 @@ def judge_leap_and_land(p: HopParams, traj: Trajectory, transitions: Sequence[Tr
                 reasons.append(f"not still within {p.still_within_s:g} s of touchdown "
                                f"({t[i_still] - t[i_td]:.2f} s)")
         metrics["landing_x_m"] = float(traj.get("x")[-1])
-        fill_touchdown_predictions(predictions, traj, first(ground[1] | ground[3], i_lift),
-                                   first(ground[0] | ground[2], i_lift), i_td, metrics)
+        fill_touchdown_predictions(predictions, traj, first(ground[1] | ground[3], i_clear),
+                                   first(ground[0] | ground[2], i_clear), i_td, metrics)
     other = traj.get("other_ground_contact") > 0
     if np.any(other):
         reasons.append(f"a robot link other than a toe touched the ground at t = {t[int(np.flatnonzero(other)[0])]:.3f} s")

@@ -36,7 +36,8 @@ import numpy as np
 from controllers.anchor import LegDriver
 from controllers.behaviors.base import Judgement
 from controllers.behaviors.dsg import (
-    DSGBehavior, TakeoffParams, fill_touchdown_predictions, first, judge_takeoff, predict_touchdown, tick_of,
+    DSGBehavior, TakeoffParams, clear_of_ground_tick, fill_touchdown_predictions, first, judge_takeoff,
+    predict_touchdown, tick_of,
 )
 from controllers.hybrid import HybridSystem, Mode, Transition
 from controllers.templates.floating_torso import FTGains
@@ -439,9 +440,10 @@ def judge_mount(b: Mount, traj: Trajectory, transitions: Sequence[TransitionReco
         if obj_speed.max() >= p.still_object_speed_mps:
             reasons.append(f"the object was not still in the grasp (up to {obj_speed.max():.3f} m/s)")
     # Touchdown predictions vs the physics.
-    if i_lift is not None:
-        front_td = first(on_obj["FL"] | on_obj["FR"] | ground["FL"] | ground["FR"], i_lift)
-        rear_td = first(ground["RL"] | ground["RR"], i_lift)
+    i_clear = clear_of_ground_tick(traj, i_lift)
+    if i_clear is not None:
+        front_td = first(on_obj["FL"] | on_obj["FR"] | ground["FL"] | ground["FR"], i_clear)
+        rear_td = first(ground["RL"] | ground["RR"], i_clear)
         tds = [i for i in (front_td, rear_td) if i is not None]
         fill_touchdown_predictions(predictions, traj, rear_td, front_td, min(tds) if tds else None, metrics)
         if front_td is not None:
