@@ -22,16 +22,14 @@ At rest each fork points its trail radially outward (wheels outside their swivel
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
-import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from objects.model import ObjectSpec
+from pedictl.tempfiles import write_once
 
 _COLOURS = {
     "base": "0.35 0.35 0.40 1", "rim": "0.35 0.35 0.40 1", "column": "0.6 0.6 0.6 1",
@@ -270,13 +268,5 @@ def object_urdf_text(spec: ObjectSpec) -> str:
 
 def object_urdf_path(spec: ObjectSpec) -> Path:
     """Write (once per content) ``spec``'s URDF in the temp directory and return its path."""
-    text = object_urdf_text(spec)
-    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
     safe = re.sub(r"[^A-Za-z0-9_-]", "_", spec.name)[:40]
-    path = Path(tempfile.gettempdir()) / f"pedictl-object-{safe}-{digest}.urdf"
-    if not path.exists():
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".urdf.tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)  # atomic: concurrent runs never see half a file
-    return path
+    return write_once(object_urdf_text(spec), f"pedictl-object-{safe}", ".urdf")

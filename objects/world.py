@@ -25,7 +25,6 @@ pybullet quirks handled here (measured on pybullet 3.2.7):
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any
 
 import pybullet

@@ -20,7 +20,7 @@ from pedictl.catalog import CASES
 from pedictl.cli_plot import plot_command
 from pedictl.cli_read import COMMANDS as READ_COMMANDS
 from pedictl.cli_read import DEFAULT_DB, HarnessError, store_errors
-from pedictl.records import Outcome, TrialRecord
+from pedictl.records import TrialRecord
 from pedictl.runner import TrialSettings
 
 EXIT_INTERRUPTED = 130

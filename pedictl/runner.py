@@ -12,7 +12,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Callable
 
 import numpy as np
 
@@ -56,6 +55,7 @@ def run_trial(
     wall0 = time.perf_counter()
     truncated = False
     error: str | None = None
+    stopped: str | None = None
     loop_s = float("nan")
     perf = time.perf_counter
     try:
@@ -87,7 +87,9 @@ def run_trial(
         else:
             truncated = True
         loop_s = perf() - loop0
-    except (BackendError, OperatorStop) as exc:
+    except OperatorStop as exc:  # the operator ended it: truncated, not a harness error
+        stopped = f"operator stop: {exc}"
+    except BackendError as exc:
         error = f"{type(exc).__name__}: {exc}"
     duration = time.perf_counter() - wall0
     traj = rec.trajectory()
@@ -95,8 +97,8 @@ def run_trial(
     predictions = list(behavior.system.predictions)
     if error is not None:
         outcome, reason, metrics = Outcome.ERROR, error, {}
-        if isinstance(error, str) and error.startswith("OperatorStop"):
-            outcome = Outcome.TRUNCATED
+    elif stopped is not None:
+        outcome, reason, metrics = Outcome.TRUNCATED, stopped, {}
     else:
         j = behavior.judge(traj, transitions, predictions, truncated)
         outcome, reason, metrics = j.outcome, j.reason, j.metrics

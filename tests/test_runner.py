@@ -84,3 +84,16 @@ def test_interrupt_keeps_finished_trials_and_marks_the_run(tmp_path, fake_world,
     assert runs[-1].status == RunStatus.INTERRUPTED.value
     assert len(store.list_trials(run_id=runs[-1].id)) == 2
     store.close()
+
+
+def test_an_operator_stop_truncates_the_trial() -> None:
+    from robots.backend import OperatorStop
+
+    class Stopping(FakeBackend):
+        def step(self) -> None:
+            super().step()
+            if self.ticks == 10:
+                raise OperatorStop("e-stop pressed")
+
+    rec = run_trial(Stopping(), PushBehavior(goal_m=10.0), "push", 0, 1)
+    assert rec.outcome is Outcome.TRUNCATED and "e-stop" in rec.reason

@@ -12,13 +12,12 @@ masses, links, contact parameters and the motor model are the stock ones.
 
 from __future__ import annotations
 
-import hashlib
-import os
 import re
-import tempfile
 from pathlib import Path
 
 import pybullet_data
+
+from pedictl.tempfiles import write_once
 
 STOCK_URDF = Path(pybullet_data.getDataPath()) / "quadruped" / "minitaur.urdf"
 _TILT = re.compile(r'rpy="(-?)0\.0872665 0 0"')
@@ -38,12 +37,4 @@ def untilted_urdf_text(stock: Path = STOCK_URDF) -> str:
 
 def untilted_urdf_path(stock: Path = STOCK_URDF) -> Path:
     """Write (once per content) the untilted URDF in the temp directory and return its path."""
-    text = untilted_urdf_text(stock)
-    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
-    path = Path(tempfile.gettempdir()) / f"pedictl-minitaur-untilted-{digest}.urdf"
-    if not path.exists():
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".urdf.tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)  # atomic: concurrent runs never see half a file
-    return path
+    return write_once(untilted_urdf_text(stock), "pedictl-minitaur-untilted", ".urdf")
