@@ -64,10 +64,10 @@ class LegDriver:
         self.last: AllocationResult | None = None
         self.contact = (False, False)  # the contact set the last QP was given (front, rear)
         self.yaw_ref = 0.0
-        self._jt = [[[0.0, 0.0], [0.0, 0.0]] for _ in range(4)]
+        self._jt = [0.0] * 16  # the allocation's per-leg 2x2 torque maps, flattened
+        self._lo = [0.0] * 8  # motor torque bounds [N*m], allocation order
+        self._hi = [0.0] * 8
         self._tm: list[tuple[float, float, float, float]] = [(0.0, 0.0, 0.0, 0.0)] * 4  # per obs leg
-        self._lo = [[0.0, 0.0] for _ in range(4)]
-        self._hi = [[0.0, 0.0] for _ in range(4)]
 
     def reset(self, obs: Observation) -> None:
         self.allocator.reset()
@@ -103,14 +103,15 @@ class LegDriver:
         pf = (0.5 * (tp[0][0] + tp[2][0]) - o.x, 0.5 * (tp[0][2] + tp[2][2]) - o.z)
         pr = (0.5 * (tp[1][0] + tp[3][0]) - o.x, 0.5 * (tp[1][2] + tp[3][2]) - o.z)
         q, qd = o.q, o.qd
-        tm = self._tm
+        tm, jt, lo, hi = self._tm, self._jt, self._lo, self._hi
+        bounds = M.torque_bounds
         for k in range(4):
             li = _ALLOC_TO_OBS[k]
             t = tm[li] = K.torque_matrix(q[2 * li], q[2 * li + 1], C.LEG_SIDE[li], phi)
-            jt = self._jt[k]
-            jt[0][0], jt[0][1], jt[1][0], jt[1][1] = t
-            for j in range(2):
-                self._lo[k][j], self._hi[k][j] = M.torque_bounds(qd[2 * li + j])
+            # Flat, in the allocation's order: leg k's 2x2 row-major at 4k, bounds at 2k.
+            jt[4 * k], jt[4 * k + 1], jt[4 * k + 2], jt[4 * k + 3] = t
+            lo[2 * k], hi[2 * k] = bounds(qd[2 * li])
+            lo[2 * k + 1], hi[2 * k + 1] = bounds(qd[2 * li + 1])
         prob = AllocationProblem(
             wrench=wrench, p_front=pf, p_rear=pr, contact=(contact_front, contact_rear),
             jt=self._jt, tau_lo=self._lo, tau_hi=self._hi,

@@ -29,6 +29,7 @@ def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]
         ticks: list[np.ndarray] = []
         rtf, steps, wall, ok = [], 0, 0.0, 0
         bare_steps, bare_wall = 0, 0.0
+        ratios: list[float] = []
         for i in range(n_trials):
             seed = trial_seed(0, i)
             rec = run_trial(backend, case.make(), case.name, i, seed)
@@ -45,6 +46,9 @@ def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]
             rate = backend.bare_step_rate(raw)
             bare_steps += len(raw)
             bare_wall += len(raw) / rate
+            # Each trial against its own replay, measured back to back: the machine's speed
+            # drifts less within a pair than across the run.
+            ratios.append((len(traj) / rec.metrics["loop_s"]) / rate)
     finally:
         backend.close()
     bare = bare_steps / bare_wall
@@ -56,4 +60,5 @@ def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]
         "tick_p50_us": float(np.percentile(all_ticks, 50) * 1e6),
         "tick_p99_us": float(np.percentile(all_ticks, 99) * 1e6),
         "loop_steps_per_s": loop_rate, "bare_steps_per_s": bare, "ratio": loop_rate / bare,
+        "ratio_median_of_trials": statistics.median(ratios),
     }

@@ -172,7 +172,8 @@ def bench(n_trials: int, as_json: bool) -> None:
     c.print(f"  control-tick compute p50 / p99: {res['tick_p50_us']:.0f} / {res['tick_p99_us']:.0f} µs "
             f"(state read + controller + QP + record)")
     c.print(f"  trial loop {res['loop_steps_per_s']:.0f} steps/s vs bare stepping "
-            f"{res['bare_steps_per_s']:.0f} steps/s: ratio {res['ratio']:.2f}")
+            f"{res['bare_steps_per_s']:.0f} steps/s: ratio {res['ratio']:.2f} "
+            f"(median of per-trial ratios {res['ratio_median_of_trials']:.2f})")
     c.print(f"  successes: {res['successes']}/{n_trials}")
 
 

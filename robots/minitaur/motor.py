@@ -26,6 +26,8 @@ _DI = _I[1] - _I[0]
 _SLOPE = tuple((_T[k + 1] - _T[k]) / _DI for k in range(len(_T) - 1))
 _I_MAX = _I[-1]
 _T_MAX = _T[-1]
+# Below this speed full duty cycle drives >= 60 A either way, so the torque is the cap.
+_W_FULL = (_V - _I_MAX * _R) / _KT
 
 
 def _torque_of_current(i_abs: float) -> float:
@@ -68,6 +70,8 @@ def torque_bounds(omega: float) -> tuple[float, float]:
     """(lowest, highest) torque [N*m] the motor can give at speed omega [rad/s] (pwm -1, +1).
 
     The same as ``torque_from_pwm(-+1, omega)``, written out: it runs 8 times a tick."""
+    if -_W_FULL < omega < _W_FULL:  # both directions still draw >= 60 A: the flat top
+        return -_T_MAX, _T_MAX
     emf = _KT * omega
     v_hi = _V - emf
     v_lo = -_V - emf
