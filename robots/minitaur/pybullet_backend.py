@@ -176,7 +176,7 @@ class PybulletBackend(Backend):
         # Contact points exist only after collision detection: run it so the first
         # observation already reports the toes' contacts.
         pb.performCollisionDetection()
-        return self.read(forward_kinematics=True)
+        return self.read()
 
     def _place_objects(self, scene: Scene) -> None:
         self.placed = []
@@ -190,9 +190,9 @@ class PybulletBackend(Backend):
         self._obj_main = self.placed[0] if self.placed else None
 
     # -- per tick ----------------------------------------------------------------------
-    def read(self, forward_kinematics: bool = False) -> Observation:
-        """The observation, updated in place. Link frames are those of the last step
-        (stepSimulation updates them) unless ``forward_kinematics`` (after a reset)."""
+    def read(self) -> Observation:
+        """The observation, updated in place. Toe positions need a forward-kinematics pass:
+        without it pybullet returns the link frames from before the last step (~4 mm stale)."""
         rob, o = self._robot, self._obs
         o.t_s = self._t
         pos, orn = self._get_base_pose(rob)
@@ -210,8 +210,7 @@ class PybulletBackend(Backend):
             s = states[k]
             o.q[k] = dirs[k] * s[0]
             o.qd[k] = dirs[k] * s[1]
-        for li, ls in enumerate(self._get_link_states(rob, self._toe_link,
-                                                       computeForwardKinematics=int(forward_kinematics))):
+        for li, ls in enumerate(self._get_link_states(rob, self._toe_link, computeForwardKinematics=1)):
             (px, py, pz), (qx, qy, qz, qw) = ls[4], ls[5]
             tip = C.TOE_IN_LOWER_LEG[2]
             tp = o.toe_pos[li]
