@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 from controllers.allocation import AllocationProblem, AllocationResult, Allocator
 from robots.backend import Observation
@@ -88,6 +89,7 @@ class LegDriver:
         f_min: float | tuple[float, float] | None = None,
         yaw_pairs: tuple[bool, bool] = (True, True),
         swing_torques: bool = True,
+        legs: Any = None,
     ) -> AllocationResult:
         """Fill ``self.tau`` so the legs in contact produce ``wrench`` (F_x, F_z, M nose-up).
 
@@ -96,7 +98,8 @@ class LegDriver:
         the driver's per call, each one value or (front, rear): mu = 0 makes a pair push
         straight down (toes on a rolling object). ``yaw_pairs`` says which pairs may carry the
         left/right fore-aft shift that holds yaw (not toes on a rolling object: the shift
-        would turn it).
+        would turn it). ``legs`` (a robots.sagittal.SagittalState refreshed from ``o``) lends
+        its per-leg r, dr/dq and theta so they are not computed twice.
         """
         phi = o.phi
         tp = o.toe_pos
@@ -107,7 +110,10 @@ class LegDriver:
         bounds = M.torque_bounds
         for k in range(4):
             li = _ALLOC_TO_OBS[k]
-            t = tm[li] = K.torque_matrix(q[2 * li], q[2 * li + 1], C.LEG_SIDE[li], phi)
+            if legs is not None:
+                t = tm[li] = K.torque_matrix_polar(legs.r[li], legs.dr[li], legs.theta[li] + phi, C.LEG_SIDE[li])
+            else:
+                t = tm[li] = K.torque_matrix(q[2 * li], q[2 * li + 1], C.LEG_SIDE[li], phi)
             # Flat, in the allocation's order: leg k's 2x2 row-major at 4k, bounds at 2k.
             jt[4 * k], jt[4 * k + 1], jt[4 * k + 2], jt[4 * k + 3] = t
             lo[2 * k], hi[2 * k] = bounds(qd[2 * li])

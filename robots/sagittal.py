@@ -36,13 +36,17 @@ class SagittalState:
     # Per physical leg (FL, RL, FR, RR): extension [m] and body-frame angle [rad].
     r: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)
     theta: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)
+    dr: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)  # dr/dq_mean [m/rad]
 
     def update(self, o: Observation) -> "SagittalState":
         self.x, self.z, self.phi = o.x, o.z, o.phi
         self.xd, self.zd, self.phid = o.xd, o.zd, o.phid
         q = o.q
         for li in range(4):
-            self.r[li], self.theta[li] = K.leg_polar(q[2 * li], q[2 * li + 1], C.LEG_SIDE[li])
+            qm = 0.5 * (q[2 * li] + q[2 * li + 1])
+            self.r[li] = K.extension(qm)
+            self.dr[li] = K.extension_rate(qm)
+            self.theta[li] = C.LEG_SIDE[li] * 0.5 * (q[2 * li] - q[2 * li + 1])
         self.r_f = 0.5 * (self.r[0] + self.r[2])
         self.r_r = 0.5 * (self.r[1] + self.r[3])
         self.theta_f = 0.5 * (self.theta[0] + self.theta[2])

@@ -137,12 +137,12 @@ class DSGBehavior(Behavior):
         fx = C.MASS_KG * (-20.0 * s.xd)
         m = C.PITCH_INERTIA_KGM2 * (900.0 * (0.0 - s.phi) - 60.0 * s.phid)
         # The mode's contact set, not the sensors': all four toes are in stance in (1,1).
-        self.driver.stance(self.o, (fx, max(fz, 0.0), m), True, True)
+        self.driver.stance(self.o, (fx, max(fz, 0.0), m), True, True, legs=self.s)
 
     def _dsg(self, b: Any) -> None:
         s, p = self.s, self.p
         w = ft_wrench(s.phi, s.phid, s.xd, p.phi_target_rad, p.xd_target_mps, p.zdd_target_mps2, self.gains)
-        self.driver.stance(self.o, w, True, True)
+        self.driver.stance(self.o, w, True, True, legs=self.s)
 
     def release_until_liftoff(self, max_s: float = 0.03) -> bool:
         """After the guard the toes stay on the ground for a few ms: command no torque then,

@@ -111,7 +111,7 @@ class Hop(DSGBehavior):
         self._landed_r |= cr
         self.driver.stance(self.o, (fx, max(fz, 0.0), m), self._landed_f, self._landed_r,
                            swing_front=(p.flight_extension_m, p.flight_angle_front_rad),
-                           swing_rear=(p.flight_extension_m, p.flight_angle_rear_rad))
+                           swing_rear=(p.flight_extension_m, p.flight_angle_rear_rad), legs=self.s)
 
     def _still_margin(self, b: "Hop") -> float:
         o = self.o

@@ -92,6 +92,7 @@ class MountParams(TakeoffParams):
     squeeze_ramp_s: float = 0.1
     dss_kp_x: float = 25.0  # [1/s^2] COM to where the front pair carries squeeze_n
     dss_kd_x: float = 10.0  # [1/s]
+    dss_settle_s: float = 0.3  # the COM target follows the toes this long after the grasp closes
     held_body_speed_mps: float = 0.03  # body "still" for the grasp_held guard
     grasp_timeout_s: float = 3.0  # DSS without a held grasp ends here (judged a failure)
     flight_timeout_s: float = 0.8
@@ -267,7 +268,7 @@ class Mount(DSGBehavior):
         s, p = self.s, self.p
         w = self._stance_wrench(max(s.z, 0.16), s.phi)
         self.driver.stance(self.o, w, self._landed_f, self._landed_r, mu=(0.0, p.mu), yaw_pairs=(False, True),
-                           swing_rear=(p.rear_flight_extension_m, p.rear_flight_angle_rad), swing_torques=False)
+                           swing_rear=(p.rear_flight_extension_m, p.rear_flight_angle_rad), swing_torques=False, legs=self.s)
         if not self._landed_f:
             self._front_approach()
         if not self._landed_r:
@@ -290,6 +291,7 @@ class Mount(DSGBehavior):
     def _enter_dss(self, b: "Mount") -> None:
         o = self.o
         self._t_dss = self.t
+        self._x_hold: float | None = None
         self._still_since: float | None = None
         self._hold_x0: list[float | None] = [None, None]
         self._hold_prev: list[float] = [0.0, 0.0]
@@ -331,12 +333,16 @@ class Mount(DSGBehavior):
         f_front = self.driver.f_min_n + ramp * (p.squeeze_min_n - self.driver.f_min_n)
         # The squeeze is a share of the weight: put the COM where the front pair carries
         # squeeze_n with no net horizontal force (only the rear toes can push horizontally).
-        xf = 0.5 * (o.toe_pos[0][0] + o.toe_pos[2][0])
-        xr = 0.5 * (o.toe_pos[1][0] + o.toe_pos[3][0])
-        share = min(max(p.squeeze_n / (C.MASS_KG * G), 0.3), 0.7)
-        w = self._stance_wrench(self._z_hold, self._phi_hold, xr + share * (xf - xr))
+        # It follows the toes while the landing settles, then stays put: a target that kept
+        # following the front toes would let body and object creep away together.
+        if self.t - self._t_dss < p.dss_settle_s or self._x_hold is None:
+            xf = 0.5 * (o.toe_pos[0][0] + o.toe_pos[2][0])
+            xr = 0.5 * (o.toe_pos[1][0] + o.toe_pos[3][0])
+            share = min(max(p.squeeze_n / (C.MASS_KG * G), 0.3), 0.7)
+            self._x_hold = xr + share * (xf - xr)
+        w = self._stance_wrench(self._z_hold, self._phi_hold, self._x_hold)
         self.driver.stance(self.o, w, True, True, mu=(0.0, p.mu), f_min=(f_front, self.driver.f_min_n),
-                           yaw_pairs=(False, True))
+                           yaw_pairs=(False, True), legs=self.s)
         self._cage_hold()
 
     def _predict(self, b: "Mount") -> list[PredictionRecord]:

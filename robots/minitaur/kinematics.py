@@ -108,12 +108,18 @@ def motor_torques_for_force(
 
 def torque_matrix(q_l: float, q_r: float, side: int, phi: float) -> tuple[float, float, float, float]:
     """The 2x2 matrix T with (tau_L, tau_R) = T @ (fx, fz), row-major, for world-axis forces."""
-    j00, j01, j10, j11 = jacobian(q_l, q_r, side)
-    c, s = math.cos(phi), math.sin(phi)
-    # tau = -J^T R^T f; R^T = [[c, s], [-s, c]].
-    return (
-        -(j00 * c - j10 * s),
-        -(j00 * s + j10 * c),
-        -(j01 * c - j11 * s),
-        -(j01 * s + j11 * c),
-    )
+    qm = 0.5 * (q_l + q_r)
+    return torque_matrix_polar(extension(qm), extension_rate(qm), side * 0.5 * (q_l - q_r) + phi, side)
+
+
+def torque_matrix_polar(r: float, dr: float, theta_a: float, side: int) -> tuple[float, float, float, float]:
+    """:func:`torque_matrix` from the leg's extension r [m], dr/dq_mean [m/rad] and world
+    angle theta_a = theta + phi [rad] (what the sagittal state already holds).
+
+    In world axes the Jacobian's columns are 0.5 r' u +- 0.5 side r n with u = (sin th_a,
+    -cos th_a) and n = (cos th_a, sin th_a); T = -J_w^T.
+    """
+    st, ct = math.sin(theta_a), math.cos(theta_a)
+    ax, az = 0.5 * dr * st, -0.5 * dr * ct
+    bx, bz = 0.5 * side * r * ct, 0.5 * side * r * st
+    return -(ax + bx), -(az + bz), -(ax - bx), -(az - bz)
