@@ -1,6 +1,6 @@
 """``pedictl bench``: speed of the trial loop against bare stepping of the same world.
 
-Measured in one process, back to back: a few hop-level trials (with recording, the QP and
+Measured in one process, back to back, after one warm-up trial: a few hop-level trials (with recording, the QP and
 the motor model), then the same backend reset to each trial's start and stepped with that
 trial's recorded applied torques replayed open loop, with no reads and no controller: the
 same model, engine settings and a comparable motion and contact load. (Stepping with zero
@@ -30,6 +30,10 @@ def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]
         rtf, steps, wall, ok = [], 0, 0.0, 0
         bare_steps, bare_wall = 0, 0.0
         ratios: list[float] = []
+        cpu_ratios: list[float] = []
+        # One warm-up trial first, not counted: the first trial of a process runs ~1.7x
+        # slower (first solver set-up, imports finishing, cold caches).
+        run_trial(backend, case.make(), case.name, -1, trial_seed(0, n_trials))
         for i in range(n_trials):
             seed = trial_seed(0, i)
             rec = run_trial(backend, case.make(), case.name, i, seed)
@@ -43,12 +47,15 @@ def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]
             taus = np.stack([traj.get(n) for n in traj.names() if n.startswith("tau.")], axis=1)
             raw = [backend.raw_torques(row.tolist()) for row in taus.astype(float)]
             backend.reset(case.make().scene(np.random.default_rng(seed))[0])
-            rate = backend.bare_step_rate(raw)
+            rate, cpu_rate = backend.bare_step_rate(raw)
             bare_steps += len(raw)
             bare_wall += len(raw) / rate
             # Each trial against its own replay, measured back to back: the machine's speed
-            # drifts less within a pair than across the run.
+            # drifts less within a pair than across the run. CPU time (this process's) is
+            # the steadier measure on a shared machine: time the hypervisor or other jobs
+            # take is not counted against either side.
             ratios.append((len(traj) / rec.metrics["loop_s"]) / rate)
+            cpu_ratios.append((len(traj) / rec.metrics["loop_cpu_s"]) / cpu_rate)
     finally:
         backend.close()
     bare = bare_steps / bare_wall
@@ -61,4 +68,5 @@ def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]
         "tick_p99_us": float(np.percentile(all_ticks, 99) * 1e6),
         "loop_steps_per_s": loop_rate, "bare_steps_per_s": bare, "ratio": loop_rate / bare,
         "ratio_median_of_trials": statistics.median(ratios),
+        "cpu_ratio_median_of_trials": statistics.median(cpu_ratios),
     }

@@ -173,7 +173,8 @@ def bench(n_trials: int, as_json: bool) -> None:
             f"(state read + controller + QP + record)")
     c.print(f"  trial loop {res['loop_steps_per_s']:.0f} steps/s vs bare stepping "
             f"{res['bare_steps_per_s']:.0f} steps/s: ratio {res['ratio']:.2f} "
-            f"(median of per-trial ratios {res['ratio_median_of_trials']:.2f})")
+            f"(median of per-trial ratios {res['ratio_median_of_trials']:.2f}; "
+            f"in CPU time {res['cpu_ratio_median_of_trials']:.2f})")
     c.print(f"  successes: {res['successes']}/{n_trials}")
 
 

@@ -56,7 +56,7 @@ def run_trial(
     truncated = False
     error: str | None = None
     stopped: str | None = None
-    loop_s = float("nan")
+    loop_s = loop_cpu_s = float("nan")
     perf = time.perf_counter
     try:
         obs = backend.reset(scene)
@@ -64,7 +64,7 @@ def run_trial(
         behavior.reset(obs)
         driver = getattr(behavior, "driver", None)
         system = behavior.system
-        loop0 = perf()
+        loop0, cpu0 = perf(), time.process_time()
         for _tick in range(max_ticks):
             t0 = perf()
             obs = backend.read()
@@ -87,6 +87,7 @@ def run_trial(
         else:
             truncated = True
         loop_s = perf() - loop0
+        loop_cpu_s = time.process_time() - cpu0
     except OperatorStop as exc:  # the operator ended it: truncated, not a harness error
         stopped = f"operator stop: {exc}"
     except BackendError as exc:
@@ -103,6 +104,7 @@ def run_trial(
         j = behavior.judge(traj, transitions, predictions, truncated)
         outcome, reason, metrics = j.outcome, j.reason, j.metrics
     metrics.update(loop_metrics(traj, loop_s))
+    metrics["loop_cpu_s"] = float(loop_cpu_s)
     params = {**behavior.params(), "draws": draws, "engine": backend.engine_info(), **(extra_params or {})}
     return TrialRecord(
         case=case, backend=backend.name, index=index, seed=seed, outcome=outcome, reason=reason,

@@ -310,18 +310,20 @@ class PybulletBackend(Backend):
         """The engine handle, for tests and object placement (never for controllers)."""
         return self._pb
 
-    def bare_step_rate(self, raw_torques: Sequence[Sequence[float]]) -> float:
+    def bare_step_rate(self, raw_torques: Sequence[Sequence[float]]) -> tuple[float, float]:
         """Steps/s of this same world with no controller: the given per-step raw joint
         torques (e.g. a trial's recorded applied torques) are replayed open loop, so the
-        engine sees a comparable motion and contact load; no reads, no motor model."""
+        engine sees a comparable motion and contact load; no reads, no motor model.
+        Returns (per wall second, per CPU second of this process)."""
         rob, ids = self._robot, self._motor_ids
         set_motors, step_sim, ctrl = self._set_motors, self._step_sim, pybullet.TORQUE_CONTROL
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for raw in raw_torques:
             for _ in range(self._substeps):
                 set_motors(rob, ids, ctrl, forces=raw)
                 step_sim()
-        return len(raw_torques) / (time.perf_counter() - t0)
+        n = len(raw_torques)
+        return n / (time.perf_counter() - t0), n / max(time.process_time() - c0, 1e-9)
 
     def raw_torques(self, tau: Sequence[float]) -> list[float]:
         """Our-convention motor torques [N*m] -> pybullet's joint torques (direction signs)."""
