@@ -49,7 +49,7 @@ def _trial_line(rec: TrialRecord, tid: int) -> str:
 
 
 @cli.command()
-@click.argument("case", type=click.Choice(sorted(CASES)), default="hop-level")
+@click.argument("case", type=click.Choice(sorted(CASES)), default="hop-level", metavar="CASE")
 @click.option("--trials", "n_trials", type=click.IntRange(min=1), default=5, show_default=True,
               help="Number of trials.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
