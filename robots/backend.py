@@ -17,7 +17,6 @@ import abc
 import dataclasses
 from typing import Any, Sequence
 
-import numpy as np
 
 N_LEGS = 4
 N_MOTORS = 8
@@ -135,9 +134,3 @@ class Backend(abc.ABC):
 
     def close(self) -> None:
         """Release the world (disconnect the engine, close the link)."""
-
-
-
-def as_array(values: Sequence[float]) -> np.ndarray:
-    """Helper for tests: a float64 copy."""
-    return np.asarray(values, dtype=float)
