@@ -38,7 +38,7 @@ def base_channels() -> list[tuple[str, str, str]]:
     ch += [("other_ground_contact", "bool", "b1"), ("other_object_contact", "bool", "b1")]
     ch += [("obj_x", "m", "f8"), ("obj_y", "m", "f8"), ("obj_z", "m", "f4"), ("obj_yaw", "rad", "f8"),
            ("obj_xd", "m/s", "f4"), ("obj_yd", "m/s", "f4"), ("obj_yaw_rate", "rad/s", "f4"),
-           ("object_contact_links", "bitmask", "i8")]
+           ("object_contact_links", "bitmask", "i8"), ("ground_contact_links", "bitmask", "i8")]
     ch += [(n, "N", "f4") for n in ("f_fx", "f_fz", "f_rx", "f_rz")]
     ch += [("qp_contact_front", "bool", "b1"), ("qp_contact_rear", "bool", "b1")]
     ch += [("qp_status", "code", "i1"), ("qp_iter", "", "i2"), ("qp_time", "s", "f4")]
@@ -74,7 +74,7 @@ class Recorder:
         row += o.toe_object
         row += o.toe_object_fn
         row += (o.other_ground_contact, o.other_object_contact, o.obj_x, o.obj_y, o.obj_z, o.obj_yaw,
-                o.obj_xd, o.obj_yd, o.obj_yaw_rate, o.object_contact_links)
+                o.obj_xd, o.obj_yd, o.obj_yaw_rate, o.object_contact_links, o.ground_contact_links)
         row += f
         row += qp_contact
         row += (QP_STATUS_CODES.get(qp_status, 7), qp_iter, qp_time_s)

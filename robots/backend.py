@@ -76,6 +76,8 @@ class Observation:
     obj_yd: float = 0.0
     obj_yaw_rate: float = 0.0
     object_contact_links: int = 0
+    # Ground truth: bitmask of the robot links (other than the toes) touching the ground.
+    ground_contact_links: int = 0
 
 
 @dataclasses.dataclass

@@ -151,3 +151,12 @@ def test_ground_friction_reaches_the_world(backend) -> None:
     assert rec.params["ground_friction"] == 0.7
     dyn = backend.client().getDynamicsInfo(backend._plane, -1)
     assert dyn[1] == pytest.approx(0.7)  # lateral friction of the plane
+
+
+def test_a_body_link_on_the_ground_is_named(backend) -> None:
+    """A landing from too high with legs too soft ends with the chassis on the floor; the
+    judge names the links that touched."""
+    hop = get_case("hop-level").make({"stand_height_m": 0.05, "flight_extension_m": 0.1})
+    rec = run_trial(backend, hop, "hop-low", 0, 1)
+    assert rec.outcome is Outcome.FAILURE
+    assert "touched the ground" in rec.reason and "_link" in rec.reason

@@ -176,6 +176,12 @@ def touchdown_times(zd0: float, zr0: float, zf0: float, r_r: float, th_ar: float
     return t(zr0, r_r, th_ar, 0.0), t(zf0, r_f, th_af, l1)
 
 
+def link_names_in(mask: int, engine_info: dict[str, Any]) -> list[str]:
+    """Names of the robot links whose bits are set in a contact bitmask."""
+    names = {int(k): v for k, v in engine_info.get("contact_link_bits", {}).items()}
+    return [names.get(k, f"link {k}") for k in range(32) if mask >> k & 1]
+
+
 def first(mask: np.ndarray, start: int = 0) -> int | None:
     """Index of the first True at or after ``start`` (None if there is none)."""
     idx = np.flatnonzero(mask[start:])

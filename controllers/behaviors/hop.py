@@ -20,7 +20,7 @@ from controllers.anchor import LegDriver
 from controllers.behaviors.base import Judgement
 from controllers.behaviors.dsg import (
     DSGBehavior, TakeoffParams, clear_of_ground_tick, fill_touchdown_predictions, first, judge_takeoff,
-    predict_touchdown,
+    link_names_in, predict_touchdown,
 )
 from controllers.hybrid import HybridSystem, Mode, Transition
 from controllers.templates.floating_torso import FTGains
@@ -130,11 +130,12 @@ class Hop(DSGBehavior):
 
     def judge(self, traj: Trajectory, transitions: Sequence[TransitionRecord],
               predictions: Sequence[PredictionRecord], truncated: bool) -> Judgement:
-        return judge_leap_and_land(self.p, traj, transitions, predictions, truncated)
+        return judge_leap_and_land(self.p, traj, transitions, predictions, truncated, self.engine_info)
 
 
 def judge_leap_and_land(p: HopParams, traj: Trajectory, transitions: Sequence[TransitionRecord],
-                        predictions: Sequence[PredictionRecord], truncated: bool) -> Judgement:
+                        predictions: Sequence[PredictionRecord], truncated: bool,
+                        engine_info: dict | None = None) -> Judgement:
     """Success criteria of the hop, from ground-truth channels:
 
     1. guard (5) reached before lift-off (the physics' state at the guard tick is inside the
@@ -179,7 +180,9 @@ def judge_leap_and_land(p: HopParams, traj: Trajectory, transitions: Sequence[Tr
                                    first(ground[0] | ground[2], i_clear), i_td, metrics)
     other = traj.get("other_ground_contact") > 0
     if np.any(other):
-        reasons.append(f"a robot link other than a toe touched the ground at t = {t[int(np.flatnonzero(other)[0])]:.3f} s")
+        i = int(np.flatnonzero(other)[0])
+        links = link_names_in(int(traj.get("ground_contact_links")[i]), engine_info or {})
+        reasons.append(f"{', '.join(links) or 'a robot link other than a toe'} touched the ground at t = {t[i]:.3f} s")
     if truncated:
         reasons.insert(0, "time limit reached before the behavior ended")
         return Judgement(Outcome.TRUNCATED, reasons, metrics)

@@ -37,7 +37,7 @@ from controllers.anchor import LegDriver
 from controllers.behaviors.base import Judgement
 from controllers.behaviors.dsg import (
     DSGBehavior, TakeoffParams, clear_of_ground_tick, fill_touchdown_predictions, first, judge_takeoff,
-    predict_touchdown, tick_of,
+    link_names_in, predict_touchdown, tick_of,
 )
 from controllers.hybrid import HybridSystem, Mode, Transition
 from controllers.templates.floating_torso import FTGains
@@ -422,7 +422,7 @@ def judge_mount(b: Mount, traj: Trajectory, transitions: Sequence[TransitionReco
     bad = np.bitwise_and(mask, ~np.int64(front_toe_bits))
     if np.any(bad):
         i_bad = int(np.flatnonzero(bad)[0])
-        links = [names.get(k, f"link {k}") for k in range(32) if int(bad[i_bad]) >> k & 1]
+        links = link_names_in(int(bad[i_bad]), b.engine_info)
         reasons.append(f"before the grasp {', '.join(links)} touched the object at t = {t[i_bad]:.3f} s")
     # (d)
     roll = traj.get("roll")

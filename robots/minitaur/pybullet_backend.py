@@ -82,7 +82,6 @@ class PybulletBackend(Backend):
         self._pwm = [0.0] * 8
         self._raw = [0.0] * 8
         self._t = 0.0
-        self.last_other_ground_link: int | None = None
         self.placed: list[Any] = []
         self._obj_main: Any = None
         self._build_world()
@@ -226,7 +225,7 @@ class PybulletBackend(Backend):
             o.toe_object_fn[li] = 0.0
         o.other_ground_contact = False
         o.other_object_contact = False
-        mask = 0
+        mask = gmask = 0
         leg_of = self._lower_leg_of
         for c in self._get_contacts(bodyA=rob):
             link, body, fn = c[3], c[2], c[9]
@@ -234,7 +233,7 @@ class PybulletBackend(Backend):
             if body == self._plane:
                 if li is None:
                     o.other_ground_contact = True
-                    self.last_other_ground_link = link
+                    gmask |= 1 << (link if link >= 0 else 31)
                 else:
                     o.toe_ground[li] = True
                     o.toe_ground_fn[li] += fn
@@ -246,6 +245,7 @@ class PybulletBackend(Backend):
                     o.toe_object[li] = True
                     o.toe_object_fn[li] += fn
         o.object_contact_links = mask
+        o.ground_contact_links = gmask
         if self._obj_main is not None:
             st = self._obj_main.state()
             o.obj_x, o.obj_y, o.obj_z, o.obj_yaw = st.x, st.y, st.z, st.yaw
@@ -297,7 +297,7 @@ class PybulletBackend(Backend):
         }
 
     def link_names(self) -> dict[int, str]:
-        """Bit of ``Observation.object_contact_links`` -> robot link name."""
+        """Bit of ``Observation.object_contact_links`` / ``ground_contact_links`` -> link name."""
         n = self._pb.getNumJoints(self._robot)
         names = {i: self._pb.getJointInfo(self._robot, i)[12].decode() for i in range(n)}
         names[31] = "base_chassis_link"
