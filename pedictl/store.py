@@ -331,27 +331,15 @@ class TrialSummary:
 
 
 @dataclasses.dataclass
-class TrialDetail:
-    """Everything about one trial but its trajectory (see :meth:`Store.get_trajectory`)."""
+class TrialDetail(TrialSummary):
+    """Everything about one trial but its trajectory (see :meth:`Store.get_trajectory`):
+    its summary (``metrics`` all of them, NaN where a NaN was saved) and the rest."""
 
-    id: int
-    run_id: int
-    case: str
-    backend: str
-    idx: int
-    seed: int
-    outcome: Outcome
-    reason: str
-    started_at: float  # unix time [s]
-    duration_s: float  # wall time [s]
-    sim_time_s: float  # simulated time [s]
-    n_ticks: int
-    metrics: dict[str, float]  # NaN where a NaN was saved
-    params: dict[str, Any]
-    transitions: list[TransitionRecord]
-    predictions: list[PredictionRecord]
-    channels: list[dict[str, str]]  # [{name, unit, dtype}], empty if no trajectory
-    run: RunSummary
+    params: dict[str, Any] = dataclasses.field(default_factory=dict)
+    transitions: list[TransitionRecord] = dataclasses.field(default_factory=list)
+    predictions: list[PredictionRecord] = dataclasses.field(default_factory=list)
+    channels: list[dict[str, str]] = dataclasses.field(default_factory=list)  # [{name, unit, dtype}]
+    run: RunSummary | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON view; predictions gain ``error`` = actual - predicted (None if unknown)."""
@@ -362,19 +350,9 @@ class TrialDetail:
                 {**dataclasses.asdict(p), "predicted": _finite_or_none(p.predicted),
                  "actual": _finite_or_none(p.actual), "error": _finite_or_none(err)}
             )
-        return {
-            "id": self.id, "run_id": self.run_id, "case": self.case, "backend": self.backend,
-            "idx": self.idx, "seed": self.seed, "outcome": self.outcome.value,
-            "reason": self.reason, "started_at": self.started_at,
-            "duration_s": self.duration_s, "sim_time_s": self.sim_time_s,
-            "n_ticks": self.n_ticks,
-            "metrics": {k: _finite_or_none(v) for k, v in self.metrics.items()},
-            "params": self.params,
-            "transitions": [dataclasses.asdict(t) for t in self.transitions],
-            "predictions": preds,
-            "channels": self.channels,
-            "run": self.run.to_dict(),
-        }
+        d = super().to_dict()
+        d.update(predictions=preds, run=self.run.to_dict() if self.run else None)
+        return d
 
 
 @dataclasses.dataclass
@@ -884,13 +862,10 @@ class Store:
             ) or []
             n = s.scalar(sa.select(sa.func.count(TrialRow.id)).where(TrialRow.run_id == t.run_id))
             base = _trial_summary(t)
+            common = {f.name: getattr(base, f.name) for f in dataclasses.fields(TrialSummary)}
             return TrialDetail(
-                id=base.id, run_id=base.run_id, case=base.case, backend=base.backend,
-                idx=base.idx, seed=base.seed, outcome=base.outcome, reason=base.reason,
-                started_at=base.started_at, duration_s=base.duration_s,
-                sim_time_s=base.sim_time_s, n_ticks=base.n_ticks, metrics=metrics,
-                params=t.params, transitions=transitions, predictions=predictions,
-                channels=list(channels), run=_run_summary(t.run, n or 0),
+                **{**common, "metrics": metrics}, params=t.params, transitions=transitions,
+                predictions=predictions, channels=list(channels), run=_run_summary(t.run, n or 0),
             )
 
     def get_trajectory(self, trial_id: int) -> Trajectory:
