@@ -20,7 +20,7 @@ import dataclasses
 from collections import deque
 from typing import Any, Callable, Generic, Sequence, TypeVar
 
-from pedictl.records import PredictionRecord, TransitionRecord
+from controllers.records import PredictionRecord, TransitionRecord
 
 S = TypeVar("S")  # the per-tick state object the guards and controllers read
 

@@ -13,7 +13,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from controllers.hybrid import HybridSystem
-from pedictl.records import Outcome, PredictionRecord, TransitionRecord, Trajectory
+from controllers.records import Outcome, PredictionRecord, TransitionRecord, Trajectory
 from robots.backend import Observation, Scene
 
 

@@ -18,7 +18,7 @@ from controllers.anchor import LegDriver
 from controllers.behaviors.base import Behavior
 from controllers.hybrid import Mode, Transition
 from controllers.templates.floating_torso import FTGains, basin_margin, ft_wrench
-from pedictl.records import PredictionRecord, TransitionRecord, Trajectory
+from controllers.records import PredictionRecord, TransitionRecord, Trajectory
 from robots.backend import Observation
 from robots.minitaur import constants as C
 from robots.sagittal import SagittalState

@@ -24,7 +24,7 @@ from controllers.behaviors.dsg import (
 )
 from controllers.hybrid import HybridSystem, Mode, Transition
 from controllers.templates.floating_torso import FTGains
-from pedictl.records import Outcome, PredictionRecord, TransitionRecord, Trajectory
+from controllers.records import Outcome, PredictionRecord, TransitionRecord, Trajectory
 from robots.backend import Observation, Scene
 from robots.minitaur import constants as C
 

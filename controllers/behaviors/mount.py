@@ -44,7 +44,7 @@ from controllers.templates.floating_torso import FTGains
 from controllers.templates.pregrasp_cage import (
     PGCGains, approach_point, leg_pd_torques, leg_target_for_point, leg_target_rates, toe_in_cage,
 )
-from pedictl.records import Outcome, PredictionRecord, TransitionRecord, Trajectory
+from controllers.records import Outcome, PredictionRecord, TransitionRecord, Trajectory
 from robots.backend import Observation, Scene, SceneObject
 from robots.minitaur import constants as C
 
