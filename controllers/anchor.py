@@ -61,6 +61,7 @@ class LegDriver:
         self.lateral = lateral or LateralGains()
         self.posture = posture or PostureGains()
         self.tau = [0.0] * 8
+        self.wrench = (0.0, 0.0, 0.0)  # last commanded body wrench (F_x, F_z, M) [N, N, N*m]
         self.f = [0.0, 0.0, 0.0, 0.0]  # last allocated (f_fx, f_fz, f_rx, f_rz) [N]
         self.last: AllocationResult | None = None
         self.contact = (False, False)  # the contact set the last QP was given (front, rear)
@@ -125,6 +126,7 @@ class LegDriver:
         )
         res = self.allocator.solve(prob)
         self.last = res
+        self.wrench = wrench
         self.contact = (contact_front, contact_rear)
         f = res.f
         f0, f1, f2, f3 = float(f[0]), float(f[1]), float(f[2]), float(f[3])
@@ -180,6 +182,7 @@ class LegDriver:
                 self.hold_leg(o, li, r_front, th_a_front - phi)
             else:
                 self.hold_leg(o, li, r_rear, th_a_rear - phi)
+        self.wrench = (0.0, 0.0, 0.0)
         self.f = [0.0, 0.0, 0.0, 0.0]
         self.last = None
         self.contact = (False, False)

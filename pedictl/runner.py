@@ -21,6 +21,10 @@ from pedictl.records import Outcome, TrialRecord
 from robots.backend import Backend, BackendError, OperatorStop
 
 
+class NonFiniteState(RuntimeError):
+    """The state went NaN (a numeric blow-up in the world or the controller)."""
+
+
 def trial_seed(run_seed: int, index: int) -> int:
     """The seed of trial ``index`` of a run: independent streams via numpy's SeedSequence."""
     return int(np.random.SeedSequence([run_seed, index]).generate_state(1, dtype=np.uint64)[0] >> 1)
@@ -48,6 +52,7 @@ def run_trial(
     settings = settings or TrialSettings()
     rng = np.random.default_rng(seed)
     scene, draws = behavior.scene(rng)
+    scene.noise_seed = int(rng.integers(2**31))  # the backend's own noise, after the behavior's draws
     dt = backend.control_dt_s
     max_ticks = int(math.ceil(settings.max_time_s / dt)) + 1
     rec = Recorder(max_ticks, behavior.extra_channels())
@@ -65,14 +70,20 @@ def run_trial(
         driver = getattr(behavior, "driver", None)
         system = behavior.system
         loop0, cpu0 = perf(), time.process_time()
+        truth = backend.truth
+        no_wrench = (0.0, 0.0, 0.0)
         for _tick in range(max_ticks):
             t0 = perf()
             obs = backend.read()
+            tr = truth()
+            if obs.z != obs.z or tr.z != tr.z:  # NaN: the world or the estimate blew up
+                raise NonFiniteState(f"non-finite body state at t = {tr.t_s:.3f} s")
             tau_cmd = behavior.control(obs)
             tau = backend.apply(tau_cmd)
             res = driver.last if driver is not None else None
             rec.append(
-                obs,
+                obs, tr,
+                driver.wrench if driver is not None else no_wrench,
                 driver.f if driver is not None else [0.0] * 4,
                 driver.contact if driver is not None else (False, False),
                 res.status.value if res is not None else None,
@@ -90,7 +101,8 @@ def run_trial(
         loop_cpu_s = time.process_time() - cpu0
     except OperatorStop as exc:  # the operator ended it: truncated, not a harness error
         stopped = f"operator stop: {exc}"
-    except BackendError as exc:
+    except (BackendError, NonFiniteState, ArithmeticError, MemoryError) as exc:
+        # A failed world or a numeric blow-up ends this trial as an error; the campaign goes on.
         error = f"{type(exc).__name__}: {exc}"
     duration = time.perf_counter() - wall0
     traj = rec.trajectory()

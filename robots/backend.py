@@ -6,9 +6,10 @@ advances with the wall clock: its ``step`` waits for the robot's next state pack
 fail (link loss, a motor fault, the operator's stop), which it reports by raising
 :class:`BackendError` or :class:`OperatorStop`.
 
-Controllers see :class:`Observation`, filled in place each tick (no allocation in the loop).
-Judging uses ground truth, which on pybullet is the simulator's exact state (the observation
-has no noise model, so it *is* ground truth there) and on hardware comes from motion capture.
+Two streams come out of a backend each tick. :class:`Observation` is what the controller may
+read: what a real robot's encoders, IMU, contact sensing and state estimator give.
+:class:`Truth` is what only the recorder and the judges read: on pybullet the simulator's
+exact state, on hardware motion capture. Both are filled in place (no allocation in the loop).
 """
 
 from __future__ import annotations
@@ -32,11 +33,21 @@ class OperatorStop(RuntimeError):
 
 @dataclasses.dataclass
 class Observation:
-    """One tick of state, in SI units, world frame x forward, z up.
+    """What the controller may read at one tick: what a real robot's sensors and estimator give.
 
-    phi is the body pitch, positive nose-up (the paper's convention); roll and yaw are kept
-    for checks and the lateral correction. Leg order FL, RL, FR, RR; motor order as
-    :data:`robots.minitaur.constants.MOTOR_NAMES`.
+    SI units, world frame x forward, z up; phi is the body pitch, positive nose-up (the
+    paper's convention); roll and yaw are kept for the lateral correction. Leg order FL, RL,
+    FR, RR; motor order as :data:`robots.minitaur.constants.MOTOR_NAMES`.
+
+    * body pose and twist: the state estimate of the base link (its source is in the backend's
+      ``engine_info()["state_estimate"]``: pybullet exact or with noise; hardware the robot's
+      estimator or motion capture);
+    * joint encoders q, qd; IMU attitude and rates (phi, roll, yaw and their rates);
+    * toe positions: forward kinematics of the estimate and the encoders;
+    * toe contact sensing: a leg touches something (it cannot tell ground from object, nor
+      where on the lower leg the contact is).
+
+    Filled in place each tick (no allocation in the loop).
     """
 
     t_s: float = 0.0
@@ -57,17 +68,61 @@ class Observation:
     toe_pos: list[list[float]] = dataclasses.field(
         default_factory=lambda: [[0.0, 0.0, 0.0] for _ in range(N_LEGS)]
     )  # world [m]
-    toe_ground: list[bool] = dataclasses.field(default_factory=lambda: [False] * N_LEGS)
-    toe_ground_fn: list[float] = dataclasses.field(default_factory=lambda: [0.0] * N_LEGS)  # [N]
-    toe_object: list[bool] = dataclasses.field(default_factory=lambda: [False] * N_LEGS)
-    toe_object_fn: list[float] = dataclasses.field(default_factory=lambda: [0.0] * N_LEGS)  # [N]
-    # Ground truth only (never used by controllers): robot links other than the toes in
-    # contact with the ground / with an object this tick.
-    other_ground_contact: bool = False
-    other_object_contact: bool = False
-    # Ground truth of the scene's object (zeros without one): pose of its frame (origin on
-    # the floor under its centre) [m, rad] and twist [m/s, rad/s], and a bitmask of the robot
-    # links touching it (bit k: link k, bit 31: the base; names in engine_info()).
+    toe_contact: list[bool] = dataclasses.field(default_factory=lambda: [False] * N_LEGS)
+
+
+#: A contact on a lower leg counts as the toe *tip* when its point lies within this distance of
+#: the leg's distal end [m]; anywhere else on the 0.2 m shank it is a shank contact.
+TOE_TIP_RADIUS_M = 0.02
+
+
+@dataclasses.dataclass
+class Truth:
+    """Ground truth of one tick, for the recorder and the judges only (never the controller).
+
+    pybullet: the simulator's exact state. Hardware: motion capture (body and object poses) and
+    what can be derived from it; fields a backend cannot give stay NaN / False and are named in
+    its ``engine_info()["truth_missing"]``.
+
+    * body: the base link's true pose and twist [m, rad, m/s, rad/s];
+    * com_*: the whole robot's centre of mass and its velocity [m, m/s];
+    * toe_pos: true toe-tip positions [m];
+    * tip_ground / tip_object: the toe tip (a contact point within :data:`TOE_TIP_RADIUS_M` of
+      the lower leg's distal end) touches the ground / an object, with the normal force [N];
+    * ground_links / object_links: bitmask of the robot links touching the ground / an object
+      anywhere but at a toe tip (bit k: link k, bit 31: the base; names in
+      ``engine_info()["contact_link_bits"]``); a shank contact sets its lower leg's bit;
+    * obj_*: pose of the scene object's frame (origin on the floor under its centre) and twist.
+    """
+
+    t_s: float = 0.0
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    phi: float = 0.0
+    roll: float = 0.0
+    yaw: float = 0.0
+    xd: float = 0.0
+    yd: float = 0.0
+    zd: float = 0.0
+    phid: float = 0.0
+    roll_rate: float = 0.0
+    yaw_rate: float = 0.0
+    com_x: float = 0.0
+    com_y: float = 0.0
+    com_z: float = 0.0
+    com_xd: float = 0.0
+    com_yd: float = 0.0
+    com_zd: float = 0.0
+    toe_pos: list[list[float]] = dataclasses.field(
+        default_factory=lambda: [[0.0, 0.0, 0.0] for _ in range(N_LEGS)]
+    )
+    tip_ground: list[bool] = dataclasses.field(default_factory=lambda: [False] * N_LEGS)
+    tip_ground_fn: list[float] = dataclasses.field(default_factory=lambda: [0.0] * N_LEGS)
+    tip_object: list[bool] = dataclasses.field(default_factory=lambda: [False] * N_LEGS)
+    tip_object_fn: list[float] = dataclasses.field(default_factory=lambda: [0.0] * N_LEGS)
+    ground_links: int = 0
+    object_links: int = 0
     obj_x: float = 0.0
     obj_y: float = 0.0
     obj_z: float = 0.0
@@ -75,9 +130,6 @@ class Observation:
     obj_xd: float = 0.0
     obj_yd: float = 0.0
     obj_yaw_rate: float = 0.0
-    object_contact_links: int = 0
-    # Ground truth: bitmask of the robot links (other than the toes) touching the ground.
-    ground_contact_links: int = 0
 
 
 @dataclasses.dataclass
@@ -103,6 +155,8 @@ class Scene:
     start_yaw_rad: float = 0.0
     start_extension_m: float = 0.117
     start_leg_angle_rad: float = 0.0
+    #: Seeds the backend's own noise (state-estimate noise on pybullet) for this trial.
+    noise_seed: int = 0
     objects: list[SceneObject] = dataclasses.field(default_factory=list)
 
 
@@ -121,6 +175,11 @@ class Backend(abc.ABC):
     @abc.abstractmethod
     def read(self) -> Observation:
         """The current observation (the same object each call, updated in place)."""
+
+    @abc.abstractmethod
+    def truth(self) -> Truth:
+        """Ground truth of the current tick (the same object each call, updated in place);
+        called after :meth:`read` in the same tick."""
 
     @abc.abstractmethod
     def apply(self, tau_cmd: Sequence[float]) -> Sequence[float]:

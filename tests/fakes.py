@@ -9,7 +9,7 @@ import numpy as np
 from controllers.behaviors.base import Behavior, Judgement
 from controllers.hybrid import HybridSystem, Mode, Transition
 from pedictl.records import Outcome
-from robots.backend import Backend, BackendError, Observation, Scene
+from robots.backend import Backend, BackendError, Observation, Scene, Truth
 
 
 class FakeBackend(Backend):
@@ -25,11 +25,16 @@ class FakeBackend(Backend):
 
     def reset(self, scene: Scene) -> Observation:
         self.obs = Observation(x=scene.start_x_m)
+        self.tr = Truth()
         self.ticks = 0
-        return self.obs
+        return self.read()
 
     def read(self) -> Observation:
+        self.tr.t_s, self.tr.x, self.tr.xd = self.obs.t_s, self.obs.x, self.obs.xd
         return self.obs
+
+    def truth(self) -> Truth:
+        return self.tr
 
     def apply(self, tau_cmd: Sequence[float]) -> Sequence[float]:
         self._u = sum(tau_cmd) / len(tau_cmd)

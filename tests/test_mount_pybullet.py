@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from controllers.behaviors.mount import cage_flags
+from objects import load_object
 from pedictl.catalog import get_case
 from pedictl.records import Outcome
 from pedictl.runner import run_trial, trial_seed
@@ -36,7 +38,8 @@ def test_stool_mount_succeeds_and_records_the_object(backend) -> None:
     # Ground truth the judge used: the object barely moved, and both toes end in the cage.
     shift = np.hypot(tr.get("obj_x") - tr.get("obj_x")[0], tr.get("obj_y") - tr.get("obj_y")[0])
     assert shift.max() < 0.03
-    assert tr.get("cage.FL")[-1] == 1.0 and tr.get("cage.FR")[-1] == 1.0
+    cage = cage_flags(tr, load_object("stool").cage_region())
+    assert cage["FL"][-1] and cage["FR"][-1]
     assert rec.params["object"]["name"] == "stool" and rec.params["L"]["L1"] == pytest.approx(0.06)
     assert rec.params["standoff_m"] == pytest.approx(0.36)
     assert rec.metrics["object_shift_max_m"] == pytest.approx(shift.max())

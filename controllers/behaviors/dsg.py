@@ -112,8 +112,8 @@ class DSGBehavior(Behavior):
 
     # -- helpers --------------------------------------------------------------------------
     def _any_contact(self) -> bool:
-        g, k = self.o.toe_ground, self.o.toe_object
-        return g[0] or g[1] or g[2] or g[3] or k[0] or k[1] or k[2] or k[3]
+        c = self.o.toe_contact
+        return c[0] or c[1] or c[2] or c[3]
 
     def _airborne(self) -> bool:
         return not self._any_contact()
@@ -126,8 +126,8 @@ class DSGBehavior(Behavior):
 
     def _pair_contact(self) -> tuple[bool, bool]:
         """(front, rear): either toe of the pair touches the ground or an object."""
-        g, k = self.o.toe_ground, self.o.toe_object
-        return (g[0] or g[2] or k[0] or k[2]), (g[1] or g[3] or k[1] or k[3])
+        c = self.o.toe_contact
+        return (c[0] or c[2]), (c[1] or c[3])
 
     # -- mode controllers --------------------------------------------------------------
     def _crouch(self, b: Any) -> None:

@@ -178,7 +178,7 @@ def judge_leap_and_land(p: HopParams, traj: Trajectory, transitions: Sequence[Tr
         metrics["landing_x_m"] = float(traj.get("x")[-1])
         fill_touchdown_predictions(predictions, traj, first(ground[1] | ground[3], i_clear),
                                    first(ground[0] | ground[2], i_clear), i_td, metrics)
-    other = traj.get("other_ground_contact") > 0
+    other = traj.get("ground_contact_links") != 0
     if np.any(other):
         i = int(np.flatnonzero(other)[0])
         links = link_names_in(int(traj.get("ground_contact_links")[i]), engine_info or {})

@@ -192,18 +192,6 @@ class Mount(DSGBehavior):
         self._landed_f = self._landed_r = False
         self._cage_flags = [0.0, 0.0]
 
-    def extra_channels(self) -> list[tuple[str, str]]:
-        return [("cage.FL", "bool"), ("cage.FR", "bool")]
-
-    def extra_row(self) -> list[float]:
-        # Cage membership from the true object pose (recorded for the judge and plots).
-        o = self.o
-        pose = (o.obj_x, o.obj_y, o.obj_z, o.obj_yaw)
-        f = self._cage_flags
-        f[0] = float(o.toe_object[0] and toe_in_cage(o.toe_pos[0], pose, self.cage))
-        f[1] = float(o.toe_object[2] and toe_in_cage(o.toe_pos[2], pose, self.cage))
-        return f
-
     # -- geometry the controller plans with (object frame -> world, sensed placement) ----
     def _inner_face_x(self, y: float) -> float:
         """World x of the rim/lip's inner face at lateral offset y [m]."""
@@ -280,7 +268,7 @@ class Mount(DSGBehavior):
         grasp_hold_s (the robot's own view: body twist and toe contacts, not the object)."""
         o, p = self.o, self.p
         still = (math.sqrt(o.xd * o.xd + o.yd * o.yd + o.zd * o.zd) < p.held_body_speed_mps
-                 and o.toe_object[0] and o.toe_object[2])
+                 and o.toe_contact[0] and o.toe_contact[2])
         if not still:
             self._still_since = None
             return -1.0
@@ -366,6 +354,21 @@ class Mount(DSGBehavior):
                 "object_x_nominal_m": self.object_x_nominal()}
 
 
+def cage_flags(traj: Trajectory, region: Any) -> dict[str, np.ndarray]:
+    """Per tick, for each front toe: its tip touches the object inside the cage region (from
+    the recorded true toe positions and object pose)."""
+    ox, oy, oz, oyaw = (traj.get(k) for k in ("obj_x", "obj_y", "obj_z", "obj_yaw"))
+    out = {}
+    for a in ("FL", "FR"):
+        on = traj.get(f"toe_object.{a}").astype(bool)
+        tx, ty, tz = traj.get(f"toe_x.{a}"), traj.get(f"toe_y.{a}"), traj.get(f"toe_z.{a}")
+        flag = np.zeros(len(on), dtype=bool)
+        for i in np.flatnonzero(on):
+            flag[i] = toe_in_cage((tx[i], ty[i], tz[i]), (ox[i], oy[i], oz[i], oyaw[i]), region)
+        out[a] = flag
+    return out
+
+
 def draws_start(draws: dict[str, float]) -> dict[str, float]:
     """The start-state part of a trial's draws, as Scene keywords."""
     return {k: draws[k] for k in ("start_x_m", "start_pitch_rad", "start_yaw_rad", "start_extension_m")}
@@ -391,8 +394,8 @@ def judge_mount(b: Mount, traj: Trajectory, transitions: Sequence[TransitionReco
     i_lift = judge_takeoff(p, traj, transitions, reasons, metrics)  # (e)
     ground = {a: traj.get(f"toe_ground.{a}").astype(bool) for a in C.LEG_ABBREV}
     on_obj = {a: traj.get(f"toe_object.{a}").astype(bool) for a in C.LEG_ABBREV}
-    cage = {a: traj.get(f"cage.{a}") > 0.5 for a in ("FL", "FR")}
     ox, oy, oyaw = traj.get("obj_x"), traj.get("obj_y"), traj.get("obj_yaw")
+    cage = cage_flags(traj, b.cage)
     shift = np.hypot(ox - ox[0], oy - oy[0])
     turn = np.abs(np.remainder(oyaw - oyaw[0] + math.pi, 2 * math.pi) - math.pi)
     metrics["object_shift_max_m"] = float(shift.max())
@@ -454,7 +457,7 @@ def judge_mount(b: Mount, traj: Trajectory, transitions: Sequence[TransitionReco
         fill_touchdown_predictions(predictions, traj, rear_td, front_td, min(tds) if tds else None, metrics)
         if front_td is not None:
             metrics["front_touchdown_x_obj_m"] = float(0.5 * (traj.get("toe_x.FL")[front_td] + traj.get("toe_x.FR")[front_td]) - ox[front_td])
-    metrics["other_ground_contact_ticks"] = float((traj.get("other_ground_contact") > 0).sum())
+    metrics["other_ground_contact_ticks"] = float((traj.get("ground_contact_links") != 0).sum())
     if truncated:
         reasons.insert(0, "time limit reached before the behavior ended")
         return Judgement(Outcome.TRUNCATED, reasons, metrics)

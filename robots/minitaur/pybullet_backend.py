@@ -19,7 +19,9 @@ from typing import Any, Sequence
 import pybullet
 import pybullet_data
 
-from robots.backend import Backend, BackendError, Observation, Scene
+import numpy as np
+
+from robots.backend import TOE_TIP_RADIUS_M, Backend, BackendError, Observation, Scene, Truth
 from robots.minitaur import constants as C
 from robots.minitaur import kinematics as K
 from robots.minitaur import motor as M
@@ -62,7 +64,10 @@ class PybulletBackend(Backend):
         solver_iterations: int = 50,
         knee_constraint_force_n: float = 10000.0,
         untilted: bool = True,
+        estimate_noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
     ) -> None:
+        """``estimate_noise``: standard deviations of the state estimate's Gaussian noise
+        (position [m], velocity [m/s], attitude [rad], rates [rad/s]); zeros: exact."""
         if physics_hz % control_hz:
             raise ValueError("physics_hz must be an integer multiple of control_hz")
         self.control_dt_s = 1.0 / control_hz
@@ -75,6 +80,11 @@ class PybulletBackend(Backend):
         self._pb = Engine(pybullet.GUI if gui else pybullet.DIRECT)
         self._bind_hot_calls()
         self._obs = Observation()
+        self._truth = Truth()
+        if len(estimate_noise) != 4 or any(not (0.0 <= float(s) < 1.0) for s in estimate_noise):
+            raise ValueError("estimate_noise needs four standard deviations in [0, 1)")
+        self.estimate_noise = tuple(float(s) for s in estimate_noise)
+        self._noise: np.random.Generator | None = None
         self._robot = -1
         self._plane = -1
         self._object_ids: list[int] = []
@@ -130,12 +140,41 @@ class PybulletBackend(Backend):
                 C.KNEE_CONSTRAINT_POINT_RIGHT, C.KNEE_CONSTRAINT_POINT_LEFT,
             )
             pb.changeConstraint(cid, maxForce=self.knee_constraint_force_n)
+        self._mass_properties(links)
         free = self._motor_ids + [k for pair in self._knee_ids for k in pair]
         # Disable the default velocity motors once (a body id, not a joint id, goes first).
         pb.setJointMotorControlArray(
             rob, free, pybullet.VELOCITY_CONTROL, targetVelocities=[0.0] * len(free),
             forces=[0.0] * len(free),
         )
+
+    def _mass_properties(self, links: dict[str, int]) -> None:
+        """Masses of the 16 leg links and of the body-fixed rest (base, chassis, motors) with
+        the rest's COM offset in the base frame, for the whole-robot COM (truth)."""
+        pb, rob = self._pb, self._robot
+        pos, orn = pb.getBasePositionAndOrientation(rob)
+        inv_pos, inv_orn = pb.invertTransform(pos, orn)
+        self._leg_links: list[int] = []
+        self._leg_mass: list[float] = []
+        self._toe_slot: list[int] = []  # per leg link: its leg's index if its tip is the toe, else -1
+        toe_of = {idx: li for li, idx in enumerate(self._toe_link)}
+        fixed_m = pb.getDynamicsInfo(rob, -1)[0]
+        acc = [0.0, 0.0, 0.0]  # base COM at the base frame's origin (its inertial origin)
+        for name, idx in sorted(links.items(), key=lambda kv: kv[1]):
+            m = pb.getDynamicsInfo(rob, idx)[0]
+            if "_leg_" in name:
+                self._leg_links.append(idx)
+                self._leg_mass.append(m)
+                self._toe_slot.append(toe_of.get(idx, -1))
+                continue
+            com = pb.getLinkState(rob, idx, computeForwardKinematics=1)[0]
+            local, _ = pb.multiplyTransforms(inv_pos, inv_orn, com, [0, 0, 0, 1])
+            fixed_m += m
+            for k in range(3):
+                acc[k] += m * local[k]
+        self._fixed_mass = fixed_m
+        self._fixed_offset = tuple(a / fixed_m for a in acc) if fixed_m > 0 else (0.0, 0.0, 0.0)
+        self._total_mass = fixed_m + sum(self._leg_mass)
 
     def set_ground_friction(self, mu: float) -> None:
         """Lateral friction of the plane. Bullet multiplies the two bodies' coefficients and
@@ -172,6 +211,7 @@ class PybulletBackend(Backend):
         self._t = 0.0
         self._tau = [0.0] * 8
         self._pwm = [0.0] * 8
+        self._noise = np.random.default_rng(scene.noise_seed) if any(self.estimate_noise) else None
         # Contact points exist only after collision detection: run it so the first
         # observation already reports the toes' contacts.
         pb.performCollisionDetection()
@@ -190,67 +230,146 @@ class PybulletBackend(Backend):
 
     # -- per tick ----------------------------------------------------------------------
     def read(self) -> Observation:
-        """The observation, updated in place. Toe positions need a forward-kinematics pass:
-        without it pybullet returns the link frames from before the last step (~4 mm stale)."""
-        rob, o = self._robot, self._obs
-        o.t_s = self._t
+        """Query the world once for this tick; fill the truth and the observation in place.
+
+        Toe positions need a forward-kinematics pass: without it pybullet returns the link
+        frames from before the last step (~4 mm stale). The 16 leg links are read in one call,
+        with their velocities, for the toes and the whole-robot COM alike."""
+        rob, tr = self._robot, self._truth
+        tr.t_s = self._t
         pos, orn = self._get_base_pose(rob)
         lin, ang = self._get_base_vel(rob)
         roll, pitch, yaw = pybullet.getEulerFromQuaternion(orn)
-        o.x, o.y, o.z = pos
-        o.phi = -pitch  # pybullet's rotation about +y is nose-down
-        o.roll, o.yaw = roll, yaw
-        o.xd, o.yd, o.zd = lin
-        o.phid = -ang[1]
-        o.roll_rate, o.yaw_rate = ang[0], ang[2]
+        tr.x, tr.y, tr.z = pos
+        tr.phi = -pitch  # pybullet's rotation about +y is nose-down
+        tr.roll, tr.yaw = roll, yaw
+        tr.xd, tr.yd, tr.zd = lin
+        tr.phid = -ang[1]
+        tr.roll_rate, tr.yaw_rate = ang[0], ang[2]
+        o = self._obs
+        o.t_s = self._t
         states = self._get_joint_states(rob, self._motor_ids)
         dirs = C.MOTOR_DIRECTIONS
         for k in range(8):
             s = states[k]
             o.q[k] = dirs[k] * s[0]
             o.qd[k] = dirs[k] * s[1]
-        for li, ls in enumerate(self._get_link_states(rob, self._toe_link, computeForwardKinematics=1)):
-            (px, py, pz), (qx, qy, qz, qw) = ls[4], ls[5]
-            tip = C.TOE_IN_LOWER_LEG[2]
-            tp = o.toe_pos[li]
-            # Link z axis (third column of the rotation matrix) times the tip offset.
-            tp[0] = px + tip * 2.0 * (qx * qz + qw * qy)
-            # +7.5 mm in y: midway between the leg's two lower links (its R and L tips).
-            tp[1] = py + tip * 2.0 * (qy * qz - qw * qx) + 0.0075
-            tp[2] = pz + tip * (1.0 - 2.0 * (qx * qx + qy * qy))
-        for li in range(4):
-            o.toe_ground[li] = False
-            o.toe_ground_fn[li] = 0.0
-            o.toe_object[li] = False
-            o.toe_object_fn[li] = 0.0
-        o.other_ground_contact = False
-        o.other_object_contact = False
-        mask = gmask = 0
-        leg_of = self._lower_leg_of
-        for c in self._get_contacts(bodyA=rob):
-            link, body, fn = c[3], c[2], c[9]
-            li = leg_of.get(link)
-            if body == self._plane:
-                if li is None:
-                    o.other_ground_contact = True
-                    gmask |= 1 << (link if link >= 0 else 31)
-                else:
-                    o.toe_ground[li] = True
-                    o.toe_ground_fn[li] += fn
-            elif body != rob:
-                mask |= 1 << (link if link >= 0 else 31)
-                if li is None:
-                    o.other_object_contact = True
-                else:
-                    o.toe_object[li] = True
-                    o.toe_object_fn[li] += fn
-        o.object_contact_links = mask
-        o.ground_contact_links = gmask
+        # Whole-robot COM: the body-fixed links (base, chassis, motors) as one mass at a fixed
+        # offset in the base frame, plus the 16 leg links at their own COMs.
+        qx, qy, qz, qw = orn
+        ox, oy, oz = self._fixed_offset
+        # Rotate the body-fixed offset into the world (quaternion rotation, expanded).
+        wx = (1 - 2 * (qy * qy + qz * qz)) * ox + 2 * (qx * qy - qz * qw) * oy + 2 * (qx * qz + qy * qw) * oz
+        wy = 2 * (qx * qy + qz * qw) * ox + (1 - 2 * (qx * qx + qz * qz)) * oy + 2 * (qy * qz - qx * qw) * oz
+        wz = 2 * (qx * qz - qy * qw) * ox + 2 * (qy * qz + qx * qw) * oy + (1 - 2 * (qx * qx + qy * qy)) * oz
+        mf = self._fixed_mass
+        cx, cy, cz = mf * (pos[0] + wx), mf * (pos[1] + wy), mf * (pos[2] + wz)
+        # Velocity of the fixed part's COM: v + omega x offset.
+        cvx = mf * (lin[0] + ang[1] * wz - ang[2] * wy)
+        cvy = mf * (lin[1] + ang[2] * wx - ang[0] * wz)
+        cvz = mf * (lin[2] + ang[0] * wy - ang[1] * wx)
+        tip = C.TOE_IN_LOWER_LEG[2]
+        toe_slot = self._toe_slot
+        for j, ls in enumerate(self._get_link_states(rob, self._leg_links, computeLinkVelocity=1,
+                                                    computeForwardKinematics=1)):
+            m = self._leg_mass[j]
+            p, v = ls[0], ls[6]
+            cx += m * p[0]
+            cy += m * p[1]
+            cz += m * p[2]
+            cvx += m * v[0]
+            cvy += m * v[1]
+            cvz += m * v[2]
+            li = toe_slot[j]
+            if li >= 0:
+                (px, py, pz), (lx, ly, lz, lw) = ls[4], ls[5]
+                tp = tr.toe_pos[li]
+                # Link z axis (third column of the rotation matrix) times the tip offset.
+                tp[0] = px + tip * 2.0 * (lx * lz + lw * ly)
+                # +7.5 mm in y: midway between the leg's two lower links (its R and L tips).
+                tp[1] = py + tip * 2.0 * (ly * lz - lw * lx) + 0.0075
+                tp[2] = pz + tip * (1.0 - 2.0 * (lx * lx + ly * ly))
+        inv = 1.0 / self._total_mass
+        tr.com_x, tr.com_y, tr.com_z = cx * inv, cy * inv, cz * inv
+        tr.com_xd, tr.com_yd, tr.com_zd = cvx * inv, cvy * inv, cvz * inv
+        self._read_contacts()
         if self._obj_main is not None:
             st = self._obj_main.state()
-            o.obj_x, o.obj_y, o.obj_z, o.obj_yaw = st.x, st.y, st.z, st.yaw
-            o.obj_xd, o.obj_yd, o.obj_yaw_rate = st.xd, st.yd, st.yaw_rate
+            tr.obj_x, tr.obj_y, tr.obj_z, tr.obj_yaw = st.x, st.y, st.z, st.yaw
+            tr.obj_xd, tr.obj_yd, tr.obj_yaw_rate = st.xd, st.yd, st.yaw_rate
+        self._estimate()
         return o
+
+    def _read_contacts(self) -> None:
+        """Sort every contact of the robot: a toe tip (within TOE_TIP_RADIUS_M of its lower
+        leg's distal end) on the ground or an object, or another link (bitmask). The sensed
+        toe contact is any contact on the lower leg, as a robot's leg-force estimate gives."""
+        tr, o = self._truth, self._obs
+        for li in range(4):
+            tr.tip_ground[li] = tr.tip_object[li] = False
+            tr.tip_ground_fn[li] = tr.tip_object_fn[li] = 0.0
+            o.toe_contact[li] = False
+        omask = gmask = 0
+        leg_of, plane, rob = self._lower_leg_of, self._plane, self._robot
+        r2 = TOE_TIP_RADIUS_M * TOE_TIP_RADIUS_M
+        for c in self._get_contacts(bodyA=rob):
+            link, body, fn = c[3], c[2], c[9]
+            if body == rob:
+                continue
+            li = leg_of.get(link)
+            at_tip = False
+            if li is not None:
+                o.toe_contact[li] = True
+                pa, tp = c[5], tr.toe_pos[li]
+                dx, dy, dz = pa[0] - tp[0], pa[1] - tp[1], pa[2] - tp[2]
+                at_tip = dx * dx + dy * dy + dz * dz <= r2
+            if body == plane:
+                if at_tip:
+                    tr.tip_ground[li] = True
+                    tr.tip_ground_fn[li] += fn
+                else:
+                    gmask |= 1 << (link if link >= 0 else 31)
+            elif at_tip:
+                tr.tip_object[li] = True
+                tr.tip_object_fn[li] += fn
+            else:
+                omask |= 1 << (link if link >= 0 else 31)
+        tr.ground_links = gmask
+        tr.object_links = omask
+
+    def _estimate(self) -> None:
+        """The controller's body state: the truth, plus Gaussian noise when configured."""
+        tr, o = self._truth, self._obs
+        o.x, o.y, o.z, o.phi, o.roll, o.yaw = tr.x, tr.y, tr.z, tr.phi, tr.roll, tr.yaw
+        o.xd, o.yd, o.zd = tr.xd, tr.yd, tr.zd
+        o.phid, o.roll_rate, o.yaw_rate = tr.phid, tr.roll_rate, tr.yaw_rate
+        for li in range(4):
+            t, e = tr.toe_pos[li], o.toe_pos[li]
+            e[0], e[1], e[2] = t[0], t[1], t[2]
+        if self._noise is None:
+            return
+        sp, sv, sa, sr = self.estimate_noise
+        n = self._noise.standard_normal(11)
+        o.x += sp * n[0]
+        o.y += sp * n[1]
+        o.z += sp * n[2]
+        o.phi += sa * n[3]
+        o.roll += sa * n[4]
+        o.xd += sv * n[5]
+        o.yd += sv * n[6]
+        o.zd += sv * n[7]
+        o.phid += sr * n[8]
+        o.roll_rate += sr * n[9]
+        o.yaw_rate += sr * n[10]
+        # The toes are forward kinematics of the estimate: they move with its position error.
+        for li in range(4):
+            e = o.toe_pos[li]
+            e[0] += sp * n[0]
+            e[1] += sp * n[1]
+            e[2] += sp * n[2]
+
+    def truth(self) -> Truth:
+        return self._truth
 
     def apply(self, tau_cmd: Sequence[float]) -> Sequence[float]:
         # The driver turns each request into a duty cycle and holds it for the control
@@ -294,6 +413,10 @@ class PybulletBackend(Backend):
             "knee_constraint_force_n": self.knee_constraint_force_n,
             "urdf": "minitaur.urdf, side-chassis tilt removed" if self.untilted else "minitaur.urdf (stock)",
             "contact_link_bits": self.link_names(),
+            "state_estimate": ("exact (the simulator's base state)" if not any(self.estimate_noise) else
+                               "simulator state + Gaussian noise, sd (pos m, vel m/s, att rad, rate rad/s) = "
+                               + repr(self.estimate_noise)),
+            "toe_tip_radius_m": TOE_TIP_RADIUS_M,
         }
 
     def link_names(self) -> dict[int, str]:
