@@ -1,11 +1,13 @@
 """Anchoring templates in Minitaur: body wrench -> toe forces (QP) -> motor torques (J^T f).
 
-The templates ask for a body wrench in the sagittal plane; :class:`LegDriver` turns it into
+Templates return a :class:`controllers.commands.Command`; :meth:`LegDriver.execute` is the only
+writer of motor torques. A command's body wrench in the sagittal plane becomes
 forces at the front and rear virtual toes through the allocation QP, splits each virtual
 leg's force evenly between its left and right legs, adds a small roll/yaw correction that
 shifts vertical and fore-aft force between left and right (nothing in the sagittal templates
 holds roll or yaw), and maps each physical leg's force to its two motor torques
-(tau = -J^T f). Legs not in stance are servoed in joint space to a posture (r, theta).
+(tau = -J^T f). Legs not in stance follow their leg command: a joint-space posture hold, a
+leg-space P-D, an open-loop toe force, or a release.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ import math
 from typing import Any
 
 from controllers.allocation import AllocationProblem, AllocationResult, Allocator
+from controllers.commands import Command, LegPD, Posture, ToeForce
+from controllers.templates.pregrasp_cage import leg_pd_torques
 from robots.backend import Observation
 from robots.minitaur import constants as C
 from robots.minitaur import kinematics as K
@@ -77,31 +81,65 @@ class LegDriver:
         self.last = None
         self.f = [0.0, 0.0, 0.0, 0.0]
 
+    # -- the one entry point ------------------------------------------------------------
+    def execute(self, cmd: Command, o: Observation, legs: Any = None) -> list[float]:
+        """Turn one tick's :class:`Command` into the 8 motor torques (``self.tau``).
+
+        The stance wrench goes through the QP to the pairs in stance; every other leg follows
+        its leg command, or holds :data:`DEFAULT_SWING` if it has none; the cage-hold style
+        fore-aft forces are added at their toes last. What was asked is kept for the recorder:
+        ``wrench`` (commanded), ``f`` (allocated), ``contact`` (the QP's pairs), ``last``."""
+        st = cmd.stance
+        if st is not None:
+            self._stance(o, st.wrench, st.front, st.rear, st.mu, st.f_min, st.yaw_pairs, legs)
+            front, rear = st.front, st.rear
+        else:
+            self.wrench = (0.0, 0.0, 0.0)
+            self.f = [0.0, 0.0, 0.0, 0.0]
+            self.last = None
+            self.contact = (False, False)
+            front = rear = False
+        phi = o.phi
+        for li in range(4):
+            if (front and C.LEG_IS_FRONT[li]) or (rear and not C.LEG_IS_FRONT[li]):
+                continue
+            lc = cmd.legs.get(li)
+            if lc is None:
+                self.hold_leg(o, li, DEFAULT_SWING[0], DEFAULT_SWING[1] - phi)
+            elif isinstance(lc, Posture):
+                self.hold_leg(o, li, lc.r, lc.theta_a - phi)
+            elif isinstance(lc, LegPD):
+                k = 2 * li
+                self.tau[k], self.tau[k + 1] = leg_pd_torques(
+                    o.q[k], o.q[k + 1], o.qd[k], o.qd[k + 1], C.LEG_SIDE[li], lc.r, lc.theta, lc.gains, lc.rd, lc.thd)
+            elif isinstance(lc, ToeForce):
+                t00, t01, t10, t11 = K.torque_matrix(o.q[2 * li], o.q[2 * li + 1], C.LEG_SIDE[li], phi)
+                self.tau[2 * li] = t00 * lc.fx + t01 * lc.fz
+                self.tau[2 * li + 1] = t10 * lc.fx + t11 * lc.fz
+            else:  # Release
+                self.tau[2 * li] = self.tau[2 * li + 1] = 0.0
+        for li, fx in cmd.toe_fx.items():
+            t00, t01, t10, t11 = self._tm[li]
+            self.tau[2 * li] += t00 * fx
+            self.tau[2 * li + 1] += t10 * fx
+        return self.tau
+
     # -- stance through the QP --------------------------------------------------------
-    def stance(
+    def _stance(
         self,
         o: Observation,
         wrench: tuple[float, float, float],
         contact_front: bool,
         contact_rear: bool,
-        swing_front: tuple[float, float] | None = None,
-        swing_rear: tuple[float, float] | None = None,
-        mu: float | tuple[float, float] | None = None,
-        f_min: float | tuple[float, float] | None = None,
-        yaw_pairs: tuple[bool, bool] = (True, True),
-        swing_torques: bool = True,
-        legs: Any = None,
+        mu: float | tuple[float, float] | None,
+        f_min: float | tuple[float, float] | None,
+        yaw_pairs: tuple[bool, bool],
+        legs: Any,
     ) -> AllocationResult:
-        """Fill ``self.tau`` so the legs in contact produce ``wrench`` (F_x, F_z, M nose-up).
+        """Fill ``self.tau`` of the stance legs so they produce ``wrench`` (F_x, F_z, M nose-up).
 
-        A virtual leg not in contact is held at its swing posture (r [m], world angle [rad])
-        unless ``swing_torques`` is False (the caller commands it). ``mu`` and ``f_min`` override
-        the driver's per call, each one value or (front, rear): mu = 0 makes a pair push
-        straight down (toes on a rolling object). ``yaw_pairs`` says which pairs may carry the
-        left/right fore-aft shift that holds yaw (not toes on a rolling object: the shift
-        would turn it). ``legs`` (a robots.sagittal.SagittalState refreshed from ``o``) lends
-        its per-leg r, dr/dq and theta so they are not computed twice.
-        """
+        ``legs`` (a robots.sagittal.SagittalState refreshed from ``o``) lends its per-leg r,
+        dr/dq and theta so they are not computed twice."""
         phi = o.phi
         tp = o.toe_pos
         pf = (0.5 * (tp[0][0] + tp[2][0]) - o.x, 0.5 * (tp[0][2] + tp[2][2]) - o.z)
@@ -146,12 +184,6 @@ class LegDriver:
         for li in range(4):
             front = C.LEG_IS_FRONT[li]
             if (front and not contact_front) or (not front and not contact_rear):
-                if not swing_torques:
-                    continue
-                swing = swing_front if front else swing_rear
-                if swing is None:
-                    swing = DEFAULT_SWING
-                self.hold_leg(o, li, swing[0], swing[1] - phi)
                 continue
             side = C.LEG_SIDE[li]
             fx = 0.5 * (f0 if front else f2) + (side * dx if yaw_pairs[0 if front else 1] else 0.0)
@@ -173,16 +205,3 @@ class LegDriver:
         k = 2 * li
         self.tau[k] = g.kp * (ql - o.q[k]) - g.kd * o.qd[k]
         self.tau[k + 1] = g.kp * (qr - o.q[k + 1]) - g.kd * o.qd[k + 1]
-
-    def hold_posture(self, o: Observation, r_front: float, th_a_front: float, r_rear: float, th_a_rear: float) -> None:
-        """All four legs to (r, world angle) postures; clears the recorded forces (flight)."""
-        phi = o.phi
-        for li in range(4):
-            if C.LEG_IS_FRONT[li]:
-                self.hold_leg(o, li, r_front, th_a_front - phi)
-            else:
-                self.hold_leg(o, li, r_rear, th_a_rear - phi)
-        self.wrench = (0.0, 0.0, 0.0)
-        self.f = [0.0, 0.0, 0.0, 0.0]
-        self.last = None
-        self.contact = (False, False)

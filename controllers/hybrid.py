@@ -1,28 +1,32 @@
 """Hybrid dynamical systems H = (J, Gamma, D, F, G, R) of the paper's section 3.1.
 
-* J, the vertices: named :class:`Mode` objects, each with its controller (F, the closed-loop
-  dynamics it imposes) and its contact label in the ground reaction complex, e.g. "(1,1)".
+* J, the vertices: :class:`Mode` objects, each with its contact label in the ground reaction
+  complex, e.g. "(1,1)", and its templates (F: the closed-loop dynamics the mode imposes, as
+  the parallel composition of the templates' commands).
 * Gamma, the edges: :class:`Transition` objects from one mode to another.
-* G, the guards: named functions of the tick's state returning a signed margin; the edge
-  fires on the first tick its margin is > 0 (a witness function in Drake's sense).
+* G, the guards: :class:`controllers.guards.Guard` objects, signed margins of the tick's state;
+  an edge fires on the first tick its guard fires (a witness function in Drake's sense).
 * R, the reset maps: the physics applies the real reset; where the paper gives one as a
-  formula (eqs. 6-7, 14, 17) the edge carries a ``predict`` function that records the
-  paper's prediction at the crossing, so the runner can store it beside what happened.
+  formula (eqs. 6-7, 14, 17) the edge carries a :class:`controllers.predictions.Prediction`
+  that is recorded at the crossing, for the judge to set beside what happened.
 
-The current mode is stored, never re-derived from the state. The graph is validated when
-built: an edge naming an unknown mode, a mode unreachable from the initial one, or a
-non-terminal mode with no way out is an error.
+Every tick gets one :class:`Tick` context (as dm_control passes ``physics`` into every Task
+call): the observation, the sagittal state, the time and the time in mode. Per-mode memory
+lives in the guards and templates that own it; they are reset on entry to their mode.
+
+The current mode is stored, never re-derived from the state. The graph is validated when built:
+an edge naming an unknown mode, a mode unreachable from the initial one, or a non-terminal mode
+with no way out is an error.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections import deque
-from typing import Any, Callable, Generic, Sequence, TypeVar
+from typing import Any, Callable, Protocol, Sequence
 
+from controllers.commands import Command, merge
 from controllers.records import PredictionRecord, TransitionRecord
-
-S = TypeVar("S")  # the per-tick state object the guards and controllers read
 
 
 class HybridGraphError(ValueError):
@@ -30,45 +34,79 @@ class HybridGraphError(ValueError):
 
 
 @dataclasses.dataclass
-class Mode(Generic[S]):
-    """A vertex of the graph: its name, contact label, controller and optional entry hook."""
+class Tick:
+    """The per-tick context handed to every guard, template and prediction.
+
+    o: the observation (robots.backend.Observation); s: the sagittal state refreshed from it
+    (robots.sagittal.SagittalState); t: time [s]; t_mode: time since entering the current mode
+    [s]; landed: (front, rear) pairs whose toes have touched something since entering the
+    current mode (contacts chatter on landing: a pair that touched down stays landed)."""
+
+    o: Any = None
+    s: Any = None
+    t: float = 0.0
+    t_mode: float = 0.0
+    landed: list[bool] = dataclasses.field(default_factory=lambda: [False, False])
+
+
+class Template(Protocol):
+    """A template maps the tick's state to a command (see controllers.commands)."""
 
     name: str
-    contact: str
-    controller: Callable[[S], None]
-    on_enter: Callable[[S], None] | None = None
-    terminal: bool = False
-    description: str = ""
+
+    def command(self, k: Tick) -> Command: ...
 
 
 @dataclasses.dataclass
-class Transition(Generic[S]):
-    """An edge src -> dst with its guard (margin > 0 fires) and an optional reset prediction."""
+class Mode:
+    """A vertex of the graph: name, contact label, templates composed in parallel."""
+
+    name: str
+    contact: str
+    templates: Sequence[Any] = ()
+    terminal: bool = False
+    description: str = ""
+
+    def enter(self, k: Tick) -> None:
+        for tpl in self.templates:
+            reset = getattr(tpl, "reset", None)
+            if reset is not None:
+                reset(k)
+
+    def command(self, k: Tick) -> Command:
+        return merge([tpl.command(k) for tpl in self.templates])
+
+
+@dataclasses.dataclass
+class Transition:
+    """An edge src -> dst with its guard and an optional reset-map prediction."""
 
     src: str
     dst: str
-    guard_name: str
-    guard: Callable[[S], float]
-    predict: Callable[[S], Sequence[PredictionRecord]] | None = None
+    guard: Any  # controllers.guards.Guard
+    prediction: Any = None  # controllers.predictions.Prediction
+
+    @property
+    def guard_name(self) -> str:
+        return self.guard.name
 
 
-class HybridSystem(Generic[S]):
+class HybridSystem:
     """Executes a mode graph one tick at a time and keeps its history."""
 
     def __init__(
         self,
-        modes: Sequence[Mode[S]],
-        transitions: Sequence[Transition[S]],
+        modes: Sequence[Mode],
+        transitions: Sequence[Transition],
         initial: str,
-        snapshot: Callable[[S], dict[str, float]] | None = None,
-        clock: Callable[[S], float] | None = None,
+        snapshot: Callable[[Tick], dict[str, float]] | None = None,
     ) -> None:
         self.modes = {m.name: m for m in modes}
         if len(self.modes) != len(modes):
             raise HybridGraphError("duplicate mode names")
         if initial not in self.modes:
             raise HybridGraphError(f"initial mode {initial!r} is not a mode")
-        self.edges: dict[str, list[Transition[S]]] = {name: [] for name in self.modes}
+        self.edges: dict[str, list[Transition]] = {name: [] for name in self.modes}
         for e in transitions:
             for end in (e.src, e.dst):
                 if end not in self.modes:
@@ -91,8 +129,9 @@ class HybridSystem(Generic[S]):
                 raise HybridGraphError(f"non-terminal mode {name!r} has no outgoing transition")
         self.initial = initial
         self.mode_names = list(self.modes)  # stable index for recording
-        self._snapshot = snapshot or (lambda s: {})
-        self._clock = clock or (lambda s: float(getattr(s, "t", 0.0)))
+        self._index = {n: i for i, n in enumerate(self.mode_names)}
+        self._snapshot = snapshot or (lambda k: {})
+        self.tick = Tick()
         self.reset()
 
     def reset(self) -> None:
@@ -104,49 +143,58 @@ class HybridSystem(Generic[S]):
 
     @property
     def mode_index(self) -> int:
-        return self.mode_names.index(self.current.name)
+        return self._index[self.current.name]
 
     @property
     def done(self) -> bool:
         return self.current.terminal
 
-    def step(self, s: S) -> TransitionRecord | None:
-        """Evaluate the current mode's guards, switch if one fires, run the mode's controller.
+    def _enter(self, mode: Mode, k: Tick) -> None:
+        self.current = mode
+        self.entered_at = k.t
+        k.t_mode = 0.0
+        k.landed[0] = k.landed[1] = False
+        for e in self.edges[mode.name]:
+            e.guard.reset(k)
+        mode.enter(k)
+
+    def step(self, o: Any, s: Any, t: float) -> Command:
+        """One tick: update the context, evaluate the current mode's guards in order, switch on
+        the first that fires, and return the (new) mode's command.
 
         At most one transition per tick: the state changes only through the physics, so a
-        chain of instantaneous switches would be decided on stale data.
-        """
-        fired: TransitionRecord | None = None
+        chain of instantaneous switches would be decided on stale data."""
+        k = self.tick
+        k.o, k.s, k.t = o, s, t
         if not self._started:
             self._started = True
-            self.entered_at = self._clock(s)
-            if self.current.on_enter:
-                self.current.on_enter(s)
+            self._enter(self.current, k)
+        k.t_mode = t - self.entered_at
+        c = o.toe_contact
+        k.landed[0] = k.landed[0] or c[0] or c[2]
+        k.landed[1] = k.landed[1] or c[1] or c[3]
         for e in self.edges[self.current.name]:
-            if e.guard(s) > 0.0:
-                t = self._clock(s)
-                fired = TransitionRecord(t, e.src, e.dst, e.guard_name, self._snapshot(s))
-                self.transitions.append(fired)
-                if e.predict is not None:
-                    self.predictions.extend(e.predict(s))
-                self.current = self.modes[e.dst]
-                self.entered_at = t
-                if self.current.on_enter:
-                    self.current.on_enter(s)
+            if e.guard.fires(k):
+                self.transitions.append(TransitionRecord(t, e.src, e.dst, e.guard_name, self._snapshot(k)))
+                if e.prediction is not None:
+                    self.predictions.extend(e.prediction.predict(k))
+                self._enter(self.modes[e.dst], k)
+                k.landed[0] = c[0] or c[2]
+                k.landed[1] = c[1] or c[3]
                 break
-        self.current.controller(s)
-        return fired
-
-    def time_in_mode(self, s: S) -> float:
-        return self._clock(s) - self.entered_at
+        return self.current.command(k)
 
     def describe(self) -> dict[str, Any]:
         """The graph as plain data (recorded with each run)."""
         return {
             "initial": self.initial,
-            "modes": {n: {"contact": m.contact, "terminal": m.terminal} for n, m in self.modes.items()},
+            "modes": {n: {"contact": m.contact, "terminal": m.terminal,
+                          "templates": [getattr(t, "name", type(t).__name__) for t in m.templates],
+                          "description": m.description}
+                      for n, m in self.modes.items()},
             "transitions": [
-                {"src": e.src, "dst": e.dst, "guard": e.guard_name}
+                {"src": e.src, "dst": e.dst, "guard": e.guard_name,
+                 **({"prediction": e.prediction.name} if e.prediction is not None else {})}
                 for es in self.edges.values()
                 for e in es
             ],

@@ -10,6 +10,8 @@ import dataclasses
 from typing import Any, Callable
 
 from controllers.behaviors.base import Behavior
+from controllers.behaviors import hop as hop_module
+from controllers.behaviors import mount as mount_module
 from controllers.behaviors.hop import Hop, HopParams
 from controllers.behaviors.mount import Mount, MountParams
 
@@ -42,11 +44,16 @@ class Case:
     description: str
     make: Callable[..., Behavior]
     params: dict[str, Any]
+    #: Names that were (or look like) parameters but are success criteria of the behavior.
+    criteria: dict[str, str] = dataclasses.field(default_factory=dict)
 
     def resolve(self, overrides: dict[str, str] | None = None) -> dict[str, Any]:
         """The case's parameters with ``overrides`` (text values, as typed) applied."""
         out = dict(self.params)
         for key, text in (overrides or {}).items():
+            if key in self.criteria:
+                raise BadOverride(f"{key} is part of the success criterion {self.criteria[key]!r} of {self.name}; "
+                                  "criteria are fixed per behavior version and cannot be set")
             if key not in out:
                 raise BadOverride(f"{self.name} has no parameter {key!r}; parameters: {', '.join(sorted(out))}")
             kind = type(out[key])
@@ -77,7 +84,7 @@ def _hop(name: str, description: str, **targets: float) -> Case:
     def make(overrides: dict[str, Any] | None = None) -> Behavior:
         return Hop(HopParams(**{**params, **(overrides or {})}))
 
-    return Case(name, description, make, params)
+    return Case(name, description, make, params, hop_module.CRITERION_KEYS)
 
 
 def _mount(name: str, description: str, object_name: str, **targets: float) -> Case:
@@ -90,7 +97,7 @@ def _mount(name: str, description: str, object_name: str, **targets: float) -> C
         spec = load_object(merged.pop("object"))
         return Mount(MountParams(**merged), spec)
 
-    return Case(name, description, make, params)
+    return Case(name, description, make, params, mount_module.CRITERION_KEYS)
 
 
 CASES: dict[str, Case] = {
@@ -105,7 +112,7 @@ CASES: dict[str, Case] = {
         # z_ddot* = 15 m/s^2: the stroke (crouch 0.117 m to ~0.29 m) is too short for
         # z_dot* = 2.0 m/s at the default 13 m/s^2.
         _hop("hop-high", "DSG leap to (1.1 m/s, 2.0 m/s, 0) and land (the leap's hardest take-off)",
-             xd_target_mps=1.1, zd_target_mps=2.0, phi_target_rad=0.0, zdd_target_mps2=15.0),
+             xd_target_mps=1.1, zd_target_mps=2.0, phi_target_rad=0.0, zdd_target_mps2=16.0),
         _mount("mount-stool-level", "leap the front toes into the stool's basin, (0.65 m/s, 1.5 m/s, 0)",
                "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.0),
         _mount("mount-stool-pitch", "leap into the stool's basin, (0.65 m/s, 1.5 m/s, +0.2 rad)",

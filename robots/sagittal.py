@@ -15,6 +15,11 @@ from robots.backend import Observation
 from robots.minitaur import constants as C
 from robots.minitaur import kinematics as K
 
+#: Mass of one leg's four links [kg] and where, along the leg axis, their COM sits as a
+#: multiple of -l1 cos q_m (measured on minitaur.urdf: upper links 0.52 l1, lower links l1).
+LEG_MASS_KG = 0.2
+LEG_COM_K = 0.76
+
 FRONT_LEGS = (0, 2)  # FL, FR in observation leg order
 REAR_LEGS = (1, 3)  # RL, RR
 
@@ -37,6 +42,12 @@ class SagittalState:
     r: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)
     theta: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)
     dr: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)  # dr/dq_mean [m/rad]
+    # The whole robot's COM and its velocity, estimated from the body state, the encoders and
+    # the link masses [m, m/s] (the templates' state: the paper's x, z are the COM's).
+    com_x: float = 0.0
+    com_z: float = 0.0
+    com_xd: float = 0.0
+    com_zd: float = 0.0
 
     def update(self, o: Observation) -> "SagittalState":
         self.x, self.z, self.phi = o.x, o.z, o.phi
@@ -47,11 +58,42 @@ class SagittalState:
             self.r[li] = K.extension(qm)
             self.dr[li] = K.extension_rate(qm)
             self.theta[li] = C.LEG_SIDE[li] * 0.5 * (q[2 * li] - q[2 * li + 1])
+        self._com(o)
         self.r_f = 0.5 * (self.r[0] + self.r[2])
         self.r_r = 0.5 * (self.r[1] + self.r[3])
         self.theta_f = 0.5 * (self.theta[0] + self.theta[2])
         self.theta_r = 0.5 * (self.theta[1] + self.theta[3])
         return self
+
+    def _com(self, o: Observation) -> None:
+        """Whole-robot COM from the base state and the leg kinematics.
+
+        The body-fixed links (base, chassis, motors; 5.2 kg) have their COM at the base origin.
+        Each leg's four links (0.2 kg) sit, averaged over the leg's two sides, on the leg axis:
+        the upper links' COMs at 0.52 l1 and the lower links' (at their knee frames) at l1 from
+        the hip, both at the half-opening gamma = pi - q_m from the axis, so the pair averages to
+        c = -LEG_COM_K l1 cos q_m along u = (sin theta_a, -cos theta_a). The hips' offsets cancel
+        over the four legs, so COM = base + (m_leg / M) sum_legs c u."""
+        phi, phid = o.phi, o.phid
+        q, qd = o.q, o.qd
+        sx = sz = svx = svz = 0.0
+        kl = LEG_COM_K * C.UPPER_LEG_M
+        for li in range(4):
+            qm = 0.5 * (q[2 * li] + q[2 * li + 1])
+            qmd = 0.5 * (qd[2 * li] + qd[2 * li + 1])
+            side = C.LEG_SIDE[li]
+            th_a = side * 0.5 * (q[2 * li] - q[2 * li + 1]) + phi
+            th_ad = side * 0.5 * (qd[2 * li] - qd[2 * li + 1]) + phid
+            c = -kl * math.cos(qm)
+            cd = kl * math.sin(qm) * qmd
+            st, ct = math.sin(th_a), math.cos(th_a)
+            sx += c * st
+            sz -= c * ct
+            svx += cd * st + c * ct * th_ad
+            svz += -cd * ct + c * st * th_ad
+        f = LEG_MASS_KG / C.MASS_KG
+        self.com_x, self.com_z = o.x + f * sx, o.z + f * sz
+        self.com_xd, self.com_zd = o.xd + f * svx, o.zd + f * svz
 
     @property
     def theta_a_f(self) -> float:

@@ -7,6 +7,7 @@ from typing import Sequence
 import numpy as np
 
 from controllers.behaviors.base import Behavior, Judgement
+from controllers.guards import Guard
 from controllers.hybrid import HybridSystem, Mode, Transition
 from pedictl.records import Outcome
 from robots.backend import Backend, BackendError, Observation, Scene, Truth
@@ -53,6 +54,17 @@ class FakeBackend(Backend):
         self.closed = True
 
 
+class _PastGoal(Guard):
+    name = "past_goal"
+
+    def __init__(self, goal_m: float) -> None:
+        super().__init__()
+        self.goal_m = goal_m
+
+    def margin(self, k) -> float:
+        return k.o.x - self.goal_m
+
+
 class PushBehavior(Behavior):
     """PUSH until x > goal, then DONE (terminal). Success when the final x exceeds the goal."""
 
@@ -63,9 +75,9 @@ class PushBehavior(Behavior):
         self.tau = [0.0] * 8
         self.o: Observation | None = None
         self.system = HybridSystem(
-            [Mode("PUSH", "(1,1)", self._push), Mode("DONE", "(1,1)", self._stop, terminal=True)],
-            [Transition("PUSH", "DONE", "past_goal", lambda b: b.o.x - b.goal_m)],
-            "PUSH", clock=lambda b: b.o.t_s,
+            [Mode("PUSH", "(1,1)"), Mode("DONE", "(1,1)", terminal=True)],
+            [Transition("PUSH", "DONE", _PastGoal(goal_m))],
+            "PUSH",
         )
 
     def scene(self, rng: np.random.Generator):
@@ -78,14 +90,9 @@ class PushBehavior(Behavior):
 
     def control(self, obs: Observation) -> Sequence[float]:
         self.o = obs
-        self.system.step(self)
+        self.system.step(obs, None, obs.t_s)
+        self.tau = [self.force if self.system.current.name == "PUSH" else 0.0] * 8
         return self.tau
-
-    def _push(self, b) -> None:
-        self.tau = [self.force] * 8
-
-    def _stop(self, b) -> None:
-        self.tau = [0.0] * 8
 
     def judge(self, traj, transitions, predictions, truncated) -> Judgement:
         if truncated:

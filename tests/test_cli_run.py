@@ -108,7 +108,15 @@ def test_set_overrides_a_parameter_and_is_recorded(tmp_path) -> None:
         run = store.list_runs()[0]
         assert "--set ground_friction=0.8" in run.command
         detail = store.get_trial(store.list_trials(run_id=run.id)[0].id)
-        assert detail.params["ground_friction"] == 0.8
+        assert detail.params["settings"]["ground_friction"] == 0.8
+
+
+def test_set_on_a_success_criterion_is_refused(tmp_path) -> None:
+    db = tmp_path / "t.db"
+    res = _run("run", "mount-cart", "--trials", "1", "--db", str(db), "--set", "max_object_shift_m=0.5")
+    assert res.exit_code == 2
+    assert "success criterion" in res.output and "object_undisturbed" in res.output
+    assert not db.exists()
 
 
 def test_bad_object_file_names_the_key_and_exits_2(tmp_path) -> None:

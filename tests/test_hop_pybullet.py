@@ -39,6 +39,10 @@ def test_hop_level_succeeds_by_the_real_criteria(level_trial) -> None:
     m = rec.metrics
     assert abs(m["takeoff_err_phi_rad"]) < 0.05 and abs(m["takeoff_err_xd_mps"]) < 0.1
     assert abs(m["takeoff_err_zd_mps"]) < 0.1
+    # The hand-over: the state at real lift-off is inside the basin too, and the COM rises
+    # within 10 % of zd*^2 / 2g.
+    assert m["liftoff_in_basin"] == 1.0 and abs(m["liftoff_err_zd_mps"]) < 0.1
+    assert 0.9 < m["apex_rise_frac_of_target"] < 1.1
     assert m["flight_s"] > 0.15  # a real jump, not a shuffle
     assert m["tick_p99_us"] > 0 and 0 < m["peak_torque_frac"] <= 1.0
     by_q = {p.quantity: p for p in rec.predictions}
@@ -148,7 +152,7 @@ def test_two_kilohertz_physics_under_one_kilohertz_control() -> None:
 def test_ground_friction_reaches_the_world(backend) -> None:
     hop = get_case("hop-level").make({"ground_friction": 0.7})
     rec = run_trial(backend, hop, "hop-level", 0, trial_seed(0, 0))
-    assert rec.params["ground_friction"] == 0.7
+    assert rec.params["settings"]["ground_friction"] == 0.7
     dyn = backend.client().getDynamicsInfo(backend._plane, -1)
     assert dyn[1] == pytest.approx(0.7)  # lateral friction of the plane
 

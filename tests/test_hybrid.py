@@ -2,71 +2,112 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import pytest
 
+from controllers.commands import Command, CommandConflict, LegPD, Posture, Stance, merge
+from controllers.guards import Guard
 from controllers.hybrid import HybridGraphError, HybridSystem, Mode, Transition
-from pedictl.records import PredictionRecord
+from controllers.predictions import Prediction
+from controllers.records import PredictionRecord
+from robots.backend import Observation
 
 
-@dataclasses.dataclass
-class S:
-    t: float = 0.0
-    x: float = 0.0
-    log: list = dataclasses.field(default_factory=list)
+class XAbove(Guard):
+    def __init__(self, level: float) -> None:
+        super().__init__()
+        self.level, self.name = level, f"x_above_{level:g}"
+
+    def margin(self, k) -> float:
+        return k.o.x - self.level
 
 
-def _ctl(name):
-    return lambda s: s.log.append(name)
+class XPlusOne(Prediction):
+    name = "R_AB"
+
+    def predict(self, k):
+        return [PredictionRecord(self.name, k.t, "x_at_C", "m", k.o.x + 1.0, None)]
 
 
-def _system(**kw):
-    modes = [Mode("A", "(1,1)", _ctl("A")), Mode("B", "(0,0)", _ctl("B")), Mode("C", "(1,1)", _ctl("C"), terminal=True)]
-    edges = [
-        Transition("A", "B", "x_above_1", lambda s: s.x - 1.0,
-                   predict=lambda s: [PredictionRecord("R_AB", s.t, "x_at_C", "m", s.x + 1.0, None)]),
-        Transition("B", "C", "x_above_2", lambda s: s.x - 2.0),
-    ]
-    return HybridSystem(modes, edges, "A", snapshot=lambda s: {"x": s.x}, clock=lambda s: s.t, **kw)
+class Log:
+    """A template that logs the mode it ran in."""
+
+    def __init__(self, name: str, log: list) -> None:
+        self.name, self.log, self.resets = name, log, 0
+
+    def reset(self, k) -> None:
+        self.resets += 1
+
+    def command(self, k) -> Command:
+        self.log.append(self.name)
+        return Command()
+
+
+def _system(log: list):
+    modes = [Mode("A", "(1,1)", [Log("A", log)]), Mode("B", "(0,0)", [Log("B", log)]),
+             Mode("C", "(1,1)", [Log("C", log)], terminal=True)]
+    edges = [Transition("A", "B", XAbove(1.0), XPlusOne()), Transition("B", "C", XAbove(2.0))]
+    return HybridSystem(modes, edges, "A", snapshot=lambda k: {"x": k.o.x})
+
+
+def _step(h, x: float, t: float):
+    return h.step(Observation(t_s=t, x=x), None, t)
 
 
 def test_guards_fire_on_positive_margin_and_record_transitions() -> None:
-    h, s = _system(), S()
+    log: list = []
+    h = _system(log)
     for k, x in enumerate([0.0, 1.0, 1.5, 1.7, 2.5, 2.6]):
-        s.t, s.x = k * 0.001, x
-        h.step(s)
+        _step(h, x, k * 0.001)
     # x = 1.0 is a zero margin: not yet; 1.5 crosses.
     assert [(tr.src, tr.dst, tr.guard) for tr in h.transitions] == [("A", "B", "x_above_1"), ("B", "C", "x_above_2")]
     assert h.transitions[0].t_s == pytest.approx(0.002) and h.transitions[0].state == {"x": 1.5}
     assert h.done and h.current.name == "C"
-    assert s.log == ["A", "A", "B", "B", "C", "C"]  # the new mode's controller runs on the switching tick
+    assert log == ["A", "A", "B", "B", "C", "C"]  # the new mode's templates run on the switching tick
     assert [p.predicted for p in h.predictions] == [2.5]
 
 
 def test_one_transition_per_tick_even_if_the_next_guard_already_holds() -> None:
-    h, s = _system(), S(x=5.0)
-    h.step(s)
+    h = _system([])
+    _step(h, 5.0, 0.0)
     assert h.current.name == "B"
-    h.step(s)
+    _step(h, 5.0, 0.001)
     assert h.current.name == "C"
 
 
+def test_mode_entry_resets_its_templates_and_guards() -> None:
+    log: list = []
+    h = _system(log)
+    tpl_b = h.modes["B"].templates[0]
+    _step(h, 5.0, 0.0)
+    assert tpl_b.resets == 1
+    assert h.tick.t_mode == 0.0
+
+
 def test_reset_clears_history() -> None:
-    h, s = _system(), S(x=5.0)
-    h.step(s)
+    h = _system([])
+    _step(h, 5.0, 0.0)
     h.reset()
     assert h.current.name == "A" and not h.transitions and not h.predictions
+
+
+def test_landed_pairs_latch_within_a_mode() -> None:
+    h = _system([])
+    o = Observation()
+    o.toe_contact[1] = True  # rear left touches
+    h.step(o, None, 0.0)
+    o.toe_contact[1] = False
+    h.step(o, None, 0.001)
+    assert h.tick.landed == [False, True]
 
 
 @pytest.mark.parametrize(
     "modes, edges, initial, message",
     [
-        ([Mode("A", "", _ctl("A"), terminal=True)], [], "Z", "initial mode 'Z'"),
-        ([Mode("A", "", _ctl("A"))], [Transition("A", "Q", "g", lambda s: 1.0)], "A", "unknown mode 'Q'"),
-        ([Mode("A", "", _ctl("A"), terminal=True), Mode("B", "", _ctl("B"), terminal=True)], [], "A", "unreachable"),
-        ([Mode("A", "", _ctl("A")), Mode("B", "", _ctl("B"))], [Transition("A", "B", "g", lambda s: 1.0)], "A", "no outgoing"),
-        ([Mode("A", "", _ctl("A"), terminal=True)], [Transition("A", "A", "g", lambda s: 1.0)], "A", "terminal mode"),
+        ([Mode("A", "", terminal=True)], [], "Z", "initial mode 'Z'"),
+        ([Mode("A", "")], [Transition("A", "Q", XAbove(0))], "A", "unknown mode 'Q'"),
+        ([Mode("A", "", terminal=True), Mode("B", "", terminal=True)], [], "A", "unreachable"),
+        ([Mode("A", ""), Mode("B", "")], [Transition("A", "B", XAbove(0))], "A", "no outgoing"),
+        ([Mode("A", "", terminal=True)], [Transition("A", "A", XAbove(0))], "A", "terminal mode"),
     ],
 )
 def test_malformed_graphs_are_rejected(modes, edges, initial, message) -> None:
@@ -74,10 +115,34 @@ def test_malformed_graphs_are_rejected(modes, edges, initial, message) -> None:
         HybridSystem(modes, edges, initial)
 
 
-def test_hop_graph_is_valid_and_described() -> None:
+def test_hop_and_mount_graphs_are_valid_and_described() -> None:
     from pedictl.catalog import get_case
 
     g = get_case("hop-level").make().system.describe()
     assert g["initial"] == "CROUCH"
-    assert {"src": "DSG", "dst": "A", "guard": "G_DSG_A"} in g["transitions"]
-    assert g["modes"]["STAND"]["terminal"]
+    assert {"src": "DSG", "dst": "A", "guard": "G_DSG_A", "prediction": "R_DSG_DSS"} in g["transitions"]
+    assert g["modes"]["STAND"]["terminal"] and g["modes"]["DSG"]["templates"] == ["FT"]
+    m = get_case("mount-cart").make().system.describe()
+    assert m["modes"]["DSS"]["contact"] == "(1,2)" and m["modes"]["DSS"]["templates"] == ["stance_pd", "cage_hold"]
+    assert {"src": "DSS", "dst": "HELD", "guard": "grasp_held"} in m["transitions"]
+
+
+# -- commands: the parallel composition ------------------------------------------------------
+
+
+def test_merge_joins_a_wrench_and_leg_commands() -> None:
+    a = Command(stance=Stance((1.0, 2.0, 3.0), front=False, rear=True))
+    b = Command(legs={0: Posture(0.2, 0.1), 2: Posture(0.2, 0.1)})
+    c = Command(toe_fx={1: 2.0})
+    m = merge([a, b, c])
+    assert m.stance is a.stance and set(m.legs) == {0, 2} and m.toe_fx == {1: 2.0}
+
+
+@pytest.mark.parametrize("cmds", [
+    [Command(stance=Stance((0, 0, 0))), Command(stance=Stance((0, 0, 0)))],
+    [Command(legs={0: Posture(0.2, 0.0)}), Command(legs={0: LegPD(0.2, 0.0, None)})],
+    [Command(stance=Stance((0, 0, 0), front=True, rear=False)), Command(legs={2: Posture(0.2, 0.0)})],
+])
+def test_merge_refuses_conflicts(cmds) -> None:
+    with pytest.raises(CommandConflict):
+        merge(cmds)

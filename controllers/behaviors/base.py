@@ -1,7 +1,13 @@
-"""What the runner needs from a behavior: a scene, a per-tick controller, and a judge.
+"""What the runner needs from a behavior, and the declared behavior every module writes.
 
-Like dm_control's Task: the behavior owns the episode's logic (its hybrid system, its start
+Like dm_control's Task, a behavior owns the episode's logic (its hybrid system, its start
 state, its success criteria), never time (the runner's) nor the world (the backend's).
+
+A :class:`DeclaredBehavior` is a short declaration: its modes (contact label + templates), its
+edges (guard + prediction), its parameters and its criteria. Everything it declares with is
+shared: templates (controllers/templates), guards (controllers/guards.py), predictions
+(controllers/predictions.py), criteria (controllers/criteria.py), and one driver
+(controllers/anchor.py), the only writer of motor torques.
 """
 
 from __future__ import annotations
@@ -12,26 +18,37 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from controllers.hybrid import HybridSystem
-from controllers.records import Outcome, PredictionRecord, TransitionRecord, Trajectory
+from controllers.anchor import LegDriver
+from controllers.criteria import Criterion, Judgement, TrialView, judge
+from controllers.hybrid import HybridSystem, Mode, Tick, Transition
+from controllers.records import PredictionRecord, TransitionRecord, Trajectory
 from robots.backend import Observation, Scene
+from robots.sagittal import SagittalState
+
+__all__ = ["Behavior", "DeclaredBehavior", "Judgement", "param", "grouped_params"]
+
+#: Parameter groups of a behavior's parameter dataclass (field metadata "group").
+GROUPS = ("targets", "gains", "settings", "randomization")
 
 
-@dataclasses.dataclass
-class Judgement:
-    """The verdict on one trial: outcome, every broken criterion in words, and metrics."""
+def param(default: Any, group: str, doc: str = "") -> Any:
+    """A behavior parameter's dataclass field, tagged with its group (targets, gains, settings,
+    randomization). Success criteria are not parameters: they live in the criteria objects."""
+    if group not in GROUPS:
+        raise ValueError(f"unknown parameter group {group!r}")
+    return dataclasses.field(default=default, metadata={"group": group, "doc": doc})
 
-    outcome: Outcome
-    reasons: list[str]
-    metrics: dict[str, float]
 
-    @property
-    def reason(self) -> str:
-        return "; ".join(self.reasons)
+def grouped_params(p: Any) -> dict[str, dict[str, Any]]:
+    """A parameter dataclass as {group: {name: value}} (fields without a group go to settings)."""
+    out: dict[str, dict[str, Any]] = {g: {} for g in GROUPS}
+    for f in dataclasses.fields(p):
+        out[f.metadata.get("group", "settings")][f.name] = getattr(p, f.name)
+    return out
 
 
 class Behavior(abc.ABC):
-    """A composed behavior: a hybrid system of template controllers plus its judge."""
+    """A composed behavior as the runner sees it: scene, per-tick control, judge."""
 
     name: str = "abstract"
     system: HybridSystem
@@ -50,7 +67,7 @@ class Behavior(abc.ABC):
 
     @abc.abstractmethod
     def control(self, obs: Observation) -> Sequence[float]:
-        """One control tick: guards, transitions, the mode's controller; 8 motor torques [N*m]."""
+        """One control tick: guards, transitions, the mode's command; 8 motor torques [N*m]."""
 
     @property
     def done(self) -> bool:
@@ -66,15 +83,68 @@ class Behavior(abc.ABC):
         return []
 
     @abc.abstractmethod
-    def judge(
-        self,
-        traj: Trajectory,
-        transitions: Sequence[TransitionRecord],
-        predictions: Sequence[PredictionRecord],
-        truncated: bool,
-    ) -> Judgement:
+    def judge(self, traj: Trajectory, transitions: Sequence[TransitionRecord],
+              predictions: Sequence[PredictionRecord], truncated: bool) -> Judgement:
         """Judge the trial from the recorded ground truth (never the controller's belief)."""
 
     def params(self) -> dict[str, Any]:
         """What this behavior instance was configured with (recorded)."""
         return {}
+
+
+class DeclaredBehavior(Behavior):
+    """A behavior declared as modes + edges + parameters + criteria.
+
+    Subclasses define :meth:`graph` (modes, edges, initial mode) and :meth:`criteria`, and
+    :meth:`scene`; the tick loop, the driver, the judge and the recorded description are here."""
+
+    #: The QP's default friction bound and minimum normal force [N] of the driver.
+    def __init__(self, params: Any, driver: LegDriver | None = None) -> None:
+        self.p = params
+        self.driver = driver or LegDriver(mu=getattr(params, "mu", 0.5))
+        self.s = SagittalState()
+        modes, edges, initial = self.graph()
+        self.system = HybridSystem(modes, edges, initial, snapshot=self.snapshot)
+        self._criteria = list(self.criteria())
+
+    # -- the declaration -------------------------------------------------------------------
+    @abc.abstractmethod
+    def graph(self) -> tuple[list[Mode], list[Transition], str]:
+        """The mode graph: modes, edges, initial mode."""
+
+    @abc.abstractmethod
+    def criteria(self) -> Sequence[Criterion]:
+        """The success criteria, each checked on the recorded ground truth."""
+
+    def observe(self, v: TrialView) -> None:
+        """Metrics that are not criteria (prediction errors, ...), filled into ``v.metrics``."""
+
+    # -- the tick loop -----------------------------------------------------------------------
+    def reset(self, obs: Observation) -> None:
+        self.s.update(obs)
+        self.driver.reset(obs)
+        self.system.reset()
+
+    def control(self, obs: Observation) -> Sequence[float]:
+        self.s.update(obs)
+        cmd = self.system.step(obs, self.s, obs.t_s)
+        return self.driver.execute(cmd, obs, self.s)
+
+    def snapshot(self, k: Tick) -> dict[str, float]:
+        """The controller's state recorded with each transition."""
+        s = k.s
+        return {"x": s.x, "z": s.z, "phi": s.phi, "xd": s.xd, "zd": s.zd, "phid": s.phid,
+                "com_xd": s.com_xd, "com_zd": s.com_zd, "r_f": s.r_f, "r_r": s.r_r}
+
+    # -- judging -----------------------------------------------------------------------------
+    def judge(self, traj: Trajectory, transitions: Sequence[TransitionRecord],
+              predictions: Sequence[PredictionRecord], truncated: bool) -> Judgement:
+        v = TrialView(traj, transitions, predictions, truncated, self.engine_info)
+        j = judge(self._criteria, v)
+        self.observe(v)
+        return j
+
+    def params(self) -> dict[str, Any]:
+        return {"behavior": self.name, **grouped_params(self.p),
+                "criteria": {c.name: c.thresholds() for c in self._criteria},
+                "graph": self.system.describe()}

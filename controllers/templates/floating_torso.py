@@ -56,3 +56,25 @@ def basin_margin(
 ) -> float:
     """Signed margin of guard (5): > 0 inside the task-target basin (every error within eps)."""
     return min(eps_phi - abs(phi_t - phi), eps_x - abs(xd_t - xd), eps_z - abs(zd_t - zd))
+
+
+class FloatingTorso:
+    """The FT template as a command: eq. 4's wrench for the pairs in stance.
+
+    ``targets(k)`` -> (phi* [rad], xd* [m/s], zdd* [m/s^2]); the velocity servoed is the COM's
+    (the template's point mass is the COM; the base runs ahead of it while the legs extend)."""
+
+    name = "FT"
+
+    def __init__(self, targets, gains: FTGains, front: bool = True, rear: bool = True, mu=None,
+                 f_min=None, use_com: bool = True) -> None:
+        self.targets, self.gains, self.use_com = targets, gains, use_com
+        self.front, self.rear, self.mu, self.f_min = front, rear, mu, f_min
+
+    def command(self, k):
+        from controllers.commands import Command, Stance
+
+        s = k.s
+        phi_t, xd_t, zdd_t = self.targets(k)
+        w = ft_wrench(s.phi, s.phid, s.com_xd if self.use_com else s.xd, phi_t, xd_t, zdd_t, self.gains)
+        return Command(stance=Stance(w, self.front, self.rear, self.mu, self.f_min))

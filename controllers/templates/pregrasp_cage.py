@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Protocol
+from typing import Callable, Protocol
 
 from robots.minitaur import kinematics as K
 from robots.minitaur.constants import LEG_SIDE
@@ -111,5 +111,93 @@ def approach_point(toe_x: float, toe_z: float, hip_x: float, x_outer: float, x_o
     return x_cage, z_over
 
 
-__all__ = ["PGCGains", "approach_point", "leg_pd_torques", "leg_target_for_point", "leg_target_rates", "to_object_frame",
-           "toe_in_cage", "LEG_SIDE"]
+@dataclasses.dataclass(frozen=True)
+class CageGeometry:
+    """Where the cage is, in the world, as the controller knows it (sensed placement) [m].
+
+    x_outer: the rim's or lip's outer face; inner_face(y): its inner face at lateral offset y;
+    z_over: the height to cross it at; inset: how far inside the inner face to aim; over_margin:
+    how far past the inner face before descending; lead: how far ahead of its hip the toe may
+    be while rising; r_min, r_max: the leg's extension range in the approach."""
+
+    x_outer: float
+    inner_face: Callable[[float], float]
+    z_over: float
+    inset: float
+    over_margin: float
+    lead: float
+    r_min: float
+    r_max: float
+
+
+class PGCApproach:
+    """The PGC template's approach: each of ``legs`` (toes not yet landed) is driven by the
+    leg-space P-D over the rim and down onto the cage point at height ``z_cage(k)``.
+
+    With ``rate_ff`` the P-D tracks the rates that hold the toe still in the world."""
+
+    name = "PGC"
+
+    def __init__(self, geometry: CageGeometry, z_cage: Callable, gains: PGCGains,
+                 legs: tuple[int, ...] = (0, 2), rate_ff: bool = False, until_landed: bool = True) -> None:
+        self.geo, self.z_cage, self.gains, self.legs, self.rate_ff = geometry, z_cage, gains, legs, rate_ff
+        self.until_landed = until_landed  # in flight the toes may still skim the floor: keep going
+
+    def command(self, k):
+        from controllers.commands import Command, LegPD
+
+        if self.until_landed and k.landed[0]:
+            return Command()
+        o, s, g = k.o, k.s, self.geo
+        hx, hz = s.hip(True)
+        hxd, hzd = s.hip_velocity(True)
+        z_cage = self.z_cage(k)
+        out = {}
+        for li in self.legs:
+            toe = o.toe_pos[li]
+            x_in = g.inner_face(toe[1])
+            tx, tz = approach_point(toe[0], toe[2], hx, g.x_outer, x_in + g.over_margin, g.z_over,
+                                    x_in + g.inset, z_cage, g.lead)
+            r_t, th_t = leg_target_for_point(hx, hz, s.phi, tx, tz, g.r_min, g.r_max)
+            rd_t, thd_t = leg_target_rates(hx, hz, hxd, hzd, s.phid, tx, tz) if self.rate_ff else (0.0, 0.0)
+            out[li] = LegPD(r_t, th_t, self.gains, rd_t, thd_t)
+        return Command(legs=out)
+
+
+class CageHold:
+    """The cage hold: a toe on a rolling object sticks to it, so its world motion is the
+    object's; a fore-aft P-D on each toe's motion [N/m, N*s/m, clipped to max_n N], added at the
+    toe after the QP (which gave it vertical force only), stops the object."""
+
+    name = "cage_hold"
+
+    def __init__(self, kp: float, kd: float, max_n: float, legs: tuple[int, ...] = (0, 2)) -> None:
+        self.kp, self.kd, self.max_n, self.legs = kp, kd, max_n, legs
+        self._x0: dict[int, float] = {}
+        self._prev: dict[int, float] = {}
+        self._t: float | None = None
+
+    def reset(self, k) -> None:
+        self._x0, self._prev, self._t = {}, {}, None
+
+    def command(self, k):
+        from controllers.commands import Command
+
+        if self.kp <= 0.0 and self.kd <= 0.0:
+            return Command()
+        dt = k.t - self._t if self._t is not None else 0.0
+        out = {}
+        for li in self.legs:
+            x = k.o.toe_pos[li][0]
+            if li not in self._x0:
+                self._x0[li] = self._prev[li] = x
+            v = (x - self._prev[li]) / dt if dt > 0 else 0.0
+            self._prev[li] = x
+            f_obj = max(-self.max_n, min(self.max_n, -self.kp * (x - self._x0[li]) - self.kd * v))
+            out[li] = -f_obj  # the force on the robot at the toe pushes the object back
+        self._t = k.t
+        return Command(toe_fx=out)
+
+
+__all__ = ["CageGeometry", "CageHold", "PGCApproach", "PGCGains", "approach_point", "leg_pd_torques",
+           "leg_target_for_point", "leg_target_rates", "to_object_frame", "toe_in_cage", "LEG_SIDE"]

@@ -1,0 +1,114 @@
+"""The crouch and the pitch-decoupled double-stance leap DSG (paper section 3.2, eqs. 4-5), a
+graph fragment shared by every behavior that starts with one (hop, mount):
+
+    CROUCH (1,1) --settled--> DSG (1,1) --G_DSG_A (5)------------> <next>
+                               ├ stroke_end ---------------------> <next>
+                               └ early_liftoff ------------------> <next>
+
+CROUCH: the stance P-D holds the start height, levels the body. DSG: the floating-torso
+template (eq. 4) on the COM's velocity; guard (5) on the COM's velocity too, fired at the
+target's centre (``aim_zd_mps`` = 0) so that the state at real lift-off, a few ms later, is
+still inside the basin (see the README: lift-off fidelity).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from controllers.behaviors.base import param
+from controllers.guards import Basin, Liftoff, StrokeEnd, Timeout
+from controllers.hybrid import Mode, Tick, Transition
+from controllers.templates.floating_torso import FloatingTorso, FTGains
+from controllers.templates.stance import StanceGains, StancePD
+
+CROUCH_GAINS = StanceGains(kz=200.0, dz=30.0, kx=0.0, dx=20.0, kphi=900.0, dphi=60.0)
+
+
+@dataclasses.dataclass
+class TakeoffParams:
+    """Targets of the DSG take-off, its gains and the start state (SI units)."""
+
+    xd_target_mps: float = param(0.65, "targets")
+    zd_target_mps: float = param(1.5, "targets")
+    phi_target_rad: float = param(0.0, "targets")
+    zdd_target_mps2: float = param(13.0, "targets", "eq. 4's constant vertical acceleration")
+    eps_phi_rad: float = param(0.05, "targets", "eq. 5's basin half-widths")
+    eps_x_mps: float = param(0.1, "targets")
+    eps_z_mps: float = param(0.1, "targets")
+    # The hand-over: guard (5) also waits for zd >= zd* + aim (aim = -eps_z: eq. 5 alone, which
+    # fires at the basin's edge). Judged on the COM (the templates' state) or, with takeoff_on_com off,
+    # on the base link as before.
+    handover_aim_zd_mps: float = param(0.0, "gains")
+    takeoff_on_com: bool = param(True, "gains")
+    kp_phi: float = param(4900.0, "gains", "eq. 4 pitch P [1/s^2]")
+    kd_phi: float = param(140.0, "gains", "eq. 4 pitch D [1/s]")
+    kp_x: float = param(60.0, "gains", "eq. 4 horizontal-velocity P [1/s]")
+    mu: float = param(0.5, "gains", "the QP's friction bound")
+    ground_friction: float = param(1.0, "settings", "the world's toe-ground friction")
+    crouch_extension_m: float = param(0.117, "settings")
+    settle_s: float = param(0.4, "settings")
+    # Per-trial start perturbation half-widths (uniform draws from the trial's seed).
+    perturb_x_m: float = param(0.005, "randomization")
+    perturb_pitch_rad: float = param(0.01, "randomization")
+    perturb_yaw_rad: float = param(0.01, "randomization")
+    perturb_extension_m: float = param(0.003, "randomization")
+
+    def ft_gains(self) -> FTGains:
+        return FTGains(kp_phi=self.kp_phi, kd_phi=self.kd_phi, kp_x=self.kp_x)
+
+    def basin_targets(self) -> tuple[float, float, float]:
+        return self.phi_target_rad, self.xd_target_mps, self.zd_target_mps
+
+    def basin_eps(self) -> tuple[float, float, float]:
+        return self.eps_phi_rad, self.eps_x_mps, self.eps_z_mps
+
+
+#: Where plots find the basin's targets and half-widths in a trial's params.
+BASIN_KEYS = {"phi": ["targets.phi_target_rad", "targets.eps_phi_rad"],
+              "xd": ["targets.xd_target_mps", "targets.eps_x_mps"],
+              "zd": ["targets.zd_target_mps", "targets.eps_z_mps"]}
+
+
+def start_draws(p: TakeoffParams, rng: np.random.Generator) -> dict[str, float]:
+    """The start perturbation of one trial (recorded with it)."""
+    return {
+        "start_x_m": float(rng.uniform(-p.perturb_x_m, p.perturb_x_m)),
+        "start_pitch_rad": float(rng.uniform(-p.perturb_pitch_rad, p.perturb_pitch_rad)),
+        "start_yaw_rad": float(rng.uniform(-p.perturb_yaw_rad, p.perturb_yaw_rad)),
+        "start_extension_m": p.crouch_extension_m + float(rng.uniform(-p.perturb_extension_m, p.perturb_extension_m)),
+    }
+
+
+class _EntryHeight:
+    """The body height at the mode's entry (the crouch holds it)."""
+
+    def __init__(self) -> None:
+        self.z = 0.0
+
+    def reset(self, k: Tick) -> None:
+        self.z = k.s.z
+
+
+def takeoff_fragment(p: TakeoffParams, next_mode: str, prediction: Any = None) -> tuple[list[Mode], list[Transition]]:
+    """CROUCH and DSG, with DSG's three ways out into ``next_mode``; ``prediction`` rides on
+    guard (5)'s edge."""
+    z0 = _EntryHeight()
+    crouch = StancePD(CROUCH_GAINS, z=lambda k: z0.z, phi=lambda k: 0.0, on_reset=z0.reset)
+    targets = (p.phi_target_rad, p.xd_target_mps, p.zdd_target_mps2)
+    ft = FloatingTorso(lambda k: targets, p.ft_gains(), use_com=p.takeoff_on_com)
+    basin = p.basin_targets()
+    modes = [
+        Mode("CROUCH", "(1,1)", [crouch], description="settle on the ground, crouched"),
+        Mode("DSG", "(1,1)", [ft], description="double-stance leap, eq. 4 (FT)"),
+    ]
+    edges = [
+        Transition("CROUCH", "DSG", Timeout(p.settle_s, "settled")),
+        Transition("DSG", next_mode, Basin(lambda k: basin, *p.basin_eps(), aim_zd_mps=p.handover_aim_zd_mps,
+                                           use_com=p.takeoff_on_com).named("G_DSG_A"), prediction),
+        Transition("DSG", next_mode, StrokeEnd()),
+        Transition("DSG", next_mode, Liftoff(after_s=0.02, name="early_liftoff")),
+    ]
+    return modes, edges

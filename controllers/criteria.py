@@ -1,0 +1,330 @@
+"""Success criteria: objects that check a trial's recorded ground truth and name what broke.
+
+A :class:`Criterion` looks at a :class:`TrialView` (the recorded trajectory of ground-truth
+channels, the transitions and predictions) and returns the reasons it failed, in words (an
+empty list: it holds); it may add metrics. :func:`judge` runs every criterion of a behavior and
+lists every one that broke. Criteria are fixed per behavior version: their thresholds are
+class constants, not run-time parameters (``pedictl run --set`` on one is refused).
+
+The contact criterion covers the whole trial: a toe-tip contact is one whose point lies within
+2 cm of the lower leg's distal end (robots.backend.TOE_TIP_RADIUS_M); any other robot link
+touching the ground or the object, a shank included, breaks it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from controllers.records import Outcome, PredictionRecord, TransitionRecord, Trajectory
+from robots.minitaur import constants as C
+
+G = C.GRAVITY_MPS2
+
+
+@dataclasses.dataclass
+class Judgement:
+    """The verdict on one trial: outcome, every broken criterion in words, and metrics."""
+
+    outcome: Outcome
+    reasons: list[str]
+    metrics: dict[str, float]
+
+    @property
+    def reason(self) -> str:
+        return "; ".join(self.reasons)
+
+
+def first(mask: np.ndarray, start: int = 0) -> int | None:
+    """Index of the first True at or after ``start`` (None if there is none)."""
+    idx = np.flatnonzero(mask[start:])
+    return int(idx[0]) + start if idx.size else None
+
+
+class TrialView:
+    """One trial's record as the criteria read it, with the derived events they share."""
+
+    def __init__(self, traj: Trajectory, transitions: Sequence[TransitionRecord],
+                 predictions: Sequence[PredictionRecord], truncated: bool,
+                 engine_info: dict[str, Any] | None = None) -> None:
+        self.traj, self.transitions, self.predictions = traj, list(transitions), list(predictions)
+        self.truncated = truncated
+        self.engine_info = engine_info or {}
+        self.metrics: dict[str, float] = {}
+        self.t = traj.get("t")
+        self.n = len(self.t)
+
+    def get(self, name: str) -> np.ndarray:
+        return self.traj.get(name)
+
+    def tick_of(self, t_s: float) -> int:
+        """Index of the tick at time t_s [s]."""
+        return min(int(np.searchsorted(self.t, t_s - 1e-9)), self.n - 1)
+
+    def transition(self, guard: str | None = None, src: str | None = None, dst: str | None = None
+                   ) -> TransitionRecord | None:
+        """The first transition matching every given field."""
+        for tr in self.transitions:
+            if (guard is None or tr.guard == guard) and (src is None or tr.src == src) and (dst is None or tr.dst == dst):
+                return tr
+        return None
+
+    @functools.cached_property
+    def tips_ground(self) -> np.ndarray:
+        """(4, n) toe-tip-on-ground flags, legs FL, RL, FR, RR."""
+        return np.stack([self.get(f"toe_ground.{a}") for a in C.LEG_ABBREV]).astype(bool)
+
+    @functools.cached_property
+    def tips_object(self) -> np.ndarray:
+        return np.stack([self.get(f"toe_object.{a}") for a in C.LEG_ABBREV]).astype(bool)
+
+    @functools.cached_property
+    def anything_touches(self) -> np.ndarray:
+        """Per tick: any robot link touches the ground or an object."""
+        return (self.tips_ground.any(axis=0) | self.tips_object.any(axis=0)
+                | (self.get("ground_contact_links") != 0) | (self.get("object_contact_links") != 0))
+
+    def liftoff_after(self, start: int) -> int | None:
+        """The first tick at or after ``start`` with nothing of the robot touching anything."""
+        return first(~self.anything_touches, start)
+
+    def clear_after(self, start: int | None, height_m: float = 0.02) -> int | None:
+        """First tick at or after ``start`` with every toe ``height_m`` above the floor: touchdowns
+        are looked for from there (the toes may skim the ground just after lift-off)."""
+        if start is None:
+            return None
+        z = np.stack([self.get(f"toe_z.{a}") for a in C.LEG_ABBREV]).min(axis=0)
+        return first(z > height_m, start)
+
+    def link_names(self, mask: int) -> list[str]:
+        names = {int(k): v for k, v in self.engine_info.get("contact_link_bits", {}).items()}
+        return [names.get(k, f"link {k}") for k in range(32) if mask >> k & 1]
+
+
+class Criterion:
+    """Base: ``check(view)`` -> the reasons it broke (empty: it holds)."""
+
+    name = "criterion"
+
+    def check(self, v: TrialView) -> list[str]:
+        raise NotImplementedError
+
+    def thresholds(self) -> dict[str, float]:
+        """The criterion's fixed numbers (recorded with the trial; not overridable)."""
+        return {k: getattr(self, k) for k in dir(type(self)) if k.isupper() and not k.startswith("_")}
+
+
+def judge(criteria: Sequence[Criterion], v: TrialView) -> Judgement:
+    """Run every criterion; a truncated trial is TRUNCATED whatever they say."""
+    reasons: list[str] = []
+    for c in criteria:
+        reasons.extend(c.check(v))
+    if v.truncated:
+        return Judgement(Outcome.TRUNCATED, ["time limit reached before the behavior ended"] + reasons, v.metrics)
+    return Judgement(Outcome.SUCCESS if not reasons else Outcome.FAILURE, reasons, v.metrics)
+
+
+# -- the take-off (eqs. 4-5) --------------------------------------------------------------------
+
+
+class TakeoffInBasin(Criterion):
+    """Guard (5) was reached while a toe still touched the ground, with the true COM velocity and
+    pitch inside the basin there. Records the errors at the guard (COM and base) and at real
+    lift-off (the first tick with nothing touching), whether lift-off was inside the basin, and
+    the apex rise of the COM against zd_liftoff^2 / 2g and zd*^2 / 2g."""
+
+    name = "takeoff_in_basin"
+
+    def __init__(self, mode: str, guard: str, targets: tuple[float, float, float],
+                 eps: tuple[float, float, float]) -> None:
+        self.mode, self.guard = mode, guard
+        self.targets, self.eps = targets, eps
+
+    def _errors(self, v: TrialView, i: int, com: bool = True) -> tuple[float, float, float]:
+        phi_t, xd_t, zd_t = self.targets
+        xd = v.get("com_xd" if com else "xd")[i]
+        zd = v.get("com_zd" if com else "zd")[i]
+        return float(phi_t - v.get("phi")[i]), float(xd_t - xd), float(zd_t - zd)
+
+    def _inside(self, e: tuple[float, float, float]) -> bool:
+        return all(abs(a) < b for a, b in zip(e, self.eps))
+
+    def check(self, v: TrialView) -> list[str]:
+        m, reasons = v.metrics, []
+        entry = v.transition(dst=self.mode)
+        leave = v.transition(src=self.mode)
+        g5 = v.transition(guard=self.guard)
+        i_entry = v.tick_of(entry.t_s) if entry else 0
+        i_lift = v.liftoff_after(i_entry)
+        if leave is not None:
+            i_g = v.tick_of(leave.t_s)
+            e = self._errors(v, i_g)
+            eb = self._errors(v, i_g, com=False)
+            m.update(takeoff_err_phi_rad=e[0], takeoff_err_xd_mps=e[1], takeoff_err_zd_mps=e[2],
+                     takeoff_base_err_xd_mps=eb[1], takeoff_base_err_zd_mps=eb[2])
+            m["stance_s"] = float(v.t[i_g] - v.t[i_entry])
+        if g5 is None:
+            why = f"{self.mode} ended on {leave.guard}" if leave else f"{self.mode} never ended"
+            reasons.append(f"guard (5) not reached before lift-off ({why})")
+        else:
+            i_g = v.tick_of(g5.t_s)
+            if not self._inside(self._errors(v, i_g)):
+                reasons.append("guard (5) fired but the true state at that tick was outside the basin")
+            if not v.anything_touches[i_g] or (i_lift is not None and i_lift < i_g):
+                reasons.append("lift-off happened before guard (5)")
+        if i_lift is None:
+            reasons.append("the robot never left the ground")
+            return reasons
+        e = self._errors(v, i_lift)
+        m.update(liftoff_t_s=float(v.t[i_lift]), liftoff_err_phi_rad=e[0], liftoff_err_xd_mps=e[1],
+                 liftoff_err_zd_mps=e[2], liftoff_in_basin=float(self._inside(e)),
+                 zd_at_liftoff_mps=float(v.get("com_zd")[i_lift]))
+        # Apex of the COM in the flight that follows (until anything touches again).
+        i_clear = v.clear_after(i_lift)
+        i_td = first(v.anything_touches, i_clear) if i_clear is not None else None
+        if i_td is not None and i_td > i_lift:
+            zc = v.get("com_z")
+            zd_lo = float(v.get("com_zd")[i_lift])
+            rise = float(zc[i_lift:i_td].max() - zc[i_lift])
+            m.update(apex_rise_m=rise, apex_rise_ballistic_m=zd_lo * zd_lo / (2 * G),
+                     apex_rise_target_m=self.targets[2] ** 2 / (2 * G))
+            m["apex_rise_frac_of_target"] = rise / m["apex_rise_target_m"]
+        return reasons
+
+
+# -- contacts, the whole trial ----------------------------------------------------------------------
+
+
+class OnlyToeTipsTouch(Criterion):
+    """Over the whole trial (or segment) no robot link but the toe tips touches the ground or an
+    object, and at the end only toe tips touch anything."""
+
+    name = "only_toe_tips_touch"
+
+    def check(self, v: TrialView) -> list[str]:
+        reasons = []
+        for surface, channel in (("ground", "ground_contact_links"), ("object", "object_contact_links")):
+            mask = v.get(channel).astype(np.int64)
+            bad = np.flatnonzero(mask)
+            v.metrics[f"non_tip_{surface}_contact_ticks"] = float(bad.size)
+            if bad.size:
+                i = int(bad[0])
+                union = int(np.bitwise_or.reduce(mask[bad]))
+                links = v.link_names(union)
+                reasons.append(f"{', '.join(links)} touched the {surface} ({bad.size} ticks, first at "
+                               f"t = {v.t[i]:.3f} s)")
+                if mask[-1]:
+                    reasons.append(f"at the end {', '.join(v.link_names(int(mask[-1])))} still touches the {surface}")
+        return reasons
+
+
+# -- landing and standing ---------------------------------------------------------------------------
+
+
+def touchdown_tick(v: TrialView, after_mode: str) -> int | None:
+    """The first touchdown after the real flight that follows ``after_mode``'s exit."""
+    leave = v.transition(src=after_mode)
+    if leave is None:
+        return None
+    i_lift = v.liftoff_after(v.tick_of(leave.t_s))
+    i_clear = v.clear_after(i_lift)
+    return first(v.anything_touches, i_clear) if i_clear is not None else None
+
+
+class LandsUpright(Criterion):
+    """From touchdown to the end |phi| < 0.5 rad and |roll| < 0.3 rad."""
+
+    name = "lands_upright"
+    PITCH_RAD = 0.5
+    ROLL_RAD = 0.3
+
+    def __init__(self, takeoff_mode: str = "DSG") -> None:
+        self.takeoff_mode = takeoff_mode
+
+    def check(self, v: TrialView) -> list[str]:
+        i_td = touchdown_tick(v, self.takeoff_mode)
+        if i_td is None:
+            return ["no flight with every toe clear of the ground, or no touchdown after it"]
+        v.metrics["touchdown_t_s"] = float(v.t[i_td])
+        lift = v.transition(src=self.takeoff_mode)
+        i_lift = v.liftoff_after(v.tick_of(lift.t_s)) if lift else None
+        if i_lift is not None:
+            v.metrics["flight_s"] = float(v.t[i_td] - v.t[i_lift])
+        phi, roll = np.abs(v.get("phi")[i_td:]), np.abs(v.get("roll")[i_td:])
+        if phi.max() >= self.PITCH_RAD or roll.max() >= self.ROLL_RAD:
+            return [f"did not land upright (max |phi| {phi.max():.2f} rad, max |roll| {roll.max():.2f} rad)"]
+        return []
+
+
+class StillWithin(Criterion):
+    """The body is still (speed < 0.05 m/s, staying so to the end) within 2 s of touchdown."""
+
+    name = "still_within"
+    SPEED_MPS = 0.05
+    WITHIN_S = 2.0
+
+    def __init__(self, takeoff_mode: str = "DSG") -> None:
+        self.takeoff_mode = takeoff_mode
+
+    def check(self, v: TrialView) -> list[str]:
+        i_td = touchdown_tick(v, self.takeoff_mode)
+        if i_td is None:
+            return []  # LandsUpright names the missing touchdown
+        speed = np.sqrt(v.get("xd") ** 2 + v.get("yd") ** 2 + v.get("zd") ** 2)
+        moving = np.flatnonzero(speed[i_td:] >= self.SPEED_MPS)
+        i_still = i_td + (int(moving[-1]) + 1 if moving.size else 0)
+        if i_still >= v.n:
+            return [f"still moving at the end (speed {speed[-1]:.3f} m/s)"]
+        dt = float(v.t[i_still] - v.t[i_td])
+        v.metrics["still_after_touchdown_s"] = dt
+        v.metrics["landing_x_m"] = float(v.get("x")[-1])
+        if dt > self.WITHIN_S:
+            return [f"not still within {self.WITHIN_S:g} s of touchdown ({dt:.2f} s)"]
+        return []
+
+
+class RollUpright(Criterion):
+    """|roll| < 0.3 rad over the whole trial."""
+
+    name = "roll_upright"
+    ROLL_RAD = 0.3
+
+    def check(self, v: TrialView) -> list[str]:
+        roll = np.abs(v.get("roll"))
+        if roll.max() >= self.ROLL_RAD:
+            return [f"the body rolled {roll.max():.2f} rad (limit {self.ROLL_RAD} rad)"]
+        return []
+
+
+# -- the object -------------------------------------------------------------------------------------
+
+
+def object_shift(v: TrialView) -> tuple[np.ndarray, np.ndarray]:
+    """Per tick: the object's horizontal displacement [m] and turn [rad] from its start."""
+    ox, oy, oyaw = v.get("obj_x"), v.get("obj_y"), v.get("obj_yaw")
+    shift = np.hypot(ox - ox[0], oy - oy[0])
+    turn = np.abs(np.remainder(oyaw - oyaw[0] + math.pi, 2 * math.pi) - math.pi)
+    return shift, turn
+
+
+class ObjectUndisturbed(Criterion):
+    """The object moved < 3 cm horizontally and turned < 5 deg over the whole trial."""
+
+    name = "object_undisturbed"
+    SHIFT_M = 0.03
+    TURN_RAD = math.radians(5.0)
+
+    def check(self, v: TrialView) -> list[str]:
+        shift, turn = object_shift(v)
+        v.metrics.update(object_shift_max_m=float(shift.max()), object_shift_final_m=float(shift[-1]),
+                         object_turn_max_rad=float(turn.max()))
+        out = []
+        if shift.max() >= self.SHIFT_M:
+            out.append(f"the object moved {shift.max() * 100:.1f} cm (limit {self.SHIFT_M * 100:.0f} cm)")
+        if turn.max() >= self.TURN_RAD:
+            out.append(f"the object turned {math.degrees(turn.max()):.1f} deg (limit {math.degrees(self.TURN_RAD):.0f} deg)")
+        return out

@@ -1,0 +1,360 @@
+"""The guards library: named, signed margins of the tick's state (G of section 3.1).
+
+A guard's :meth:`Guard.margin` is a real number, > 0 inside the guard set; the edge fires when
+it has been > 0 for ``debounce`` consecutive ticks. Whatever a guard remembers (debounce count,
+arming, the time a condition started holding) lives in the guard and is cleared by
+:meth:`Guard.reset` when its mode is entered. Guards read only the controller's view (the
+observation and the sagittal state in :class:`controllers.hybrid.Tick`), never ground truth.
+
+The paper's guards: :class:`Basin` (eq. 5), :class:`HipHeight` (eq. 12), :class:`Apex`
+(eq. 13), :class:`Energy` (eq. 15), :class:`PastX` (eq. 16); and the plumbing every graph
+needs: :class:`Timeout`, :class:`Touchdown`, :class:`Liftoff`, :class:`HeldStill`,
+:class:`StrokeEnd`, :class:`Settled`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+from controllers.hybrid import Tick
+from controllers.templates.floating_torso import basin_margin
+from robots.minitaur import constants as C
+
+G = C.GRAVITY_MPS2
+
+
+class Guard:
+    """Base: a name, a margin, optional debounce (ticks the margin must stay > 0)."""
+
+    name = "guard"
+
+    def __init__(self, debounce: int = 1) -> None:
+        if debounce < 1:
+            raise ValueError("debounce must be at least one tick")
+        self.debounce = debounce
+        self._count = 0
+
+    def margin(self, k: Tick) -> float:
+        raise NotImplementedError
+
+    def reset(self, k: Tick) -> None:
+        """Clear the guard's memory on entry to its mode."""
+        self._count = 0
+
+    def fires(self, k: Tick) -> bool:
+        if self.margin(k) > 0.0:
+            self._count += 1
+        else:
+            self._count = 0
+        return self._count >= self.debounce
+
+    def named(self, name: str) -> "Guard":
+        """The same guard under another edge name (e.g. "G_DSG_A" for eq. 5 out of DSG)."""
+        self.name = name
+        return self
+
+
+class Basin(Guard):
+    """Eq. 5: |phi* - phi| < eps_phi, |xd* - xd| < eps_x, |zd* - zd| < eps_z, on the COM velocity
+    (the templates' state) and the body pitch.
+
+    ``aim_zd_mps``: besides being in the basin, zd must have reached zd* + aim. Eq. 5 fires as soon
+    as the state enters the basin, i.e. at its edge (zd* - eps_z on a rising zd); the toes then stay
+    down a few ms with the legs released and zd falls with gravity, so lift-off lands outside the
+    basin. Firing at the target's centre (aim 0) hands the body over inside it. ``targets`` returns
+    (phi*, xd*, zd*) [rad, m/s, m/s] at the tick (fixed targets, or ones chosen on mode entry)."""
+
+    name = "G_basin"
+
+    def __init__(self, targets: Callable[[Tick], tuple[float, float, float]], eps_phi: float, eps_x: float,
+                 eps_z: float, aim_zd_mps: float | None = None, use_com: bool = True, debounce: int = 1) -> None:
+        super().__init__(debounce)
+        self.targets = targets
+        self.eps = (eps_phi, eps_x, eps_z)
+        self.aim_zd_mps = aim_zd_mps
+        self.use_com = use_com
+
+    def margin(self, k: Tick) -> float:
+        s = k.s
+        phi_t, xd_t, zd_t = self.targets(k)
+        xd, zd = (s.com_xd, s.com_zd) if self.use_com else (s.xd, s.zd)
+        m = basin_margin(s.phi, xd, zd, phi_t, xd_t, zd_t, *self.eps)
+        if self.aim_zd_mps is not None:
+            m = min(m, zd - (zd_t + self.aim_zd_mps))
+        return m
+
+
+class Timeout(Guard):
+    """Fires ``seconds`` after entering the mode."""
+
+    name = "timeout"
+
+    def __init__(self, seconds: float, name: str = "timeout") -> None:
+        super().__init__()
+        self.seconds = seconds
+        self.name = name
+
+    def margin(self, k: Tick) -> float:
+        return k.t_mode - self.seconds
+
+
+Settled = Timeout  # a settle phase is a timed mode; the edge is named "settled"
+
+
+def _cleared(k: Tick, height_m: float) -> bool:
+    """No toe touches anything and every toe is ``height_m`` above the floor."""
+    tp, c = k.o.toe_pos, k.o.toe_contact
+    return (not (c[0] or c[1] or c[2] or c[3]) and tp[0][2] > height_m and tp[1][2] > height_m
+            and tp[2][2] > height_m and tp[3][2] > height_m)
+
+
+class Cleared(Guard):
+    """A real lift-off: nothing touches and every toe is ``height_m`` up (not skimming the floor)."""
+
+    name = "cleared"
+
+    def __init__(self, height_m: float = 0.02) -> None:
+        super().__init__()
+        self.height_m = height_m
+
+    def margin(self, k: Tick) -> float:
+        return 1.0 if _cleared(k, self.height_m) else -1.0
+
+
+def _pair_contact(k: Tick) -> tuple[bool, bool]:
+    c = k.o.toe_contact
+    return (c[0] or c[2]), (c[1] or c[3])
+
+
+class Touchdown(Guard):
+    """A pair touches down: ``which`` is "front", "rear", "both" (both pairs this tick) or "any".
+
+    ``armed_clear_m``: the guard is armed only once every toe has been this high above the floor
+    (a real flight, not the toes skimming the ground after lift-off); None: armed at once."""
+
+    name = "touchdown"
+
+    def __init__(self, which: str, armed_clear_m: float | None = 0.02, name: str | None = None) -> None:
+        super().__init__()
+        if which not in ("front", "rear", "both", "any"):
+            raise ValueError(f"touchdown of {which!r}: use front, rear, both or any")
+        self.which = which
+        self.armed_clear_m = armed_clear_m
+        self.name = name or f"{which}_touchdown"
+        self._armed = armed_clear_m is None
+
+    def reset(self, k: Tick) -> None:
+        super().reset(k)
+        self._armed = self.armed_clear_m is None
+
+    def margin(self, k: Tick) -> float:
+        if not self._armed:
+            self._armed = _cleared(k, self.armed_clear_m)
+            return -1.0
+        f, r = _pair_contact(k)
+        hit = {"front": f, "rear": r, "both": f and r, "any": f or r}[self.which]
+        return 1.0 if hit else -1.0
+
+    @property
+    def armed(self) -> bool:
+        return self._armed
+
+
+class Liftoff(Guard):
+    """No toe touches anything, at least ``after_s`` after entering the mode."""
+
+    name = "liftoff"
+
+    def __init__(self, after_s: float = 0.0, name: str = "liftoff") -> None:
+        super().__init__()
+        self.after_s = after_s
+        self.name = name
+
+    def margin(self, k: Tick) -> float:
+        c = k.o.toe_contact
+        if c[0] or c[1] or c[2] or c[3] or k.t_mode < self.after_s:
+            return -1.0
+        return 1.0
+
+
+class HeldStill(Guard):
+    """The body has been still (speed < ``speed_mps``) with the given legs in contact for
+    ``seconds``; the margin is the time held beyond that [s]."""
+
+    name = "held_still"
+
+    def __init__(self, seconds: float, speed_mps: float, legs: tuple[int, ...] = (0, 1, 2, 3),
+                 pairs: bool = False, name: str = "held_still") -> None:
+        super().__init__()
+        self.seconds, self.speed_mps, self.legs, self.pairs = seconds, speed_mps, legs, pairs
+        self.name = name
+        self._since: float | None = None
+
+    def reset(self, k: Tick) -> None:
+        super().reset(k)
+        self._since = None
+
+    def margin(self, k: Tick) -> float:
+        o = k.o
+        c = o.toe_contact
+        if self.pairs:  # either toe of each pair is enough
+            touching = (c[0] or c[2]) and (c[1] or c[3])
+        else:
+            touching = all(c[li] for li in self.legs)
+        if math.sqrt(o.xd * o.xd + o.yd * o.yd + o.zd * o.zd) < self.speed_mps and touching:
+            if self._since is None:
+                self._since = k.t
+            return (k.t - self._since) - self.seconds
+        self._since = None
+        return -1.0
+
+
+class StrokeEnd(Guard):
+    """A leg has reached the end of its usable stroke (r > r_max): the push cannot go on."""
+
+    name = "stroke_end"
+
+    def __init__(self, r_max_m: float = C.R_USABLE_MAX_M, legs: tuple[int, ...] = (0, 1, 2, 3)) -> None:
+        super().__init__()
+        self.r_max_m, self.legs = r_max_m, legs
+
+    def margin(self, k: Tick) -> float:
+        r = k.s.r
+        return max(r[li] for li in self.legs) - self.r_max_m
+
+
+class Apex(Guard):
+    """Eq. 13: the front hip has reached its apex, zd_f <= 0 [m/s] (margin -zd_f)."""
+
+    name = "G_apex"
+
+    def margin(self, k: Tick) -> float:
+        return -k.s.hip_velocity(True)[1]
+
+
+class PastX(Guard):
+    """Eq. 16: the front hip is past x = x_edge [m] (the ledge's edge), margin x_FH - x_edge."""
+
+    name = "G_past_x"
+
+    def __init__(self, x_edge: Callable[[Tick], float] | float) -> None:
+        super().__init__()
+        self.x_edge = x_edge if callable(x_edge) else (lambda k, v=float(x_edge): v)
+
+    def margin(self, k: Tick) -> float:
+        return k.s.hip(True)[0] - self.x_edge(k)
+
+
+def hip_height_bound(z_f: float, limit_m: float, decel_mps2: float) -> float:
+    """Eq. 12's bound on the front hip's rise rate [m/s]: zd_f <= sqrt(2 (limit - z_f) a).
+
+    Eq. 12 as printed (sqrt(2 (L2 - z_f) zdd^2)) is not a velocity; its meaning, and the form
+    here, is: rising at zd_f against a deceleration a = -zdd_f > 0 (eq. 11 in the next mode), the
+    hip peaks at z_f + zd_f^2 / (2a), which stays below the limit iff zd_f <= sqrt(2 a (limit - z_f))."""
+    return math.sqrt(2.0 * decel_mps2 * max(limit_m - z_f, 0.0))
+
+
+class HipHeight(Guard):
+    """Eq. 12: leave when the front hip rises as fast as the height limit allows, margin
+    zd_f - sqrt(2 a (limit - z_f)) [m/s] (``decel_mps2`` a: the front hip's deceleration in the
+    next mode, from eq. 11)."""
+
+    name = "G_hip_height"
+
+    def __init__(self, limit_m: float, decel_mps2: float) -> None:
+        super().__init__()
+        if decel_mps2 <= 0.0:
+            raise ValueError("the front hip's deceleration must be > 0")
+        self.limit_m, self.decel_mps2 = limit_m, decel_mps2
+
+    def margin(self, k: Tick) -> float:
+        s = k.s
+        z_f = s.hip(True)[1]
+        return s.hip_velocity(True)[1] - hip_height_bound(z_f, self.limit_m, self.decel_mps2)
+
+
+def energy_required(l1_m: float, l0_m: float, u_x_mps2: float, zdd_f_min_mps2: float) -> float:
+    """Eq. 15's right-hand side [J/kg]: zdd_f L1 + (L0 / u_x) zdd_f^2, with zdd_f the lower
+    bound of the front hip's vertical acceleration [m/s^2] and u_x the constant horizontal
+    acceleration of the next mode [m/s^2] (energy per unit mass, as U_s is)."""
+    return zdd_f_min_mps2 * l1_m + (l0_m / u_x_mps2) * zdd_f_min_mps2 ** 2
+
+
+class Energy(Guard):
+    """Eq. 15: U_s >= zdd_f L1 + (L0/u_x) zdd_f^2, U_s the energy per unit mass [J/kg] gained
+    since entering the mode: 1/2 |v_COM|^2 + g (z_COM - z_COM at entry)."""
+
+    name = "G_energy"
+
+    def __init__(self, l1_m: float, l0_m: float, u_x_mps2: float, zdd_f_min_mps2: float) -> None:
+        super().__init__()
+        self.required = energy_required(l1_m, l0_m, u_x_mps2, zdd_f_min_mps2)
+        self._z0 = 0.0
+
+    def reset(self, k: Tick) -> None:
+        super().reset(k)
+        self._z0 = k.s.com_z
+
+    def margin(self, k: Tick) -> float:
+        s = k.s
+        u = 0.5 * (s.com_xd ** 2 + s.com_zd ** 2) + G * (s.com_z - self._z0)
+        return u - self.required
+
+
+class PitchRate(Guard):
+    """The body pitches nose-down faster than ``rate_radps`` (margin -phid - rate) [rad/s]."""
+
+    name = "pitch_rate"
+
+    def __init__(self, rate_radps: float) -> None:
+        super().__init__()
+        self.rate_radps = rate_radps
+
+    def margin(self, k: Tick) -> float:
+        return -k.s.phid - self.rate_radps
+
+
+class Not(Guard):
+    """Fires while ``inner`` is not in its set and ``when`` holds (e.g. "no lift-off after 150 ms")."""
+
+    def __init__(self, inner: Guard, name: str) -> None:
+        super().__init__()
+        self.inner = inner
+        self.name = name
+
+    def reset(self, k: Tick) -> None:
+        super().reset(k)
+        self.inner.reset(k)
+
+    def margin(self, k: Tick) -> float:
+        return -self.inner.margin(k)
+
+
+class All(Guard):
+    """Every inner guard in its set (margin: the smallest)."""
+
+    def __init__(self, *inner: Guard, name: str) -> None:
+        super().__init__()
+        self.inner = inner
+        self.name = name
+
+    def reset(self, k: Tick) -> None:
+        super().reset(k)
+        for g in self.inner:
+            g.reset(k)
+
+    def margin(self, k: Tick) -> float:
+        return min(g.margin(k) for g in self.inner)
+
+
+class NeverLeft(Guard):
+    """The flight mode has lasted ``seconds`` without the robot ever clearing the ground (the
+    given touchdown guard never armed)."""
+
+    def __init__(self, touchdown: Touchdown, seconds: float, name: str = "no_liftoff") -> None:
+        super().__init__()
+        self.touchdown, self.seconds, self.name = touchdown, seconds, name
+
+    def margin(self, k: Tick) -> float:
+        return -1.0 if self.touchdown.armed else k.t_mode - self.seconds

@@ -1,0 +1,106 @@
+"""The stance/landing P-D template and the leg-holding templates every graph uses.
+
+:class:`StancePD` is the one P-D law on the body in stance (crouch, landing, standing, the
+squeeze): F_z = m (g + k_z (z* - z) - d_z zd), F_x = m (k_x (x* - x) - d_x xd) (or pure damping
+when there is no x target), M = I_yy (k_phi (phi* - phi) - d_phi phid), handed to the QP for
+the pairs in stance. :class:`HoldPosture` holds legs at (r, world angle); :class:`ReleaseLegs`
+commands no torque.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, Optional
+
+from controllers.commands import RELEASE, Command, Posture, Stance
+from controllers.hybrid import Tick
+from robots.minitaur import constants as C
+
+G = C.GRAVITY_MPS2
+Target = Callable[[Tick], Optional[float]]
+
+
+@dataclasses.dataclass(frozen=True)
+class StanceGains:
+    """Height [1/s^2, 1/s], fore-aft [1/s^2, 1/s] and pitch [1/s^2, 1/s] P-D gains."""
+
+    kz: float = 100.0
+    dz: float = 16.0
+    kx: float = 0.0
+    dx: float = 8.0
+    kphi: float = 400.0
+    dphi: float = 40.0
+
+
+def stance_wrench(s, gains: StanceGains, z_t: float, phi_t: float, x_t: float | None,
+                  mass_kg: float = C.MASS_KG, inertia_kgm2: float = C.PITCH_INERTIA_KGM2) -> tuple[float, float, float]:
+    """The P-D wrench (F_x [N], F_z >= 0 [N], M [N*m]) on sagittal state ``s`` toward (x*, z*, phi*)."""
+    fz = mass_kg * (G + gains.kz * (z_t - s.z) - gains.dz * s.zd)
+    if x_t is None:
+        fx = mass_kg * (-gains.dx * s.xd)
+    else:
+        fx = mass_kg * (gains.kx * (x_t - s.x) - gains.dx * s.xd)
+    m = inertia_kgm2 * (gains.kphi * (phi_t - s.phi) - gains.dphi * s.phid)
+    return fx, max(fz, 0.0), m
+
+
+class StancePD:
+    """Stance P-D toward targets chosen per tick (or on mode entry) for the pairs in stance.
+
+    z, phi, x: callables of the tick returning the target (x may return None: damping only);
+    pairs: "both" (the mode's contact label says both pairs stand), or "landed" (each pair once
+    it has touched down since the mode began); mu, f_min, yaw_pairs: as controllers.commands.Stance."""
+
+    name = "stance_pd"
+
+    def __init__(self, gains: StanceGains, z: Target, phi: Target, x: Target = lambda k: None,
+                 pairs: str = "both", mu=None, f_min: Callable[[Tick], object] | object = None,
+                 yaw_pairs: tuple[bool, bool] = (True, True), on_reset: Callable[[Tick], None] | None = None) -> None:
+        if pairs not in ("both", "landed"):
+            raise ValueError("pairs is 'both' or 'landed'")
+        self.gains, self.z, self.phi, self.x = gains, z, phi, x
+        self.pairs, self.mu, self.f_min, self.yaw_pairs = pairs, mu, f_min, yaw_pairs
+        self.on_reset = on_reset
+
+    def reset(self, k: Tick) -> None:
+        if self.on_reset is not None:
+            self.on_reset(k)
+
+    def command(self, k: Tick) -> Command:
+        w = stance_wrench(k.s, self.gains, self.z(k), self.phi(k), self.x(k))
+        front, rear = (True, True) if self.pairs == "both" else (k.landed[0], k.landed[1])
+        f_min = self.f_min(k) if callable(self.f_min) else self.f_min
+        if not (front or rear):
+            return Command()
+        return Command(stance=Stance(w, front, rear, self.mu, f_min, self.yaw_pairs))
+
+
+class HoldPosture:
+    """Hold ``legs`` at (r [m], world angle [rad]); with ``unless_landed`` a pair that has touched
+    down since the mode began is left to the stance template."""
+
+    name = "hold_posture"
+
+    def __init__(self, legs: tuple[int, ...], r_m: float, theta_a_rad: float, unless_landed: bool = False) -> None:
+        self.legs, self.posture, self.unless_landed = legs, Posture(r_m, theta_a_rad), unless_landed
+
+    def command(self, k: Tick) -> Command:
+        out = {}
+        for li in self.legs:
+            if self.unless_landed and k.landed[0 if C.LEG_IS_FRONT[li] else 1]:
+                continue
+            out[li] = self.posture
+        return Command(legs=out)
+
+
+class ReleaseLegs:
+    """No torque on ``legs`` (after guard (5) the toes stay down a few ms: moving the legs to a
+    flight posture then would brake the body)."""
+
+    name = "release"
+
+    def __init__(self, legs: tuple[int, ...] = (0, 1, 2, 3)) -> None:
+        self.legs = legs
+
+    def command(self, k: Tick) -> Command:
+        return Command(legs={li: RELEASE for li in self.legs})
