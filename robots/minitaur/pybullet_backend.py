@@ -172,6 +172,11 @@ class PybulletBackend(Backend):
             fixed_m += m
             for k in range(3):
                 acc[k] += m * local[k]
+        if len(set(self._leg_mass)) != 1:
+            raise BackendError("pedictl expects Minitaur's 16 leg links to weigh the same")
+        self._leg_link_mass = self._leg_mass[0]
+        # Per leg: the index, among the 16 leg links, of the lower link whose tip is the toe.
+        self._toe_slot_of_leg = [self._toe_slot.index(li) for li in range(4)]
         self._fixed_mass = fixed_m
         self._fixed_offset = tuple(a / fixed_m for a in acc) if fixed_m > 0 else (0.0, 0.0, 0.0)
         self._total_mass = fixed_m + sum(self._leg_mass)
@@ -268,27 +273,33 @@ class PybulletBackend(Backend):
         cvx = mf * (lin[0] + ang[1] * wz - ang[2] * wy)
         cvy = mf * (lin[1] + ang[2] * wx - ang[0] * wz)
         cvz = mf * (lin[2] + ang[0] * wy - ang[1] * wx)
-        tip = C.TOE_IN_LOWER_LEG[2]
-        toe_slot = self._toe_slot
-        for j, ls in enumerate(self._get_link_states(rob, self._leg_links, computeLinkVelocity=1,
-                                                    computeForwardKinematics=1)):
-            m = self._leg_mass[j]
+        states = self._get_link_states(rob, self._leg_links, computeLinkVelocity=1, computeForwardKinematics=1)
+        # The 16 leg links weigh the same (checked at load): sum, then weigh once.
+        sx = sy = sz = svx = svy = svz = 0.0
+        for ls in states:
             p, v = ls[0], ls[6]
-            cx += m * p[0]
-            cy += m * p[1]
-            cz += m * p[2]
-            cvx += m * v[0]
-            cvy += m * v[1]
-            cvz += m * v[2]
-            li = toe_slot[j]
-            if li >= 0:
-                (px, py, pz), (lx, ly, lz, lw) = ls[4], ls[5]
-                tp = tr.toe_pos[li]
-                # Link z axis (third column of the rotation matrix) times the tip offset.
-                tp[0] = px + tip * 2.0 * (lx * lz + lw * ly)
-                # +7.5 mm in y: midway between the leg's two lower links (its R and L tips).
-                tp[1] = py + tip * 2.0 * (ly * lz - lw * lx) + 0.0075
-                tp[2] = pz + tip * (1.0 - 2.0 * (lx * lx + ly * ly))
+            sx += p[0]
+            sy += p[1]
+            sz += p[2]
+            svx += v[0]
+            svy += v[1]
+            svz += v[2]
+        m = self._leg_link_mass
+        cx += m * sx
+        cy += m * sy
+        cz += m * sz
+        cvx += m * svx
+        cvy += m * svy
+        cvz += m * svz
+        tip = C.TOE_IN_LOWER_LEG[2]
+        for li, j in enumerate(self._toe_slot_of_leg):
+            (px, py, pz), (lx, ly, lz, lw) = states[j][4], states[j][5]
+            tp = tr.toe_pos[li]
+            # Link z axis (third column of the rotation matrix) times the tip offset.
+            tp[0] = px + tip * 2.0 * (lx * lz + lw * ly)
+            # +7.5 mm in y: midway between the leg's two lower links (its R and L tips).
+            tp[1] = py + tip * 2.0 * (ly * lz - lw * lx) + 0.0075
+            tp[2] = pz + tip * (1.0 - 2.0 * (lx * lx + ly * ly))
         inv = 1.0 / self._total_mass
         tr.com_x, tr.com_y, tr.com_z = cx * inv, cy * inv, cz * inv
         tr.com_xd, tr.com_yd, tr.com_zd = cvx * inv, cvy * inv, cvz * inv
@@ -314,7 +325,9 @@ class PybulletBackend(Backend):
         r2 = TOE_TIP_RADIUS_M * TOE_TIP_RADIUS_M
         for c in self._get_contacts(bodyA=rob):
             link, body, fn = c[3], c[2], c[9]
-            if body == rob:
+            # Bullet also reports points a few mm apart (within its contact margin) with no
+            # force: only touching points (penetrating, or carrying a force) are contacts.
+            if body == rob or (c[8] > 0.0 and fn <= 0.0):
                 continue
             li = leg_of.get(link)
             at_tip = False
