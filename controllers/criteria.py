@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -139,10 +139,15 @@ class TakeoffInBasin(Criterion):
 
     name = "takeoff_in_basin"
 
-    def __init__(self, mode: str, guard: str, targets: tuple[float, float, float],
+    def __init__(self, mode: str, guard: str, targets: tuple[float, float, float] | Callable[[], tuple],
                  eps: tuple[float, float, float]) -> None:
+        """``targets``: (phi*, xd*, zd*), or a callable giving the ones the trial used."""
         self.mode, self.guard = mode, guard
-        self.targets, self.eps = targets, eps
+        self._targets, self.eps = targets, eps
+
+    @property
+    def targets(self) -> tuple[float, float, float]:
+        return self._targets() if callable(self._targets) else self._targets
 
     def _errors(self, v: TrialView, i: int, com: bool = True) -> tuple[float, float, float]:
         phi_t, xd_t, zd_t = self.targets

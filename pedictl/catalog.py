@@ -118,8 +118,15 @@ CASES: dict[str, Case] = {
         _mount("mount-stool-pitch", "leap into the stool's basin, (0.65 m/s, 1.5 m/s, +0.2 rad)",
                "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.2),
         _mount("mount-cart", "leap over the low cart's lip onto its shelf, (0.65 m/s, 1.6 m/s, +0.2 rad)",
-               # Lip 0.14 m ahead of the front hip: with the cart's 0.30 m half-length, L0 = 0.44 m.
-               "low_cart", xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2, approach_gap_m=0.14),
+               # Lip 0.185 m ahead of the front hip: with the cart's 0.30 m half-length, L0 = 0.485 m.
+               # With the take-off handed over at the basin's centre the body travels faster:
+               # at 0.14-0.17 m the front shins hit the lip's top before the toes are over it,
+               # at 0.20 m they graze its inner edge on landing; 0.18 and 0.19 mount 5/5.
+               # z_ddot* = 14: at 13 one randomized take-off in 20 ran out of stroke before guard (5).
+               # The toes aim 4.5 cm inside the 5.5 cm lip (2.5 cm on the stool's 2 cm rim): the
+               # shank's lower links then clear the lip's inner edge on landing.
+               "low_cart", xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2, zdd_target_mps2=14.0,
+               approach_gap_m=0.185, cage_inset_m=0.045),
     )
 }
 

@@ -75,13 +75,19 @@ class MountParams(TakeoffParams):
     over_clearance_m: float = param(0.03, "settings", "toe height above the rim/lip top while crossing it")
     over_margin_m: float = param(0.015, "settings", "how far past the rim's inner face before descending")
     # Cage point: this far inside the rim's inner face. The toe lands ~1.6 cm deeper than it aims
-    # (it is still moving forward when it meets the floor), so aiming at 1.5 cm puts touchdown near
-    # the middle of a 6 cm cage.
-    cage_inset_m: float = param(0.015, "targets")
+    # (it is still moving forward when it meets the floor). At 1.5 cm the front shins grazed the
+    # stool's rim 2.8 cm above the tip on landing at +0.2 rad (2 of 5); 2.5 cm clears it and
+    # still lands inside the 6 cm cage.
+    cage_inset_m: float = param(0.025, "targets")
     cage_depth_below_m: float = param(0.01, "settings", "aim below the landing surface so the leg reaches it")
     approach_lead_m: float = param(0.05, "settings", "how far ahead of its hip the toe may be while rising")
+    approach_outer_margin_m: float = param(0.02, "settings", "while rising, how far short of the rim's outer face")
     sync_descent: float = param(1.0, "settings", "1: front toes descend in step with the rear toes; 0: at once")
     pgc_rate_ff: bool = param(False, "gains", "track the target's rates: the toe arrives still in the world")
+    # The ballistic trajectory is chosen from the sensed object (the paper's "sensed L_i"): xd*
+    # grows by the sensed placement's offset from nominal over the flight time 2 zd*/g, so that
+    # the toes meet the rim and the cage where they would for the nominal placement.
+    adapt_xd_to_placement: bool = param(True, "gains")
     # The cage hold: toes on the object stick to it, so their world motion is the object's; a
     # small fore-aft P-D on it, per front toe, stops the object (0 disables it).
     hold_kp: float = param(300.0, "gains", "[N/m]")
@@ -180,7 +186,7 @@ class Mount(DeclaredBehavior):
             x_outer=self.obj_x + self.spec.near_outer_x_m, inner_face=self._inner_face_x,
             z_over=self.spec.clear_height_m + p.over_clearance_m, inset=p.cage_inset_m,
             over_margin=p.over_margin_m, lead=p.approach_lead_m, r_min=p.front_tuck_extension_m,
-            r_max=p.front_max_extension_m)
+            r_max=p.front_max_extension_m, outer_margin=p.approach_outer_margin_m)
 
     def _z_cage(self, k: Tick) -> float:
         """The cage point's height: below the landing surface, raised by the rear toes' height
@@ -188,6 +194,13 @@ class Mount(DeclaredBehavior):
         tp = k.o.toe_pos
         rear_height = 0.0 if k.landed[1] else max(0.0, min(tp[1][2], tp[3][2]))
         return self.spec.landing_height_m - self.p.cage_depth_below_m + self.p.sync_descent * rear_height
+
+    def xd_target(self) -> float:
+        """The take-off's xd* for this trial [m/s] (see ``adapt_xd_to_placement``)."""
+        p = self.p
+        if not p.adapt_xd_to_placement:
+            return p.xd_target_mps
+        return p.xd_target_mps + (self.obj_x - self.object_x_nominal()) / (2.0 * p.zd_target_mps / G)
 
     def postures(self, k: Tick) -> tuple[float, float, float, float]:
         """Eqs. 6-7's postures at the crossing: the front leg aimed at the cage point from the
@@ -202,7 +215,7 @@ class Mount(DeclaredBehavior):
     # -- the declaration ---------------------------------------------------------------------
     def graph(self):
         p = self.p
-        modes, edges = takeoff_fragment(p, "LIFTOFF", _LazyPrediction(self))
+        modes, edges = takeoff_fragment(p, "LIFTOFF", _LazyPrediction(self), xd_target=self.xd_target)
         rear_hold = HoldPosture(REAR_LEGS, p.rear_flight_extension_m, p.rear_flight_angle_rad, unless_landed=True)
         approach = PGCApproach(_LazyGeometry(self), self._z_cage, self.pgc, FRONT_LEGS, rate_ff=p.pgc_rate_ff)
         flight_approach = PGCApproach(_LazyGeometry(self), self._z_cage, self.pgc, FRONT_LEGS,
@@ -245,9 +258,11 @@ class Mount(DeclaredBehavior):
     def criteria(self) -> Sequence[Criterion]:
         p = self.p
         return [GraspAtEnd(self.cage), ObjectUndisturbed(), OnlyToeTipsTouch(), RollUpright(), GraspHeld(),
-                TakeoffInBasin("DSG", "G_DSG_A", p.basin_targets(), p.basin_eps())]
+                TakeoffInBasin("DSG", "G_DSG_A", lambda: (p.phi_target_rad, self.xd_target(), p.zd_target_mps),
+                               p.basin_eps())]
 
     def observe(self, v: TrialView) -> None:
+        v.metrics["xd_target_used_mps"] = self.xd_target()
         record_touchdown_predictions(v, self.postures, self.spec.landing_height_m, front_surface="object")
         i_clear = v.clear_after(v.liftoff_after(0))
         if i_clear is not None:

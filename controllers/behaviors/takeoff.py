@@ -14,7 +14,7 @@ still inside the basin (see the README: lift-off fidelity).
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -92,21 +92,22 @@ class _EntryHeight:
         self.z = k.s.z
 
 
-def takeoff_fragment(p: TakeoffParams, next_mode: str, prediction: Any = None) -> tuple[list[Mode], list[Transition]]:
+def takeoff_fragment(p: TakeoffParams, next_mode: str, prediction: Any = None,
+                     xd_target: Callable[[], float] | None = None) -> tuple[list[Mode], list[Transition]]:
     """CROUCH and DSG, with DSG's three ways out into ``next_mode``; ``prediction`` rides on
-    guard (5)'s edge."""
+    guard (5)'s edge; ``xd_target()`` [m/s] replaces the fixed xd* when the behavior chooses it
+    per trial (e.g. from the sensed object placement)."""
     z0 = _EntryHeight()
     crouch = StancePD(CROUCH_GAINS, z=lambda k: z0.z, phi=lambda k: 0.0, on_reset=z0.reset)
-    targets = (p.phi_target_rad, p.xd_target_mps, p.zdd_target_mps2)
-    ft = FloatingTorso(lambda k: targets, p.ft_gains(), use_com=p.takeoff_on_com)
-    basin = p.basin_targets()
+    xd = xd_target or (lambda: p.xd_target_mps)
+    ft = FloatingTorso(lambda k: (p.phi_target_rad, xd(), p.zdd_target_mps2), p.ft_gains(), use_com=p.takeoff_on_com)
     modes = [
         Mode("CROUCH", "(1,1)", [crouch], description="settle on the ground, crouched"),
         Mode("DSG", "(1,1)", [ft], description="double-stance leap, eq. 4 (FT)"),
     ]
     edges = [
         Transition("CROUCH", "DSG", Timeout(p.settle_s, "settled")),
-        Transition("DSG", next_mode, Basin(lambda k: basin, *p.basin_eps(), aim_zd_mps=p.handover_aim_zd_mps,
+        Transition("DSG", next_mode, Basin(lambda k: (p.phi_target_rad, xd(), p.zd_target_mps), *p.basin_eps(), aim_zd_mps=p.handover_aim_zd_mps,
                                            use_com=p.takeoff_on_com).named("G_DSG_A"), prediction),
         Transition("DSG", next_mode, StrokeEnd()),
         Transition("DSG", next_mode, Liftoff(after_s=0.02, name="early_liftoff")),

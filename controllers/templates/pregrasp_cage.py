@@ -15,6 +15,7 @@ import dataclasses
 import math
 from typing import Callable, Protocol
 
+from controllers.commands import Command, LegPD
 from robots.minitaur import kinematics as K
 from robots.minitaur.constants import LEG_SIDE
 
@@ -93,11 +94,12 @@ def leg_pd_torques(q_l: float, q_r: float, qd_l: float, qd_r: float, side: int, 
 
 
 def approach_point(toe_x: float, toe_z: float, hip_x: float, x_outer: float, x_over: float,
-                   z_over: float, x_cage: float, z_cage: float, lead_m: float) -> tuple[float, float]:
+                   z_over: float, x_cage: float, z_cage: float, lead_m: float,
+                   outer_margin_m: float = 0.02) -> tuple[float, float]:
     """Where the toe should head for, in the world (x, z) [m], in three phases:
 
     1. rise: while the toe is below the crossing height and short of the rim's or lip's
-       outer face ``x_outer``, go up to ``z_over`` without passing ``x_outer`` minus 2 cm and
+       outer face ``x_outer``, go up to ``z_over`` without passing ``x_outer - outer_margin_m`` and
        at most ``lead_m`` ahead of the hip (reaching straight for the cage would fling the
        toe into the rim from outside);
     2. cross: at height, go forward over the rim to the cage's x;
@@ -107,7 +109,7 @@ def approach_point(toe_x: float, toe_z: float, hip_x: float, x_outer: float, x_o
     if toe_x >= x_over:
         return x_cage, z_cage
     if toe_z < z_over - 0.01 and toe_x < x_outer:
-        return min(x_outer - 0.02, hip_x + lead_m), z_over
+        return min(x_outer - outer_margin_m, hip_x + lead_m), z_over
     return x_cage, z_over
 
 
@@ -118,7 +120,8 @@ class CageGeometry:
     x_outer: the rim's or lip's outer face; inner_face(y): its inner face at lateral offset y;
     z_over: the height to cross it at; inset: how far inside the inner face to aim; over_margin:
     how far past the inner face before descending; lead: how far ahead of its hip the toe may
-    be while rising; r_min, r_max: the leg's extension range in the approach."""
+    be while rising; r_min, r_max: the leg's extension range in the approach; outer_margin: how
+    far short of the outer face the toe stays until it is at the crossing height."""
 
     x_outer: float
     inner_face: Callable[[float], float]
@@ -128,6 +131,7 @@ class CageGeometry:
     lead: float
     r_min: float
     r_max: float
+    outer_margin: float = 0.02  # while rising, stay this far short of the outer face
 
 
 class PGCApproach:
@@ -144,7 +148,6 @@ class PGCApproach:
         self.until_landed = until_landed  # in flight the toes may still skim the floor: keep going
 
     def command(self, k):
-        from controllers.commands import Command, LegPD
 
         if self.until_landed and k.landed[0]:
             return Command()
@@ -157,7 +160,7 @@ class PGCApproach:
             toe = o.toe_pos[li]
             x_in = g.inner_face(toe[1])
             tx, tz = approach_point(toe[0], toe[2], hx, g.x_outer, x_in + g.over_margin, g.z_over,
-                                    x_in + g.inset, z_cage, g.lead)
+                                    x_in + g.inset, z_cage, g.lead, g.outer_margin)
             r_t, th_t = leg_target_for_point(hx, hz, s.phi, tx, tz, g.r_min, g.r_max)
             rd_t, thd_t = leg_target_rates(hx, hz, hxd, hzd, s.phid, tx, tz) if self.rate_ff else (0.0, 0.0)
             out[li] = LegPD(r_t, th_t, self.gains, rd_t, thd_t)
@@ -181,7 +184,6 @@ class CageHold:
         self._x0, self._prev, self._t = {}, {}, None
 
     def command(self, k):
-        from controllers.commands import Command
 
         if self.kp <= 0.0 and self.kd <= 0.0:
             return Command()
