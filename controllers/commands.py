@@ -25,7 +25,7 @@ class CommandConflict(ValueError):
     """Two templates of one mode asked for the same thing (two wrenches, or one leg twice)."""
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(slots=True)
 class Stance:
     """A body wrench (F_x [N], F_z [N], M [N*m] nose-up) for the pairs in stance.
 
@@ -83,7 +83,7 @@ RELEASE = Release()
 LegCommand = Union[Posture, LegPD, ToeForce, Release]
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(slots=True)
 class Command:
     """What one tick asks of the legs (see the module docstring)."""
 

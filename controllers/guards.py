@@ -43,6 +43,8 @@ class Guard:
         self._count = 0
 
     def fires(self, k: Tick) -> bool:
+        if self.debounce == 1:  # the common case, on the 1 kHz path
+            return self.margin(k) > 0.0
         if self.margin(k) > 0.0:
             self._count += 1
         else:

@@ -74,7 +74,10 @@ class Mode:
                 reset(k)
 
     def command(self, k: Tick) -> Command:
-        return merge([tpl.command(k) for tpl in self.templates])
+        t = self.templates
+        if len(t) == 1:
+            return t[0].command(k)
+        return merge([tpl.command(k) for tpl in t])
 
 
 @dataclasses.dataclass

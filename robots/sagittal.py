@@ -13,7 +13,6 @@ import math
 
 from robots.backend import Observation
 from robots.minitaur import constants as C
-from robots.minitaur import kinematics as K
 
 #: Mass of one leg's four links [kg] and where, along the leg axis, their COM sits as a
 #: multiple of -l1 cos q_m (measured on minitaur.urdf: upper links 0.52 l1, lower links l1).
@@ -50,42 +49,36 @@ class SagittalState:
     com_zd: float = 0.0
 
     def update(self, o: Observation) -> "SagittalState":
+        """Refresh from ``o``: body, per-leg polar coordinates and the whole-robot COM.
+
+        The COM: the body-fixed links (base, chassis, motors; 5.2 kg) have theirs at the base
+        origin. Each leg's four links (0.2 kg) sit, averaged over the leg's two sides, on the leg
+        axis: the upper links' COMs at 0.52 l1 and the lower links' (at their knee frames) at l1
+        from the hip, both at the half-opening gamma = pi - q_m from the axis, so the pair averages
+        to c = -LEG_COM_K l1 cos q_m along u = (sin theta_a, -cos theta_a). The hips' offsets cancel
+        over the four legs, so COM = base + (m_leg / M) sum_legs c u."""
         self.x, self.z, self.phi = o.x, o.z, o.phi
         self.xd, self.zd, self.phid = o.xd, o.zd, o.phid
-        q = o.q
-        for li in range(4):
-            qm = 0.5 * (q[2 * li] + q[2 * li + 1])
-            self.r[li] = K.extension(qm)
-            self.dr[li] = K.extension_rate(qm)
-            self.theta[li] = C.LEG_SIDE[li] * 0.5 * (q[2 * li] - q[2 * li + 1])
-        self._com(o)
-        self.r_f = 0.5 * (self.r[0] + self.r[2])
-        self.r_r = 0.5 * (self.r[1] + self.r[3])
-        self.theta_f = 0.5 * (self.theta[0] + self.theta[2])
-        self.theta_r = 0.5 * (self.theta[1] + self.theta[3])
-        return self
-
-    def _com(self, o: Observation) -> None:
-        """Whole-robot COM from the base state and the leg kinematics.
-
-        The body-fixed links (base, chassis, motors; 5.2 kg) have their COM at the base origin.
-        Each leg's four links (0.2 kg) sit, averaged over the leg's two sides, on the leg axis:
-        the upper links' COMs at 0.52 l1 and the lower links' (at their knee frames) at l1 from
-        the hip, both at the half-opening gamma = pi - q_m from the axis, so the pair averages to
-        c = -LEG_COM_K l1 cos q_m along u = (sin theta_a, -cos theta_a). The hips' offsets cancel
-        over the four legs, so COM = base + (m_leg / M) sum_legs c u."""
-        phi, phid = o.phi, o.phid
         q, qd = o.q, o.qd
+        phi, phid = o.phi, o.phid
+        l1, l2 = C.UPPER_LEG_M, C.LOWER_LEG_M
+        kl = LEG_COM_K * l1
         sx = sz = svx = svz = 0.0
-        kl = LEG_COM_K * C.UPPER_LEG_M
+        r, dr, theta = self.r, self.dr, self.theta
         for li in range(4):
-            qm = 0.5 * (q[2 * li] + q[2 * li + 1])
-            qmd = 0.5 * (qd[2 * li] + qd[2 * li + 1])
+            a, b = q[2 * li], q[2 * li + 1]
+            qm = 0.5 * (a + b)
+            sq, cq = math.sin(qm), math.cos(qm)
+            root = math.sqrt(l2 * l2 - l1 * l1 * sq * sq)
+            r[li] = -l1 * cq + root  # robots.minitaur.kinematics.extension, inlined
+            dr[li] = l1 * sq - l1 * l1 * sq * cq / root  # .extension_rate
             side = C.LEG_SIDE[li]
-            th_a = side * 0.5 * (q[2 * li] - q[2 * li + 1]) + phi
+            th = side * 0.5 * (a - b)
+            theta[li] = th
+            th_a = th + phi
             th_ad = side * 0.5 * (qd[2 * li] - qd[2 * li + 1]) + phid
-            c = -kl * math.cos(qm)
-            cd = kl * math.sin(qm) * qmd
+            c = -kl * cq
+            cd = kl * sq * 0.5 * (qd[2 * li] + qd[2 * li + 1])
             st, ct = math.sin(th_a), math.cos(th_a)
             sx += c * st
             sz -= c * ct
@@ -94,6 +87,11 @@ class SagittalState:
         f = LEG_MASS_KG / C.MASS_KG
         self.com_x, self.com_z = o.x + f * sx, o.z + f * sz
         self.com_xd, self.com_zd = o.xd + f * svx, o.zd + f * svz
+        self.r_f = 0.5 * (r[0] + r[2])
+        self.r_r = 0.5 * (r[1] + r[3])
+        self.theta_f = 0.5 * (theta[0] + theta[2])
+        self.theta_r = 0.5 * (theta[1] + theta[3])
+        return self
 
     @property
     def theta_a_f(self) -> float:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from controllers.commands import Command, Stance
 from robots.minitaur.constants import GRAVITY_MPS2, MASS_KG, PITCH_INERTIA_KGM2
 
 
@@ -72,7 +73,6 @@ class FloatingTorso:
         self.front, self.rear, self.mu, self.f_min = front, rear, mu, f_min
 
     def command(self, k):
-        from controllers.commands import Command, Stance
 
         s = k.s
         phi_t, xd_t, zdd_t = self.targets(k)

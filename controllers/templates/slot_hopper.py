@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from controllers.commands import Command, Stance
 from robots.minitaur.constants import GRAVITY_MPS2, HIP_X_M, MASS_KG, PITCH_INERTIA_KGM2
 
 __all__ = [
@@ -239,3 +240,25 @@ def fsh_wrench(u_x: float, u_z: float, phi: float, phid: float, *,
         F_x = B00 * y0 + B10 * y1
         F_z = B01 * y0 + B11 * y1
     return F_x, F_z, px * F_z - pz * F_x
+
+
+class SlotHopper:
+    """The FSH template as a command: the front hip servoed toward ``target(k)`` (a
+    :class:`FrontHipTarget`) by the rear pair alone, in single stance; the wrench acts through
+    the rear toes (``fsh_wrench`` with ``p_stance``), with the QP's friction bound ``mu``."""
+
+    name = "FSH"
+
+    def __init__(self, target, servo: FrontHipServo | None = None, mu=None, f_min=None) -> None:
+        self.target, self.servo, self.mu, self.f_min = target, servo or FrontHipServo(), mu, f_min
+
+    def command(self, k):
+
+        s, o = k.s, k.o
+        xf, zf = s.hip(True)
+        xdf, zdf = s.hip_velocity(True)
+        u_x, u_z = self.servo(xf, zf, xdf, zdf, self.target(k))
+        tp = o.toe_pos
+        p_rear = (0.5 * (tp[1][0] + tp[3][0]) - s.x, 0.5 * (tp[1][2] + tp[3][2]) - s.z)
+        w = fsh_wrench(u_x, u_z, s.phi, s.phid, p_stance=p_rear)
+        return Command(stance=Stance(w, front=False, rear=True, mu=self.mu, f_min=self.f_min))
