@@ -108,3 +108,46 @@ def test_toe_positions_agree_with_pybullet_over_the_workspace(fixed_minitaur) ->
                 worst_gap = max(worst_gap, float(np.linalg.norm(pivot_r - pivot_l)))
     assert worst_toe < 2e-3, f"toe error {worst_toe * 1000:.2f} mm"
     assert worst_gap < 1e-3, f"five-bar closure gap {worst_gap * 1000:.2f} mm"
+
+
+def test_com_estimate_agrees_with_pybullets_link_masses() -> None:
+    """The controller's whole-robot COM (body state + encoders + link masses) against the
+    backend's truth (every link's COM, mass-weighted), over legs swinging in the air and on the
+    ground: within 1 mm and 1 cm/s."""
+    from robots.backend import Scene
+    from robots.minitaur.pybullet_backend import PybulletBackend
+    from robots.sagittal import SagittalState
+
+    b = PybulletBackend()
+    try:
+        b.reset(Scene(start_extension_m=0.15))
+        s = SagittalState()
+        err = np.zeros(4)
+        spread = 0.0
+        for i in range(400):
+            o = b.read()
+            t = b.truth()
+            s.update(o)
+            err = np.maximum(err, np.abs([s.com_x - t.com_x, s.com_z - t.com_z, s.com_xd - t.com_xd, s.com_zd - t.com_zd]))
+            spread = max(spread, abs(t.com_zd - t.zd))
+            b.apply([2.0 * math.sin(0.02 * i + k) for k in range(8)])
+            b.step()
+    finally:
+        b.close()
+    assert err[0] < 1e-3 and err[1] < 1e-3
+    assert err[2] < 0.01 and err[3] < 0.01
+    assert spread > 0.05  # the legs really moved the COM apart from the base
+
+
+def test_sagittal_state_inlines_the_leg_kinematics_exactly() -> None:
+    from robots.backend import Observation
+    from robots.sagittal import SagittalState
+
+    o = Observation()
+    o.q[:] = [1.9, 1.5, 2.2, 2.0, 1.7, 1.8, 2.4, 1.6]
+    s = SagittalState().update(o)
+    for li in range(4):
+        qm = 0.5 * (o.q[2 * li] + o.q[2 * li + 1])
+        assert s.r[li] == pytest.approx(K.extension(qm), abs=1e-12)
+        assert s.dr[li] == pytest.approx(K.extension_rate(qm), abs=1e-12)
+        assert (s.r[li], s.theta[li]) == pytest.approx(K.leg_polar(o.q[2 * li], o.q[2 * li + 1], C.LEG_SIDE[li]))
