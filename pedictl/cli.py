@@ -157,17 +157,19 @@ def run(case: str, n_trials: int, seed: int, db: str, backend: str, gui: bool, m
 
 @cli.command()
 @click.option("--trials", "n_trials", type=click.IntRange(min=1), default=3, show_default=True)
+@click.option("--case", "case_name", type=click.Choice(sorted(CASES)), default="hop-level", show_default=True,
+              metavar="CASE", help="The case whose trials are timed.")
 @click.option("--json", "as_json", is_flag=True)
-def bench(n_trials: int, as_json: bool) -> None:
-    """Benchmark the trial loop on hop-level against bare stepping of the same world."""
+def bench(n_trials: int, case_name: str, as_json: bool) -> None:
+    """Benchmark the trial loop of CASE against bare stepping of the same world."""
     from pedictl.bench import run_bench
 
-    res = run_bench(n_trials=n_trials)
+    res = run_bench(n_trials=n_trials, case_name=case_name)
     if as_json:
         click.echo(json.dumps(res, indent=2))
         return
     c = Console()
-    c.print(f"hop-level, {n_trials} trials, {res['ticks']} control ticks")
+    c.print(f"{case_name}, {n_trials} trials, {res['ticks']} control ticks")
     c.print(f"  simulated seconds per wall second: {res['realtime_factor_median']:.2f} (median of trials)")
     c.print(f"  control-tick compute p50 / p99: {res['tick_p50_us']:.0f} / {res['tick_p99_us']:.0f} µs "
             f"(state read + controller + QP + record)")
