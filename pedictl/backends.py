@@ -13,7 +13,13 @@ def _pybullet(**kw: Any) -> Backend:
     return PybulletBackend(**kw)
 
 
-BACKENDS: dict[str, Callable[..., Backend]] = {"pybullet": _pybullet}
+def _hardware(**kw: Any) -> Backend:
+    from robots.minitaur.hardware_backend import HardwareBackend
+
+    return HardwareBackend(**kw)
+
+
+BACKENDS: dict[str, Callable[..., Backend]] = {"pybullet": _pybullet, "hardware": _hardware}
 
 
 class UnknownBackend(KeyError):

@@ -17,6 +17,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from pedictl.backends import BACKENDS
 from pedictl.catalog import CASES
+from pedictl.cli_emulate import emulate_robot
 from pedictl.cli_plot import plot_command
 from pedictl.cli_read import COMMANDS as READ_COMMANDS
 from pedictl.cli_read import DEFAULT_DB, HarnessError, store_errors
@@ -35,6 +36,7 @@ def cli() -> None:
 for _cmd in READ_COMMANDS:
     cli.add_command(_cmd)
 cli.add_command(plot_command)
+cli.add_command(emulate_robot)
 
 
 def _trial_line(rec: TrialRecord, tid: int) -> str:

@@ -515,3 +515,34 @@ class LossWindow:
     @property
     def full(self) -> bool:
         return self._filled >= self.window
+
+
+# -- RESET_SCENE (emulator only) -------------------------------------------------------
+def scene_to_json(scene: Any) -> dict[str, Any]:
+    """A :class:`robots.backend.Scene` as plain JSON data (objects as their full spec)."""
+    out = {k: getattr(scene, k) for k in ("ground_friction", "start_x_m", "start_pitch_rad", "start_yaw_rad",
+                                          "start_extension_m", "start_leg_angle_rad", "noise_seed")}
+    out["objects"] = [{"spec": so.spec.to_dict(), "x_m": so.x_m, "y_m": so.y_m, "yaw_rad": so.yaw_rad,
+                       "mass_scale": so.mass_scale, "lateral_friction": so.lateral_friction}
+                      for so in scene.objects]
+    return out
+
+
+def scene_from_json(data: dict[str, Any]) -> Any:
+    """Inverse of :func:`scene_to_json` (the spec's parameters were validated by the host)."""
+    from pathlib import Path
+
+    from objects.model import ObjectSpec
+    from robots.backend import Scene, SceneObject
+
+    objs = []
+    for o in data.get("objects", []):
+        s = o["spec"]
+        spec = ObjectSpec(s["kind"], s["name"], s["params"], Path(s["source"]) if s.get("source") else None)
+        objs.append(SceneObject(spec, float(o["x_m"]), float(o["y_m"]), float(o["yaw_rad"]),
+                                float(o["mass_scale"]), o["lateral_friction"]))
+    keys = ("ground_friction", "start_x_m", "start_pitch_rad", "start_yaw_rad", "start_extension_m",
+            "start_leg_angle_rad")
+    scene = Scene(**{k: float(data[k]) for k in keys if k in data}, objects=objs)
+    scene.noise_seed = int(data.get("noise_seed", 0))
+    return scene

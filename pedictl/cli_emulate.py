@@ -1,0 +1,110 @@
+"""``pedictl emulate-robot``: the robot side of the hardware link over a pybullet world.
+
+Validates the options, builds :class:`robots.minitaur.emulator.RobotEmulator`, prints the
+address it listens on (one line on stdout, so scripts and tests can read the port) and serves
+until Ctrl-C or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+
+import click
+
+from pedictl.cli_read import HarnessError
+
+
+def _burst(ctx: click.Context, param: click.Parameter, values: tuple[str, ...]) -> list[list[float]]:
+    out = []
+    for v in values:
+        start, colon, ms = v.partition(":")
+        try:
+            b = [float(start), float(ms)]
+        except ValueError:
+            raise click.BadParameter(f"{v!r} is not START_S:DURATION_MS", param_hint="'--burst'") from None
+        if not colon or b[0] < 0 or b[1] <= 0:
+            raise click.BadParameter(f"{v!r}: START_S >= 0 and DURATION_MS > 0", param_hint="'--burst'")
+        out.append(b)
+    return out
+
+
+_MS = click.FloatRange(0.0, 10_000.0)
+_SD = click.FloatRange(0.0, 1.0)
+_P = click.FloatRange(0.0, 1.0)
+_SCALE = click.FloatRange(0.1, 10.0)
+
+
+@click.command("emulate-robot")
+@click.option("--port", type=click.IntRange(0, 65535), default=15010, show_default=True,
+              help="UDP port to listen on (0: any free port; the address is printed).")
+@click.option("--host", default="127.0.0.1", show_default=True, help="Address to bind.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seeds the injected faults.")
+@click.option("--latency-ms", type=_MS, default=0.0, show_default=True, help="One-way link delay, each direction [ms].")
+@click.option("--jitter-ms", type=_MS, default=0.0, show_default=True, help="Extra uniform delay 0..J per packet [ms].")
+@click.option("--loss", type=_P, default=0.0, show_default=True, help="Packet drop probability, each direction.")
+@click.option("--corrupt", type=_P, default=0.0, show_default=True, help="Probability a packet gets one bit flipped.")
+@click.option("--burst", "bursts", multiple=True, callback=_burst, metavar="START_S:DURATION_MS",
+              help="A link outage (both directions) START_S after each ARM (repeatable).")
+@click.option("--noise-joint-rad", type=_SD, default=0.0, show_default=True, help="Encoder angle noise sd [rad].")
+@click.option("--noise-joint-radps", type=click.FloatRange(0.0, 100.0), default=0.0, show_default=True,
+              help="Encoder speed noise sd [rad/s].")
+@click.option("--noise-imu-rad", type=_SD, default=0.0, show_default=True, help="IMU attitude noise sd [rad].")
+@click.option("--noise-gyro-radps", type=_SD, default=0.0, show_default=True, help="Gyro noise sd [rad/s].")
+@click.option("--noise-est-m", type=_SD, default=0.0, show_default=True, help="State-estimate position noise sd [m].")
+@click.option("--noise-est-mps", type=_SD, default=0.0, show_default=True, help="State-estimate velocity noise sd [m/s].")
+@click.option("--mocap-latency-ms", type=_MS, default=0.0, show_default=True, help="Motion-capture delay [ms].")
+@click.option("--mocap-noise-m", type=_SD, default=0.0, show_default=True, help="Motion-capture position noise sd [m].")
+@click.option("--mocap-noise-rad", type=_SD, default=0.0, show_default=True, help="Motion-capture angle noise sd [rad].")
+@click.option("--mocap-hz", type=click.FloatRange(1.0, 1000.0), default=1000.0, show_default=True,
+              help="Motion-capture rate [Hz].")
+@click.option("--ground-friction", type=click.FloatRange(0.01, 5.0), default=None,
+              help="Model mismatch: toe-ground friction replacing the scene's.")
+@click.option("--mass-scale", type=_SCALE, default=1.0, show_default=True, help="Model mismatch: robot mass scale.")
+@click.option("--motor-strength", type=_SCALE, default=1.0, show_default=True,
+              help="Model mismatch: motor torque scale (0.9 = 10 % weaker).")
+@click.option("--object-mass-scale", type=_SCALE, default=1.0, show_default=True,
+              help="Model mismatch: object mass scale.")
+@click.option("--tilt-limit-rad", type=click.FloatRange(0.05, 1.5), default=0.5, show_default=True,
+              help="Robot-side tilt trip on |roll| or |pitch|.")
+@click.option("--watchdog-ms", type=click.FloatRange(1.0, 1000.0), default=20.0, show_default=True,
+              help="No command for this long: damping.")
+@click.option("--off-after-ms", type=click.FloatRange(1.0, 10_000.0), default=200.0, show_default=True,
+              help="No command for this long: motors off, latched until a new session.")
+@click.option("--verbose", is_flag=True, help="Log safety events on stderr.")
+def emulate_robot(port: int, host: str, seed: int, latency_ms: float, jitter_ms: float, loss: float,
+                  corrupt: float, bursts: list[list[float]], noise_joint_rad: float, noise_joint_radps: float,
+                  noise_imu_rad: float, noise_gyro_radps: float, noise_est_m: float, noise_est_mps: float,
+                  mocap_latency_ms: float, mocap_noise_m: float, mocap_noise_rad: float, mocap_hz: float,
+                  ground_friction: float | None, mass_scale: float, motor_strength: float,
+                  object_mass_scale: float, tilt_limit_rad: float, watchdog_ms: float, off_after_ms: float,
+                  verbose: bool) -> None:
+    """Emulate a Minitaur and its robot-side bridge on a UDP port (see docs/hardware-protocol.md)."""
+    from robots.minitaur.emulator import FaultConfig, RobotEmulator, SafetyConfig
+
+    if off_after_ms <= watchdog_ms:
+        raise click.BadParameter("must be longer than --watchdog-ms", param_hint="'--off-after-ms'")
+    faults = FaultConfig(latency_ms=latency_ms, jitter_ms=jitter_ms, loss=loss, corrupt=corrupt, bursts=bursts,
+                         noise_joint_rad=noise_joint_rad, noise_joint_radps=noise_joint_radps,
+                         noise_imu_rad=noise_imu_rad, noise_gyro_radps=noise_gyro_radps, noise_est_m=noise_est_m,
+                         noise_est_mps=noise_est_mps, mocap_latency_ms=mocap_latency_ms,
+                         mocap_noise_m=mocap_noise_m, mocap_noise_rad=mocap_noise_rad, mocap_hz=mocap_hz,
+                         ground_friction=ground_friction, mass_scale=mass_scale, motor_strength=motor_strength,
+                         object_mass_scale=object_mass_scale)
+    safety = SafetyConfig(watchdog_s=watchdog_ms * 1e-3, off_after_s=off_after_ms * 1e-3,
+                          tilt_limit_rad=tilt_limit_rad)
+    log = (lambda m: click.echo(f"emulate-robot: {m}", err=True)) if verbose else None
+    try:
+        emu = RobotEmulator(port=port, host=host, faults=faults, safety=safety, seed=seed, log=log)
+    except OSError as exc:
+        raise HarnessError(f"cannot listen on udp://{host}:{port}: {exc.strerror or exc}") from None
+    stopping = []
+    signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
+    click.echo(f"emulate-robot: listening on udp://{host}:{emu.port}")
+    sys.stdout.flush()
+    try:
+        emu.serve(lambda: bool(stopping))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emu.close()

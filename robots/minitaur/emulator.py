@@ -1,0 +1,766 @@
+"""A robot emulator: the robot side of pedictl's link (docs/hardware-protocol.md) over pybullet.
+
+It plays the part a lab's robot-side bridge plays on a real Minitaur: a UDP server that streams
+STATE at 1 kHz on absolute deadlines, applies the host's COMMANDs through the robot's safety
+rules, and sends a motion-capture stream from a second socket. The world is a
+:class:`robots.minitaur.pybullet_backend.PybulletBackend`, used by composition (reset, read,
+apply, step), so the physics is exactly the stepped backend's.
+
+Robot-side safety (the rules a bridge must implement, see the protocol document):
+
+* no torque until ARM; ARM holds the measured posture, servo torque is ramped in over
+  ``arm_ramp_s`` from what the motors gave before (no torque jump);
+* COMMANDs with a NaN or out-of-range value are rejected whole; torques clamped to 3.5 N*m;
+* tilt (|roll| or |pitch| >= ``tilt_limit_rad``) or a joint outside its range: damping, then
+  motors off, latched until a new session;
+* watchdog: no valid command for ``watchdog_s`` (20 ms) -> damping (ARM may re-arm); none for
+  ``off_after_s`` (200 ms) -> motors off, latched until a new session (HELLO).
+
+Injected faults (each a command-line option of ``pedictl emulate-robot``, recorded in the META
+stream and changeable at run time by the emulator-only SET_FAULTS message): one-way latency
+and jitter, loss, bursts (outages), corruption (both directions), sensor noise, model mismatch
+(ground friction, robot mass scale, motor strength, object mass scale), motion-capture latency
+and noise. Emulator-only: RESET_SCENE rebuilds the world (a real robot is placed by the
+operator); the world is then held at its reset pose until the first servo command after ARM.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import math
+import os
+import random
+import select
+import socket
+import time
+from typing import Any, Callable
+
+from robots.minitaur import constants as C
+from robots.minitaur import motor as M
+from robots.minitaur import protocol as P
+from robots.minitaur.protocol import Fault, JointMode, MsgType, Safety
+
+DT_S = 0.001
+
+
+@dataclasses.dataclass
+class FaultConfig:
+    """Injected link faults, sensor noise and model mismatch. Times in ms unless named _s."""
+
+    latency_ms: float = 0.0          # one-way delay, each direction
+    jitter_ms: float = 0.0           # + uniform [0, jitter] per packet (reorders when > 1 ms)
+    loss: float = 0.0                # drop probability per packet, each direction
+    corrupt: float = 0.0             # probability a packet gets one byte flipped, each direction
+    bursts: list[list[float]] = dataclasses.field(default_factory=list)  # [start s after ARM, ms]
+    noise_joint_rad: float = 0.0     # encoder noise sd
+    noise_joint_radps: float = 0.0
+    noise_imu_rad: float = 0.0       # attitude noise sd
+    noise_gyro_radps: float = 0.0
+    noise_est_m: float = 0.0         # state-estimate position / velocity noise sd
+    noise_est_mps: float = 0.0
+    mocap_latency_ms: float = 0.0
+    mocap_noise_m: float = 0.0
+    mocap_noise_rad: float = 0.0
+    mocap_hz: float = 1000.0
+    ground_friction: float | None = None   # replaces the scene's toe-ground friction
+    mass_scale: float = 1.0                # robot link masses
+    motor_strength: float = 1.0            # motor torque scale (saturation included)
+    object_mass_scale: float = 1.0
+
+    def check(self) -> None:
+        """Raise ValueError with a one-line reason for a value out of range."""
+        for name in ("latency_ms", "jitter_ms", "mocap_latency_ms", "noise_joint_rad", "noise_joint_radps",
+                     "noise_imu_rad", "noise_gyro_radps", "noise_est_m", "noise_est_mps", "mocap_noise_m",
+                     "mocap_noise_rad"):
+            v = getattr(self, name)
+            if not (0.0 <= v < 10_000.0):
+                raise ValueError(f"{name} = {v!r} must be in [0, 10000)")
+        for name in ("loss", "corrupt"):
+            v = getattr(self, name)
+            if not (0.0 <= v <= 1.0):
+                raise ValueError(f"{name} = {v!r} must be a probability in [0, 1]")
+        for name in ("mass_scale", "motor_strength", "object_mass_scale"):
+            v = getattr(self, name)
+            if not (0.1 <= v <= 10.0):
+                raise ValueError(f"{name} = {v!r} must be in [0.1, 10]")
+        if self.ground_friction is not None and not (0.01 <= self.ground_friction <= 5.0):
+            raise ValueError(f"ground_friction = {self.ground_friction!r} must be in [0.01, 5]")
+        if not (1.0 <= self.mocap_hz <= 1000.0):
+            raise ValueError(f"mocap_hz = {self.mocap_hz!r} must be in [1, 1000]")
+        for b in self.bursts:
+            if len(b) != 2 or b[0] < 0 or b[1] <= 0:
+                raise ValueError(f"burst {b!r} must be [start s >= 0, duration ms > 0]")
+
+
+@dataclasses.dataclass
+class SafetyConfig:
+    """The robot's own safety rules (times [s], angles [rad], gains in SI)."""
+
+    watchdog_s: float = 0.020
+    off_after_s: float = 0.200
+    tilt_limit_rad: float = 0.5
+    disarm_damp_s: float = 0.1
+    arm_ramp_s: float = 0.02
+    damp_kd: float = 0.1           # [N*m*s/rad]
+    hold_kp: float = 0.0           # ARMED before the first servo command: hold the measured q
+    hold_kd: float = 0.05
+    idle_s: float = 2.0            # no packet from the host: stop streaming and stepping
+    limits: P.CommandLimits = dataclasses.field(default_factory=P.CommandLimits)
+
+
+class _Link:
+    """One direction of the emulated network: delay, jitter, loss, outages, corruption."""
+
+    def __init__(self, emu: "RobotEmulator", name: str) -> None:
+        self.emu, self.name = emu, name
+        self.queue: list[tuple[float, int, bytes, Any]] = []
+        self.n = 0
+        self.dropped = self.corrupted = self.burst_dropped = 0
+
+    def push(self, now: float, data: bytes, meta: Any) -> None:
+        f, rnd = self.emu.faults, self.emu.rng
+        if self.emu.in_burst(now):
+            self.burst_dropped += 1
+            return
+        if f.loss and rnd.random() < f.loss:
+            self.dropped += 1
+            return
+        if f.corrupt and rnd.random() < f.corrupt:
+            b = bytearray(data)
+            b[rnd.randrange(len(b))] ^= 1 << rnd.randrange(8)
+            data = bytes(b)
+            self.corrupted += 1
+        delay = (f.latency_ms + (rnd.random() * f.jitter_ms if f.jitter_ms else 0.0)) * 1e-3
+        self.n += 1
+        heapq.heappush(self.queue, (now + delay, self.n, data, meta))
+
+    def due(self, now: float) -> list[tuple[bytes, Any]]:
+        out = []
+        q = self.queue
+        while q and q[0][0] <= now:
+            _, _, data, meta = heapq.heappop(q)
+            out.append((data, meta))
+        return out
+
+    def next_time(self) -> float:
+        return self.queue[0][0] if self.queue else math.inf
+
+
+class RobotEmulator:
+    """The emulated robot. ``serve(stop)`` runs the 1 kHz loop until ``stop()`` is true."""
+
+    def __init__(self, port: int = 0, host: str = "127.0.0.1", faults: FaultConfig | None = None,
+                 safety: SafetyConfig | None = None, seed: int = 0,
+                 backend_factory: Callable[[], Any] | None = None, log: Callable[[str], None] | None = None) -> None:
+        self.faults = faults or FaultConfig()
+        self.faults.check()
+        self.safety_cfg = safety or SafetyConfig()
+        self.rng = random.Random(seed)
+        self.seed = seed
+        self.log = log or (lambda msg: None)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((host, port))
+        self.sock.setblocking(False)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.port = self.sock.getsockname()[1]
+        self.mocap_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.mocap_sock.bind((host, 0))
+        self.mocap_sock.setblocking(False)
+        if backend_factory is None:
+            from robots.minitaur.pybullet_backend import PybulletBackend
+
+            backend_factory = PybulletBackend
+        self.pb = backend_factory()
+        from robots.backend import Scene
+
+        self.scene = Scene()
+        self._reset_world(self.scene)
+        self.uplink = _Link(self, "host->robot")
+        self.downlink = _Link(self, "robot->host")
+        self.mocap_q: list[tuple[float, int, bytes]] = []
+        self._mocap_n = 0
+        self.host_addr: tuple[str, int] | None = None
+        self.session = 0
+        self.counters = {k: 0 for k in ("cmd_received", "cmd_lost", "cmd_bad_crc", "cmd_rejected", "cmd_invalid",
+                                        "cmd_ignored", "watchdog_trips", "bad_version", "wrong_session", "stale",
+                                        "duplicate", "reordered", "bad_magic", "malformed", "ticks", "late_ticks",
+                                        "slips", "state_sent", "mocap_sent")}
+        self.events: list[tuple[float, str, str]] = []
+        self.invalid_reasons: list[str] = []
+        self._new_session_state()
+        self.meta_id = 0
+        self._meta_json: dict[str, Any] = {}
+        self._update_meta()
+        self._seq_out = 0
+        self._state_seq = 0
+        self._mocap_seq = 0
+        self._next_meta = 0.0
+        self._last_host_rx = -math.inf
+        self._next_mocap = 0.0
+        self._late_us: list[float] = []
+        self._t0 = time.monotonic()
+        self._state = P.RobotState()
+        self._prev_vel = (0.0, 0.0, 0.0)
+        self._reset_pending: tuple[int, Any] | None = None
+        self._burst_until = -math.inf
+        self._temp = [25.0] * 8
+
+    # -- session and safety state ----------------------------------------------------------
+    def _new_session_state(self) -> None:
+        self.safety = Safety.OFF
+        self.fault_bits = 0
+        self.latched = False
+        self.last_cmd_seq: int | None = None
+        self.last_cmd_t_ns = 0
+        self.cmd: P.Command | None = None
+        self.last_cmd_time = -math.inf
+        self.last_valid_rx = -math.inf  # any valid command, applied or not (the off rule)
+        self.last_ack: bytes | None = None
+        self.damp_since = -math.inf
+        self.damp_reason = ""
+        self.arm_time = -math.inf
+        self.arm_from_damp = False
+        self.q_arm = [0.0] * 8
+        self.last_ctl_seq: int | None = None  # ARM / DISARM / RESET_SCENE sequence (dedupe retries)
+        self.frozen = True
+
+    def _event(self, now: float, name: str, detail: str = "") -> None:
+        self.events.append((now - self._t0, name, detail))
+        if len(self.events) > 200:
+            del self.events[:100]
+        self.log(f"{name} {detail}".strip())
+
+    def _damp(self, now: float, reason: str, bit: int) -> None:
+        if self.safety != Safety.DAMP:
+            self.damp_since = now
+        self.safety = Safety.DAMP
+        self.fault_bits |= bit
+        self.damp_reason = reason
+        self._event(now, "damp", reason)
+
+    def _motors_off(self, now: float, latch: bool, reason: str) -> None:
+        self.safety = Safety.OFF
+        if latch:
+            self.latched = True
+            self.fault_bits |= Fault.LATCHED
+        self._event(now, "off" + (" latched" if latch else ""), reason)
+
+    def in_burst(self, now: float) -> bool:
+        if now < self._burst_until:
+            return True
+        if self.arm_time == -math.inf or not self.faults.bursts:
+            return False
+        t = now - self.arm_time
+        return any(s <= t < s + ms * 1e-3 for s, ms in self.faults.bursts)
+
+    # -- world --------------------------------------------------------------------------
+    def _reset_world(self, scene: Any) -> None:
+        import copy
+
+        f = self.faults
+        sc = copy.copy(scene)
+        sc.objects = [dataclasses.replace(o, mass_scale=o.mass_scale * f.object_mass_scale) for o in scene.objects]
+        self.pb.reset(sc)
+        if f.ground_friction is not None:
+            self.pb.set_ground_friction(f.ground_friction)
+        if f.mass_scale != 1.0:
+            eng, rob = self.pb.client(), self.pb.robot_id()
+            for link in range(-1, eng.getNumJoints(rob)):
+                info = eng.getDynamicsInfo(rob, link)
+                eng.changeDynamics(rob, link, mass=info[0] * f.mass_scale,
+                                   localInertiaDiagonal=[v * f.mass_scale for v in info[2]])
+        self.obs = self.pb.read()
+        self.truth = self.pb.truth()
+        self.robot_t_ns = 0
+        self.frozen = True
+
+    def _update_meta(self) -> None:
+        self.meta_id += 1
+        s = self.safety_cfg
+        self._meta_json = {
+            "meta_id": self.meta_id,
+            "robot": "pedictl robot emulator (pybullet world)",
+            "emulator": True,
+            "control_hz": 1000,
+            "faults": dataclasses.asdict(self.faults),
+            "safety": {k: v for k, v in dataclasses.asdict(s).items() if k != "limits"},
+            "command_limits": dataclasses.asdict(s.limits),
+            "engine": self.pb.engine_info(),
+            "contact_link_bits": {str(k): v for k, v in self.pb.link_names().items()},
+            "seed": self.seed,
+        }
+
+    # -- sending --------------------------------------------------------------------------
+    def _send(self, now: float, mtype: int, payload: bytes) -> None:
+        if self.host_addr is None:
+            return
+        # Each stream numbers its own packets: STATE apart from META / ACK (loss is per stream).
+        if mtype == MsgType.STATE:
+            self._state_seq += 1
+            seq = self._state_seq
+        else:
+            self._seq_out += 1
+            seq = self._seq_out
+        pkt = P.encode(mtype, self.session, seq, time.monotonic_ns(), payload)
+        self.downlink.push(now, pkt, self.host_addr)
+
+    def _reply(self, addr: tuple[str, int], mtype: int, payload: bytes, session: int | None = None) -> None:
+        """Direct reply (tooling, HELLO_ACK): through the link model only for the host."""
+        self._seq_out += 1
+        pkt = P.encode(mtype, self.session if session is None else session, self._seq_out, time.monotonic_ns(),
+                       payload)
+        try:
+            self.sock.sendto(pkt, addr)
+        except OSError:
+            pass
+
+    def _flush(self, now: float) -> None:
+        for data, addr in self.downlink.due(now):
+            try:
+                self.sock.sendto(data, addr)
+            except OSError:
+                pass
+        q = self.mocap_q
+        while q and q[0][0] <= now:
+            _, _, data = heapq.heappop(q)
+            if self.host_addr is not None:
+                try:
+                    self.mocap_sock.sendto(data, self.host_addr)
+                    self.counters["mocap_sent"] += 1
+                except OSError:
+                    pass
+
+    # -- receiving --------------------------------------------------------------------------
+    def _receive(self, now: float) -> None:
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(P.MAX_PACKET_BYTES)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            # Tooling packets (monitor, fault changes) bypass the emulated network.
+            if len(data) >= P.HEADER.size and data[3] >= 0x80:
+                self._handle(now, data, addr)
+            else:
+                self.uplink.push(now, data, addr)
+        for data, addr in self.uplink.due(now):
+            self._handle(now, data, addr)
+
+    def _handle(self, now: float, data: bytes, addr: tuple[str, int]) -> None:
+        c = self.counters
+        try:
+            pkt = P.decode(data)
+        except P.BadCRC:
+            c["cmd_bad_crc"] += 1
+            return
+        except P.ProtocolError as exc:
+            c[exc.kind] = c.get(exc.kind, 0) + 1
+            c["cmd_rejected"] += 1
+            return
+        t = pkt.type
+        if t == MsgType.MONITOR:
+            self._reply(addr, MsgType.MONITOR_REPLY, P.pack_json(self.status(now)), session=0)
+            return
+        if t == MsgType.SET_FAULTS:
+            self._set_faults(now, pkt, addr)
+            return
+        if t == MsgType.HELLO:
+            self._hello(now, pkt, addr)
+            return
+        if pkt.session != self.session or self.session == 0:
+            c["wrong_session"] += 1
+            c["cmd_rejected"] += 1
+            return
+        self._last_host_rx = now
+        if t == MsgType.COMMAND:
+            self._command(now, pkt)
+        elif t in (MsgType.ARM, MsgType.DISARM, MsgType.RESET_SCENE):
+            self._control_request(now, pkt, addr)
+
+    def _hello(self, now: float, pkt: P.Packet, addr: tuple[str, int]) -> None:
+        (nonce, _flags) = P.HELLO.unpack_from(pkt.payload)
+        if self.host_addr == addr and getattr(self, "_hello_nonce", None) == nonce and self.session:
+            session = self.session  # a retried HELLO: the same grant again
+        else:
+            session = self.rng.randrange(1, 1 << 32)
+            if self.safety != Safety.OFF:
+                self._event(now, "session replaced while motors on", "")
+            self.session = session
+            self._hello_nonce = nonce
+            self.host_addr = addr
+            self._new_session_state()
+            self._seq_out = 0
+            self._state_seq = 0
+            self._event(now, "session", f"{session:08x} from {addr[0]}:{addr[1]}")
+        self._last_host_rx = now
+        caps = P.Capability.EMULATOR | P.Capability.SIM_TRUTH
+        self._reply(addr, MsgType.HELLO_ACK, P.HELLO_ACK.pack(nonce, session, int(caps), 1000), session=session)
+        self._send(now, MsgType.META, P.pack_json(self._meta_json))
+
+    def _command(self, now: float, pkt: P.Packet) -> None:
+        c = self.counters
+        verdict, gap = P.classify_seq(self.last_cmd_seq, pkt.seq)
+        if verdict is not P.SeqVerdict.NEW:
+            c[verdict.value] += 1
+            c["cmd_rejected"] += 1
+            return
+        try:
+            cmd = P.unpack_command(pkt.payload)
+        except Exception:  # a short payload was caught by decode; be defensive anyway
+            c["malformed"] += 1
+            c["cmd_rejected"] += 1
+            return
+        why = P.validate_command(cmd, self.safety_cfg.limits)
+        if why is not None:
+            c["cmd_invalid"] += 1
+            self.invalid_reasons = (self.invalid_reasons + [why])[-10:]
+            return
+        self.last_cmd_seq = pkt.seq
+        c["cmd_lost"] += gap
+        c["cmd_received"] += 1
+        self.last_valid_rx = now
+        if self.safety != Safety.ARMED:
+            # Servo before arming (or after a trip) is ignored; a keep-alive it is not.
+            if any(j.mode == JointMode.SERVO for j in cmd.joints):
+                c["cmd_ignored"] += 1
+            return
+        self.cmd = cmd
+        self.last_cmd_t_ns = pkt.t_ns
+        self.last_cmd_time = now
+        if self.frozen:
+            self.frozen = False
+            self.fault_bits &= ~Fault.FROZEN
+
+    def _control_request(self, now: float, pkt: P.Packet, addr: tuple[str, int]) -> None:
+        verdict, _ = P.classify_seq(self.last_ctl_seq, pkt.seq)
+        if verdict is not P.SeqVerdict.NEW and self.last_ctl_seq is not None:
+            # A retry of a request already answered (its ACK was lost): answer it again.
+            if verdict is P.SeqVerdict.DUPLICATE and self.last_ack is not None:
+                self._reply(addr, MsgType.ACK, self.last_ack)
+            return
+        self.last_ctl_seq = pkt.seq
+        t = pkt.type
+        if t == MsgType.ARM:
+            status, text = self._arm(now)
+        elif t == MsgType.DISARM:
+            if self.safety == Safety.ARMED:
+                self._damp(now, "disarm requested", Fault.DISARMED)
+            status, text = 0, "disarmed"
+        else:
+            status, text = self._reset_scene(now, pkt)
+        self.last_ack = P.pack_ack(t, pkt.seq, status, text)
+        self._reply(addr, MsgType.ACK, self.last_ack)
+
+    def _arm(self, now: float) -> tuple[int, str]:
+        if self.latched:
+            return 1, "latched: motors off until a new session"
+        if self.fault_bits & (Fault.TILT | Fault.JOINT_LIMIT):
+            return 2, "fault present: " + self.damp_reason
+        if self.safety == Safety.ARMED:
+            return 0, "already armed"
+        self.arm_from_damp = self.safety == Safety.DAMP
+        self.safety = Safety.ARMED
+        self.fault_bits &= ~(Fault.WATCHDOG_DAMP | Fault.DISARMED)
+        self.arm_time = now
+        self.last_cmd_time = now
+        self.cmd = None  # never resume a command from before the arm
+        self.q_arm = list(self.obs.q)
+        self._event(now, "armed", "from damping" if self.arm_from_damp else "")
+        return 0, "armed"
+
+    def _reset_scene(self, now: float, pkt: P.Packet) -> tuple[int, str]:
+        if self.safety == Safety.ARMED:
+            return 3, "refused: disarm before a scene reset"
+        try:
+            scene = P.scene_from_json(P.unpack_json(pkt.payload))
+            self.scene = scene
+            self._reset_world(scene)
+        except Exception as exc:  # a bad scene must not kill the robot
+            return 4, f"scene reset failed: {type(exc).__name__}: {exc}"
+        self.safety = Safety.OFF
+        self.fault_bits = Fault.FROZEN
+        self.latched = False
+        self.arm_time = -math.inf
+        self._event(now, "scene reset", "")
+        return 0, "scene reset (emulator only)"
+
+    def _set_faults(self, now: float, pkt: P.Packet, addr: tuple[str, int]) -> None:
+        try:
+            req = P.unpack_json(pkt.payload)
+            burst_ms = float(req.pop("burst_now_ms", 0.0))
+            new = dataclasses.replace(self.faults, **req)
+            new.check()
+        except (TypeError, ValueError, P.ProtocolError) as exc:
+            self._reply(addr, MsgType.ACK, P.pack_ack(pkt.type, pkt.seq, 5, str(exc)), session=0)
+            return
+        self.faults = new
+        if burst_ms > 0:
+            self._burst_until = now + burst_ms * 1e-3
+            self._event(now, "burst", f"{burst_ms:g} ms")
+        self._update_meta()
+        self._send(now, MsgType.META, P.pack_json(self._meta_json))
+        self._reply(addr, MsgType.ACK, P.pack_ack(pkt.type, pkt.seq, 0, "faults set"), session=0)
+
+    # -- one tick -----------------------------------------------------------------------------
+    def _safety_checks(self, now: float) -> None:
+        s, cfg = self.safety, self.safety_cfg
+        if s == Safety.ARMED:
+            tr = self.truth
+            if abs(tr.roll) >= cfg.tilt_limit_rad or abs(tr.phi) >= cfg.tilt_limit_rad:
+                self._damp(now, f"tilt trip (roll {tr.roll:+.2f}, pitch {tr.phi:+.2f} rad)", Fault.TILT)
+            else:
+                lim = cfg.limits
+                for k, q in enumerate(self.obs.q):
+                    if not (lim.q_min_rad <= q <= lim.q_max_rad):
+                        self._damp(now, f"joint-limit trip: {C.MOTOR_NAMES[k]} at {q:+.2f} rad", Fault.JOINT_LIMIT)
+                        break
+            if self.safety == Safety.ARMED and now - self.last_cmd_time > cfg.watchdog_s:
+                self.counters["watchdog_trips"] += 1
+                gap_ms = (now - self.last_cmd_time) * 1e3
+                self._damp(now, f"watchdog: no valid command for {gap_ms:.1f} ms", Fault.WATCHDOG_DAMP)
+        elif s == Safety.DAMP:
+            silent = now - max(self.last_cmd_time, self.last_valid_rx)
+            if self.fault_bits & Fault.WATCHDOG_DAMP and silent >= cfg.off_after_s:
+                self.fault_bits |= Fault.WATCHDOG_OFF
+                self._motors_off(now, True, f"watchdog: no valid command for {cfg.off_after_s * 1e3:.0f} ms")
+            elif self.fault_bits & (Fault.TILT | Fault.JOINT_LIMIT) and now - self.damp_since >= cfg.off_after_s:
+                self._motors_off(now, True, self.damp_reason)
+            elif self.fault_bits & Fault.DISARMED and now - self.damp_since >= cfg.disarm_damp_s:
+                self._motors_off(now, False, "disarm")
+
+    def _torques(self, now: float) -> list[float]:
+        cfg, o = self.safety_cfg, self.obs
+        q, dq = o.q, o.qd
+        if self.safety == Safety.OFF:
+            return [0.0] * 8
+        if self.safety == Safety.DAMP:
+            return [-cfg.damp_kd * dq[k] for k in range(8)]
+        tau = [0.0] * 8
+        cmd = self.cmd
+        for k in range(8):
+            if cmd is None:
+                tau[k] = cfg.hold_kp * (self.q_arm[k] - q[k]) - cfg.hold_kd * dq[k]
+                continue
+            j = cmd.joints[k]
+            if j.mode == JointMode.SERVO:
+                tau[k] = j.kp * (j.q_des - q[k]) + j.kd * (j.dq_des - dq[k]) + j.tau_ff
+            elif j.mode == JointMode.DAMP:
+                tau[k] = -cfg.damp_kd * dq[k]
+        ramp = (now - self.arm_time) / cfg.arm_ramp_s if cfg.arm_ramp_s > 0 else 1.0
+        if ramp < 1.0:
+            base = [-cfg.damp_kd * dq[k] for k in range(8)] if self.arm_from_damp else [0.0] * 8
+            tau = [base[k] + ramp * (tau[k] - base[k]) for k in range(8)]
+        return tau
+
+    def tick(self, now: float) -> None:
+        """One 1 kHz tick: network in, sensors, safety, STATE out, torques, physics."""
+        self._receive(now)
+        if self.host_addr is None or now - self._last_host_rx > self.safety_cfg.idle_s:
+            if self.safety != Safety.OFF:
+                self._motors_off(now, True, "host silent: idle")
+            self._flush(now)
+            return
+        self.counters["ticks"] += 1
+        self._safety_checks(now)
+        tau = self._torques(now)
+        lim = C.MOTOR_MAX_TORQUE_NM
+        strength = self.faults.motor_strength
+        qd = self.obs.qd
+        out = [0.0] * 8
+        for k in range(8):
+            t = lim if tau[k] > lim else (-lim if tau[k] < -lim else tau[k])
+            if strength != 1.0:  # a weaker / stronger motor: the model's torque scaled
+                t = strength * M.torque_from_pwm(M.pwm_for_torque(t, qd[k]), qd[k])
+            out[k] = t
+        applied = self.pb.apply(out)
+        self._publish(now, applied)
+        if not self.frozen:
+            self.pb.step()
+            self.robot_t_ns += 1_000_000
+        self.obs = self.pb.read()
+        self.truth = self.pb.truth()
+        self._flush(now)
+
+    def _publish(self, now: float, applied: Any) -> None:
+        """STATE (and META every second, MOCAP at its rate) for the current sensor reading."""
+        o, tr, f, s = self.obs, self.truth, self.faults, self._state
+        g = self.rng.gauss
+        s.robot_t_ns = self.robot_t_ns
+        s.last_cmd_seq = self.last_cmd_seq or 0
+        s.last_cmd_t_ns = self.last_cmd_t_ns
+        s.safety = int(self.safety)
+        s.fault_bits = int(self.fault_bits) | (Fault.FROZEN if self.frozen else 0)
+        s.meta_id = self.meta_id
+        c = self.counters
+        (s.cmd_received, s.cmd_lost, s.cmd_bad_crc, s.cmd_rejected, s.cmd_invalid, s.cmd_ignored,
+         s.watchdog_trips) = (c["cmd_received"], c["cmd_lost"], c["cmd_bad_crc"], c["cmd_rejected"],
+                              c["cmd_invalid"], c["cmd_ignored"], c["watchdog_trips"])
+        nq, nqd = f.noise_joint_rad, f.noise_joint_radps
+        for k in range(8):
+            s.q[k] = o.q[k] + (g(0.0, nq) if nq else 0.0)
+            s.dq[k] = o.qd[k] + (g(0.0, nqd) if nqd else 0.0)
+            tau = applied[k]
+            s.tau_est[k] = tau
+            pwm = M.pwm_for_torque(tau, o.qd[k])
+            cur = (pwm * C.MOTOR_VOLTAGE_V - C.MOTOR_TORQUE_CONSTANT_NM_PER_A * o.qd[k]) / C.MOTOR_RESISTANCE_OHM
+            cur = max(-60.0, min(60.0, cur))
+            s.current[k] = cur
+            # First-order winding temperature: 20 J/K, 2 K/W to ambient (a rough figure).
+            self._temp[k] += DT_S * (cur * cur * C.MOTOR_RESISTANCE_OHM - (self._temp[k] - 25.0) / 2.0) / 20.0
+            s.temperature[k] = self._temp[k]
+        na, nr = f.noise_imu_rad, f.noise_gyro_radps
+        roll, pitch, yaw = o.roll, -o.phi, o.yaw  # pitch about +y (nose-down positive) on the wire
+        s.rpy[0], s.rpy[1], s.rpy[2] = (roll + (g(0.0, na) if na else 0.0), pitch + (g(0.0, na) if na else 0.0),
+                                        yaw + (g(0.0, na) if na else 0.0))
+        rot = P.rotation_from_rpy(roll, pitch, yaw)
+        wb = P.rotate_t(rot, (o.roll_rate, -o.phid, o.yaw_rate))
+        s.gyro[0], s.gyro[1], s.gyro[2] = (wb[0] + (g(0.0, nr) if nr else 0.0), wb[1] + (g(0.0, nr) if nr else 0.0),
+                                           wb[2] + (g(0.0, nr) if nr else 0.0))
+        pv = self._prev_vel
+        acc = ((o.xd - pv[0]) / DT_S, (o.yd - pv[1]) / DT_S, (o.zd - pv[2]) / DT_S + C.GRAVITY_MPS2)
+        self._prev_vel = (o.xd, o.yd, o.zd)
+        s.acc[:] = P.rotate_t(rot, acc)
+        s.contact_bits = sum(1 << i for i in range(4) if o.toe_contact[i])
+        npos, nvel = f.noise_est_m, f.noise_est_mps
+        ex = g(0.0, npos) if npos else 0.0
+        ey = g(0.0, npos) if npos else 0.0
+        ez = g(0.0, npos) if npos else 0.0
+        s.est_pos[0], s.est_pos[1], s.est_pos[2] = o.x + ex, o.y + ey, o.z + ez
+        s.est_vel[0], s.est_vel[1], s.est_vel[2] = (o.xd + (g(0.0, nvel) if nvel else 0.0),
+                                                    o.yd + (g(0.0, nvel) if nvel else 0.0),
+                                                    o.zd + (g(0.0, nvel) if nvel else 0.0))
+        for i in range(4):
+            tp = o.toe_pos[i]
+            s.toe_pos[3 * i], s.toe_pos[3 * i + 1], s.toe_pos[3 * i + 2] = tp[0] + ex, tp[1] + ey, tp[2] + ez
+        s.est_flags = 1
+        self._send(now, MsgType.STATE, P.pack_state(s))
+        c["state_sent"] += 1
+        if now >= self._next_meta:
+            self._next_meta = now + 1.0
+            self._send(now, MsgType.META, P.pack_json(self._meta_json))
+        if now >= self._next_mocap:
+            self._next_mocap = max(now, self._next_mocap + 1.0 / f.mocap_hz - 0.5 * DT_S)
+            self._mocap(now, tr)
+
+    def _mocap(self, now: float, tr: Any) -> None:
+        f, g = self.faults, self.rng.gauss
+        nm, na = f.mocap_noise_m, f.mocap_noise_rad
+
+        def n(sd: float) -> float:
+            return g(0.0, sd) if sd else 0.0
+
+        quat = P.quat_from_rpy(tr.roll + n(na), -tr.phi + n(na), tr.yaw + n(na))
+        body = [tr.x + n(nm), tr.y + n(nm), tr.z + n(nm), *quat, tr.xd, tr.yd, tr.zd,
+                tr.roll_rate, -tr.phid, tr.yaw_rate]
+        flags = P.MOCAP_BODY_VALID
+        obj = [0.0] * 13
+        if self.pb.placed:
+            flags |= P.MOCAP_OBJECT_VALID
+            oq = P.quat_from_rpy(0.0, 0.0, tr.obj_yaw + n(na))
+            obj = [tr.obj_x + n(nm), tr.obj_y + n(nm), tr.obj_z + n(nm), *oq, tr.obj_xd, tr.obj_yd, 0.0,
+                   0.0, 0.0, tr.obj_yaw_rate]
+        sim = P.SimTruth(
+            com=[tr.com_x, tr.com_y, tr.com_z, tr.com_xd, tr.com_yd, tr.com_zd],
+            toe_pos=[v for tp in tr.toe_pos for v in tp],
+            tip_ground_bits=sum(1 << i for i in range(4) if tr.tip_ground[i]),
+            tip_object_bits=sum(1 << i for i in range(4) if tr.tip_object[i]),
+            tip_ground_fn=list(tr.tip_ground_fn), tip_object_fn=list(tr.tip_object_fn),
+            ground_links=tr.ground_links, object_links=tr.object_links)
+        payload = P.pack_mocap(P.Mocap(time.monotonic_ns(), flags, body, obj, sim))
+        self._mocap_seq += 1
+        pkt = P.encode(MsgType.MOCAP, 0, self._mocap_seq, time.monotonic_ns(), payload)
+        self._mocap_n += 1
+        heapq.heappush(self.mocap_q, (now + f.mocap_latency_ms * 1e-3, self._mocap_n, pkt))
+
+    # -- status (MONITOR) ---------------------------------------------------------------------
+    def status(self, now: float) -> dict[str, Any]:
+        late = sorted(self._late_us[-5000:])
+        pct = (lambda p: late[min(len(late) - 1, int(p * len(late)))] if late else 0.0)
+        return {
+            "session": self.session, "safety": Safety(self.safety).name, "latched": self.latched,
+            "fault_bits": int(self.fault_bits), "faults_named": [f.name for f in Fault if f and self.fault_bits & f],
+            "damp_reason": self.damp_reason, "frozen": self.frozen, "robot_t_s": self.robot_t_ns * 1e-9,
+            "counters": dict(self.counters),
+            "link": {"up_dropped": self.uplink.dropped, "up_corrupted": self.uplink.corrupted,
+                     "up_burst_dropped": self.uplink.burst_dropped, "down_dropped": self.downlink.dropped,
+                     "down_corrupted": self.downlink.corrupted, "down_burst_dropped": self.downlink.burst_dropped},
+            "events": [list(e) for e in self.events[-50:]], "invalid_reasons": self.invalid_reasons,
+            "tick_late_p50_us": pct(0.5), "tick_late_p99_us": pct(0.99), "meta": self._meta_json,
+            "last_tau": list(self._state.tau_est), "now_s": now - self._t0,
+        }
+
+    # -- the loop -----------------------------------------------------------------------------
+    def serve(self, stop: Callable[[], bool] = lambda: False) -> None:
+        """Tick at 1 kHz on absolute deadlines until ``stop()``; a tick more than 50 ms late
+        (a world rebuild, the machine stalled) re-bases the deadline and counts a slip."""
+        next_t = time.monotonic()
+        c = self.counters
+        late = self._late_us
+        while not stop():
+            now = time.monotonic()
+            lateness = now - next_t
+            if lateness > 0.05:
+                c["slips"] += 1
+                next_t = now
+                lateness = 0.0
+            if lateness > 0.3 * DT_S:
+                c["late_ticks"] += 1
+            if self.host_addr is not None and now - self._last_host_rx <= self.safety_cfg.idle_s:
+                late.append(lateness * 1e6)
+                if len(late) > 20000:
+                    del late[:10000]
+            self.tick(now)
+            next_t += DT_S
+            # Wait for the next deadline, waking for packets and delayed sends on the way.
+            while True:
+                now = time.monotonic()
+                wake = min(next_t, self.downlink.next_time(), self.uplink.next_time(),
+                           self.mocap_q[0][0] if self.mocap_q else math.inf)
+                if wake <= now:
+                    if next_t <= now:
+                        break
+                    self._receive(now)
+                    self._flush(now)
+                    continue
+                r, _, _ = select.select([self.sock], [], [], wake - now)
+                if r:
+                    self._receive(time.monotonic())
+
+    def close(self) -> None:
+        self.sock.close()
+        self.mocap_sock.close()
+        self.pb.close()
+
+
+def request(addr: tuple[str, int], mtype: int, payload: bytes = b"", timeout_s: float = 1.0) -> P.Packet:
+    """Send one tooling packet (MONITOR, SET_FAULTS) and wait for its reply."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.settimeout(timeout_s)
+        s.sendto(P.encode(mtype, 0, 1, time.monotonic_ns(), payload), addr)
+        while True:
+            data, _ = s.recvfrom(P.MAX_PACKET_BYTES)
+            pkt = P.decode(data)
+            if pkt.type in (MsgType.MONITOR_REPLY, MsgType.ACK):
+                return pkt
+    finally:
+        s.close()
+
+
+def monitor(addr: tuple[str, int], timeout_s: float = 1.0) -> dict[str, Any]:
+    """The emulator's status snapshot (safety state, counters, events)."""
+    return P.unpack_json(request(addr, MsgType.MONITOR, b"", timeout_s).payload)
+
+
+def set_faults(addr: tuple[str, int], timeout_s: float = 1.0, **faults: Any) -> None:
+    """Change the emulator's injected faults (keys of :class:`FaultConfig`, plus
+    ``burst_now_ms``: an outage starting now)."""
+    rt, rs, status, text = P.unpack_ack(request(addr, MsgType.SET_FAULTS, P.pack_json(faults), timeout_s).payload)
+    if status:
+        raise ValueError(text)
+
+
+if os.name != "posix":  # pragma: no cover
+    raise ImportError("the robot emulator needs a POSIX select() on UDP sockets")

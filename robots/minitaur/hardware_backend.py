@@ -1,0 +1,505 @@
+"""The hardware backend: a driver for a Minitaur behind pedictl's UDP link (a robot-side
+bridge, or ``pedictl emulate-robot``), speaking ``docs/hardware-protocol.md``.
+
+Lifecycle, as ros2_control's drivers: *configure* (open the socket) -> per trial a new
+session (HELLO handshake; it clears any latch on the robot), the scene (the emulator rebuilds
+its world on RESET_SCENE; a real robot is placed by the operator, who confirms) -> *arm* (only
+with ``yes`` or an interactive confirmation; the robot holds its measured posture) -> *run*
+(1 kHz: read, the runner's controller, apply, step) -> *disarm* (damping, then motors off) or
+*error* (latched; a :class:`~robots.backend.BackendError` ends the trial as ``error``).
+
+The loop keeps absolute 1 kHz deadlines (deadline_k = deadline_0 + k * 1 ms; a stall over
+50 ms re-bases it and is counted). Each tick's period and compute time are recorded; periods
+over 1.3 ms are overruns. Reads drain the socket to the newest packet; stale, duplicate,
+reordered, bad-CRC, wrong-version and wrong-session packets are dropped and counted. No valid
+STATE for more than ``timeout_s`` (50 ms) latches a timeout. A robot that reports anything but
+ARMED (watchdog, tilt or joint-limit trip) ends the trial with its reason; so does a loss
+alarm (more than ``loss_alarm`` of the last ``loss_window`` STATE packets lost).
+
+Torques go out as SERVO with kp = kd = 0 and tau_ff = the controller's torque, clamped on the
+host to +-3.5 N*m (the robot clamps again). ``apply`` returns the clamped torques it sent.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import select
+import socket
+import time
+from typing import Any, Callable, Sequence
+from urllib.parse import urlparse
+
+from robots.backend import Backend, BackendError, Observation, OperatorStop, Scene, Truth
+from robots.minitaur import constants as C
+from robots.minitaur import protocol as P
+from robots.minitaur.protocol import Fault, MsgType, Safety
+
+OVERRUN_FACTOR = 1.3
+TRUTH_MISSING_ON_ROBOT = [
+    "com_x", "com_y", "com_z", "com_xd", "com_yd", "com_zd", "toe_pos (truth: copied from the robot's kinematics)",
+    "tip_ground (from the robot's toe contact sensing)", "tip_object", "tip_ground_fn", "tip_object_fn",
+    "ground_links", "object_links",
+]
+
+
+def parse_robot_url(url: str) -> tuple[str, int]:
+    """``udp://HOST:PORT`` -> (host, port); ValueError with a one-line reason otherwise."""
+    u = urlparse(url)
+    if u.scheme != "udp" or not u.hostname or u.port is None or u.path not in ("", "/"):
+        raise ValueError(f"robot URL {url!r} must look like udp://HOST:PORT")
+    return u.hostname, u.port
+
+
+def _pct(xs: list[float], p: float) -> float:
+    if not xs:
+        return math.nan
+    s = sorted(xs)
+    return s[min(len(s) - 1, int(p / 100.0 * len(s)))]
+
+
+class HardwareBackend(Backend):
+    """A clocked backend over the robot link."""
+
+    name = "hardware"
+    clocked = True
+    control_dt_s = 0.001
+
+    def __init__(self, robot: str = "udp://127.0.0.1:15010", *, yes: bool = False,
+                 confirm: Callable[[str], bool] | None = None, timeout_s: float = 0.05,
+                 loss_alarm: float = 0.10, loss_window: int = 250, connect_timeout_s: float = 2.0,
+                 scene_timeout_s: float = 15.0, tau_max_nm: float = C.MOTOR_MAX_TORQUE_NM,
+                 state_grace_s: float = 0.0005) -> None:
+        """``robot``: udp://HOST:PORT of the bridge. ``yes``: arm (and accept placements)
+        without asking; otherwise ``confirm(prompt) -> bool`` is asked (no confirm: refuse).
+        ``timeout_s``: latched link timeout [s]; ``loss_alarm``: the STATE loss fraction over
+        ``loss_window`` packets that ends a trial; ``state_grace_s``: how long a tick may wait
+        past its deadline for a STATE packet that has not arrived yet [s]."""
+        try:
+            self.addr = parse_robot_url(robot)
+        except ValueError as exc:
+            raise BackendError(str(exc)) from None
+        self.url = robot
+        self.yes = yes
+        self.confirm = confirm
+        self.timeout_s = timeout_s
+        self.loss_alarm = loss_alarm
+        self.loss_window = loss_window
+        self.connect_timeout_s = connect_timeout_s
+        self.scene_timeout_s = scene_timeout_s
+        self.tau_max = tau_max_nm
+        self.state_grace_s = state_grace_s
+        # configure: the socket (any local port); the robot learns our address from HELLO.
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("0.0.0.0" if self.addr[0] not in ("127.0.0.1", "localhost") else "127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self._rng = random.Random()
+        self.session = 0
+        self.capabilities = 0
+        self.meta: dict[str, Any] = {}
+        self._obs = Observation()
+        self._truth = Truth()
+        self._st = P.RobotState()
+        self._cmd_seq = 0
+        self._ctl_seq = 0
+        self._acks: dict[int, tuple[int, int, str]] = {}
+        self._hello_ack: tuple[int, int, int] | None = None
+        self._nonce = 0
+        self.armed = False
+        self._latched: str | None = None
+        self._clear_trial()
+        self.lifecycle = "configured"
+
+    # -- per-trial bookkeeping ------------------------------------------------------------------
+    def _clear_trial(self) -> None:
+        self.counts = {k: 0 for k in ("state_rx", "state_lost", "duplicate", "reordered", "stale", "bad_crc",
+                                      "bad_version", "bad_magic", "malformed", "wrong_session", "mocap_rx",
+                                      "mocap_lost", "held_ticks", "late_state_ticks", "overruns", "slips",
+                                      "ticks", "clamped")}
+        self._last_state_seq: int | None = None
+        self._last_mocap_seq: int | None = None
+        self._new_state: bytes | None = None
+        self._new_mocap: bytes | None = None
+        self._state_time = time.monotonic()
+        self._max_gap_s = 0.0
+        self._loss = P.LossWindow(self.loss_window)
+        self._period: list[float] = []
+        self._compute: list[float] = []
+        self._rtt: list[float] = []
+        self._t_read = 0.0
+        self._prev_wake: float | None = None
+        self._deadline = time.perf_counter()
+        self._have_state = False
+
+    # -- sending --------------------------------------------------------------------------------
+    def _send(self, mtype: int, payload: bytes, seq: int) -> None:
+        try:
+            self.sock.sendto(P.encode(mtype, self.session, seq, time.monotonic_ns(), payload), self.addr)
+        except OSError:
+            pass  # an unreachable robot shows as silence, which the timeout handles
+
+    def _request(self, mtype: int, payload: bytes, timeout_s: float, what: str) -> tuple[int, str]:
+        """Send a control request until its ACK arrives (retries reuse the sequence number, so
+        the robot answers a retry without acting twice)."""
+        self._ctl_seq += 1
+        seq = self._ctl_seq
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            self._send(mtype, payload, seq)
+            t_retry = time.monotonic() + 0.25
+            while time.monotonic() < min(t_retry, end):
+                self._wait(0.01)
+                if seq in self._acks:
+                    _, status, text = self._acks.pop(seq)
+                    return status, text
+        raise BackendError(f"{what}: no answer from {self.url} within {timeout_s:.1f} s")
+
+    # -- receiving ------------------------------------------------------------------------------
+    def _wait(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for a datagram, then drain; True if a new STATE came."""
+        had = self._new_state
+        try:
+            r, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
+        except InterruptedError:
+            r = []
+        if r:
+            self._drain()
+        return self._new_state is not had and self._new_state is not None
+
+    def _drain(self) -> None:
+        """Read every queued datagram; keep the newest STATE and MOCAP payloads."""
+        c = self.counts
+        while True:
+            try:
+                data, _ = self.sock.recvfrom(P.MAX_PACKET_BYTES)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # e.g. ICMP port unreachable surfaced on a connected-like socket
+                return
+            try:
+                pkt = P.decode(data)
+            except P.ProtocolError as exc:
+                c[exc.kind] = c.get(exc.kind, 0) + 1
+                continue
+            t = pkt.type
+            if t == MsgType.MOCAP:  # a separate stream (its own source), no session
+                v, gap = P.classify_seq(self._last_mocap_seq, pkt.seq)
+                if v is P.SeqVerdict.NEW:
+                    self._last_mocap_seq = pkt.seq
+                    c["mocap_rx"] += 1
+                    c["mocap_lost"] += gap
+                    self._new_mocap = pkt.payload
+                continue
+            if t == MsgType.HELLO_ACK:
+                nonce, session, caps, _hz = P.HELLO_ACK.unpack_from(pkt.payload)
+                if nonce == self._nonce:
+                    self._hello_ack = (session, caps, pkt.seq)
+                continue
+            if pkt.session != self.session or not self.session:
+                c["wrong_session"] += 1
+                continue
+            if t == MsgType.STATE:
+                v, gap = P.classify_seq(self._last_state_seq, pkt.seq)
+                if v is not P.SeqVerdict.NEW:
+                    c[v.value] += 1
+                    continue
+                self._last_state_seq = pkt.seq
+                c["state_rx"] += 1
+                c["state_lost"] += gap
+                self._loss.add(gap)
+                now = time.monotonic()
+                self._max_gap_s = max(self._max_gap_s, now - self._state_time)
+                self._state_time = now
+                self._new_state = pkt.payload
+            elif t == MsgType.ACK:
+                rt, rs, status, text = P.unpack_ack(pkt.payload)
+                self._acks[rs] = (rt, status, text)
+            elif t == MsgType.META:
+                try:
+                    self.meta = P.unpack_json(pkt.payload)
+                except P.ProtocolError:
+                    c["malformed"] += 1
+
+    def _take_state(self) -> bool:
+        """Decode the newest STATE (if a new one came) into the observation."""
+        payload = self._new_state
+        if payload is None:
+            return False
+        self._new_state = None
+        st = P.unpack_state(payload, self._st)
+        o = self._obs
+        o.t_s = st.robot_t_ns * 1e-9
+        o.x, o.y, o.z = st.est_pos
+        o.xd, o.yd, o.zd = st.est_vel
+        roll, pitch, yaw = st.rpy
+        o.roll, o.phi, o.yaw = roll, -pitch, yaw  # the wire's pitch is about +y (nose-down)
+        w = P.rotate(P.rotation_from_rpy(roll, pitch, yaw), st.gyro)  # body rates -> world axes
+        o.roll_rate, o.phid, o.yaw_rate = w[0], -w[1], w[2]
+        o.q[:] = st.q
+        o.qd[:] = st.dq
+        tp = st.toe_pos
+        for i in range(4):
+            p = o.toe_pos[i]
+            p[0], p[1], p[2] = tp[3 * i], tp[3 * i + 1], tp[3 * i + 2]
+            o.toe_contact[i] = bool(st.contact_bits >> i & 1)
+        if st.last_cmd_t_ns:
+            self._rtt.append((time.monotonic_ns() - st.last_cmd_t_ns) * 1e-9)
+        self._have_state = True
+        return True
+
+    def _take_mocap(self) -> None:
+        tr, o = self._truth, self._obs
+        tr.t_s = o.t_s
+        payload = self._new_mocap
+        if payload is None:
+            if not (self.capabilities & P.Capability.SIM_TRUTH):
+                self._truth_from_robot()
+            return
+        self._new_mocap = None
+        m = P.unpack_mocap(payload)
+        b = m.body
+        if m.flags & P.MOCAP_BODY_VALID:
+            tr.x, tr.y, tr.z = b[0], b[1], b[2]
+            roll, pitch, yaw = P.rpy_from_quat(b[3], b[4], b[5], b[6])
+            tr.roll, tr.phi, tr.yaw = roll, -pitch, yaw
+            tr.xd, tr.yd, tr.zd = b[7], b[8], b[9]
+            tr.roll_rate, tr.phid, tr.yaw_rate = b[10], -b[11], b[12]
+        if m.flags & P.MOCAP_OBJECT_VALID:
+            ob = m.obj
+            tr.obj_x, tr.obj_y, tr.obj_z = ob[0], ob[1], ob[2]
+            tr.obj_yaw = P.rpy_from_quat(ob[3], ob[4], ob[5], ob[6])[2]
+            tr.obj_xd, tr.obj_yd, tr.obj_yaw_rate = ob[7], ob[8], ob[12]
+        s = m.sim
+        if s is None:
+            self._truth_from_robot()
+            return
+        tr.com_x, tr.com_y, tr.com_z, tr.com_xd, tr.com_yd, tr.com_zd = s.com
+        for i in range(4):
+            p = tr.toe_pos[i]
+            p[0], p[1], p[2] = s.toe_pos[3 * i], s.toe_pos[3 * i + 1], s.toe_pos[3 * i + 2]
+            tr.tip_ground[i] = bool(s.tip_ground_bits >> i & 1)
+            tr.tip_object[i] = bool(s.tip_object_bits >> i & 1)
+            tr.tip_ground_fn[i] = s.tip_ground_fn[i]
+            tr.tip_object_fn[i] = s.tip_object_fn[i]
+        tr.ground_links = s.ground_links
+        tr.object_links = s.object_links
+
+    def _truth_from_robot(self) -> None:
+        """A real robot has no contact truth: toes from its kinematics, ground contact from its
+        contact sensing, COM unknown (NaN); named in ``engine_info()["truth_missing"]``."""
+        tr, o = self._truth, self._obs
+        tr.com_x = tr.com_y = tr.com_z = tr.com_xd = tr.com_yd = tr.com_zd = math.nan
+        for i in range(4):
+            tr.toe_pos[i][:] = o.toe_pos[i]
+            tr.tip_ground[i] = o.toe_contact[i]
+            tr.tip_object[i] = False
+            tr.tip_ground_fn[i] = tr.tip_object_fn[i] = math.nan
+        tr.ground_links = tr.object_links = 0
+
+    # -- lifecycle -------------------------------------------------------------------------------
+    def _ask(self, prompt: str) -> bool:
+        if self.yes:
+            return True
+        if self.confirm is None:
+            return False
+        return bool(self.confirm(prompt))
+
+    def _hello(self) -> None:
+        """Open a new session (the robot starts it disarmed, with every latch cleared)."""
+        self._nonce = self._rng.randrange(1, 1 << 32)
+        self._hello_ack = None
+        self.session = 0
+        end = time.monotonic() + self.connect_timeout_s
+        self._ctl_seq += 1
+        while time.monotonic() < end:
+            self._send(MsgType.HELLO, P.HELLO.pack(self._nonce, 0), self._ctl_seq)
+            t_retry = time.monotonic() + 0.2
+            while time.monotonic() < min(t_retry, end) and self._hello_ack is None:
+                self._wait(0.01)
+            if self._hello_ack is not None:
+                self.session, self.capabilities, _ = self._hello_ack
+                return
+        raise BackendError(f"no answer from {self.url} within {self.connect_timeout_s:.1f} s "
+                           f"(is the robot bridge or `pedictl emulate-robot` running?)")
+
+    def reset(self, scene: Scene) -> Observation:
+        if self.armed:
+            self._stop_robot()
+        self._latched = None
+        self._clear_trial()
+        self._hello()
+        self._clear_trial()
+        self.lifecycle = "session"
+        if self.capabilities & P.Capability.EMULATOR:
+            status, text = self._request(MsgType.RESET_SCENE, P.pack_json(P.scene_to_json(scene)),
+                                         self.scene_timeout_s, "scene reset")
+            if status:
+                raise BackendError(f"emulator refused the scene: {text}")
+        elif not self._ask(f"Place the robot at x = {scene.start_x_m:+.3f} m, pitch {scene.start_pitch_rad:+.3f} "
+                           f"rad, legs at r = {scene.start_extension_m:.3f} m; ready?"):
+            raise OperatorStop("the operator did not confirm the robot's placement")
+        self._await_state(1.0, "state stream after the scene reset")
+        if self._st.fault_bits & Fault.LATCHED:
+            raise BackendError("robot latched off in a fresh session: " + self._fault_text())
+        if not self._ask("Arm the motors (torque on)?"):
+            raise OperatorStop("arming not confirmed (pass --yes to arm without asking)")
+        status, text = self._request(MsgType.ARM, b"", 1.0, "arm")
+        if status:
+            raise BackendError(f"robot refused to arm: {text}")
+        end = time.monotonic() + 0.5
+        while self._st.safety != Safety.ARMED:
+            if time.monotonic() > end:
+                raise BackendError("robot acknowledged ARM but never reported ARMED")
+            self._await_state(0.1, "state stream after arming")
+        self.armed = True
+        self.lifecycle = "running"
+        self._clear_trial()
+        self._await_state(0.1, "state stream after arming")
+        self._take_mocap()
+        self._deadline = time.perf_counter()
+        return self._obs
+
+    def _await_state(self, timeout_s: float, what: str) -> None:
+        end = time.monotonic() + timeout_s
+        while True:
+            self._drain()
+            if self._take_state():
+                return
+            left = end - time.monotonic()
+            if left <= 0:
+                raise BackendError(f"{what}: no state packet from {self.url} within {timeout_s:.1f} s")
+            self._wait(min(left, 0.01))
+
+    def _fault_text(self) -> str:
+        st = self._st
+        names = [f.name.lower() for f in Fault if f and st.fault_bits & f and f != Fault.FROZEN]
+        return f"safety {Safety(st.safety).name}, faults {', '.join(names) or 'none'}"
+
+    def _latch(self, reason: str) -> None:
+        self._latched = reason
+        self.lifecycle = "error"
+        self._stop_robot()
+        raise BackendError(reason)
+
+    def _stop_robot(self) -> None:
+        """Damping, then motors off: DISARM (the robot damps for its disarm time, then turns
+        the motors off), sent three times against loss; the watchdog covers the rest."""
+        if not self.session:
+            return
+        self._ctl_seq += 1
+        for _ in range(3):
+            self._send(MsgType.DISARM, b"", self._ctl_seq)
+        self.armed = False
+        if self.lifecycle == "running":
+            self.lifecycle = "disarmed"
+
+    # -- per tick --------------------------------------------------------------------------------
+    def read(self) -> Observation:
+        if self._latched:
+            raise BackendError(self._latched)
+        self._drain()
+        if not self._take_state():
+            # Not here yet: wait a little past the deadline before running on the held state.
+            if self.state_grace_s > 0 and self._wait(self.state_grace_s) and self._take_state():
+                self.counts["late_state_ticks"] += 1
+            else:
+                self.counts["held_ticks"] += 1
+        self._take_mocap()
+        silent = time.monotonic() - self._state_time
+        if silent > self.timeout_s:
+            self._max_gap_s = max(self._max_gap_s, silent)
+            self._latch(f"link timeout: no valid state packet for {silent * 1e3:.0f} ms "
+                        f"(limit {self.timeout_s * 1e3:.0f} ms)")
+        if self._st.safety != Safety.ARMED:
+            self._latch(f"robot stopped ({self._fault_text()})")
+        if self._loss.full and self._loss.fraction > self.loss_alarm:
+            self._latch(f"link loss alarm: {self._loss.fraction:.0%} of the last {self.loss_window} state "
+                        f"packets lost (limit {self.loss_alarm:.0%})")
+        self._t_read = time.perf_counter()  # compute is counted from here to the send in apply
+        return self._obs
+
+    def truth(self) -> Truth:
+        return self._truth
+
+    def apply(self, tau_cmd: Sequence[float]) -> Sequence[float]:
+        lim = self.tau_max
+        out = [0.0] * 8
+        for k in range(8):
+            t = float(tau_cmd[k])
+            if t != t or t in (math.inf, -math.inf):
+                self._latch(f"non-finite torque command on {C.MOTOR_NAMES[k]}")
+            if t > lim or t < -lim:
+                self.counts["clamped"] += 1
+                t = lim if t > lim else -lim
+            out[k] = t
+        self._cmd_seq += 1
+        self._send(MsgType.COMMAND, P.pack_torque_command(out, self._last_state_seq or 0), self._cmd_seq)
+        self._compute.append(time.perf_counter() - self._t_read)
+        return out
+
+    def step(self) -> None:
+        """Wait for the next absolute 1 ms deadline (sleeping; the socket is drained at read)."""
+        self.counts["ticks"] += 1
+        self._deadline += self.control_dt_s
+        now = time.perf_counter()
+        if now - self._deadline > 0.05:  # stalled (the host was paused): re-base, count it
+            self.counts["slips"] += 1
+            self._deadline = now
+        left = self._deadline - now
+        if left > 0:
+            time.sleep(left)
+        wake = time.perf_counter()
+        if self._prev_wake is not None:
+            p = wake - self._prev_wake
+            self._period.append(p)
+            if p > OVERRUN_FACTOR * self.control_dt_s:
+                self.counts["overruns"] += 1
+        self._prev_wake = wake
+
+    # -- figures ---------------------------------------------------------------------------------
+    def trial_metrics(self) -> dict[str, float]:
+        """This trial's link and loop figures (periods and times in µs)."""
+        c, st = self.counts, self._st
+        out: dict[str, float] = {f"link_{k}": float(v) for k, v in c.items()}
+        expected = c["state_rx"] + c["state_lost"]
+        out["link_state_loss_frac"] = c["state_lost"] / expected if expected else 0.0
+        out["link_max_state_gap_ms"] = self._max_gap_s * 1e3
+        for name, xs in (("period", self._period), ("compute", self._compute), ("rtt", self._rtt)):
+            out[f"link_{name}_p50_us"] = _pct(xs, 50) * 1e6
+            out[f"link_{name}_p99_us"] = _pct(xs, 99) * 1e6
+            out[f"link_{name}_max_us"] = (max(xs) if xs else math.nan) * 1e6
+        for k in ("cmd_received", "cmd_lost", "cmd_bad_crc", "cmd_rejected", "cmd_invalid", "cmd_ignored",
+                  "watchdog_trips"):
+            out[f"robot_{k}"] = float(getattr(st, k))
+        return out
+
+    def engine_info(self) -> dict[str, Any]:
+        sim = bool(self.capabilities & P.Capability.SIM_TRUTH)
+        meta = self.meta
+        info: dict[str, Any] = {
+            "backend": self.name,
+            "robot": self.url,
+            "protocol_version": P.VERSION,
+            "session": f"{self.session:08x}",
+            "control_hz": round(1.0 / self.control_dt_s),
+            "lifecycle": self.lifecycle,
+            "emulator": bool(self.capabilities & P.Capability.EMULATOR),
+            "state_estimate": "the robot's estimator (STATE estimate block: body position and velocity, "
+                              "IMU attitude and rates, toe kinematics)",
+            "truth": "motion-capture stream" + (" + the emulator's simulator contact truth" if sim else ""),
+            "truth_missing": [] if sim else TRUTH_MISSING_ON_ROBOT,
+            "host_limits": {"tau_max_nm": self.tau_max, "timeout_s": self.timeout_s, "loss_alarm": self.loss_alarm,
+                            "loss_window": self.loss_window, "overrun_factor": OVERRUN_FACTOR},
+            "robot_meta": {k: v for k, v in meta.items() if k != "contact_link_bits"},
+            "link": self.trial_metrics(),
+        }
+        if "contact_link_bits" in meta:
+            info["contact_link_bits"] = meta["contact_link_bits"]
+        return info
+
+    def close(self) -> None:
+        try:
+            self._stop_robot()
+        finally:
+            self.sock.close()
