@@ -17,7 +17,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from pedictl.backends import BACKENDS
 from pedictl.catalog import CASES
-from pedictl.cli_emulate import emulate_robot
+from pedictl.cli_emulate import backend_options_for_run, emulate_robot
 from pedictl.cli_plot import plot_command
 from pedictl.cli_read import COMMANDS as READ_COMMANDS
 from pedictl.cli_read import DEFAULT_DB, HarnessError, store_errors
@@ -58,6 +58,9 @@ def _trial_line(rec: TrialRecord, tid: int) -> str:
               help="Run seed; trial i uses SeedSequence([seed, i]).")
 @click.option("--db", default=DEFAULT_DB, show_default=True, help="Database path or SQLAlchemy URL.")
 @click.option("--backend", type=click.Choice(sorted(BACKENDS)), default="pybullet", show_default=True)
+@click.option("--robot", default=None, metavar="URL",
+              help="--backend hardware: the robot bridge or emulator, udp://HOST:PORT.")
+@click.option("--yes", is_flag=True, help="--backend hardware: arm the motors without asking.")
 @click.option("--gui", is_flag=True, help="Show the pybullet GUI (needs a screen; runs in real time).")
 @click.option("--max-time", "max_time_s", type=click.FloatRange(min=0.1), default=6.0, show_default=True,
               help="Per-trial limit of simulated time [s]; reaching it truncates the trial.")
@@ -70,7 +73,8 @@ def _trial_line(rec: TrialRecord, tid: int) -> str:
 @click.option("--randomize", is_flag=True,
               help="Per-trial draws of object placement, friction and mass (mount cases).")
 @click.option("--json", "as_json", is_flag=True, help="Print the run's summary as JSON on stdout.")
-def run(case: str, n_trials: int, seed: int, db: str, backend: str, gui: bool, max_time_s: float,
+def run(case: str, n_trials: int, seed: int, db: str, backend: str, robot: str | None, yes: bool, gui: bool,
+        max_time_s: float,
         min_success: float | None, overrides: tuple[str, ...], object_file: str | None,
         randomize: bool, as_json: bool) -> None:
     """Run TRIALS trials of CASE (default hop-level) and record them in the database."""
@@ -84,6 +88,7 @@ def run(case: str, n_trials: int, seed: int, db: str, backend: str, gui: bool, m
         if not eq or not key:
             raise click.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="'--set'")
         sets[key.strip()] = value.strip()
+    backend_options = backend_options_for_run(backend, robot, yes, gui)
     the_case = get_case(case)
     for flag, key, value in (("--object-file", "object", object_file), ("--randomize", "randomize", "true" if randomize else None)):
         if value is None:
@@ -108,6 +113,7 @@ def run(case: str, n_trials: int, seed: int, db: str, backend: str, gui: bool, m
     # The command as it resolved (every option spelled out), so it reproduces the run.
     parts = ["pedictl", "run", case, "--trials", str(n_trials), "--seed", str(seed), "--db", db,
              "--backend", backend, "--max-time", repr(max_time_s)]
+    parts += ["--robot", robot] * (robot is not None) + ["--yes"] * yes
     parts += ["--gui"] * gui + (["--min-success", repr(min_success)] if min_success is not None else [])
     for key, value in sets.items():
         parts += ["--set", f"{key}={value}"]
@@ -127,7 +133,7 @@ def run(case: str, n_trials: int, seed: int, db: str, backend: str, gui: bool, m
                     progress.console.print(line)
 
             result = run_campaign(
-                store, case, n_trials, seed, backend_name=backend, backend_options={"gui": gui},
+                store, case, n_trials, seed, backend_name=backend, backend_options=backend_options,
                 settings=TrialSettings(max_time_s=max_time_s), command=command, on_trial=on_trial,
                 overrides=sets,
             )

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import signal
 import sys
+from typing import Any
 
 import click
 
@@ -27,6 +28,29 @@ def _burst(ctx: click.Context, param: click.Parameter, values: tuple[str, ...]) 
             raise click.BadParameter(f"{v!r}: START_S >= 0 and DURATION_MS > 0", param_hint="'--burst'")
         out.append(b)
     return out
+
+
+def backend_options_for_run(backend: str, robot: str | None, yes: bool, gui: bool) -> dict[str, Any]:
+    """The backend's keyword options from run's flags (usage errors for ones that don't fit)."""
+    if backend != "hardware":
+        for flag, value in (("--robot", robot), ("--yes", yes or None)):
+            if value is not None:
+                raise click.BadParameter("only with --backend hardware", param_hint=f"'{flag}'")
+        return {"gui": gui}
+    from robots.minitaur.hardware_backend import parse_robot_url
+
+    if gui:
+        raise click.BadParameter("not with --backend hardware", param_hint="'--gui'")
+    if robot is None:
+        raise click.BadParameter("--backend hardware needs --robot udp://HOST:PORT", param_hint="'--robot'")
+    try:
+        parse_robot_url(robot)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="'--robot'") from None
+    if not yes and not sys.stdin.isatty():
+        raise click.BadParameter("stdin is not a terminal, so arming cannot be confirmed: pass --yes",
+                                 param_hint="'--yes'")
+    return {"robot": robot, "yes": yes, "confirm": lambda prompt: click.confirm(prompt, err=True)}
 
 
 _MS = click.FloatRange(0.0, 10_000.0)
@@ -71,6 +95,8 @@ _SCALE = click.FloatRange(0.1, 10.0)
               help="No command for this long: damping.")
 @click.option("--off-after-ms", type=click.FloatRange(1.0, 10_000.0), default=200.0, show_default=True,
               help="No command for this long: motors off, latched until a new session.")
+@click.option("--solver-iterations", type=click.IntRange(5, 500), default=50, show_default=True,
+              help="pybullet solver iterations (50 = the pybullet backend's world; fewer is cheaper).")
 @click.option("--verbose", is_flag=True, help="Log safety events on stderr.")
 def emulate_robot(port: int, host: str, seed: int, latency_ms: float, jitter_ms: float, loss: float,
                   corrupt: float, bursts: list[list[float]], noise_joint_rad: float, noise_joint_radps: float,
@@ -78,9 +104,10 @@ def emulate_robot(port: int, host: str, seed: int, latency_ms: float, jitter_ms:
                   mocap_latency_ms: float, mocap_noise_m: float, mocap_noise_rad: float, mocap_hz: float,
                   ground_friction: float | None, mass_scale: float, motor_strength: float,
                   object_mass_scale: float, tilt_limit_rad: float, watchdog_ms: float, off_after_ms: float,
-                  verbose: bool) -> None:
+                  solver_iterations: int, verbose: bool) -> None:
     """Emulate a Minitaur and its robot-side bridge on a UDP port (see docs/hardware-protocol.md)."""
     from robots.minitaur.emulator import FaultConfig, RobotEmulator, SafetyConfig
+    from robots.minitaur.pybullet_backend import PybulletBackend
 
     if off_after_ms <= watchdog_ms:
         raise click.BadParameter("must be longer than --watchdog-ms", param_hint="'--off-after-ms'")
@@ -95,7 +122,8 @@ def emulate_robot(port: int, host: str, seed: int, latency_ms: float, jitter_ms:
                           tilt_limit_rad=tilt_limit_rad)
     log = (lambda m: click.echo(f"emulate-robot: {m}", err=True)) if verbose else None
     try:
-        emu = RobotEmulator(port=port, host=host, faults=faults, safety=safety, seed=seed, log=log)
+        emu = RobotEmulator(port=port, host=host, faults=faults, safety=safety, seed=seed, log=log,
+                            backend_factory=lambda: PybulletBackend(solver_iterations=solver_iterations))
     except OSError as exc:
         raise HarnessError(f"cannot listen on udp://{host}:{port}: {exc.strerror or exc}") from None
     stopping = []

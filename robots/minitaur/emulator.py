@@ -668,7 +668,9 @@ class RobotEmulator:
             tip_object_bits=sum(1 << i for i in range(4) if tr.tip_object[i]),
             tip_ground_fn=list(tr.tip_ground_fn), tip_object_fn=list(tr.tip_object_fn),
             ground_links=tr.ground_links, object_links=tr.object_links)
-        payload = P.pack_mocap(P.Mocap(time.monotonic_ns(), flags, body, obj, sim))
+        # Capture time on the robot's clock (STATE.robot_t_ns): a lab synchronises its
+        # motion-capture server to the robot, so the host can pair the two streams tick by tick.
+        payload = P.pack_mocap(P.Mocap(self.robot_t_ns, flags, body, obj, sim))
         self._mocap_seq += 1
         pkt = P.encode(MsgType.MOCAP, 0, self._mocap_seq, time.monotonic_ns(), payload)
         self._mocap_n += 1

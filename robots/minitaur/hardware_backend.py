@@ -22,6 +22,7 @@ host to +-3.5 N*m (the robot clamps again). ``apply`` returns the clamped torque
 
 from __future__ import annotations
 
+import collections
 import math
 import random
 import select
@@ -36,6 +37,7 @@ from robots.minitaur import protocol as P
 from robots.minitaur.protocol import Fault, MsgType, Safety
 
 OVERRUN_FACTOR = 1.3
+PHASE_S = 0.0001  # a tick starts this long after its STATE packet arrives (phase lock target)
 TRUTH_MISSING_ON_ROBOT = [
     "com_x", "com_y", "com_z", "com_xd", "com_yd", "com_zd", "toe_pos (truth: copied from the robot's kinematics)",
     "tip_ground (from the robot's toe contact sensing)", "tip_object", "tip_ground_fn", "tip_object_fn",
@@ -109,18 +111,23 @@ class HardwareBackend(Backend):
         self.armed = False
         self._latched: str | None = None
         self._clear_trial()
+        self._hello()  # configure fails fast (exit 3) when nothing answers at the URL
         self.lifecycle = "configured"
 
     # -- per-trial bookkeeping ------------------------------------------------------------------
     def _clear_trial(self) -> None:
         self.counts = {k: 0 for k in ("state_rx", "state_lost", "duplicate", "reordered", "stale", "bad_crc",
                                       "bad_version", "bad_magic", "malformed", "wrong_session", "mocap_rx",
-                                      "mocap_lost", "held_ticks", "late_state_ticks", "overruns", "slips",
+                                      "mocap_lost", "mocap_unmatched", "held_ticks", "late_state_ticks", "overruns", "slips",
                                       "ticks", "clamped")}
         self._last_state_seq: int | None = None
         self._last_mocap_seq: int | None = None
         self._new_state: bytes | None = None
-        self._new_mocap: bytes | None = None
+        self._mocap_ring: dict[int, bytes] = {}  # capture time (robot clock) [ns] -> payload
+        self._mocap_keys: collections.deque[int] = collections.deque()
+        self._mocap_exact = True
+        self._state_arrival = 0.0
+        self._tick_start = 0.0
         self._state_time = time.monotonic()
         self._max_gap_s = 0.0
         self._loss = P.LossWindow(self.loss_window)
@@ -189,7 +196,12 @@ class HardwareBackend(Backend):
                     self._last_mocap_seq = pkt.seq
                     c["mocap_rx"] += 1
                     c["mocap_lost"] += gap
-                    self._new_mocap = pkt.payload
+                    t_cap = P.MOCAP_HEAD.unpack_from(pkt.payload)[0]
+                    if t_cap not in self._mocap_ring:
+                        self._mocap_keys.append(t_cap)
+                        if len(self._mocap_keys) > 256:
+                            self._mocap_ring.pop(self._mocap_keys.popleft(), None)
+                    self._mocap_ring[t_cap] = pkt.payload
                 continue
             if t == MsgType.HELLO_ACK:
                 nonce, session, caps, _hz = P.HELLO_ACK.unpack_from(pkt.payload)
@@ -211,6 +223,7 @@ class HardwareBackend(Backend):
                 now = time.monotonic()
                 self._max_gap_s = max(self._max_gap_s, now - self._state_time)
                 self._state_time = now
+                self._state_arrival = time.perf_counter()
                 self._new_state = pkt.payload
             elif t == MsgType.ACK:
                 rt, rs, status, text = P.unpack_ack(pkt.payload)
@@ -249,14 +262,26 @@ class HardwareBackend(Backend):
         return True
 
     def _take_mocap(self) -> None:
+        """Truth for this tick: the MOCAP sample captured at the STATE's robot time (the
+        motion-capture clock is synchronised to the robot's), else the newest older one."""
         tr, o = self._truth, self._obs
         tr.t_s = o.t_s
-        payload = self._new_mocap
+        target = self._st.robot_t_ns
+        ring = self._mocap_ring
+        payload = ring.get(target)
+        if payload is None and self._mocap_exact and ring:
+            # Sent beside the STATE: it is normally a few µs behind it.
+            self._wait(0.0003)
+            payload = ring.get(target)
+        self._mocap_exact = payload is not None
+        if payload is None:
+            self.counts["mocap_unmatched"] += 1
+            older = [k for k in ring if k <= target]
+            payload = ring[max(older)] if older else None
         if payload is None:
             if not (self.capabilities & P.Capability.SIM_TRUTH):
                 self._truth_from_robot()
             return
-        self._new_mocap = None
         m = P.unpack_mocap(payload)
         b = m.body
         if m.flags & P.MOCAP_BODY_VALID:
@@ -399,12 +424,19 @@ class HardwareBackend(Backend):
         if self._latched:
             raise BackendError(self._latched)
         self._drain()
-        if not self._take_state():
+        got = self._take_state()
+        if not got:
             # Not here yet: wait a little past the deadline before running on the held state.
             if self.state_grace_s > 0 and self._wait(self.state_grace_s) and self._take_state():
                 self.counts["late_state_ticks"] += 1
+                got = True
             else:
                 self.counts["held_ticks"] += 1
+        if got and self._tick_start:
+            # Phase lock: slew the deadlines (at most 20 µs a tick) so that a tick starts
+            # PHASE_S after its STATE arrives instead of racing it; the cadence stays 1 kHz.
+            e = (self._state_arrival + PHASE_S) - self._tick_start
+            self._deadline += max(-2e-5, min(2e-5, 0.1 * e))
         self._take_mocap()
         silent = time.monotonic() - self._state_time
         if silent > self.timeout_s:
@@ -450,6 +482,7 @@ class HardwareBackend(Backend):
         if left > 0:
             time.sleep(left)
         wake = time.perf_counter()
+        self._tick_start = wake
         if self._prev_wake is not None:
             p = wake - self._prev_wake
             self._period.append(p)
