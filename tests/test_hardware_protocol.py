@@ -146,17 +146,27 @@ def test_validate_command_rejects_nan_and_out_of_range():
     assert "q_des" in P.validate_command(high_q, lim)
 
 
-def test_loss_window_fraction():
+def test_loss_window_counts_missing_numbers_and_forgives_late_ones():
     w = P.LossWindow(100)
-    for _ in range(50):
-        w.add(0)
+    for seq in range(1, 51):
+        w.add(seq)
     assert w.fraction == 0.0 and not w.full
+    seq = 50
     for _ in range(25):
-        w.add(1)  # one lost before each: 25 lost of 100
+        seq += 2  # one number skipped each time
+        w.add(seq)
     assert w.full and w.fraction == pytest.approx(0.25)
+    for late in range(51, 100, 2)[:10]:  # ten of the skipped ones arrive late
+        w.add(late)
+    assert w.fraction == pytest.approx(0.15)
     for _ in range(100):
-        w.add(0)
+        seq += 1
+        w.add(seq)
     assert w.fraction == 0.0
+    w2 = P.LossWindow(10)
+    w2.add(0xFFFFFFFE)
+    w2.add(1)  # across the wrap: 0xFFFFFFFF and 0 missing
+    assert w2.fraction == pytest.approx(2 / 4)
 
 
 def test_attitude_helpers_match_pybullet():

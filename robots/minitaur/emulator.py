@@ -516,7 +516,10 @@ class RobotEmulator:
                     if not (lim.q_min_rad <= q <= lim.q_max_rad):
                         self._damp(now, f"joint-limit trip: {C.MOTOR_NAMES[k]} at {q:+.2f} rad", Fault.JOINT_LIMIT)
                         break
-            if self.safety == Safety.ARMED and now - self.last_cmd_time > cfg.watchdog_s:
+            # Until the first servo command after ARM the robot holds its posture and allows a
+            # round trip or two (ACK out, command back) up to off_after_s; then watchdog_s.
+            limit = cfg.watchdog_s if self.cmd is not None else cfg.off_after_s
+            if self.safety == Safety.ARMED and now - self.last_cmd_time > limit:
                 self.counters["watchdog_trips"] += 1
                 gap_ms = (now - self.last_cmd_time) * 1e3
                 self._damp(now, f"watchdog: no valid command for {gap_ms:.1f} ms", Fault.WATCHDOG_DAMP)

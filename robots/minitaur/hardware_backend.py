@@ -107,21 +107,25 @@ class HardwareBackend(Backend):
         self._ctl_seq = 0
         self._acks: dict[int, tuple[int, int, str]] = {}
         self._hello_ack: tuple[int, int, int] | None = None
-        self._nonce = 0
         self.armed = False
         self._latched: str | None = None
+        self._nonce = 0
+        self._last_state_seq = self._last_mocap_seq = None
         self._clear_trial()
         self._hello()  # configure fails fast (exit 3) when nothing answers at the URL
         self.lifecycle = "configured"
 
     # -- per-trial bookkeeping ------------------------------------------------------------------
-    def _clear_trial(self) -> None:
+    def _clear_trial(self, keep_streams: bool = False) -> None:
+        """Zero the trial's figures; a new session also forgets the streams' sequence state
+        (``keep_streams`` keeps it: packets from before the ARM must still read as old)."""
+        last_state, last_mocap = (self._last_state_seq, self._last_mocap_seq) if keep_streams else (None, None)
         self.counts = {k: 0 for k in ("state_rx", "state_lost", "duplicate", "reordered", "stale", "bad_crc",
                                       "bad_version", "bad_magic", "malformed", "wrong_session", "mocap_rx",
                                       "mocap_lost", "mocap_unmatched", "held_ticks", "late_state_ticks", "overruns", "slips",
                                       "ticks", "clamped")}
-        self._last_state_seq: int | None = None
-        self._last_mocap_seq: int | None = None
+        self._last_state_seq: int | None = last_state
+        self._last_mocap_seq: int | None = last_mocap
         self._new_state: bytes | None = None
         self._mocap_ring: dict[int, bytes] = {}  # capture time (robot clock) [ns] -> payload
         self._mocap_keys: collections.deque[int] = collections.deque()
@@ -215,11 +219,14 @@ class HardwareBackend(Backend):
                 v, gap = P.classify_seq(self._last_state_seq, pkt.seq)
                 if v is not P.SeqVerdict.NEW:
                     c[v.value] += 1
+                    if v is P.SeqVerdict.REORDERED:  # late, so dropped, but not lost
+                        c["state_lost"] -= 1
+                        self._loss.add(pkt.seq)
                     continue
                 self._last_state_seq = pkt.seq
                 c["state_rx"] += 1
                 c["state_lost"] += gap
-                self._loss.add(gap)
+                self._loss.add(pkt.seq)
                 now = time.monotonic()
                 self._max_gap_s = max(self._max_gap_s, now - self._state_time)
                 self._state_time = now
@@ -379,7 +386,7 @@ class HardwareBackend(Backend):
             self._await_state(0.1, "state stream after arming")
         self.armed = True
         self.lifecycle = "running"
-        self._clear_trial()
+        self._clear_trial(keep_streams=True)
         self._await_state(0.1, "state stream after arming")
         self._take_mocap()
         self._deadline = time.perf_counter()

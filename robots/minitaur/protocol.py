@@ -485,32 +485,48 @@ def rotate_t(r: Sequence[float], v: Sequence[float]) -> tuple[float, float, floa
 
 # -- link statistics -----------------------------------------------------------------------
 class LossWindow:
-    """Fraction of sequence numbers lost over the last ``window`` numbers expected (a ring of
-    received / lost marks, O(1) per packet). Fed with each NEW packet's skipped count."""
+    """Fraction of the last ``window`` sequence numbers (up to the newest seen) that never
+    arrived. A packet that arrives late (reordered) is dropped by the receiver but was not
+    lost: it is marked arrived. O(gap) per packet."""
 
     def __init__(self, window: int = 250) -> None:
         self.window = window
-        self._ring = bytearray(window)
-        self._i = 0
-        self._lost = 0
+        self._got = bytearray(window)  # slot seq % window: 1 arrived
+        self._newest: int | None = None
         self._filled = 0
+        self._arrived = 0
 
-    def _push(self, lost: int) -> None:
-        old = self._ring[self._i]
-        self._ring[self._i] = lost
-        self._lost += lost - old
-        self._i = (self._i + 1) % self.window
-        self._filled = min(self._filled + 1, self.window)
-
-    def add(self, skipped: int) -> None:
-        """One packet arrived after ``skipped`` lost ones."""
-        for _ in range(min(skipped, self.window)):
-            self._push(1)
-        self._push(0)
+    def add(self, seq: int) -> None:
+        """Sequence number ``seq`` arrived (in order or late)."""
+        w = self.window
+        if self._newest is None:
+            self._newest = seq
+            self._got[seq % w] = 1
+            self._filled = self._arrived = 1
+            return
+        d = (seq - self._newest) & 0xFFFFFFFF
+        if d == 0:
+            return
+        if d < 0x80000000:  # newer: the skipped numbers are missing until they show up
+            for k in range(1, min(d, w) + 1):
+                slot = ((self._newest + k) & 0xFFFFFFFF) % w
+                if self._filled >= w:
+                    self._arrived -= self._got[slot]
+                else:
+                    self._filled += 1
+                self._got[slot] = 0
+            self._newest = seq
+            self._got[seq % w] = 1
+            self._arrived += 1
+            return
+        behind = 0x100000000 - d
+        if behind < min(self._filled, w) and not self._got[seq % w]:
+            self._got[seq % w] = 1
+            self._arrived += 1
 
     @property
     def fraction(self) -> float:
-        return self._lost / self._filled if self._filled else 0.0
+        return 1.0 - self._arrived / self._filled if self._filled else 0.0
 
     @property
     def full(self) -> bool:
