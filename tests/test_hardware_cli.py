@@ -1,0 +1,100 @@
+"""Layer 4: ``pedictl run --backend hardware`` against an emulator subprocess, checked through
+the store; ``pedictl emulate-robot`` and ``run``'s hardware options on bad input."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from pedictl.cli import cli
+from pedictl.records import RunStatus
+from pedictl.store import Store
+
+from hw_helpers import EmulatorProcess
+
+
+def _run(*args: str):
+    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+
+
+def test_a_hop_runs_on_the_emulated_robot_and_records_the_link(tmp_path):
+    emu = EmulatorProcess()
+    try:
+        db = tmp_path / "t.db"
+        res = _run("run", "hop-level", "--trials", "1", "--backend", "hardware", "--robot", emu.url, "--yes",
+                   "--db", str(db), "--json")
+        assert res.exit_code == 0, res.output
+        assert json.loads(res.stdout)["counts"]["error"] == 0
+        with Store.open(db, create=False) as store:
+            run = store.list_runs()[0]
+            assert run.backend == "hardware" and f"--robot {emu.url} --yes" in run.command
+            t = store.list_trials(run_id=run.id)[0]
+            assert t.outcome in ("success", "failure")  # judged, not an error
+            eng = store.get_trial(t.id).params["engine"]
+            assert eng["backend"] == "hardware" and eng["emulator"] and eng["truth_missing"] == []
+            assert eng["link"]["link_state_rx"] > 1000 and eng["link"]["link_bad_crc"] == 0
+            assert "contact_link_bits" in eng and eng["robot_meta"]["faults"]["loss"] == 0.0
+            traj = store.get_trajectory(t.id)
+            assert traj.get("toe_ground.FL").any()  # contact truth came over the mocap stream
+    finally:
+        emu.close()
+
+
+def test_a_link_cut_ends_each_trial_as_error_and_the_run_goes_on(tmp_path):
+    # An outage 0.3 s after every ARM, longer than the host's 50 ms timeout.
+    emu = EmulatorProcess("--burst", "0.3:400")
+    try:
+        db = tmp_path / "t.db"
+        res = _run("run", "hop-level", "--trials", "2", "--backend", "hardware", "--robot", emu.url, "--yes",
+                   "--db", str(db), "--json")
+        assert res.exit_code == 0, res.output
+        assert json.loads(res.stdout)["counts"]["error"] == 2
+        with Store.open(db, create=False) as store:
+            run = store.list_runs()[0]
+            assert run.status == RunStatus.COMPLETED.value
+            trials = store.list_trials(run_id=run.id)
+            assert [t.outcome for t in trials] == ["error", "error"]
+            assert all("link timeout" in t.reason for t in trials)
+            assert store.get_trajectory(trials[0].id) is not None  # the ticks before the cut are kept
+        st = emu.monitor()
+        assert any(e[1] == "damp" and "watchdog" in e[2] for e in st["events"])
+    finally:
+        emu.close()
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--robot", "udp://127.0.0.1:1", "--yes"], "only with --backend hardware"),
+        (["--backend", "hardware", "--yes"], "--robot"),
+        (["--backend", "hardware", "--robot", "tcp://robot:1", "--yes"], "udp://HOST:PORT"),
+        (["--backend", "hardware", "--robot", "udp://127.0.0.1:1"], "--yes"),  # no terminal to confirm on
+        (["--backend", "hardware", "--robot", "udp://127.0.0.1:1", "--yes", "--gui"], "--gui"),
+    ],
+)
+def test_hardware_options_bad_usage_exits_2(tmp_path, args, needle):
+    res = _run("run", "hop-level", *args, "--db", str(tmp_path / "t.db"))
+    assert res.exit_code == 2 and needle in res.output, res.output
+
+
+def test_no_robot_answering_is_a_backend_error_exit_3(tmp_path):
+    res = _run("run", "hop-level", "--backend", "hardware", "--robot", "udp://127.0.0.1:9", "--yes",
+               "--db", str(tmp_path / "t.db"))
+    assert res.exit_code == 3 and "no answer from udp://127.0.0.1:9" in res.output
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--loss", "1.5"], "--loss"),
+        (["--burst", "soon"], "START_S:DURATION_MS"),
+        (["--burst", "1:0"], "DURATION_MS > 0"),
+        (["--motor-strength", "0"], "--motor-strength"),
+        (["--watchdog-ms", "300"], "--off-after-ms"),
+    ],
+)
+def test_emulate_robot_bad_options_exit_2(args, needle):
+    res = _run("emulate-robot", "--port", "0", *args)
+    assert res.exit_code == 2 and needle in res.output, res.output
