@@ -283,3 +283,24 @@ def test_arming_needs_a_confirmation(emu):
     assert asked and "Arm" in asked[-1]
     assert emu.monitor()["safety"] == "OFF"
     b.close()
+
+
+def test_close_after_an_interrupt_damps_then_turns_the_motors_off(emu, robot):
+    """Ctrl-C in the loop propagates; the campaign's close() disarms: damping, then off,
+    not latched (the next session may arm at once)."""
+    b = robot()
+
+    def interrupt(tick: int) -> None:
+        if tick == 50:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        hold(b, 1.0, during=interrupt)
+    b.close()
+    time.sleep(0.05)
+    assert emu.monitor()["safety"] == "DAMP"
+    time.sleep(0.2)
+    st = emu.monitor()
+    assert st["safety"] == "OFF" and not st["latched"] and "DISARMED" in st["faults_named"]
+    names = [e[1] for e in st["events"]]
+    assert names[-2:] == ["damp", "off"]

@@ -227,6 +227,10 @@ class RobotEmulator:
 
     def _event(self, now: float, name: str, detail: str = "") -> None:
         self.events.append((now - self._t0, name, detail))
+        if name in ("damp", "off", "off latched"):
+            # The host learns why from META, sent at once (before this tick's STATE).
+            self._meta_json["last_safety_event"] = f"{name}: {detail}" if detail else name
+            self._send(now, MsgType.META, P.pack_json(self._meta_json))
         if len(self.events) > 200:
             del self.events[:100]
         self.log(f"{name} {detail}".strip())
@@ -391,6 +395,7 @@ class RobotEmulator:
             self._hello_nonce = nonce
             self.host_addr = addr
             self._new_session_state()
+            self._meta_json.pop("last_safety_event", None)
             self._seq_out = 0
             self._state_seq = 0
             self._event(now, "session", f"{session:08x} from {addr[0]}:{addr[1]}")
@@ -697,16 +702,17 @@ class RobotEmulator:
         }
 
     # -- the loop -----------------------------------------------------------------------------
-    def serve(self, stop: Callable[[], bool] = lambda: False) -> None:
-        """Tick at 1 kHz on absolute deadlines until ``stop()``; a tick more than 50 ms late
-        (a world rebuild, the machine stalled) re-bases the deadline and counts a slip."""
+    def serve(self, stop: Callable[[], bool] = lambda: False, max_late_s: float = 0.005) -> None:
+        """Tick at 1 kHz on absolute deadlines until ``stop()``. Late ticks catch up, but a
+        tick more than ``max_late_s`` late (a world rebuild, the machine stalled) re-bases the
+        deadline and counts a slip: a burst of catch-up STATE packets helps no host."""
         next_t = time.monotonic()
         c = self.counters
         late = self._late_us
         while not stop():
             now = time.monotonic()
             lateness = now - next_t
-            if lateness > 0.05:
+            if lateness > max_late_s:
                 c["slips"] += 1
                 next_t = now
                 lateness = 0.0

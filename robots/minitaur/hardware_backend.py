@@ -451,7 +451,8 @@ class HardwareBackend(Backend):
             self._latch(f"link timeout: no valid state packet for {silent * 1e3:.0f} ms "
                         f"(limit {self.timeout_s * 1e3:.0f} ms)")
         if self._st.safety != Safety.ARMED:
-            self._latch(f"robot stopped ({self._fault_text()})")
+            why = self.meta.get("last_safety_event")
+            self._latch(f"robot stopped ({self._fault_text()})" + (f": {why}" if why else ""))
         if self._loss.full and self._loss.fraction > self.loss_alarm:
             self._latch(f"link loss alarm: {self._loss.fraction:.0%} of the last {self.loss_window} state "
                         f"packets lost (limit {self.loss_alarm:.0%})")
