@@ -68,12 +68,13 @@ def main() -> None:
     ap.add_argument("--hold-s", type=float, default=5.0)
     ap.add_argument("--emulator-args", default="")
     ap.add_argument("--no-cut", action="store_true")
+    ap.add_argument("--no-phase-lock", action="store_true", help="fixed deadlines (not slewed to the STATE stream)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     emu = _Emu(shlex.split(a.emulator_args))
     out: dict = {"emulator_args": a.emulator_args, "case": a.case}
     try:
-        b = HardwareBackend(emu.url, yes=True)
+        b = HardwareBackend(emu.url, yes=True, phase_lock=not a.no_phase_lock)
         if a.hold_s > 0:
             b.reset(Scene())
             why = hold(b, a.hold_s)

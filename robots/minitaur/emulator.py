@@ -711,6 +711,12 @@ class RobotEmulator:
         late = self._late_us
         while not stop():
             now = time.monotonic()
+            if (self.host_addr is None or now - self._last_host_rx > self.safety_cfg.idle_s) and not self.downlink.queue:
+                # No host: no stream, no physics; wake for packets only (a cheap idle).
+                self.tick(now)
+                select.select([self.sock], [], [], 0.02)
+                next_t = time.monotonic()
+                continue
             lateness = now - next_t
             if lateness > max_late_s:
                 c["slips"] += 1

@@ -71,12 +71,13 @@ class HardwareBackend(Backend):
                  confirm: Callable[[str], bool] | None = None, timeout_s: float = 0.05,
                  loss_alarm: float = 0.10, loss_window: int = 250, connect_timeout_s: float = 2.0,
                  scene_timeout_s: float = 15.0, tau_max_nm: float = C.MOTOR_MAX_TORQUE_NM,
-                 state_grace_s: float = 0.0005) -> None:
+                 state_grace_s: float = 0.0005, phase_lock: bool = True) -> None:
         """``robot``: udp://HOST:PORT of the bridge. ``yes``: arm (and accept placements)
         without asking; otherwise ``confirm(prompt) -> bool`` is asked (no confirm: refuse).
         ``timeout_s``: latched link timeout [s]; ``loss_alarm``: the STATE loss fraction over
         ``loss_window`` packets that ends a trial; ``state_grace_s``: how long a tick may wait
-        past its deadline for a STATE packet that has not arrived yet [s]."""
+        past its deadline for a STATE packet that has not arrived yet [s]; ``phase_lock``:
+        slew the deadlines to follow the STATE stream's phase (off: fixed deadlines)."""
         try:
             self.addr = parse_robot_url(robot)
         except ValueError as exc:
@@ -91,6 +92,7 @@ class HardwareBackend(Backend):
         self.scene_timeout_s = scene_timeout_s
         self.tau_max = tau_max_nm
         self.state_grace_s = state_grace_s
+        self.phase_lock = phase_lock
         # configure: the socket (any local port); the robot learns our address from HELLO.
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("0.0.0.0" if self.addr[0] not in ("127.0.0.1", "localhost") else "127.0.0.1", 0))
@@ -439,7 +441,7 @@ class HardwareBackend(Backend):
                 got = True
             else:
                 self.counts["held_ticks"] += 1
-        if got and self._tick_start:
+        if got and self._tick_start and self.phase_lock:
             # Phase lock: slew the deadlines (at most 20 µs a tick) so that a tick starts
             # PHASE_S after its STATE arrives instead of racing it; the cadence stays 1 kHz.
             e = (self._state_arrival + PHASE_S) - self._tick_start
