@@ -8,7 +8,7 @@ pybullet world: one process, as a robot would be), then in this process:
 
 1. **loop**: the host's 1 kHz loop holding the crouch for HOLD_S seconds (no behavior, so it
    measures the driver and the link): tick period p50 / p99 / max, overruns (> 1.3 ms), held
-   ticks (no STATE by the deadline + 0.5 ms), compute, round trip;
+   ticks (no new STATE at the deadline), compute, round trip;
 2. **trials**: TRIALS trials of CASE through the runner (``run_trial``), their outcomes and
    per-trial link figures;
 3. **cut**: hold for 0.3 s, then an outage of 1 s: how long the robot went without a command
@@ -69,12 +69,13 @@ def main() -> None:
     ap.add_argument("--emulator-args", default="")
     ap.add_argument("--no-cut", action="store_true")
     ap.add_argument("--no-phase-lock", action="store_true", help="fixed deadlines (not slewed to the STATE stream)")
+    ap.add_argument("--grace-ms", type=float, default=0.0, help="how long a tick waits for a late STATE")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     emu = _Emu(shlex.split(a.emulator_args))
     out: dict = {"emulator_args": a.emulator_args, "case": a.case}
     try:
-        b = HardwareBackend(emu.url, yes=True, phase_lock=not a.no_phase_lock)
+        b = HardwareBackend(emu.url, yes=True, phase_lock=not a.no_phase_lock, state_grace_s=a.grace_ms * 1e-3)
         if a.hold_s > 0:
             b.reset(Scene())
             why = hold(b, a.hold_s)

@@ -7,6 +7,7 @@ until Ctrl-C or SIGTERM.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from typing import Any
@@ -97,6 +98,8 @@ _SCALE = click.FloatRange(0.1, 10.0)
               help="No command for this long: motors off, latched until a new session.")
 @click.option("--solver-iterations", type=click.IntRange(5, 500), default=50, show_default=True,
               help="pybullet solver iterations (50 = the pybullet backend's world; fewer is cheaper).")
+@click.option("--nice", type=click.IntRange(0, 19), default=0, show_default=True,
+              help="Lower the emulator's CPU priority (the host driver then preempts it on a shared machine).")
 @click.option("--verbose", is_flag=True, help="Log safety events on stderr.")
 def emulate_robot(port: int, host: str, seed: int, latency_ms: float, jitter_ms: float, loss: float,
                   corrupt: float, bursts: list[list[float]], noise_joint_rad: float, noise_joint_radps: float,
@@ -104,7 +107,7 @@ def emulate_robot(port: int, host: str, seed: int, latency_ms: float, jitter_ms:
                   mocap_latency_ms: float, mocap_noise_m: float, mocap_noise_rad: float, mocap_hz: float,
                   ground_friction: float | None, mass_scale: float, motor_strength: float,
                   object_mass_scale: float, tilt_limit_rad: float, watchdog_ms: float, off_after_ms: float,
-                  solver_iterations: int, verbose: bool) -> None:
+                  solver_iterations: int, nice: int, verbose: bool) -> None:
     """Emulate a Minitaur and its robot-side bridge on a UDP port (see docs/hardware-protocol.md)."""
     from robots.minitaur.emulator import FaultConfig, RobotEmulator, SafetyConfig
     from robots.minitaur.pybullet_backend import PybulletBackend
@@ -120,6 +123,8 @@ def emulate_robot(port: int, host: str, seed: int, latency_ms: float, jitter_ms:
                          object_mass_scale=object_mass_scale)
     safety = SafetyConfig(watchdog_s=watchdog_ms * 1e-3, off_after_s=off_after_ms * 1e-3,
                           tilt_limit_rad=tilt_limit_rad)
+    if nice:
+        os.nice(nice)
     log = (lambda m: click.echo(f"emulate-robot: {m}", err=True)) if verbose else None
     try:
         emu = RobotEmulator(port=port, host=host, faults=faults, safety=safety, seed=seed, log=log,

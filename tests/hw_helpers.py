@@ -28,7 +28,8 @@ class EmulatorProcess:
 
     def __init__(self, *args: str) -> None:
         # Few solver iterations: the tests exercise the link, and the machine is shared.
-        cmd = [sys.executable, "-m", "pedictl", "emulate-robot", "--port", "0", "--solver-iterations", "10", *args]
+        cmd = [sys.executable, "-m", "pedictl", "emulate-robot", "--port", "0", "--solver-iterations", "10", "--nice", "5",
+               *args]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
         line = self.proc.stdout.readline()
         if "listening on udp://" not in line:

@@ -71,12 +71,13 @@ class HardwareBackend(Backend):
                  confirm: Callable[[str], bool] | None = None, timeout_s: float = 0.05,
                  loss_alarm: float = 0.10, loss_window: int = 250, connect_timeout_s: float = 2.0,
                  scene_timeout_s: float = 15.0, tau_max_nm: float = C.MOTOR_MAX_TORQUE_NM,
-                 state_grace_s: float = 0.0005, phase_lock: bool = True) -> None:
+                 state_grace_s: float = 0.0, phase_lock: bool = True) -> None:
         """``robot``: udp://HOST:PORT of the bridge. ``yes``: arm (and accept placements)
         without asking; otherwise ``confirm(prompt) -> bool`` is asked (no confirm: refuse).
         ``timeout_s``: latched link timeout [s]; ``loss_alarm``: the STATE loss fraction over
         ``loss_window`` packets that ends a trial; ``state_grace_s``: how long a tick may wait
-        past its deadline for a STATE packet that has not arrived yet [s]; ``phase_lock``:
+        past its deadline for a STATE packet that has not arrived yet [s] (0: never wait, run
+        on the held state; waiting ties the host's period to a late robot); ``phase_lock``:
         slew the deadlines to follow the STATE stream's phase (off: fixed deadlines)."""
         try:
             self.addr = parse_robot_url(robot)
