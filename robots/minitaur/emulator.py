@@ -187,6 +187,7 @@ class RobotEmulator:
                                         "duplicate", "reordered", "bad_magic", "malformed", "ticks", "late_ticks",
                                         "slips", "state_sent", "mocap_sent")}
         self.events: list[tuple[float, str, str]] = []
+        self._session_base: dict[str, int] = dict(self.counters)
         self.invalid_reasons: list[str] = []
         self._new_session_state()
         self.meta_id = 0
@@ -395,6 +396,7 @@ class RobotEmulator:
             self._hello_nonce = nonce
             self.host_addr = addr
             self._new_session_state()
+            self._session_base = dict(self.counters)
             self._meta_json.pop("last_safety_event", None)
             self._seq_out = 0
             self._state_seq = 0
@@ -410,6 +412,8 @@ class RobotEmulator:
         if verdict is not P.SeqVerdict.NEW:
             c[verdict.value] += 1
             c["cmd_rejected"] += 1
+            if verdict is P.SeqVerdict.REORDERED:  # late, so dropped, but not lost
+                c["cmd_lost"] -= 1
             return
         try:
             cmd = P.unpack_command(pkt.payload)
@@ -469,6 +473,7 @@ class RobotEmulator:
         self.safety = Safety.ARMED
         self.fault_bits &= ~(Fault.WATCHDOG_DAMP | Fault.DISARMED)
         self.arm_time = now
+        self._armed_ticks = 0
         self.last_cmd_time = now
         self.cmd = None  # never resume a command from before the arm
         self.q_arm = list(self.obs.q)
@@ -556,7 +561,9 @@ class RobotEmulator:
                 tau[k] = j.kp * (j.q_des - q[k]) + j.kd * (j.dq_des - dq[k]) + j.tau_ff
             elif j.mode == JointMode.DAMP:
                 tau[k] = -cfg.damp_kd * dq[k]
-        ramp = (now - self.arm_time) / cfg.arm_ramp_s if cfg.arm_ramp_s > 0 else 1.0
+        # The ramp counts robot ticks, not wall time: a late tick must not jump the torque.
+        self._armed_ticks += 1
+        ramp = self._armed_ticks * DT_S / cfg.arm_ramp_s if cfg.arm_ramp_s > 0 else 1.0
         if ramp < 1.0:
             base = [-cfg.damp_kd * dq[k] for k in range(8)] if self.arm_from_damp else [0.0] * 8
             tau = [base[k] + ramp * (tau[k] - base[k]) for k in range(8)]
@@ -601,10 +608,10 @@ class RobotEmulator:
         s.safety = int(self.safety)
         s.fault_bits = int(self.fault_bits) | (Fault.FROZEN if self.frozen else 0)
         s.meta_id = self.meta_id
-        c = self.counters
+        c, b = self.counters, self._session_base  # STATE carries this session's counts
         (s.cmd_received, s.cmd_lost, s.cmd_bad_crc, s.cmd_rejected, s.cmd_invalid, s.cmd_ignored,
-         s.watchdog_trips) = (c["cmd_received"], c["cmd_lost"], c["cmd_bad_crc"], c["cmd_rejected"],
-                              c["cmd_invalid"], c["cmd_ignored"], c["watchdog_trips"])
+         s.watchdog_trips) = (c[k] - b.get(k, 0) for k in ("cmd_received", "cmd_lost", "cmd_bad_crc", "cmd_rejected",
+                                                           "cmd_invalid", "cmd_ignored", "watchdog_trips"))
         nq, nqd = f.noise_joint_rad, f.noise_joint_radps
         for k in range(8):
             s.q[k] = o.q[k] + (g(0.0, nq) if nq else 0.0)

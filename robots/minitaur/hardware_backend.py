@@ -69,7 +69,7 @@ class HardwareBackend(Backend):
 
     def __init__(self, robot: str = "udp://127.0.0.1:15010", *, yes: bool = False,
                  confirm: Callable[[str], bool] | None = None, timeout_s: float = 0.05,
-                 loss_alarm: float = 0.10, loss_window: int = 250, connect_timeout_s: float = 2.0,
+                 loss_alarm: float = 0.15, loss_window: int = 250, connect_timeout_s: float = 2.0,
                  scene_timeout_s: float = 15.0, tau_max_nm: float = C.MOTOR_MAX_TORQUE_NM,
                  state_grace_s: float = 0.0, phase_lock: bool = True) -> None:
         """``robot``: udp://HOST:PORT of the bridge. ``yes``: arm (and accept placements)
