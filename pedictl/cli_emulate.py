@@ -98,6 +98,9 @@ _SCALE = click.FloatRange(0.1, 10.0)
               help="No command for this long: motors off, latched until a new session.")
 @click.option("--solver-iterations", type=click.IntRange(5, 500), default=50, show_default=True,
               help="pybullet solver iterations (50 = the pybullet backend's world; fewer is cheaper).")
+@click.option("--rate-hz", type=click.FloatRange(10.0, 1000.0), default=1000.0, show_default=True,
+              help="Ticks per wall second, each 1 ms of robot time: 1000 is real time; lower runs the "
+                   "world slower than real time where the machine cannot step it at 1 kHz.")
 @click.option("--nice", type=click.IntRange(0, 19), default=0, show_default=True,
               help="Lower the emulator's CPU priority (the host driver then preempts it on a shared machine).")
 @click.option("--verbose", is_flag=True, help="Log safety events on stderr.")
@@ -107,7 +110,7 @@ def emulate_robot(port: int, host: str, seed: int, latency_ms: float, jitter_ms:
                   mocap_latency_ms: float, mocap_noise_m: float, mocap_noise_rad: float, mocap_hz: float,
                   ground_friction: float | None, mass_scale: float, motor_strength: float,
                   object_mass_scale: float, tilt_limit_rad: float, watchdog_ms: float, off_after_ms: float,
-                  solver_iterations: int, nice: int, verbose: bool) -> None:
+                  solver_iterations: int, rate_hz: float, nice: int, verbose: bool) -> None:
     """Emulate a Minitaur and its robot-side bridge on a UDP port (see docs/hardware-protocol.md)."""
     from robots.minitaur.emulator import FaultConfig, RobotEmulator, SafetyConfig
     from robots.minitaur.pybullet_backend import PybulletBackend
@@ -128,7 +131,8 @@ def emulate_robot(port: int, host: str, seed: int, latency_ms: float, jitter_ms:
     log = (lambda m: click.echo(f"emulate-robot: {m}", err=True)) if verbose else None
     try:
         emu = RobotEmulator(port=port, host=host, faults=faults, safety=safety, seed=seed, log=log,
-                            backend_factory=lambda: PybulletBackend(solver_iterations=solver_iterations))
+                            backend_factory=lambda: PybulletBackend(solver_iterations=solver_iterations),
+                            rate_hz=rate_hz)
     except OSError as exc:
         raise HarnessError(f"cannot listen on udp://{host}:{port}: {exc.strerror or exc}") from None
     stopping = []

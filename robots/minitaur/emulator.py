@@ -152,7 +152,14 @@ class RobotEmulator:
 
     def __init__(self, port: int = 0, host: str = "127.0.0.1", faults: FaultConfig | None = None,
                  safety: SafetyConfig | None = None, seed: int = 0,
-                 backend_factory: Callable[[], Any] | None = None, log: Callable[[str], None] | None = None) -> None:
+                 backend_factory: Callable[[], Any] | None = None, log: Callable[[str], None] | None = None,
+                 rate_hz: float = 1000.0) -> None:
+        """``rate_hz``: ticks per wall-clock second, each 1 ms of robot time (1000: real time;
+        lower runs the world slower than real time where the machine cannot step it at 1 kHz)."""
+        if not (10.0 <= rate_hz <= 1000.0):
+            raise ValueError(f"rate_hz = {rate_hz!r} must be in [10, 1000]")
+        self.rate_hz = rate_hz
+        self.period_s = 1.0 / rate_hz
         self.faults = faults or FaultConfig()
         self.faults.check()
         self.safety_cfg = safety or SafetyConfig()
@@ -288,6 +295,8 @@ class RobotEmulator:
             "robot": "pedictl robot emulator (pybullet world)",
             "emulator": True,
             "control_hz": 1000,
+            "stream_hz": self.rate_hz,
+            "realtime": self.rate_hz == 1000.0,
             "faults": dataclasses.asdict(self.faults),
             "safety": {k: v for k, v in dataclasses.asdict(s).items() if k != "limits"},
             "command_limits": dataclasses.asdict(s.limits),
@@ -403,7 +412,8 @@ class RobotEmulator:
             self._event(now, "session", f"{session:08x} from {addr[0]}:{addr[1]}")
         self._last_host_rx = now
         caps = P.Capability.EMULATOR | P.Capability.SIM_TRUTH
-        self._reply(addr, MsgType.HELLO_ACK, P.HELLO_ACK.pack(nonce, session, int(caps), 1000), session=session)
+        self._reply(addr, MsgType.HELLO_ACK, P.HELLO_ACK.pack(nonce, session, int(caps), round(self.rate_hz)),
+                    session=session)
         self._send(now, MsgType.META, P.pack_json(self._meta_json))
 
     def _command(self, now: float, pkt: P.Packet) -> None:
@@ -656,7 +666,7 @@ class RobotEmulator:
             self._next_meta = now + 1.0
             self._send(now, MsgType.META, P.pack_json(self._meta_json))
         if now >= self._next_mocap:
-            self._next_mocap = max(now, self._next_mocap + 1.0 / f.mocap_hz - 0.5 * DT_S)
+            self._next_mocap = max(now, self._next_mocap + self.period_s * (1000.0 / f.mocap_hz - 0.5))
             self._mocap(now, tr)
 
     def _mocap(self, now: float, tr: Any) -> None:
@@ -729,14 +739,14 @@ class RobotEmulator:
                 c["slips"] += 1
                 next_t = now
                 lateness = 0.0
-            if lateness > 0.3 * DT_S:
+            if lateness > 0.3 * self.period_s:
                 c["late_ticks"] += 1
             if self.host_addr is not None and now - self._last_host_rx <= self.safety_cfg.idle_s:
                 late.append(lateness * 1e6)
                 if len(late) > 20000:
                     del late[:10000]
             self.tick(now)
-            next_t += DT_S
+            next_t += self.period_s
             # Wait for the next deadline, waking for packets and delayed sends on the way.
             while True:
                 now = time.monotonic()

@@ -113,6 +113,7 @@ class HardwareBackend(Backend):
         self.armed = False
         self._latched: str | None = None
         self._nonce = 0
+        self.period_s = self.control_dt_s  # wall-clock tick period [s] (from HELLO_ACK)
         self._last_state_seq = self._last_mocap_seq = None
         self._clear_trial()
         self._hello()  # configure fails fast (exit 3) when nothing answers at the URL
@@ -211,9 +212,9 @@ class HardwareBackend(Backend):
                     self._mocap_ring[t_cap] = pkt.payload
                 continue
             if t == MsgType.HELLO_ACK:
-                nonce, session, caps, _hz = P.HELLO_ACK.unpack_from(pkt.payload)
+                nonce, session, caps, hz = P.HELLO_ACK.unpack_from(pkt.payload)
                 if nonce == self._nonce:
-                    self._hello_ack = (session, caps, pkt.seq)
+                    self._hello_ack = (session, caps, hz)
                 continue
             if pkt.session != self.session or not self.session:
                 c["wrong_session"] += 1
@@ -353,7 +354,11 @@ class HardwareBackend(Backend):
             while time.monotonic() < min(t_retry, end) and self._hello_ack is None:
                 self._wait(0.01)
             if self._hello_ack is not None:
-                self.session, self.capabilities, _ = self._hello_ack
+                self.session, self.capabilities, hz = self._hello_ack
+                if not 10 <= hz <= 1000:
+                    raise BackendError(f"robot streams at {hz} Hz: outside 10-1000 Hz")
+                # Each STATE is 1 ms of robot time; an emulator below real time streams slower.
+                self.period_s = 1.0 / hz
                 return
         raise BackendError(f"no answer from {self.url} within {self.connect_timeout_s:.1f} s "
                            f"(is the robot bridge or `pedictl emulate-robot` running?)")
@@ -484,7 +489,7 @@ class HardwareBackend(Backend):
     def step(self) -> None:
         """Wait for the next absolute 1 ms deadline (sleeping; the socket is drained at read)."""
         self.counts["ticks"] += 1
-        self._deadline += self.control_dt_s
+        self._deadline += self.period_s
         now = time.perf_counter()
         if now - self._deadline > 0.05:  # stalled (the host was paused): re-base, count it
             self.counts["slips"] += 1
@@ -497,7 +502,7 @@ class HardwareBackend(Backend):
         if self._prev_wake is not None:
             p = wake - self._prev_wake
             self._period.append(p)
-            if p > OVERRUN_FACTOR * self.control_dt_s:
+            if p > OVERRUN_FACTOR * self.period_s:
                 self.counts["overruns"] += 1
         self._prev_wake = wake
 
@@ -527,6 +532,7 @@ class HardwareBackend(Backend):
             "protocol_version": P.VERSION,
             "session": f"{self.session:08x}",
             "control_hz": round(1.0 / self.control_dt_s),
+            "stream_hz": round(1.0 / self.period_s),
             "lifecycle": self.lifecycle,
             "emulator": bool(self.capabilities & P.Capability.EMULATOR),
             "state_estimate": "the robot's estimator (STATE estimate block: body position and velocity, "
