@@ -212,6 +212,20 @@ def test_nan_and_out_of_range_commands_are_rejected(emu):
     raw.close()
 
 
+def test_reordered_commands_at_a_session_start_are_dropped_and_never_make_a_counter_negative(emu):
+    emu.clear_faults()
+    raw = RawHost(emu.addr)
+    raw.hello()
+    for seq in (5, 3, 3, 9, 9, 7):  # 3 (twice) and 7 arrive late, 9 twice
+        raw.cmd_seq = seq - 1
+        raw.command([0.0] * 8)
+    raw.pump(0.02)
+    emu.monitor()  # the robot is alive and answering
+    last = raw.states[-1]  # this session's counts: 6, 7, 8 skipped, 7 then came late
+    assert last.cmd_received == 2 and last.cmd_lost == 2 and last.cmd_rejected == 4
+    raw.close()
+
+
 def test_servo_before_arming_is_ignored(emu):
     emu.clear_faults()
     raw = RawHost(emu.addr)

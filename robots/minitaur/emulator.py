@@ -422,8 +422,8 @@ class RobotEmulator:
         if verdict is not P.SeqVerdict.NEW:
             c[verdict.value] += 1
             c["cmd_rejected"] += 1
-            if verdict is P.SeqVerdict.REORDERED:  # late, so dropped, but not lost
-                c["cmd_lost"] -= 1
+            if verdict is P.SeqVerdict.REORDERED and c["cmd_lost"] > self._session_base.get("cmd_lost", 0):
+                c["cmd_lost"] -= 1  # late, so dropped, but not lost (if its gap was counted)
             return
         try:
             cmd = P.unpack_command(pkt.payload)

@@ -223,8 +223,8 @@ class HardwareBackend(Backend):
                 v, gap = P.classify_seq(self._last_state_seq, pkt.seq)
                 if v is not P.SeqVerdict.NEW:
                     c[v.value] += 1
-                    if v is P.SeqVerdict.REORDERED:  # late, so dropped, but not lost
-                        c["state_lost"] -= 1
+                    if v is P.SeqVerdict.REORDERED and c["state_lost"] > 0:
+                        c["state_lost"] -= 1  # late, so dropped, but not lost
                         self._loss.add(pkt.seq)
                     continue
                 self._last_state_seq = pkt.seq
