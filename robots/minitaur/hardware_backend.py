@@ -37,7 +37,7 @@ from robots.minitaur import protocol as P
 from robots.minitaur.protocol import Fault, MsgType, Safety
 
 OVERRUN_FACTOR = 1.3
-PHASE_S = 0.0001  # a tick starts this long after its STATE packet arrives (phase lock target)
+PHASE_S = 0.0002  # a tick starts this long after its STATE packet arrives (phase lock target)
 TRUTH_MISSING_ON_ROBOT = [
     "com_x", "com_y", "com_z", "com_xd", "com_yd", "com_zd", "toe_pos (truth: copied from the robot's kinematics)",
     "tip_ground (from the robot's toe contact sensing)", "tip_object", "tip_ground_fn", "tip_object_fn",
@@ -487,16 +487,25 @@ class HardwareBackend(Backend):
         return out
 
     def step(self) -> None:
-        """Wait for the next absolute 1 ms deadline (sleeping; the socket is drained at read)."""
+        """Wait for the next absolute 1 ms deadline, draining packets as they come so that each
+        STATE's arrival time (the phase lock's input) is known to the wake-up latency."""
         self.counts["ticks"] += 1
         self._deadline += self.period_s
         now = time.perf_counter()
         if now - self._deadline > 0.05:  # stalled (the host was paused): re-base, count it
             self.counts["slips"] += 1
             self._deadline = now
-        left = self._deadline - now
-        if left > 0:
-            time.sleep(left)
+        sock = [self.sock]
+        while True:
+            left = self._deadline - time.perf_counter()
+            if left <= 0:
+                break
+            try:
+                r, _, _ = select.select(sock, [], [], left)
+            except InterruptedError:
+                continue
+            if r:
+                self._drain()
         wake = time.perf_counter()
         self._tick_start = wake
         if self._prev_wake is not None:
