@@ -318,3 +318,14 @@ def test_close_after_an_interrupt_damps_then_turns_the_motors_off(emu, robot):
     assert st["safety"] == "OFF" and not st["latched"] and "DISARMED" in st["faults_named"]
     names = [e[1] for e in st["events"]]
     assert names[-2:] == ["damp", "off"]
+
+
+def test_the_robots_e_stop_is_an_operator_stop(emu, robot):
+    """The runner records an OperatorStop as a truncated trial, not a harness error."""
+    from robots.backend import OperatorStop
+
+    b = robot()
+    with pytest.raises(OperatorStop):
+        hold(b, 1.0, during=lambda t: t == 50 and emu.set_faults(estop_now=True))
+    st = emu.monitor()
+    assert st["safety"] == "DAMP" and "ESTOP" in st["faults_named"]

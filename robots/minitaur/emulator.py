@@ -445,6 +445,8 @@ class RobotEmulator:
             if any(j.mode == JointMode.SERVO for j in cmd.joints):
                 c["cmd_ignored"] += 1
             return
+        if self.cmd is None:
+            self._armed_ticks = 0  # the ramp starts at the first servo command, not at the ARM
         self.cmd = cmd
         self.last_cmd_t_ns = pkt.t_ns
         self.last_cmd_time = now
@@ -475,7 +477,7 @@ class RobotEmulator:
     def _arm(self, now: float) -> tuple[int, str]:
         if self.latched:
             return 1, "latched: motors off until a new session"
-        if self.fault_bits & (Fault.TILT | Fault.JOINT_LIMIT):
+        if self.fault_bits & (Fault.TILT | Fault.JOINT_LIMIT | Fault.ESTOP):
             return 2, "fault present: " + self.damp_reason
         if self.safety == Safety.ARMED:
             return 0, "already armed"
@@ -510,6 +512,7 @@ class RobotEmulator:
         try:
             req = P.unpack_json(pkt.payload)
             burst_ms = float(req.pop("burst_now_ms", 0.0))
+            estop = bool(req.pop("estop_now", False))
             new = dataclasses.replace(self.faults, **req)
             new.check()
         except (TypeError, ValueError, P.ProtocolError) as exc:
@@ -519,6 +522,8 @@ class RobotEmulator:
         if burst_ms > 0:
             self._burst_until = now + burst_ms * 1e-3
             self._event(now, "burst", f"{burst_ms:g} ms")
+        if estop and self.safety == Safety.ARMED:  # as if the operator hit the robot's e-stop
+            self._damp(now, "e-stop pressed", Fault.ESTOP)
         self._update_meta()
         self._send(now, MsgType.META, P.pack_json(self._meta_json))
         self._reply(addr, MsgType.ACK, P.pack_ack(pkt.type, pkt.seq, 0, "faults set"), session=0)
@@ -548,7 +553,7 @@ class RobotEmulator:
             if self.fault_bits & Fault.WATCHDOG_DAMP and silent >= cfg.off_after_s:
                 self.fault_bits |= Fault.WATCHDOG_OFF
                 self._motors_off(now, True, f"watchdog: no valid command for {cfg.off_after_s * 1e3:.0f} ms")
-            elif self.fault_bits & (Fault.TILT | Fault.JOINT_LIMIT) and now - self.damp_since >= cfg.off_after_s:
+            elif self.fault_bits & (Fault.TILT | Fault.JOINT_LIMIT | Fault.ESTOP) and now - self.damp_since >= cfg.off_after_s:
                 self._motors_off(now, True, self.damp_reason)
             elif self.fault_bits & Fault.DISARMED and now - self.damp_since >= cfg.disarm_damp_s:
                 self._motors_off(now, False, "disarm")

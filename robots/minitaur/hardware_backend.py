@@ -458,6 +458,11 @@ class HardwareBackend(Backend):
             self._max_gap_s = max(self._max_gap_s, silent)
             self._latch(f"link timeout: no valid state packet for {silent * 1e3:.0f} ms "
                         f"(limit {self.timeout_s * 1e3:.0f} ms)")
+        if self._st.fault_bits & Fault.ESTOP:  # the operator stopped it: truncated, not an error
+            self._latched = "robot e-stop"
+            self.lifecycle = "error"
+            self._stop_robot()
+            raise OperatorStop("e-stop pressed on the robot")
         if self._st.safety != Safety.ARMED:
             why = self.meta.get("last_safety_event")
             self._latch(f"robot stopped ({self._fault_text()})" + (f": {why}" if why else ""))

@@ -84,6 +84,7 @@ class Fault(enum.IntFlag):
     OVERTEMP = 1 << 6
     LOW_BATTERY = 1 << 7
     FROZEN = 1 << 8          # emulator only: world held at its reset pose until the first servo command
+    ESTOP = 1 << 9           # the operator's e-stop on the robot side: damping, then off (latched)
 
 
 class Capability(enum.IntFlag):
