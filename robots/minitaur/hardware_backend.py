@@ -556,7 +556,7 @@ class HardwareBackend(Backend):
             "host_limits": {"tau_max_nm": self.tau_max, "timeout_s": self.timeout_s, "loss_alarm": self.loss_alarm,
                             "loss_window": self.loss_window, "overrun_factor": OVERRUN_FACTOR},
             "robot_meta": {k: v for k, v in meta.items() if k != "contact_link_bits"},
-            "link": self.trial_metrics(),
+            "link": {k: v for k, v in self.trial_metrics().items() if v == v},  # no NaN in JSON
         }
         if "contact_link_bits" in meta:
             info["contact_link_bits"] = meta["contact_link_bits"]
