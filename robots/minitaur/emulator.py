@@ -204,6 +204,7 @@ class RobotEmulator:
         self._state_seq = 0
         self._mocap_seq = 0
         self._next_meta = 0.0
+        self._meta_repeat = 0
         self._last_host_rx = -math.inf
         self._next_mocap = 0.0
         self._late_us: list[float] = []
@@ -239,6 +240,7 @@ class RobotEmulator:
             # The host learns why from META, sent at once (before this tick's STATE).
             self._meta_json["last_safety_event"] = f"{name}: {detail}" if detail else name
             self._send(now, MsgType.META, P.pack_json(self._meta_json))
+            self._meta_repeat = 5
         if len(self.events) > 200:
             del self.events[:100]
         self.log(f"{name} {detail}".strip())
@@ -414,7 +416,7 @@ class RobotEmulator:
         caps = P.Capability.EMULATOR | P.Capability.SIM_TRUTH
         self._reply(addr, MsgType.HELLO_ACK, P.HELLO_ACK.pack(nonce, session, int(caps), round(self.rate_hz)),
                     session=session)
-        self._send(now, MsgType.META, P.pack_json(self._meta_json))
+        self._meta_repeat = 5
 
     def _command(self, now: float, pkt: P.Packet) -> None:
         c = self.counters
@@ -525,7 +527,7 @@ class RobotEmulator:
         if estop and self.safety == Safety.ARMED:  # as if the operator hit the robot's e-stop
             self._damp(now, "e-stop pressed", Fault.ESTOP)
         self._update_meta()
-        self._send(now, MsgType.META, P.pack_json(self._meta_json))
+        self._meta_repeat = 5
         self._reply(addr, MsgType.ACK, P.pack_ack(pkt.type, pkt.seq, 0, "faults set"), session=0)
 
     # -- one tick -----------------------------------------------------------------------------
@@ -667,8 +669,11 @@ class RobotEmulator:
         s.est_flags = 1
         self._send(now, MsgType.STATE, P.pack_state(s))
         c["state_sent"] += 1
-        if now >= self._next_meta:
-            self._next_meta = now + 1.0
+        if now >= self._next_meta or self._meta_repeat > 0:
+            # Every second, and on each of the 5 ticks after a change (a lossy link may drop one).
+            if now >= self._next_meta:
+                self._next_meta = now + 1.0
+            self._meta_repeat = max(0, self._meta_repeat - 1)
             self._send(now, MsgType.META, P.pack_json(self._meta_json))
         if now >= self._next_mocap:
             self._next_mocap = max(now, self._next_mocap + self.period_s * (1000.0 / f.mocap_hz - 0.5))
