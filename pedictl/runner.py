@@ -55,7 +55,11 @@ def run_trial(
     scene.noise_seed = int(rng.integers(2**31))  # the backend's own noise, after the behavior's draws
     dt = backend.control_dt_s
     max_ticks = int(math.ceil(settings.max_time_s / dt)) + 1
-    rec = Recorder(max_ticks, behavior.extra_channels())
+    # A clocked backend's ticks follow the wall clock: a robot that lags repeats states, so its
+    # trial ends on the robot's own time (obs.t_s), with room for the extra host ticks.
+    clocked = bool(getattr(backend, "clocked", False))
+    max_rows = 2 * max_ticks if clocked else max_ticks
+    rec = Recorder(max_rows, behavior.extra_channels())
     started = time.time()
     wall0 = time.perf_counter()
     truncated = False
@@ -72,9 +76,12 @@ def run_trial(
         loop0, cpu0 = perf(), time.process_time()
         truth = backend.truth
         no_wrench = (0.0, 0.0, 0.0)
-        for _tick in range(max_ticks):
+        for _tick in range(max_rows):
             t0 = perf()
             obs = backend.read()
+            if clocked and obs.t_s >= settings.max_time_s:
+                truncated = True
+                break
             tr = truth()
             if obs.z != obs.z or tr.z != tr.z:  # NaN: the world or the estimate blew up
                 raise NonFiniteState(f"non-finite body state at t = {tr.t_s:.3f} s")
@@ -104,6 +111,12 @@ def run_trial(
     except (BackendError, NonFiniteState, ArithmeticError, MemoryError) as exc:
         # A failed world or a numeric blow-up ends this trial as an error; the campaign goes on.
         error = f"{type(exc).__name__}: {exc}"
+    end_trial = getattr(backend, "end_trial", None)  # e.g. a robot disarmed between trials
+    if end_trial is not None:
+        try:
+            end_trial()
+        except BackendError as exc:
+            error = error or f"{type(exc).__name__}: {exc}"
     duration = time.perf_counter() - wall0
     traj = rec.trajectory()
     transitions = list(behavior.system.transitions)
@@ -117,6 +130,9 @@ def run_trial(
         outcome, reason, metrics = j.outcome, j.reason, j.metrics
     metrics.update(loop_metrics(traj, loop_s))
     metrics["loop_cpu_s"] = float(loop_cpu_s)
+    backend_metrics = getattr(backend, "trial_metrics", None)  # a link's loss, jitter, overruns
+    if backend_metrics is not None:
+        metrics.update(backend_metrics())
     params = {**behavior.params(), "draws": draws, "engine": backend.engine_info(), **(extra_params or {})}
     return TrialRecord(
         case=case, backend=backend.name, index=index, seed=seed, outcome=outcome, reason=reason,
