@@ -61,6 +61,10 @@ class Trajectory:
                 return c.data
         raise KeyError(name)
 
+    def slice(self, start: int, stop: int | None = None) -> "Trajectory":
+        """The ticks [start, stop) of every channel (views, not copies)."""
+        return Trajectory([Channel(c.name, c.unit, c.data[start:stop]) for c in self.channels])
+
     def unit(self, name: str) -> str:
         for c in self.channels:
             if c.name == name:
@@ -96,3 +100,29 @@ class PredictionRecord:
     unit: str
     predicted: float
     actual: float | None
+
+
+@dataclasses.dataclass
+class SegmentRecord:
+    """One behavior's span of a task trial (behaviors chained in one continuous world).
+
+    name: the behavior's name in the task (e.g. "mount"); t0_s / t1_s: its span [s]; outcome:
+    "success", "failure", "truncated", "error" or "not_reached" (a later behavior after a failed
+    one is not run); reason and metrics: its own criteria's verdict; transitions and predictions:
+    its own graph's."""
+
+    name: str
+    behavior: str
+    t0_s: float
+    t1_s: float
+    outcome: str
+    reason: str
+    metrics: dict[str, float]
+    transitions: list[TransitionRecord]
+    predictions: list[PredictionRecord]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "behavior": self.behavior, "t0_s": self.t0_s, "t1_s": self.t1_s,
+                "outcome": self.outcome, "reason": self.reason, "metrics": dict(self.metrics),
+                "transitions": [dataclasses.asdict(t) for t in self.transitions],
+                "predictions": [dataclasses.asdict(p) for p in self.predictions]}

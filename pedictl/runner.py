@@ -100,7 +100,10 @@ def run_trial(
             )
             rec.set_last_tick_time(perf() - t0)
             if behavior.done:
-                break
+                # A task judges the behavior that just ended and goes on with the next one.
+                nxt = getattr(behavior, "next_segment", None)
+                if nxt is None or not nxt(rec.trajectory()):
+                    break
             backend.step()
         else:
             truncated = True
@@ -134,6 +137,9 @@ def run_trial(
     if backend_metrics is not None:
         metrics.update(backend_metrics())
     params = {**behavior.params(), "draws": draws, "engine": backend.engine_info(), **(extra_params or {})}
+    segments = getattr(behavior, "segments", None)
+    if segments:  # a task: each behavior's span, verdict, metrics, transitions
+        params["segments"] = [seg.to_dict() for seg in segments]
     return TrialRecord(
         case=case, backend=backend.name, index=index, seed=seed, outcome=outcome, reason=reason,
         started_at=started, duration_s=duration, sim_time_s=float(len(traj) * dt), metrics=metrics,
