@@ -28,6 +28,8 @@ import importlib.resources
 import json
 import math
 import os
+import socket
+import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -39,6 +41,7 @@ from sqlalchemy.orm import (
     DeclarativeBase,
     Mapped,
     Session,
+    defer,
     mapped_column,
     relationship,
     sessionmaker,
@@ -59,6 +62,8 @@ from pedictl.records import (
 SQLITE_BUSY_TIMEOUT_MS = 30_000  # a reader waits this long for the single writer [ms]
 SQLITE_HEADER = b"SQLite format 3\x00"  # first 16 bytes of every SQLite 3 database file
 REVISION_PREFIX = "pedictl_"  # every Alembic revision id of ours starts with this
+MAX_ID = 2**63 - 1  # ids and seeds are signed 64-bit integers in every database we support
+HEARTBEAT_STALE_S = 120.0  # a running run whose writer has been silent this long is abandoned [s]
 
 
 # --------------------------------------------------------------------------- errors
@@ -89,7 +94,13 @@ class DatabaseUnwritable(StoreError):
 
 
 class DatabaseError(StoreError):
-    """Any other failure of the database engine (locked past the busy timeout, I/O, ...)."""
+    """Any other failure of the database engine (locked past the busy timeout, I/O, a
+    missing driver, an unreachable server, a corrupt stored value, ...)."""
+
+
+class BadDatabaseURL(StoreError):
+    """The ``--db`` text is not a usable location: a malformed URL, an unknown kind of
+    database, or an in-memory database where the data must outlive the process."""
 
 
 class TrialNotSaved(StoreError):
@@ -127,7 +138,37 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"{type(obj).__name__} is not JSON serializable")
 
 
-_json_dumps = functools.partial(json.dumps, default=_json_default)
+def _strict(obj: Any) -> Any:
+    """``obj`` with every non-finite float (NaN, +-inf) replaced by None, recursively.
+
+    JSON has no spelling for them; Python's json would write the invalid tokens NaN and
+    Infinity, which PostgreSQL's JSON type and every strict reader refuse. None (null) is
+    what the scalar columns already store for NaN."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_strict(v) for v in obj]
+    return obj
+
+
+def _json_dumps(obj: Any) -> str:
+    """Strict JSON text of a params/config/state value (see :func:`_strict`)."""
+    # A first pass with the defaults turns numpy scalars/arrays into Python numbers.
+    plain = json.loads(json.dumps(obj, default=_json_default, allow_nan=True))
+    return json.dumps(_strict(plain), allow_nan=False)
+
+
+class CorruptValue(ValueError):
+    """A stored JSON value that does not parse (hand-edited or damaged database)."""
+
+
+def _json_loads(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except (TypeError, ValueError) as exc:
+        raise CorruptValue(f"a stored JSON value is corrupt ({_one_line(exc)})") from None
 
 
 def _enum_values(e: type[enum.Enum]) -> list[str]:
@@ -178,6 +219,10 @@ class RunRow(Base):
     started_at: Mapped[float] = mapped_column(sa.Float)  # unix time [s]
     ended_at: Mapped[float | None] = mapped_column(sa.Float)  # unix time [s]; NULL while running
     status: Mapped[RunStatus] = mapped_column(_RunStatusType)
+    # Liveness of the writer (revision 0002): its pid on ``host`` and the last time [unix s]
+    # it showed it was alive; a ``running`` run whose writer is gone is shown as abandoned.
+    pid: Mapped[int | None] = mapped_column(sa.Integer)
+    heartbeat_at: Mapped[float | None] = mapped_column(sa.Float)
 
     trials: Mapped[list[TrialRow]] = relationship(
         back_populates="run", cascade="all, delete-orphan", passive_deletes=True
@@ -190,6 +235,7 @@ class TrialRow(Base):
     __tablename__ = "trials"
     __table_args__ = (
         sa.Index("ix_trials_case_backend_outcome", "case", "backend", "outcome"),
+        sa.Index("ix_trials_case_config_hash_seed_idx", "case", "config_hash", "seed", "idx"),
         sa.UniqueConstraint("run_id", "idx"),  # a trial's index is its position in its run
     )
 
@@ -204,8 +250,14 @@ class TrialRow(Base):
     started_at: Mapped[float] = mapped_column(sa.Float)  # unix time [s]
     duration_s: Mapped[float] = mapped_column(sa.Float)  # wall time [s]
     sim_time_s: Mapped[float] = mapped_column(sa.Float)  # simulated / robot time [s]
-    params: Mapped[dict[str, Any]] = mapped_column(sa.JSON)
+    # Deferred: listing trials never parses (or trips over) every trial's params.
+    params: Mapped[dict[str, Any]] = mapped_column(sa.JSON, deferred=True)
     n_ticks: Mapped[int] = mapped_column(sa.Integer)  # samples per channel; 0 if no trajectory
+    # Revision 0002. cell: the campaign cell (case x overrides x backend), 0 for one case.
+    # config_hash: sha256 of what determines the trial but its seed and index; a trial's
+    # identity is (case, config_hash, seed, idx).
+    cell: Mapped[int] = mapped_column(sa.Integer, server_default=sa.text("0"))
+    config_hash: Mapped[str | None] = mapped_column(sa.String(64))
 
     run: Mapped[RunRow] = relationship(back_populates="trials")
 
@@ -298,11 +350,58 @@ class RunSummary:
     ended_at: float | None
     status: RunStatus
     n_saved: int  # trials actually in the database
+    pid: int | None = None  # the writer's process id on ``host`` (None before revision 0002)
+    heartbeat_at: float | None = None  # last sign of life of the writer [unix s]
+    shown_status: str = ""  # status, or "abandoned" for a running run whose writer is gone
+
+    def __post_init__(self) -> None:
+        if not self.shown_status:
+            self.shown_status = run_state(self.status, self.host, self.pid,
+                                          self.heartbeat_at, self.started_at)
+
+    @property
+    def abandoned(self) -> bool:
+        """Left ``running`` by a writer that is gone (killed, crashed, lost its machine)."""
+        return self.shown_status == "abandoned"
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["status"] = self.status.value
         return d
+
+
+def _pid_alive(pid: int) -> bool:
+    """Whether a process with this id exists on this machine."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return pid > 0  # PermissionError: it exists, owned by someone else
+    except OSError:
+        return True
+    return True
+
+
+def run_state(status: RunStatus | str, host: str, pid: int | None, heartbeat_at: float | None,
+              started_at: float, now: float | None = None) -> str:
+    """The status to show for a run: its stored status, except that a ``running`` run whose
+    writer is gone is ``abandoned``.
+
+    Gone means: on this host, its pid no longer exists; anywhere, no heartbeat for
+    :data:`HEARTBEAT_STALE_S` (writers beat every few tens of seconds, so a live writer on
+    another machine, or a reused pid here, is told apart by its silence).
+    """
+    status = RunStatus(status)
+    if status is not RunStatus.RUNNING:
+        return status.value
+    now = time.time() if now is None else now
+    if pid is not None and host == socket.gethostname() and not _pid_alive(pid):
+        return "abandoned"
+    last = heartbeat_at if heartbeat_at is not None else started_at
+    if now - last > HEARTBEAT_STALE_S:
+        return "abandoned"
+    return status.value
 
 
 @dataclasses.dataclass
@@ -322,6 +421,14 @@ class TrialSummary:
     sim_time_s: float  # simulated time [s]
     n_ticks: int
     metrics: dict[str, float] = dataclasses.field(default_factory=dict)
+    cell: int = 0  # campaign cell (0 for a one-case run)
+    config_hash: str | None = None  # with case, seed and idx: the trial's identity
+
+    @property
+    def key(self) -> tuple[str, str | None, int, int]:
+        """The trial's identity: (case, config hash, seed, index). Two trials with the same
+        key are the same experiment run twice (bit-identical on the pybullet backend)."""
+        return (self.case, self.config_hash, self.seed, self.idx)
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -363,6 +470,21 @@ class OutcomeCount:
     backend: str
     outcome: Outcome
     count: int
+
+
+@dataclasses.dataclass
+class UniqueCounts:
+    """Outcome counts of one (case, backend) with each trial key counted once.
+
+    counts: outcome -> distinct trials (the first saved of each key); duplicates: trials
+    ignored because an earlier one had the same key; unfinished_runs: ids of the runs that
+    contributed trials but did not complete (running, abandoned, interrupted, failed)."""
+
+    case: str
+    backend: str
+    counts: dict[Outcome, int]
+    duplicates: int
+    unfinished_runs: list[int]
 
 
 # --------------------------------------------------------------------------- schema files
@@ -434,11 +556,31 @@ def _display(url_or_path: str | os.PathLike[str], url: URL) -> str:
 
 
 def _to_url(url_or_path: str | os.PathLike[str]) -> URL:
-    """A plain path becomes ``sqlite:///path``; anything with ``://`` is a SQLAlchemy URL."""
+    """A plain path becomes ``sqlite:///path``; anything with ``://`` is a SQLAlchemy URL.
+
+    Raises :class:`BadDatabaseURL` for a URL that does not parse."""
     if isinstance(url_or_path, os.PathLike) or "://" not in str(url_or_path):
-        # URL.create, not string formatting: paths may hold '?', '#', '%'.
+        # URL.create, not string formatting: paths may hold '?', '#', '%', '[', ']'.
         return URL.create("sqlite", database=os.fspath(url_or_path))
-    return make_url(str(url_or_path))
+    try:
+        return make_url(str(url_or_path))
+    except (sa.exc.ArgumentError, ValueError) as exc:
+        raise BadDatabaseURL(f"{url_or_path!s} is not a database URL ({_one_line(exc)})") from None
+
+
+def is_in_memory(url_or_path: str | os.PathLike[str]) -> bool:
+    """Whether ``url_or_path`` names an in-memory database, whose data dies with the
+    process: ``''``, ``:memory:``, ``sqlite://``, ``sqlite:///:memory:``, ``mode=memory``."""
+    return _is_sqlite_memory(_to_url(url_or_path))
+
+
+def database_files(url_or_path: str | os.PathLike[str]) -> list[Path]:
+    """The files of a file-backed SQLite database (the file, its -wal and -shm), for refusing
+    to overwrite them; [] for any other kind of database."""
+    path = _sqlite_file(_to_url(url_or_path))
+    if path is None:
+        return []
+    return [path, Path(f"{path}-wal"), Path(f"{path}-shm"), Path(f"{path}-journal")]
 
 
 def _sqlite_file(url: URL) -> Path | None:
@@ -452,9 +594,11 @@ def _sqlite_file(url: URL) -> Path | None:
 
 
 def _is_sqlite_memory(url: URL) -> bool:
-    return url.get_backend_name() == "sqlite" and (
-        not url.database or url.database == ":memory:" or url.query.get("mode") == "memory"
-    )
+    if url.get_backend_name() != "sqlite":
+        return False
+    db = url.database or ""
+    return (not db or db == ":memory:" or url.query.get("mode") == "memory"
+            or (db.startswith("file:") and ("mode=memory" in db or db.startswith("file::memory:"))))
 
 
 def _precheck_sqlite_file(path: Path, shown: str, create: bool) -> bool:
@@ -530,8 +674,18 @@ def _install_sqlite_pragmas(engine: Engine, *, wal: bool, query_only: bool) -> N
         conn.exec_driver_sql("BEGIN IMMEDIATE" if write else "BEGIN")
 
 
-def _make_engine(url: URL, *, wal: bool, query_only: bool, probe: bool = False) -> Engine:
-    kwargs: dict[str, Any] = {"json_serializer": _json_dumps}
+_DRIVER_HINTS = {"psycopg": "pip install 'psycopg[binary]'", "psycopg2": "pip install psycopg2-binary"}
+
+
+def _make_engine(url: URL, *, wal: bool, query_only: bool, probe: bool = False,
+                 shown: str = "", readonly_file: Path | None = None) -> Engine:
+    """An engine for ``url``; ``readonly_file``: open that SQLite file through a read-only
+    URI (``mode=ro``, or ``immutable=1`` where SQLite cannot make its -shm file) so that a
+    read-only file or directory can still be read.
+
+    Raises :class:`BadDatabaseURL` for an unknown kind of database and :class:`DatabaseError`
+    for a driver that is not installed, each one line."""
+    kwargs: dict[str, Any] = {"json_serializer": _json_dumps, "json_deserializer": _json_loads}
     is_sqlite = url.get_backend_name() == "sqlite"
     if _is_sqlite_memory(url):
         # One shared connection, or each checkout would see a fresh empty in-memory database.
@@ -539,10 +693,58 @@ def _make_engine(url: URL, *, wal: bool, query_only: bool, probe: bool = False) 
         kwargs["connect_args"] = {"check_same_thread": False}
     elif probe:
         kwargs["poolclass"] = NullPool
-    engine = sa.create_engine(url, **kwargs)
+    if readonly_file is not None:
+        kwargs["creator"] = _readonly_creator(readonly_file, shown)
+        kwargs.setdefault("poolclass", sa.pool.QueuePool)
+    try:
+        engine = sa.create_engine(url, **kwargs)
+    except sa.exc.NoSuchModuleError:
+        raise BadDatabaseURL(
+            f"{shown or url}: unknown kind of database {url.drivername!r} "
+            f"(use a file path, sqlite:///PATH or postgresql+psycopg://USER@HOST/DB)") from None
+    except ImportError as exc:
+        mod = getattr(exc, "name", None) or str(exc)
+        hint = _DRIVER_HINTS.get(str(mod).split(".")[0], f"install the Python module {mod}")
+        raise DatabaseError(f"{shown or url}: the database driver {mod!r} is not installed "
+                            f"({hint})") from None
+    except (sa.exc.ArgumentError, TypeError, ValueError) as exc:
+        raise BadDatabaseURL(f"{shown or url}: {_one_line(exc)}") from None
     if is_sqlite:
         _install_sqlite_pragmas(engine, wal=wal, query_only=query_only)
     return engine
+
+
+def _writable_sqlite_file(path: Path) -> bool:
+    parent = path.parent if str(path.parent) else Path(".")
+    return os.access(path, os.W_OK) and os.access(parent, os.W_OK | os.X_OK)
+
+
+def _readonly_creator(path: Path, shown: str) -> Any:
+    """A DBAPI connect function opening ``path`` read-only.
+
+    ``mode=ro`` reads a WAL database while its -shm file exists or can be made; in a
+    read-only directory with no -shm, only ``immutable=1`` opens it, which is safe when no
+    -wal file exists (nothing uncheckpointed, and no writer can start without making one)."""
+    import sqlite3
+    import urllib.parse
+
+    base = "file:" + urllib.parse.quote(os.path.abspath(path)) + "?mode=ro"
+    wal = Path(f"{path}-wal")
+
+    def creator() -> Any:
+        con = sqlite3.connect(base, uri=True, check_same_thread=False)
+        try:
+            con.execute("SELECT count(*) FROM sqlite_master").fetchone()
+        except sqlite3.OperationalError:
+            con.close()
+            if wal.exists():
+                raise DatabaseError(
+                    f"cannot read {shown}: its directory is read-only and its write-ahead log "
+                    f"{wal.name} holds data not yet in the file") from None
+            con = sqlite3.connect(base + "&immutable=1", uri=True, check_same_thread=False)
+        return con
+
+    return creator
 
 
 @dataclasses.dataclass
@@ -617,12 +819,17 @@ class Store:
         if path is not None:
             existing = _precheck_sqlite_file(path, shown, create)
         head, known = known_revisions()
+        # Read commands on a file they may not write (or in a read-only directory) read it
+        # through a read-only URI; SQLite would otherwise fail to make its -shm file.
+        ro_file = path if (path is not None and not create and existing
+                           and not _writable_sqlite_file(path)) else None
 
         identity = _Identity("empty")
         if existing:
             # Identify through a query_only, unpooled engine that sets no persistent pragma
             # (journal_mode=WAL would rewrite a foreign file's header).
-            probe = _make_engine(url, wal=False, query_only=True, probe=True)
+            probe = _make_engine(url, wal=False, query_only=True, probe=True, shown=shown,
+                                 readonly_file=ro_file)
             try:
                 with _translate_errors(shown), probe.connect() as conn:
                     identity = _identify(conn, known)
@@ -643,24 +850,40 @@ class Store:
                     f"{shown} has schema revision {identity.revision!r}, this pedictl needs "
                     f"{head!r}; open it once for writing (e.g. pedictl run) to upgrade it"
                 )
-            engine = _make_engine(url, wal=False, query_only=True)
+            engine = _make_engine(url, wal=False, query_only=True, shown=shown,
+                                  readonly_file=ro_file)
             return cls(engine, shown, readonly=True, revision=head)
 
-        engine = _make_engine(url, wal=True, query_only=False)
+        engine = _make_engine(url, wal=True, query_only=False, shown=shown)
         try:
             if identity.revision != head:
-                cls._migrate(engine, shown)
+                cls._migrate(engine, shown, known)
         except BaseException:
             engine.dispose()
             raise
         return cls(engine, shown, readonly=False, revision=head)
 
     @staticmethod
-    def _migrate(engine: Engine, shown: str) -> None:
-        """Upgrade to head in one transaction (SQLite has transactional DDL)."""
+    def _migrate(engine: Engine, shown: str, known: frozenset[str]) -> None:
+        """Upgrade to head in one transaction (SQLite and PostgreSQL have transactional DDL).
+
+        The transaction takes the write lock first (``BEGIN IMMEDIATE`` on SQLite), so two
+        processes creating the same new database wait on the busy timeout instead of failing
+        at once; the second then finds the first one's schema and has nothing to do.
+        """
         from alembic import command
 
-        with _translate_errors(shown), schema_dir() as d, engine.begin() as conn:
+        with (_translate_errors(shown), schema_dir() as d,
+              engine.execution_options(pedictl_write=True).begin() as conn):
+            identity = _identify(conn, known)  # again, under the lock
+            if identity.kind == "foreign":
+                raise NotAPedictlDatabase(f"{shown} is not a pedictl database ({identity.detail})")
+            if identity.kind == "pedictl" and identity.revision not in known:
+                raise SchemaTooNew(f"{shown} has schema revision {identity.revision!r}, "
+                                   f"unknown to this pedictl; upgrade pedictl to write it")
+            if conn.dialect.name == "postgresql":
+                # Serialise concurrent creators of one PostgreSQL database, like SQLite's lock.
+                conn.exec_driver_sql("SELECT pg_advisory_xact_lock(7220112911)")
             command.upgrade(_alembic_config(d, conn), "head")
 
     def close(self) -> None:
@@ -689,23 +912,55 @@ class Store:
 
     # ---- writes
 
-    def begin_run(self, info: RunInfo) -> int:
-        """Record a new run (status running) in its own transaction; returns its id."""
+    def begin_run(self, info: RunInfo, pid: int | None = None) -> int:
+        """Record a new run (status running) in its own transaction; returns its id.
+
+        ``pid``: the writing process (default this one), recorded with ``info.host`` and a
+        first heartbeat so that a run its writer never ends can be told ``abandoned``."""
+        if not 0 <= int(info.seed) <= MAX_ID:
+            raise TrialNotSaved(f"run seed {info.seed} is outside 0..{MAX_ID}")
         row = RunRow(
             command=info.command, case=info.case, backend=info.backend, seed=info.seed,
             n_trials=info.n_trials, config=info.config, config_hash=info.config_hash,
             versions=info.versions, git_commit=info.git_commit, host=info.host,
             started_at=info.started_at, ended_at=None, status=RunStatus.RUNNING,
+            pid=os.getpid() if pid is None else pid, heartbeat_at=time.time(),
         )
         with self._tx(write=True) as s:
             s.add(row)
             s.flush()
             return row.id
 
-    def save_trial(self, run_id: int, record: TrialRecord) -> int:
-        """Save one trial in ONE transaction: the trial row, its metrics, transitions,
-        predictions and trajectory blob are all written or (on any error) none is.
+    def reopen_run(self, run_id: int, host: str | None = None, pid: int | None = None) -> None:
+        """Mark an unfinished run ``running`` again, written by this process (``--resume``)."""
+        with self._tx(write=True) as s:
+            run = self._run_row(s, run_id)
+            run.status = RunStatus.RUNNING
+            run.ended_at = None
+            run.host = socket.gethostname() if host is None else host
+            run.pid = os.getpid() if pid is None else pid
+            run.heartbeat_at = time.time()
 
+    def heartbeat(self, run_id: int, at: float | None = None) -> None:
+        """Record that the run's writer is alive at ``at`` [unix s] (default now)."""
+        with self._tx(write=True) as s:
+            s.execute(sa.update(RunRow).where(RunRow.id == run_id)
+                      .values(heartbeat_at=time.time() if at is None else at))
+
+    def _run_row(self, s: Session, run_id: int) -> RunRow:
+        run = s.get(RunRow, _check_id(run_id, RunNotFound, "run", self.name))
+        if run is None:
+            raise RunNotFound(f"no run with id {run_id} in {self.name}")
+        return run
+
+    def save_trial(self, run_id: int, record: TrialRecord, *, cell: int = 0,
+                   config_hash: str | None = None) -> int:
+        """Save one trial in ONE transaction: the trial row, its metrics, transitions,
+        predictions and trajectory blob are all written or (on any error) none is; the
+        run's heartbeat is updated in the same transaction.
+
+        ``cell``: the campaign cell; ``config_hash``: the trial's configuration hash (with
+        case, seed and index its identity; default the run's hash).
         Returns the new trial id. Raises :class:`RunNotFound` for a bad ``run_id`` and
         :class:`TrialNotSaved` if the record cannot be stored (bad data, duplicate index).
         """
@@ -718,15 +973,18 @@ class Store:
                 raise TrialNotSaved(f"trial {record.case}#{record.index} not saved: {exc}") from exc
         try:
             with self._tx(write=True) as s:
-                if s.get(RunRow, run_id) is None:
-                    raise RunNotFound(f"no run with id {run_id} in {self.name}")
+                run = self._run_row(s, run_id)
+                if not 0 <= int(record.seed) <= MAX_ID:
+                    raise ValueError(f"seed {record.seed} is outside 0..{MAX_ID}")
                 trial = TrialRow(
                     run_id=run_id, case=record.case, backend=record.backend, idx=record.index,
                     seed=record.seed, outcome=Outcome(record.outcome), reason=record.reason,
                     started_at=record.started_at, duration_s=record.duration_s,
                     sim_time_s=record.sim_time_s, params=record.params,
                     n_ticks=len(record.trajectory) if record.trajectory is not None else 0,
+                    cell=cell, config_hash=config_hash or run.config_hash,
                 )
+                run.heartbeat_at = time.time()
                 s.add(trial)
                 s.flush()  # assigns trial.id for the child rows
                 tid = trial.id
@@ -761,11 +1019,10 @@ class Store:
     def end_run(self, run_id: int, status: RunStatus, ended_at: float) -> None:
         """Mark a run finished with ``status`` at ``ended_at`` [unix s]."""
         with self._tx(write=True) as s:
-            run = s.get(RunRow, run_id)
-            if run is None:
-                raise RunNotFound(f"no run with id {run_id} in {self.name}")
+            run = self._run_row(s, run_id)
             run.status = RunStatus(status)
             run.ended_at = ended_at
+            run.heartbeat_at = ended_at
 
     # ---- reads
 
@@ -782,11 +1039,58 @@ class Store:
     def get_run(self, run_id: int) -> RunSummary:
         """One run (:class:`RunNotFound` if absent)."""
         with self._tx() as s:
-            run = s.get(RunRow, run_id)
-            if run is None:
-                raise RunNotFound(f"no run with id {run_id} in {self.name}")
+            run = self._run_row(s, run_id)
             n = s.scalar(sa.select(sa.func.count(TrialRow.id)).where(TrialRow.run_id == run_id))
             return _run_summary(run, n or 0)
+
+    def saved_indexes(self, run_id: int) -> set[int]:
+        """Indexes of the trials of ``run_id`` already in the database (for ``--resume``)."""
+        with self._tx() as s:
+            self._run_row(s, run_id)
+            return set(s.scalars(sa.select(TrialRow.idx).where(TrialRow.run_id == run_id)))
+
+    def count_unique(
+        self, case: str | None = None, backend: str | None = None, run_id: int | None = None
+    ) -> list[UniqueCounts]:
+        """Outcome counts per (case, backend) with each trial key (case, config hash, seed,
+        index) counted once: the first saved trial of a key stands for it, later copies are
+        counted in ``duplicates``. Sorted by case, backend."""
+        q = (sa.select(TrialRow.id, TrialRow.case, TrialRow.backend, TrialRow.config_hash,
+                       TrialRow.seed, TrialRow.idx, TrialRow.outcome, TrialRow.run_id,
+                       RunRow.status, RunRow.host, RunRow.pid, RunRow.heartbeat_at,
+                       RunRow.started_at)
+             .join(RunRow, RunRow.id == TrialRow.run_id).order_by(TrialRow.id))
+        if run_id is not None:
+            _check_id(run_id, RunNotFound, "run", self.name)
+        if case is not None:
+            q = q.where(TrialRow.case == case)
+        if backend is not None:
+            q = q.where(TrialRow.backend == backend)
+        if run_id is not None:
+            q = q.where(TrialRow.run_id == run_id)
+        groups: dict[tuple[str, str], UniqueCounts] = {}
+        seen: set[tuple[Any, ...]] = set()
+        run_states: dict[int, str] = {}
+        with self._tx() as s:
+            # One pass in Python over narrow rows: ~10k trials in a few tens of ms, and the
+            # same code on every database (no dialect-specific DISTINCT ON / window functions).
+            for (_id, c, b, h, seed, idx, outcome, rid, status, host, pid, hb,
+                 started) in s.execute(q):
+                g = groups.get((c, b))
+                if g is None:
+                    g = groups[(c, b)] = UniqueCounts(c, b, {}, 0, [])
+                key = (c, b, h, seed, idx)
+                if key in seen:
+                    g.duplicates += 1
+                    continue
+                seen.add(key)
+                o = Outcome(outcome)
+                g.counts[o] = g.counts.get(o, 0) + 1
+                if rid not in run_states:
+                    run_states[rid] = run_state(status, host, pid, hb, started)
+                if run_states[rid] != RunStatus.COMPLETED.value and rid not in g.unfinished_runs:
+                    g.unfinished_runs.append(rid)
+        return [groups[k] for k in sorted(groups)]
 
     def list_trials(
         self,
@@ -803,6 +1107,8 @@ class Store:
         ``metrics``: metric names to include in each row's ``metrics`` (absent ones omitted).
         """
         q = sa.select(TrialRow)
+        if run_id is not None:
+            _check_id(run_id, RunNotFound, "run", self.name)
         if case is not None:
             q = q.where(TrialRow.case == case)
         if outcome is not None:
@@ -835,6 +1141,7 @@ class Store:
 
     def get_trial(self, trial_id: int) -> TrialDetail:
         """Everything about one trial except its trajectory, with its run's provenance."""
+        _check_id(trial_id, TrialNotFound, "trial", self.name)
         with self._tx() as s:
             t = s.get(TrialRow, trial_id)
             if t is None:
@@ -870,6 +1177,7 @@ class Store:
 
     def get_trajectory(self, trial_id: int) -> Trajectory:
         """The trial's recorded channels, decoded (:class:`NoTrajectory` if none was saved)."""
+        _check_id(trial_id, TrialNotFound, "trial", self.name)
         with self._tx() as s:
             row = s.get(TrajectoryRow, trial_id)
             if row is None:
@@ -887,6 +1195,8 @@ class Store:
     ) -> list[OutcomeCount]:
         """Trials per (case, backend, outcome) matching the filters, sorted by case, backend."""
         q = sa.select(TrialRow.case, TrialRow.backend, TrialRow.outcome, sa.func.count())
+        if run_id is not None:
+            _check_id(run_id, RunNotFound, "run", self.name)
         if case is not None:
             q = q.where(TrialRow.case == case)
         if backend is not None:
@@ -901,6 +1211,14 @@ class Store:
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+def _check_id(n: int, missing: type[StoreError], what: str, name: str) -> int:
+    """``n`` if it can be a row id; ids beyond a signed 64-bit integer name nothing (and
+    would overflow the driver), so they raise ``missing`` like any absent id."""
+    if not isinstance(n, int) or not 0 <= n <= MAX_ID:
+        raise missing(f"no {what} with id {n} in {name}")
+    return n
 
 
 def _nan_to_null(v: float | None) -> float | None:
@@ -925,7 +1243,7 @@ def _run_summary(r: RunRow, n_saved: int) -> RunSummary:
         id=r.id, command=r.command, case=r.case, backend=r.backend, seed=r.seed,
         n_trials=r.n_trials, config=r.config, config_hash=r.config_hash, versions=r.versions,
         git_commit=r.git_commit, host=r.host, started_at=r.started_at, ended_at=r.ended_at,
-        status=r.status, n_saved=int(n_saved),
+        status=r.status, n_saved=int(n_saved), pid=r.pid, heartbeat_at=r.heartbeat_at,
     )
 
 
@@ -933,7 +1251,7 @@ def _trial_summary(t: TrialRow) -> TrialSummary:
     return TrialSummary(
         id=t.id, run_id=t.run_id, case=t.case, backend=t.backend, idx=t.idx, seed=t.seed,
         outcome=t.outcome, reason=t.reason, started_at=t.started_at, duration_s=t.duration_s,
-        sim_time_s=t.sim_time_s, n_ticks=t.n_ticks,
+        sim_time_s=t.sim_time_s, n_ticks=t.n_ticks, cell=t.cell, config_hash=t.config_hash,
     )
 
 
@@ -947,7 +1265,12 @@ def _translate_errors(shown: str) -> Iterator[None]:
         yield
     except StoreError:
         raise
+    except CorruptValue as exc:
+        raise DatabaseError(f"database {shown}: {exc}") from None
     except sa.exc.StatementError as exc:
+        orig = getattr(exc, "orig", None)
+        if isinstance(orig, CorruptValue):
+            raise DatabaseError(f"database {shown}: {orig}") from None
         orig = getattr(exc, "orig", None)
         msg = _one_line(orig if orig is not None else exc)
         if isinstance(exc, sa.exc.OperationalError) and any(h in msg for h in _READONLY_HINTS):

@@ -299,7 +299,7 @@ def test_models_match_the_migrations(store: Store) -> None:
 
 @pytest.fixture
 def schema_with_v2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
-    """A copy of the shipped migrations plus a second revision adding a column."""
+    """A copy of the shipped migrations plus a newer revision adding a column."""
     import contextlib
 
     with store_mod.schema_dir() as real:
@@ -308,8 +308,8 @@ def schema_with_v2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     (copy / "versions" / "0002_test.py").write_text(textwrap.dedent("""
         import sqlalchemy as sa
         from alembic import op
-        revision = "pedictl_0002"
-        down_revision = "pedictl_0001"
+        revision = "pedictl_9003"
+        down_revision = "pedictl_0002"
         branch_labels = depends_on = None
         def upgrade():
             with op.batch_alter_table("trials") as b:
@@ -331,18 +331,18 @@ def schema_with_v2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
 
 
 def test_older_revision_is_upgraded(db_path: Path, schema_with_v2) -> None:
-    # Build a database at pedictl_0001 (the shipped head) by hand, with a trial in it.
+    # Build a database at pedictl_0002 (the shipped head) by hand.
     from alembic import command
 
     with store_mod.schema_dir() as d:
         eng = sa.create_engine(f"sqlite:///{db_path}")
         with eng.begin() as conn:
-            command.upgrade(store_mod._alembic_config(d, conn), "pedictl_0001")
+            command.upgrade(store_mod._alembic_config(d, conn), "pedictl_0002")
         eng.dispose()
-    assert _revision(db_path) == "pedictl_0001"
-    with Store.open(db_path) as s:  # the "newer pedictl" knows 0002 and upgrades
-        assert s.revision == "pedictl_0002"
     assert _revision(db_path) == "pedictl_0002"
+    with Store.open(db_path) as s:  # the "newer pedictl" knows 9003 and upgrades
+        assert s.revision == "pedictl_9003"
+    assert _revision(db_path) == "pedictl_9003"
     con = sqlite3.connect(db_path)
     assert "operator" in [r[1] for r in con.execute("PRAGMA table_info(trials)")]
     con.close()
@@ -355,7 +355,7 @@ def test_downgraded_to_base_is_migrated_again(store: Store, db_path: Path) -> No
     with store_mod.schema_dir() as d, store.engine.begin() as conn:
         command.downgrade(store_mod._alembic_config(d, conn), "base")
     with Store.open(db_path) as s:
-        assert s.list_runs() == [] and _revision(db_path) == "pedictl_0001"
+        assert s.list_runs() == [] and _revision(db_path) == store_mod.known_revisions()[0]
 
 
 def _revision(path: Path) -> str:

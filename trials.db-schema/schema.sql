@@ -21,6 +21,8 @@ CREATE TABLE runs (
 	started_at FLOAT NOT NULL,
 	ended_at FLOAT,
 	status VARCHAR(16) NOT NULL,
+	pid INTEGER,
+	heartbeat_at FLOAT,
 	CONSTRAINT pk_runs PRIMARY KEY (id),
 	CONSTRAINT ck_runs_run_status CHECK (status IN ('running', 'completed', 'interrupted', 'failed'))
 );
@@ -39,6 +41,8 @@ CREATE TABLE trials (
 	sim_time_s FLOAT NOT NULL,
 	params JSON NOT NULL,
 	n_ticks INTEGER NOT NULL,
+	cell INTEGER DEFAULT 0 NOT NULL,
+	config_hash VARCHAR(64),
 	CONSTRAINT pk_trials PRIMARY KEY (id),
 	CONSTRAINT uq_trials_run_id_idx UNIQUE (run_id, idx),
 	CONSTRAINT fk_trials_run_id_runs FOREIGN KEY(run_id) REFERENCES runs (id) ON DELETE CASCADE,
@@ -46,6 +50,8 @@ CREATE TABLE trials (
 );
 
 CREATE INDEX ix_trials_case_backend_outcome ON trials ("case", backend, outcome);
+
+CREATE INDEX ix_trials_case_config_hash_seed_idx ON trials ("case", config_hash, seed, idx);
 
 CREATE TABLE metrics (
 	trial_id INTEGER NOT NULL,
