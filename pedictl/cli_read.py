@@ -5,8 +5,9 @@ created or written), calls one library function and formats the result: rich tab
 stdout, or plain JSON with ``--json``. Errors are one line on stderr.
 
 Exit codes: 0 done (and any ``--min-success`` gate passed); 1 a gate failed; 2 usage error
-(click's own) or an asked-for trial/run that does not exist or has no trajectory; 3 database or harness
-error (missing or foreign database, schema too new, I/O).
+(click's own), an asked-for trial/run that does not exist or has no trajectory, an output that
+would overwrite a database; 3 database or harness error (missing or foreign database, schema
+too new, I/O, an output file that cannot be written).
 
 The commands are plain ``click.Command`` objects; register them on the main group with
 ``register(group)`` or ``group.add_command(cmd)`` for ``cmd`` in ``COMMANDS``.
@@ -18,6 +19,7 @@ import contextlib
 import datetime as _dt
 import json
 import math
+import sys
 from collections.abc import Callable, Iterator
 from typing import Any, TextIO, TypeVar
 
@@ -30,8 +32,11 @@ from pedictl import export as export_lib
 from pedictl import report as report_lib
 from pedictl.records import Outcome
 from pedictl.store import (
+    MAX_ID,
+    BadDatabaseURL,
     NoTrajectory,
     RunNotFound,
+    RunSummary,
     Store,
     StoreError,
     TrialDetail,
@@ -62,12 +67,74 @@ class BadReference(click.ClickException):
     exit_code = EXIT_BAD_REFERENCE
 
 
+class BadInput(click.ClickException):
+    """Bad input found after parsing (an in-memory --db for run, an output that is a
+    database, a campaign that cannot run): one line on stderr, exit 2."""
+
+    exit_code = EXIT_BAD_REFERENCE
+
+
 def to_click_error(exc: StoreError) -> click.ClickException:
-    """Map a store error to its CLI exception: a missing trial/run is the user's bad input
-    (exit 2); everything else is the database's or harness's (exit 3)."""
-    if isinstance(exc, (TrialNotFound, RunNotFound, NoTrajectory)):
+    """Map a store error to its CLI exception: a missing trial/run or a malformed --db is
+    the user's bad input (exit 2); everything else is the database's or harness's (exit 3)."""
+    if isinstance(exc, (TrialNotFound, RunNotFound, NoTrajectory, BadDatabaseURL)):
         return BadReference(str(exc))
     return HarnessError(str(exc))
+
+
+# --------------------------------------------------------------------------- option types
+
+
+class _Id(click.ParamType):
+    """A row id: an integer in 1..2^63-1 (a larger one cannot name a row in any database,
+    and would overflow the driver)."""
+
+    name = "ID"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> int:
+        try:
+            n = int(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not an integer id", param, ctx)
+        if not 1 <= n <= MAX_ID:
+            self.fail(f"{value} is not a valid id (1..{MAX_ID})", param, ctx)
+        return n
+
+
+ID_TYPE = _Id()
+
+
+class FiniteFloat(click.ParamType):
+    """A float in [lo, hi], refusing NaN and infinities (click's FloatRange lets NaN through:
+    every comparison with NaN is false)."""
+
+    name = "FLOAT"
+
+    def __init__(self, lo: float, hi: float) -> None:
+        self.lo, self.hi = lo, hi
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> float:
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not (math.isfinite(v) and self.lo <= v <= self.hi):
+            self.fail(f"{value} is not in the range {self.lo:g} <= x <= {self.hi:g}", param, ctx)
+        return v
+
+
+def Fraction() -> FiniteFloat:  # noqa: N802 (reads like a type)
+    """A success-rate gate in [0, 1]; ``nan`` (which would pass every gate) is refused."""
+    return FiniteFloat(0.0, 1.0)
+
+
+def stderr_console() -> Console:
+    """The console for progress and per-trial lines. When stderr is not a terminal (CI logs,
+    a file), lines are never wrapped at 80 columns: one trial, one line."""
+    console = Console(stderr=True, highlight=False)
+    if not console.is_terminal:
+        console = Console(stderr=True, highlight=False, soft_wrap=True)
+    return console
 
 
 @contextlib.contextmanager
@@ -180,7 +247,7 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
 @click.command("trials")
 @click.option("--case", help="Only this case (catalog name).")
 @click.option("--outcome", type=click.Choice([o.value for o in Outcome]), help="Only this outcome.")
-@click.option("--run", "run_id", type=int, metavar="RUN_ID", help="Only trials of this run.")
+@click.option("--run", "run_id", type=ID_TYPE, metavar="RUN_ID", help="Only trials of this run.")
 @click.option("--backend", help="Only this backend (pybullet, hardware).")
 @click.option("--limit", type=click.IntRange(min=1), metavar="N", help="Only the newest N.")
 @click.option("--metric", "metrics", multiple=True, metavar="NAME",
@@ -193,6 +260,8 @@ def trials_command(
 ) -> None:
     """List trials, oldest first, with their outcome and reason."""
     with open_readonly(db) as store:
+        if run_id is not None:
+            store.get_run(run_id)  # a run that does not exist is bad input, not "no trials"
         rows = store.list_trials(case=case, outcome=outcome, run_id=run_id, backend=backend,
                                  limit=limit, metrics=metrics)
     if as_json:
@@ -223,7 +292,7 @@ def trials_command(
 
 
 @click.command("show")
-@click.argument("trial_id", metavar="TRIAL", type=int)
+@click.argument("trial_id", metavar="TRIAL", type=ID_TYPE)
 @json_option
 @db_option
 def show_command(trial_id: int, as_json: bool, db: str) -> None:
@@ -251,7 +320,7 @@ def _print_detail(console: Console, d: TrialDetail) -> None:
         ("sim time [s]", f"{d.sim_time_s:.3f}"),
         ("trajectory", f"{d.n_ticks} ticks x {len(d.channels)} channels" if d.channels else "—"),
         ("command", _t(run.command)),
-        ("run", f"{run.id}  {run.status.value}, {run.n_saved}/{run.n_trials} trials saved"),
+        ("run", f"{run.id}  {run.shown_status}, {run.n_saved}/{run.n_trials} trials saved"),
         ("git commit", run.git_commit or "—"),
         ("host", _t(run.host)),
         ("config hash", run.config_hash),
@@ -305,8 +374,8 @@ def _print_detail(console: Console, d: TrialDetail) -> None:
 @click.command("report")
 @click.option("--case", help="Only this case.")
 @click.option("--backend", help="Only this backend.")
-@click.option("--run", "run_id", type=int, metavar="RUN_ID", help="Only trials of this run.")
-@click.option("--min-success", type=click.FloatRange(0.0, 1.0), metavar="R",
+@click.option("--run", "run_id", type=ID_TYPE, metavar="RUN_ID", help="Only trials of this run.")
+@click.option("--min-success", type=Fraction(), metavar="R",
               help="Exit 1 if any group's success rate is below R (0..1), or nothing was judged.")
 @json_option
 @db_option
@@ -320,17 +389,34 @@ def report_command(
     count as not successful.
     """
     with open_readonly(db) as store:
+        if run_id is not None:
+            store.get_run(run_id)  # a run that does not exist is bad input (exit 2)
         groups = report_lib.success_table(store, case=case, backend=backend, run_id=run_id)
+        unfinished_ids = sorted({r for g in groups for r in g.unfinished_runs})
+        states = {r.id: r.shown_status for r in store.list_runs() if r.id in set(unfinished_ids)}
     failing = report_lib.below_threshold(groups, min_success) if min_success is not None else []
+    duplicates = sum(g.duplicates for g in groups)
+    unfinished = [{"run": r, "status": states.get(r, "?")} for r in unfinished_ids]
 
     if as_json:
         _echo_json({
             "groups": [g.to_dict() for g in groups],
+            "duplicates_ignored": duplicates,
+            "unfinished_runs": unfinished,
             "min_success": min_success,
             "below_min_success": [f"{g.case}/{g.backend}" for g in failing],
         })
     else:
         _print_report(_console(), groups, db)
+        notes = []
+        if duplicates:
+            notes.append(f"{duplicates} duplicate trial(s) ignored: same case, configuration, "
+                         f"seed and index as a trial counted above")
+        if unfinished:
+            notes.append("includes trials of runs that did not complete: " + ", ".join(
+                f"run {u['run']} ({u['status']})" for u in unfinished))
+        for note in notes:
+            click.echo(f"Note: {note}", err=True)
 
     if min_success is None:
         return
@@ -352,7 +438,7 @@ def _print_report(console: Console, groups: list[report_lib.GroupStats], db: str
     if not groups:
         console.print("No trials match.")
         return
-    table = Table(title=_t(f"Success rates in {db} (errors excluded from n)"),
+    table = Table(title=_t(f"Success rates in {db} (errors excluded from n; each trial key once)"),
                   title_justify="left")
     for col, just in [("case", "left"), ("backend", "left"), ("n", "right"),
                       ("success", "right"), ("failure", "right"), ("truncated", "right"),
@@ -371,22 +457,90 @@ def _print_report(console: Console, groups: list[report_lib.GroupStats], db: str
 
 
 @click.command("export")
-@click.argument("trial_id", metavar="TRIAL", type=int)
+@click.argument("trial_id", metavar="TRIAL", type=ID_TYPE)
 @click.option("--format", "fmt", type=click.Choice(["csv"]), default="csv", show_default=True,
               help="Output format.")
-@click.option("-o", "--output", "out", type=click.File("w", lazy=True, encoding="utf-8"),
+@click.option("-o", "--output", "out", type=click.Path(dir_okay=False, allow_dash=True),
               default="-", metavar="FILE", help="Write here instead of stdout.")
 @db_option
-def export_command(trial_id: int, fmt: str, out: TextIO, db: str) -> None:
+def export_command(trial_id: int, fmt: str, out: str, db: str) -> None:
     """Export a trial's trajectory: one column per channel ("name [unit]"), one row per tick."""
-    # The file is opened lazily, at the first write, so a bad TRIAL leaves no empty file behind.
+    from pedictl.store import database_files
+
+    # The trajectory is read before anything is opened for writing, so a bad TRIAL leaves
+    # no file behind; the output is checked not to be a database (the one read, or any).
     with open_readonly(db) as store:
-        n_rows = export_lib.export_csv(store, trial_id, out)
-    if getattr(out, "name", "-") not in ("-", "<stdout>"):
-        click.echo(f"wrote {n_rows} rows to {out.name}", err=True)
+        traj = store.get_trajectory(trial_id)
+    if out == "-":
+        try:
+            export_lib.write_csv(traj, sys.stdout)
+        except OSError as exc:
+            raise HarnessError(f"cannot write to stdout: {exc.strerror or exc}") from None
+        return
+    with store_errors():
+        protected = database_files(db)
+    try:
+        n_rows = export_lib.write_csv_file(traj, out, protected)
+    except export_lib.OutputRefused as exc:
+        raise BadInput(str(exc)) from None
+    except export_lib.OutputFailed as exc:
+        raise HarnessError(str(exc.strerror)) from None
+    click.echo(f"wrote {n_rows} rows to {out}", err=True)
 
 
-COMMANDS: list[click.Command] = [trials_command, show_command, report_command, export_command]
+# --------------------------------------------------------------------------- runs
+
+
+_STATUS_STYLE = {"completed": "green", "running": "cyan", "interrupted": "yellow",
+                 "failed": "red", "abandoned": "magenta"}
+
+
+@click.command("runs")
+@click.option("--status", type=click.Choice(sorted(_STATUS_STYLE)), help="Only runs shown with this status.")
+@click.option("--limit", type=click.IntRange(min=1), metavar="N", help="Only the newest N.")
+@json_option
+@db_option
+def runs_command(status: str | None, limit: int | None, as_json: bool, db: str) -> None:
+    """List runs, oldest first: status (a run left running by a dead process is shown as
+    abandoned), trials saved of planned, seed, host and command."""
+    with open_readonly(db) as store:
+        runs = store.list_runs()
+    if status is not None:
+        runs = [r for r in runs if r.shown_status == status]
+    if limit is not None:
+        runs = runs[-limit:]
+    if as_json:
+        _echo_json([_run_json(r) for r in runs])
+        return
+    console = _console()
+    if not runs:
+        console.print("No runs match.")
+        return
+    table = Table(title=_t(f"{len(runs)} run(s) in {db}"), title_justify="left")
+    for col, just in [("id", "right"), ("status", "left"), ("case", "left"), ("backend", "left"),
+                      ("saved", "right"), ("seed", "right"), ("started", "left"),
+                      ("host / pid", "left"), ("command", "left")]:
+        table.add_column(_t(col), justify=just)  # type: ignore[arg-type]
+    for r in runs:
+        table.add_row(
+            str(r.id), Text(r.shown_status, style=_STATUS_STYLE.get(r.shown_status, "")),
+            _t(r.case), _t(r.backend), f"{r.n_saved}/{r.n_trials}", str(r.seed),
+            _time(r.started_at), _t(f"{r.host} / {r.pid if r.pid is not None else '—'}"),
+            _t(r.command),
+        )
+    console.print(table)
+
+
+def _run_json(r: RunSummary) -> dict[str, Any]:
+    return {"id": r.id, "status": r.shown_status, "stored_status": r.status.value,
+            "case": r.case, "backend": r.backend, "n_saved": r.n_saved, "n_trials": r.n_trials,
+            "seed": r.seed, "config_hash": r.config_hash, "host": r.host, "pid": r.pid,
+            "started_at": r.started_at, "ended_at": r.ended_at, "heartbeat_at": r.heartbeat_at,
+            "command": r.command, "git_commit": r.git_commit}
+
+
+COMMANDS: list[click.Command] = [trials_command, show_command, report_command, export_command,
+                                 runs_command]
 
 
 def register(group: click.Group) -> None:

@@ -8,7 +8,12 @@ integers, bools as 0/1.
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
 from typing import TextIO
 
 import numpy as np
@@ -53,3 +58,72 @@ def export_csv(store: Store, trial_id: int, out: TextIO) -> int:
     """
     traj = store.get_trajectory(trial_id)
     return write_csv(traj, out)
+
+
+class OutputRefused(ValueError):
+    """The output path is a database (the one being read, or any SQLite file): refused."""
+
+
+class OutputFailed(OSError):
+    """The output could not be written (missing directory, permissions, a full disk)."""
+
+
+SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+def check_output(path: str | os.PathLike[str], protected: Sequence[Path] = ()) -> None:
+    """Refuse to write onto a database: any of ``protected`` (the database being read and
+    its -wal/-shm files) or any existing SQLite file. Raises :class:`OutputRefused`."""
+    p = Path(path)
+    for db in protected:
+        try:
+            same = p.resolve() == db.resolve() or (p.exists() and db.exists() and os.path.samefile(p, db))
+        except OSError:
+            same = False
+        if same:
+            raise OutputRefused(f"{path} is the database being read ({db.name}); "
+                                f"refusing to overwrite it")
+    try:
+        if p.is_file():
+            with open(p, "rb") as fh:
+                if fh.read(16) == SQLITE_HEADER:
+                    raise OutputRefused(f"{path} is an SQLite database; refusing to overwrite it")
+    except OSError:
+        pass  # unreadable: the write below will say why
+
+
+def write_csv_file(traj: Trajectory, path: str | os.PathLike[str],
+                   protected: Sequence[Path] = ()) -> int:
+    """Write ``traj`` as CSV to the file ``path``; returns the number of rows.
+
+    A regular file is written to a temporary file beside it and renamed into place, so that
+    a failure (a full disk) never leaves a half-written export nor destroys an older one. A
+    device or pipe (``/dev/stdout``, a FIFO) is written directly. Raises
+    :class:`OutputRefused` for a database and :class:`OutputFailed` for any I/O error."""
+    check_output(path, protected)
+    p = Path(path)
+    try:
+        if p.exists() and not p.is_file():
+            with open(p, "w", encoding="utf-8", newline="") as fh:
+                n = write_csv(traj, fh)
+            return n
+        parent = p.parent if str(p.parent) else Path(".")
+        fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{p.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+                n = write_csv(traj, fh)
+            os.chmod(tmp, 0o666 & ~_umask())
+            os.replace(tmp, p)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+        return n
+    except OSError as exc:
+        raise OutputFailed(exc.errno, f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

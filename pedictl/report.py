@@ -9,6 +9,15 @@ not achieve the behavior: they count in the denominator as non-successes. So
 
     n = successes + failures + truncated,    rate = successes / n.
 
+Each trial is counted once
+-------------------------
+A trial's identity is its key (case, configuration hash, seed, index). Re-running a case with
+the same seed records bit-identical copies of the same trials; counting them would shrink the
+interval without adding information (2 real trials shown as n = 4). Only the first saved
+trial of each key is counted; the others are reported as ``duplicates``. Trials of runs that
+did not complete (running, abandoned, interrupted, failed) are counted, and named in
+``unfinished_runs`` so the reader knows.
+
 The Wilson interval is used instead of the normal approximation because campaigns are small
 (5-20 trials) and rates are often near 0 or 1, where the normal interval collapses to a point
 or leaves [0, 1].
@@ -63,32 +72,34 @@ class GroupStats:
     rate: float | None
     lower: float
     upper: float
+    duplicates: int = 0  # trials not counted: an earlier trial had the same key
+    unfinished_runs: list[int] = dataclasses.field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
-def group_stats(case: str, backend: str, counts: dict[Outcome, int]) -> GroupStats:
-    """Build the stats of one group from its per-outcome trial counts."""
+def group_stats(case: str, backend: str, counts: dict[Outcome, int], duplicates: int = 0,
+                unfinished_runs: list[int] | None = None) -> GroupStats:
+    """Build the stats of one group from its per-outcome (distinct) trial counts."""
     k = counts.get(Outcome.SUCCESS, 0)
     f = counts.get(Outcome.FAILURE, 0)
     t = counts.get(Outcome.TRUNCATED, 0)
     e = counts.get(Outcome.ERROR, 0)
     n = k + f + t
     lower, upper = wilson_interval(k, n)
-    return GroupStats(case, backend, n, k, f, t, e, k / n if n else None, lower, upper)
+    return GroupStats(case, backend, n, k, f, t, e, k / n if n else None, lower, upper,
+                      duplicates, list(unfinished_runs or []))
 
 
 def success_table(
     store: Store, case: str | None = None, backend: str | None = None, run_id: int | None = None
 ) -> list[GroupStats]:
     """Success statistics per (case, backend) over the trials matching the filters, sorted by
-    case then backend. Error trials are counted but excluded from the rate (module docstring).
-    """
-    groups: dict[tuple[str, str], dict[Outcome, int]] = {}
-    for oc in store.count_outcomes(case=case, backend=backend, run_id=run_id):
-        groups.setdefault((oc.case, oc.backend), {})[oc.outcome] = oc.count
-    return [group_stats(c, b, counts) for (c, b), counts in sorted(groups.items())]
+    case then backend, each trial key counted once. Error trials are counted but excluded
+    from the rate (module docstring)."""
+    return [group_stats(u.case, u.backend, u.counts, u.duplicates, u.unfinished_runs)
+            for u in store.count_unique(case=case, backend=backend, run_id=run_id)]
 
 
 def below_threshold(groups: list[GroupStats], min_success: float) -> list[GroupStats]:

@@ -774,6 +774,19 @@ def _identify(conn: sa.Connection, known: frozenset[str]) -> _Identity:
     return _Identity("foreign", detail=f"alembic revision {rev!r} is not a pedictl revision")
 
 
+def check_location(url_or_path: str | os.PathLike[str]) -> None:
+    """Check, without creating or connecting to anything, that a writer could open
+    ``url_or_path``: the URL parses, its driver is installed, a SQLite file's directory
+    exists and is writable and the file (if any) is an SQLite file. Lets ``run`` refuse a
+    bad ``--db`` before it spends time building worlds. Raises the errors of :meth:`Store.open`."""
+    url = _to_url(url_or_path)
+    shown = _display(url_or_path, url)
+    path = _sqlite_file(url)
+    if path is not None:
+        _precheck_sqlite_file(path, shown, create=True)
+    _make_engine(url, wal=False, query_only=True, probe=True, shown=shown).dispose()
+
+
 # --------------------------------------------------------------------------- the store
 
 

@@ -46,7 +46,7 @@ def one_line_error(result: Result) -> str:
 
 
 def test_commands_are_plain_click_commands() -> None:
-    assert [c.name for c in COMMANDS] == ["trials", "show", "report", "export"]
+    assert [c.name for c in COMMANDS] == ["trials", "show", "report", "export", "runs"]
 
 
 # --------------------------------------------------------------------------- trials

@@ -1,0 +1,143 @@
+"""Where trials run: a local process pool (``--jobs N``) or a Dask cluster (``--executor
+dask``). Either way a worker gets a :class:`pedictl.campaign.TrialTask`, runs the trial and
+returns its finished :class:`TrialRecord`; the coordinator hands each one to ``commit``
+(which saves it) in the order they finish. Workers never touch the database.
+
+Ctrl-C (or SIGTERM/SIGHUP, which the campaign turns into KeyboardInterrupt) stops the pool:
+results that already came back are committed, pending trials are cancelled and the workers
+are terminated; the trials they had in flight are lost (``--resume`` runs them again).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import multiprocessing as mp
+import signal
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from pedictl.records import TrialRecord
+
+Commit = Callable[[Any, TrialRecord], None]
+MAX_POOL_RESTARTS = 3  # a worker that dies (OOM killer, segfault) costs a new pool, this often
+
+
+class ExecutorError(RuntimeError):
+    """The executor itself failed (workers keep dying, the scheduler is unreachable)."""
+
+
+def _worker_init() -> None:
+    # The terminal's Ctrl-C reaches the whole process group: workers leave it to the
+    # coordinator, which cancels and terminates them, instead of dying mid-trial with a
+    # traceback each.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_one(task: Any) -> tuple[Any, TrialRecord]:
+    from pedictl.campaign import execute_task
+
+    return task, execute_task(task)
+
+
+def _mp_context() -> Any:
+    # fork on Linux: a worker starts in milliseconds with the coordinator's imports (and any
+    # case or backend registered at run time); spawn where fork is unsafe or absent.
+    if sys.platform.startswith("linux"):
+        return mp.get_context("fork")
+    return mp.get_context("spawn")
+
+
+def _terminate(pool: cf.ProcessPoolExecutor) -> None:
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(timeout=5)
+
+
+def run_pool(tasks: Sequence[Any], commit: Commit, jobs: int) -> None:
+    """Run ``tasks`` on ``jobs`` local worker processes; commit each result as it arrives.
+
+    A worker killed from outside breaks the pool: the finished results are kept, and the
+    tasks that had not come back run again in a new pool (up to MAX_POOL_RESTARTS times).
+    """
+    from concurrent.futures.process import BrokenProcessPool
+
+    pending = list(tasks)
+    restarts = 0
+    while pending:
+        pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending)),
+                                      mp_context=_mp_context(), initializer=_worker_init)
+        futures = {pool.submit(_run_one, t): t for t in pending}
+        finished: set[int] = set()
+
+        def keep_finished() -> None:
+            # Results that came back but were not committed yet (the loop was cut short).
+            for fut, task in futures.items():
+                if id(task) in finished or not fut.done() or fut.cancelled():
+                    continue
+                if fut.exception() is None:
+                    t, rec = fut.result()
+                    commit(t, rec)
+                    finished.add(id(task))
+
+        try:
+            for fut in cf.as_completed(futures):
+                try:
+                    task, rec = fut.result()
+                except BrokenProcessPool:
+                    break  # a worker died: keep what finished, run the rest in a new pool
+                commit(task, rec)
+                finished.add(id(futures[fut]))
+            keep_finished()
+        except BaseException:
+            # Ctrl-C, or a trial or commit that failed: keep what came back, stop the rest.
+            with contextlib.suppress(Exception):
+                keep_finished()
+            _terminate(pool)
+            raise
+        pending = [t for t in pending if id(t) not in finished]
+        _terminate(pool)
+        if pending:
+            restarts += 1
+            if restarts > MAX_POOL_RESTARTS:
+                raise ExecutorError(f"worker processes died {restarts} times; "
+                                    f"{len(pending)} trial(s) not run (resume the run to retry)")
+
+
+def run_dask(tasks: Sequence[Any], commit: Commit, scheduler: str | None) -> None:
+    """Run ``tasks`` on the Dask cluster at ``scheduler`` (``tcp://HOST:PORT``) through
+    ``distributed.Client.get_executor()``; commit each result as it arrives.
+
+    A worker lost mid-trial costs only that trial's compute: the scheduler runs it again on
+    another worker (trials are pure functions of their task, so the rerun is the same trial).
+    """
+    if not scheduler:
+        raise ExecutorError("--executor dask needs --scheduler tcp://HOST:PORT")
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ExecutorError("--executor dask needs the 'distributed' package "
+                            "(pip install 'pedictl[dask]')") from None
+    try:
+        client = Client(scheduler, timeout="10s")
+    except (OSError, TimeoutError) as exc:
+        raise ExecutorError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+    try:
+        ex = client.get_executor(pure=False, retries=2)
+        futures = [ex.submit(_run_one, t) for t in tasks]
+        try:
+            for fut in cf.as_completed(futures):
+                task, rec = fut.result()
+                commit(task, rec)
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
+    finally:
+        client.close()
