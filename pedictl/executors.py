@@ -28,11 +28,27 @@ class ExecutorError(RuntimeError):
     """The executor itself failed (workers keep dying, the scheduler is unreachable)."""
 
 
-def _worker_init() -> None:
+# "module:function" names called in every worker before its first trial, e.g. to register
+# cases or backends that are not in the catalog (tests do; spawned workers start clean).
+WORKER_SETUP: list[str] = []
+
+
+def _worker_init(setup: list[str], path: list[str]) -> None:
     # The terminal's Ctrl-C reaches the whole process group: workers leave it to the
     # coordinator, which cancels and terminates them, instead of dying mid-trial with a
     # traceback each.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    run_worker_setup(setup, path)
+
+
+def run_worker_setup(setup: Sequence[str], path: Sequence[str] = ()) -> None:
+    """Make the coordinator's import path and registrations (WORKER_SETUP) hold here."""
+    import importlib
+
+    sys.path[:0] = [p for p in path if p not in sys.path]
+    for spec in setup:
+        module, _, func = spec.partition(":")
+        getattr(importlib.import_module(module), func)()
 
 
 def _run_one(task: Any) -> tuple[Any, TrialRecord]:
@@ -42,10 +58,9 @@ def _run_one(task: Any) -> tuple[Any, TrialRecord]:
 
 
 def _mp_context() -> Any:
-    # fork on Linux: a worker starts in milliseconds with the coordinator's imports (and any
-    # case or backend registered at run time); spawn where fork is unsafe or absent.
-    if sys.platform.startswith("linux"):
-        return mp.get_context("fork")
+    # spawn, not fork: a forked child of a process whose BLAS/OpenMP or other threads held a
+    # lock at fork time can hang forever in its first numpy call (seen in the test suite).
+    # A spawned worker pays ~1 s of imports once, then runs many trials.
     return mp.get_context("spawn")
 
 
@@ -72,7 +87,8 @@ def run_pool(tasks: Sequence[Any], commit: Commit, jobs: int) -> None:
     restarts = 0
     while pending:
         pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending)),
-                                      mp_context=_mp_context(), initializer=_worker_init)
+                                      mp_context=_mp_context(), initializer=_worker_init,
+                                      initargs=(list(WORKER_SETUP), list(sys.path)))
         futures = {pool.submit(_run_one, t): t for t in pending}
         finished: set[int] = set()
 
