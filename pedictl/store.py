@@ -63,6 +63,7 @@ SQLITE_BUSY_TIMEOUT_MS = 30_000  # a reader waits this long for the single write
 SQLITE_HEADER = b"SQLite format 3\x00"  # first 16 bytes of every SQLite 3 database file
 REVISION_PREFIX = "pedictl_"  # every Alembic revision id of ours starts with this
 MAX_ID = 2**63 - 1  # ids and seeds are signed 64-bit integers in every database we support
+PG_CONNECT_TIMEOUT_S = 10  # a PostgreSQL server that does not answer in this long is unreachable [s]
 HEARTBEAT_STALE_S = 120.0  # a running run whose writer has been silent this long is abandoned [s]
 
 
@@ -696,6 +697,13 @@ def _make_engine(url: URL, *, wal: bool, query_only: bool, probe: bool = False,
     if readonly_file is not None:
         kwargs["creator"] = _readonly_creator(readonly_file, shown)
         kwargs.setdefault("poolclass", sa.pool.QueuePool)
+    if url.get_backend_name() == "postgresql" and url.get_driver_name() in ("psycopg", "psycopg2"):
+        # An unreachable host fails in seconds, not after the OS's TCP timeout; read commands
+        # run in read-only transactions (the server enforces "read commands never write").
+        args: dict[str, Any] = {"connect_timeout": PG_CONNECT_TIMEOUT_S}
+        if query_only:
+            args["options"] = "-c default_transaction_read_only=on"
+        kwargs["connect_args"] = args
     try:
         engine = sa.create_engine(url, **kwargs)
     except sa.exc.NoSuchModuleError:
@@ -784,7 +792,13 @@ def check_location(url_or_path: str | os.PathLike[str]) -> None:
     path = _sqlite_file(url)
     if path is not None:
         _precheck_sqlite_file(path, shown, create=True)
-    _make_engine(url, wal=False, query_only=True, probe=True, shown=shown).dispose()
+    engine = _make_engine(url, wal=False, query_only=True, probe=True, shown=shown)
+    try:
+        if url.get_backend_name() != "sqlite":
+            with _translate_errors(shown), engine.connect():
+                pass  # a server that cannot be reached fails here, not after the world is built
+    finally:
+        engine.dispose()
 
 
 # --------------------------------------------------------------------------- the store
