@@ -468,6 +468,8 @@ def execute(
     from pedictl import executors
 
     planned, config = plan.planned, plan.config
+    # Reach the cluster before recording anything: an unreachable scheduler leaves no run.
+    client = executors.open_dask(scheduler) if executor == "dask" else None
     if plan.resume is None:
         cases = sorted({p.cell.case for p in planned})
         backends = sorted({p.cell.backend for p in planned})
@@ -494,7 +496,7 @@ def execute(
         with interrupt_signals(), _Heartbeat(store, run_id):
             if executor == "dask":
                 close_worker_backends()
-                executors.run_dask(plan.tasks, commit, scheduler)
+                executors.run_dask(plan.tasks, commit, client)
             elif jobs > 1 and len(plan.tasks) > 1:
                 close_worker_backends()  # workers build their own worlds
                 executors.run_pool(plan.tasks, commit, jobs)

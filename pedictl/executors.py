@@ -126,24 +126,37 @@ def run_pool(tasks: Sequence[Any], commit: Commit, jobs: int) -> None:
                                     f"{len(pending)} trial(s) not run (resume the run to retry)")
 
 
-def run_dask(tasks: Sequence[Any], commit: Commit, scheduler: str | None) -> None:
-    """Run ``tasks`` on the Dask cluster at ``scheduler`` (``tcp://HOST:PORT``) through
-    ``distributed.Client.get_executor()``; commit each result as it arrives.
-
-    A worker lost mid-trial costs only that trial's compute: the scheduler runs it again on
-    another worker (trials are pure functions of their task, so the rerun is the same trial).
-    """
+def open_dask(scheduler: str | None) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``scheduler`` (``tcp://HOST:PORT``), with
+    the worker setup registered; :class:`ExecutorError` (one line) if it cannot be had."""
     if not scheduler:
         raise ExecutorError("--executor dask needs --scheduler tcp://HOST:PORT")
     try:
         from distributed import Client
     except ImportError:
         raise ExecutorError("--executor dask needs the 'distributed' package "
-                            "(pip install 'pedictl[dask]')") from None
+                            "(pip install distributed)") from None
     try:
         client = Client(scheduler, timeout="10s")
-    except (OSError, TimeoutError) as exc:
+    except (OSError, TimeoutError, ValueError) as exc:
         raise ExecutorError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+    if WORKER_SETUP:
+        # A plugin, not client.run(): a worker that joins later (restarted after a crash)
+        # gets the same registrations.
+        from pedictl._dask_plugin import SetupPlugin
+
+        client.register_plugin(SetupPlugin(list(WORKER_SETUP), list(sys.path)),
+                               name="pedictl-worker-setup")
+    return client
+
+
+def run_dask(tasks: Sequence[Any], commit: Commit, client: Any) -> None:
+    """Run ``tasks`` on the Dask cluster of ``client`` (:func:`open_dask`) through
+    ``distributed.Client.get_executor()``; commit each result as it arrives; close the client.
+
+    A worker lost mid-trial costs only that trial's compute: the scheduler runs it again on
+    another worker (trials are pure functions of their task, so the rerun is the same trial).
+    """
     try:
         ex = client.get_executor(pure=False, retries=2)
         futures = [ex.submit(_run_one, t) for t in tasks]

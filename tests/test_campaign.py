@@ -347,3 +347,45 @@ def test_a_killed_worker_costs_only_its_trial(tmp_path: Path, fake_world, monkey
         assert res.status == RunStatus.COMPLETED
         assert sorted(t.idx for t in s.list_trials(run_id=res.run_id)) == list(range(8))
     assert marker.exists()
+
+
+# --------------------------------------------------------------------------- Dask
+
+
+def test_dask_cluster_with_a_killed_worker_stores_every_trial(tmp_path: Path, fake_world, monkeypatch) -> None:
+    """A 10-trial campaign on a LocalCluster of 2 worker processes; the worker that runs
+    trial 4 dies mid-trial (once). Every trial is stored, each once."""
+    distributed = pytest.importorskip("distributed")
+    from pedictl.runner import trial_seed
+
+    rng = np.random.default_rng(trial_seed(8, 4))
+    marker = tmp_path / "killed"
+    monkeypatch.setenv(campaign_fakes.KILL_ENV, f"{marker}:{float(rng.uniform(-0.001, 0.001))!r}")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, host="127.0.0.1") as cluster:
+        db = tmp_path / "t.db"
+        res = invoke("run", "push", "--backend", "fake", "--trials", "10", "--seed", "8",
+                     "--executor", "dask", "--scheduler", cluster.scheduler_address,
+                     "--db", str(db), "--json")
+        assert res.exit_code == 0, res.output
+    assert marker.exists()  # a worker really died
+    with Store.open(db, create=False) as s:
+        (run,) = s.list_runs()
+        trials = s.list_trials(run_id=run.id)
+        assert run.status == RunStatus.COMPLETED
+        assert sorted(t.idx for t in trials) == list(range(10))
+    # The same trials as a serial run of the same seed, bit for bit.
+    res = invoke("run", "push", "--backend", "fake", "--trials", "10", "--seed", "8", "--db", str(db))
+    assert res.exit_code == 0
+    assert _records(db, 1) == _records(db, 2)
+
+
+def test_dask_without_a_reachable_scheduler_is_one_line_exit_3(tmp_path: Path, fake_world) -> None:
+    pytest.importorskip("distributed")
+    db = tmp_path / "t.db"
+    res = invoke("run", "push", "--backend", "fake", "--trials", "1", "--executor", "dask",
+                 "--scheduler", "tcp://127.0.0.1:1", "--db", str(db))
+    assert res.exit_code == 3, res.output
+    assert "Dask scheduler" in res.stderr and "Traceback" not in res.output
+    with Store.open(db, create=False) as s:
+        assert s.list_runs() == []  # nothing recorded for a campaign that could not start
