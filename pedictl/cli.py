@@ -9,11 +9,9 @@ from __future__ import annotations
 import json
 import shlex
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from pedictl.backends import BACKENDS
 from pedictl.cli_plot import plot_command
@@ -29,7 +27,9 @@ from pedictl.cli_read import (
     store_errors,
 )
 from pedictl.validate import MAX_SEED, MAX_TIME_S
-from pedictl.records import TrialRecord
+
+if TYPE_CHECKING:  # numpy, rich.progress, the controllers: imported when a command runs
+    from pedictl.records import TrialRecord
 
 EXIT_INTERRUPTED = 130
 
@@ -140,6 +140,8 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
     With --campaign FILE, run every cell of a campaign file instead; with --resume RUN,
     run the trials of RUN that are not in the database yet."""
     import os
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from pedictl import campaign as camp
     from pedictl.catalog import CASES
@@ -288,6 +290,8 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
 @click.option("--json", "as_json", is_flag=True)
 def bench(n_trials: int, as_json: bool) -> None:
     """Benchmark the trial loop on hop-level against bare stepping of the same world."""
+    from rich.console import Console
+
     from pedictl.bench import run_bench
 
     res = run_bench(n_trials=n_trials)

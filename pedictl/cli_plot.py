@@ -14,14 +14,31 @@ from pathlib import Path
 
 import click
 
-from pedictl import plot as plot_lib
 from pedictl.cli_read import (
     DEFAULT_DB,
     EXIT_BAD_REFERENCE,
+    ID_TYPE,
     BadReference,
     HarnessError,
     open_readonly,
 )
+
+
+class _LazyPlot:
+    """pedictl.plot, imported when the command runs: it pulls in matplotlib (~1 s), which
+    ``pedictl --help`` and every other command do not need. The two constants the options
+    show are repeated here (a test keeps them equal to pedictl.plot's)."""
+
+    FORMATS = ("png", "pdf", "svg")
+    DEFAULT_WINDOW_S = (-0.05, 0.35)
+
+    def __getattr__(self, name: str):
+        from pedictl import plot
+
+        return getattr(plot, name)
+
+
+plot_lib = _LazyPlot()
 
 
 class BadOutput(click.ClickException):
@@ -33,7 +50,7 @@ class BadOutput(click.ClickException):
 
 @click.command("plot")
 @click.argument("cases", metavar="CASE [CASE ...]", nargs=-1, required=True)
-@click.option("--run", "run_id", type=int, metavar="RUN_ID", help="Only trials of this run.")
+@click.option("--run", "run_id", type=ID_TYPE, metavar="RUN_ID", help="Only trials of this run.")
 @click.option("-o", "--output", "out", required=True, metavar="FILE",
               type=click.Path(dir_okay=False, path_type=Path),
               help="Figure file; the format follows the suffix: "

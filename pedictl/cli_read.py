@@ -21,27 +21,22 @@ import json
 import math
 import sys
 from collections.abc import Callable, Iterator
-from typing import Any, TextIO, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from pedictl import export as export_lib
-from pedictl import report as report_lib
-from pedictl.records import Outcome
-from pedictl.store import (
-    MAX_ID,
-    BadDatabaseURL,
-    NoTrajectory,
-    RunNotFound,
-    RunSummary,
-    Store,
-    StoreError,
-    TrialDetail,
-    TrialNotFound,
-)
+from pedictl.validate import MAX_SEED as MAX_ID  # ids and seeds: signed 64-bit integers
+
+if TYPE_CHECKING:  # the store (SQLAlchemy) and numpy are imported when a command runs
+    from pedictl import report as report_lib
+    from pedictl.store import RunSummary, Store, StoreError, TrialDetail
+
+# Outcome values, spelled here so that building the CLI imports no numpy (pedictl.records
+# does); a test keeps them equal to pedictl.records.Outcome.
+OUTCOMES = ("success", "failure", "truncated", "error")
 
 DEFAULT_DB = "./trials.db"
 EXIT_GATE_FAILED = 1
@@ -77,6 +72,8 @@ class BadInput(click.ClickException):
 def to_click_error(exc: StoreError) -> click.ClickException:
     """Map a store error to its CLI exception: a missing trial/run or a malformed --db is
     the user's bad input (exit 2); everything else is the database's or harness's (exit 3)."""
+    from pedictl.store import BadDatabaseURL, NoTrajectory, RunNotFound, TrialNotFound
+
     if isinstance(exc, (TrialNotFound, RunNotFound, NoTrajectory, BadDatabaseURL)):
         return BadReference(str(exc))
     return HarnessError(str(exc))
@@ -142,13 +139,20 @@ def store_errors() -> Iterator[None]:
     """Convert :class:`StoreError` raised inside into the matching click exception."""
     try:
         yield
-    except StoreError as exc:
-        raise to_click_error(exc) from exc
+    except Exception as exc:
+        # A StoreError can only come from an imported store: this import is then free.
+        from pedictl.store import StoreError
+
+        if isinstance(exc, StoreError):
+            raise to_click_error(exc) from exc
+        raise
 
 
 @contextlib.contextmanager
 def open_readonly(db: str) -> Iterator[Store]:
     """The store at ``db`` (path or URL), opened without creating or writing anything."""
+    from pedictl.store import Store
+
     with store_errors():
         store = Store.open(db, create=False)
         try:
@@ -214,14 +218,12 @@ def _time(unix_s: float | None) -> str:
     return _dt.datetime.fromtimestamp(unix_s).astimezone().strftime("%Y-%m-%d %H:%M:%S %z")
 
 
-_OUTCOME_STYLE = {
-    Outcome.SUCCESS: "green", Outcome.FAILURE: "red",
-    Outcome.TRUNCATED: "yellow", Outcome.ERROR: "magenta",
-}
+_OUTCOME_STYLE = {"success": "green", "failure": "red", "truncated": "yellow", "error": "magenta"}
 
 
-def _outcome(o: Outcome) -> Text:
-    return Text(o.value, style=_OUTCOME_STYLE.get(o, ""))
+def _outcome(o: Any) -> Text:
+    value = getattr(o, "value", o)
+    return Text(value, style=_OUTCOME_STYLE.get(value, ""))
 
 
 def _t(v: Any) -> Text:
@@ -246,7 +248,7 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
 
 @click.command("trials")
 @click.option("--case", help="Only this case (catalog name).")
-@click.option("--outcome", type=click.Choice([o.value for o in Outcome]), help="Only this outcome.")
+@click.option("--outcome", type=click.Choice(OUTCOMES), help="Only this outcome.")
 @click.option("--run", "run_id", type=ID_TYPE, metavar="RUN_ID", help="Only trials of this run.")
 @click.option("--backend", help="Only this backend (pybullet, hardware).")
 @click.option("--limit", type=click.IntRange(min=1), metavar="N", help="Only the newest N.")
@@ -388,6 +390,8 @@ def report_command(
     Error trials (harness failures) are counted but left out of the rate; truncated trials
     count as not successful.
     """
+    from pedictl import report as report_lib
+
     with open_readonly(db) as store:
         if run_id is not None:
             store.get_run(run_id)  # a run that does not exist is bad input (exit 2)
@@ -465,6 +469,7 @@ def _print_report(console: Console, groups: list[report_lib.GroupStats], db: str
 @db_option
 def export_command(trial_id: int, fmt: str, out: str, db: str) -> None:
     """Export a trial's trajectory: one column per channel ("name [unit]"), one row per tick."""
+    from pedictl import export as export_lib
     from pedictl.store import database_files
 
     # The trajectory is read before anything is opened for writing, so a bad TRIAL leaves

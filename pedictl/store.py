@@ -28,6 +28,7 @@ import importlib.resources
 import json
 import math
 import os
+import re
 import socket
 import time
 from collections.abc import Iterator, Sequence
@@ -48,7 +49,6 @@ from sqlalchemy.orm import (
 )
 from sqlalchemy.pool import NullPool, StaticPool
 
-from pedictl import trajectory_codec
 from pedictl.records import (
     Outcome,
     PredictionRecord,
@@ -508,16 +508,29 @@ def _alembic_config(script_location: Path, connection: sa.Connection | None = No
     return cfg
 
 
+_REV_RE = re.compile(r"""^revision(?:\s*:[^=]+)?\s*=\s*["']([^"']+)["']""", re.M)
+_DOWN_RE = re.compile(r"""^down_revision(?:\s*:[^=]+)?\s*=\s*(?:None|["']([^"']+)["'])""", re.M)
+
+
 @functools.lru_cache(maxsize=1)
 def known_revisions() -> tuple[str, frozenset[str]]:
-    """(head revision id, every revision id) of the migrations shipped with this pedictl."""
-    from alembic.script import ScriptDirectory
+    """(head revision id, every revision id) of the migrations shipped with this pedictl.
 
+    Read from the revision files' ``revision`` / ``down_revision`` lines, not through
+    Alembic: importing Alembic costs ~0.1 s, and a read command never migrates."""
     with schema_dir() as d:
-        script = ScriptDirectory.from_config(_alembic_config(d))
-        head = script.get_current_head()
-        assert head is not None, "no Alembic revisions in pedictl._schema/versions"
-        return head, frozenset(s.revision for s in script.walk_revisions())
+        revs: dict[str, str | None] = {}
+        for f in sorted((d / "versions").glob("*.py")):
+            text = f.read_text(encoding="utf-8")
+            m = _REV_RE.search(text)
+            if m is None:
+                continue
+            down = _DOWN_RE.search(text)
+            revs[m.group(1)] = down.group(1) if down else None
+    assert revs, "no Alembic revisions in pedictl._schema/versions"
+    heads = set(revs) - {r for r in revs.values() if r}
+    assert len(heads) == 1, f"the shipped migrations have {len(heads)} heads: {sorted(heads)}"
+    return heads.pop(), frozenset(revs)
 
 
 def schema_sql() -> str:
@@ -992,6 +1005,8 @@ class Store:
         :class:`TrialNotSaved` if the record cannot be stored (bad data, duplicate index).
         """
         # Encode first: CPU work outside the write transaction keeps the lock short.
+        from pedictl import trajectory_codec  # numpy: imported by writers only
+
         encoded = None
         if record.trajectory is not None:
             try:
@@ -1212,6 +1227,8 @@ class Store:
                     raise TrialNotFound(f"no trial with id {trial_id} in {self.name}")
                 raise NoTrajectory(f"trial {trial_id} was saved without a trajectory")
             codec, meta, blob, n = row.codec, row.channels, row.data, row.n_ticks
+        from pedictl import trajectory_codec
+
         try:
             return trajectory_codec.decode(meta, blob, n, codec=codec)
         except trajectory_codec.CodecError as exc:

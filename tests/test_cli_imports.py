@@ -1,0 +1,51 @@
+"""What the CLI imports before a command runs: ``--help`` and the read commands must not pay
+for matplotlib, SQLAlchemy, numpy or the controllers (issue 11: 1.8 s for --help). Module
+sets, not wall times, are asserted; timings are in benchmarks/bench_startup.py."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from pedictl import cli_plot, cli_read, plot, records
+
+HEAVY = ("matplotlib", "sqlalchemy", "alembic", "numpy", "pybullet", "controllers", "piqp")
+
+
+def _modules_after(code: str) -> set[str]:
+    out = subprocess.run([sys.executable, "-c", code + "\nimport sys, json\n"
+                          "print(json.dumps(sorted(sys.modules)))"],
+                         capture_output=True, text=True, timeout=120, check=True)
+    return set(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+def test_help_imports_nothing_heavy() -> None:
+    mods = _modules_after(
+        "import sys\nfrom pedictl.cli import cli\n"
+        "try:\n    cli.main(['--help'], standalone_mode=False)\nexcept SystemExit:\n    pass\n"
+        "for name in ('run', 'report', 'plot', 'export'):\n"
+        "    try:\n        cli.main([name, '--help'], standalone_mode=False)\n"
+        "    except SystemExit:\n        pass\n")
+    loaded = sorted(m for m in mods if m.split(".")[0] in HEAVY)
+    assert loaded == [], loaded
+
+
+def test_read_commands_do_not_import_matplotlib_or_alembic(tmp_path) -> None:
+    from factories import fill_store
+    from pedictl.store import Store
+
+    db = tmp_path / "t.db"
+    with Store.open(db) as s:
+        fill_store(s, n_ticks=20)
+    mods = _modules_after(
+        "from pedictl.cli import cli\n"
+        f"for args in (['report', '--db', {str(db)!r}], ['runs', '--db', {str(db)!r}]):\n"
+        "    try:\n        cli.main(args, standalone_mode=False)\n    except SystemExit:\n        pass\n")
+    assert not any(m.split(".")[0] in ("matplotlib", "alembic", "pybullet", "piqp") for m in mods)
+
+
+def test_constants_spelled_twice_agree() -> None:
+    assert cli_read.OUTCOMES == tuple(o.value for o in records.Outcome)
+    assert cli_plot.plot_lib.FORMATS == plot.FORMATS
+    assert cli_plot.plot_lib.DEFAULT_WINDOW_S == plot.DEFAULT_WINDOW_S
