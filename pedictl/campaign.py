@@ -478,7 +478,12 @@ def execute(
                        seed=plan.seed, n_trials=plan.n_trials, config=config,
                        config_hash=config_hash(config), versions=package_versions(),
                        git_commit=git_commit(), host=socket.gethostname(), started_at=time.time())
-        run_id = store.begin_run(info)
+        try:
+            run_id = store.begin_run(info)
+        except BaseException:
+            if client is not None:
+                client.close()
+            raise
     else:
         run_id = plan.resume
         store.reopen_run(run_id)

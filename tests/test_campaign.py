@@ -389,3 +389,27 @@ def test_dask_without_a_reachable_scheduler_is_one_line_exit_3(tmp_path: Path, f
     assert "Dask scheduler" in res.stderr and "Traceback" not in res.output
     with Store.open(db, create=False) as s:
         assert s.list_runs() == []  # nothing recorded for a campaign that could not start
+
+
+def test_an_interrupted_campaign_resumes_every_cell(tmp_path: Path, fake_world, monkeypatch) -> None:
+    f = _write(tmp_path, "name = 'two'\nseed = 4\n[[cells]]\ncases = ['push', 'push-far']\n"
+                         "trials = 3\nbackend = 'fake'\n")
+    real = camp.execute_task
+    calls = {"n": 0}
+
+    def interrupted_on_third(task):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(task)
+
+    monkeypatch.setattr(camp, "execute_task", interrupted_on_third)
+    db = tmp_path / "t.db"
+    assert invoke("run", "--campaign", str(f), "--db", str(db)).exit_code == 130
+    monkeypatch.setattr(camp, "execute_task", real)
+    res = invoke("run", "--resume", "1", "--db", str(db), "--jobs", "2", "--json")
+    assert res.exit_code == 0, res.output
+    with Store.open(db, create=False) as s:
+        trials = s.list_trials(run_id=1)
+        assert s.get_run(1).status == RunStatus.COMPLETED
+        assert sorted((t.cell, t.idx) for t in trials) == [(0, 0), (0, 1), (0, 2), (1, 3), (1, 4), (1, 5)]
