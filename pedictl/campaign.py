@@ -175,8 +175,8 @@ def snapshot_object(name_or_path: str) -> tuple[str, dict[str, Any]]:
 
 
 def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
-               engine_infos: dict[str, dict[str, Any]], backend_options: dict[str, Any]
-               ) -> _PlannedCell:
+               engine_infos: dict[str, dict[str, Any]], backend_options: dict[str, Any],
+               parallel: bool = False) -> _PlannedCell:
     from pedictl.catalog import BadOverride
 
     from pedictl.backends import BACKENDS
@@ -215,6 +215,11 @@ def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
         if backend is None:
             backend = _worker_backends[key] = make_backend(cell.backend, **backend_options)
         engine_infos[cell.backend] = backend.engine_info()
+    if parallel and getattr(_worker_backends.get(
+            (cell.backend, json.dumps(backend_options, sort_keys=True, default=str))), "clocked", False):
+        # A wall-clock backend is one physical robot: two workers cannot both drive it.
+        raise CampaignError(f"backend {cell.backend} advances with the wall clock (a real robot); "
+                            f"it cannot run with --jobs or --executor")
     shown = dict(params)
     if object_info is not None:
         shown["object"] = object_info  # the content, not where the frozen copy happens to be
@@ -420,9 +425,13 @@ def prepare(
     engine_infos: dict[str, dict[str, Any]] = {}
     planned: list[_PlannedCell] = []
     first = 0
-    for cell in cells:
-        planned.append(_plan_cell(cell, settings, first, engine_infos, backend_options))
-        first += cell.n_trials
+    try:
+        for cell in cells:
+            planned.append(_plan_cell(cell, settings, first, engine_infos, backend_options, parallel))
+            first += cell.n_trials
+    except BaseException:
+        close_worker_backends()  # the worlds built for engine_info: no run will use them
+        raise
     if resume_from is not None:
         for p, stored in zip(planned, resume_from.config["cells"]):
             obj = stored.get("object")

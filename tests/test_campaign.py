@@ -413,3 +413,16 @@ def test_an_interrupted_campaign_resumes_every_cell(tmp_path: Path, fake_world, 
         trials = s.list_trials(run_id=1)
         assert s.get_run(1).status == RunStatus.COMPLETED
         assert sorted((t.cell, t.idx) for t in trials) == [(0, 0), (0, 1), (0, 2), (1, 3), (1, 4), (1, 5)]
+
+
+def test_a_wall_clock_backend_refuses_parallel_runs(tmp_path: Path, fake_world, monkeypatch) -> None:
+    class Robot(campaign_fakes.InfoBackend):
+        clocked = True  # one physical robot
+
+    monkeypatch.setitem(backends.BACKENDS, "robot", lambda **kw: Robot())
+    camp.close_worker_backends()
+    db = tmp_path / "t.db"
+    res = invoke("run", "push", "--backend", "robot", "--trials", "2", "--jobs", "2", "--db", str(db))
+    assert res.exit_code == 2 and "wall clock" in res.stderr
+    assert not db.exists()
+    assert invoke("run", "push", "--backend", "robot", "--trials", "2", "--db", str(db)).exit_code == 0
