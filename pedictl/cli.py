@@ -17,6 +17,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from pedictl.backends import BACKENDS
 from pedictl.catalog import CASES
+from pedictl.cli_compare import COMMANDS as COMPARE_COMMANDS
 from pedictl.cli_emulate import backend_options_for_run, emulate_robot
 from pedictl.cli_plot import plot_command
 from pedictl.cli_read import COMMANDS as READ_COMMANDS
@@ -33,7 +34,7 @@ def cli() -> None:
     """pedictl: run, record and report Minitaur pedipulation trials."""
 
 
-for _cmd in READ_COMMANDS:
+for _cmd in READ_COMMANDS + COMPARE_COMMANDS:
     cli.add_command(_cmd)
 cli.add_command(plot_command)
 cli.add_command(emulate_robot)

@@ -1,0 +1,112 @@
+"""``pedictl compare`` (two selections of trials, e.g. simulation vs the robot) and
+``pedictl import`` (physical trials logged elsewhere, as CSV, into the store).
+
+Each command validates, calls one library function (:mod:`pedictl.compare`,
+:mod:`pedictl.importer`) and formats. Exit codes: 0 done · 2 usage error (an empty selection,
+selections sharing no mode graph, a malformed import file: one line on stderr) · 3 database or
+I/O error.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+from rich.console import Console
+from rich.table import Table
+from rich.text import Text
+
+from pedictl.cli_read import (
+    DEFAULT_DB,
+    EXIT_BAD_REFERENCE,
+    HarnessError,
+    _jsonable,
+    open_readonly,
+    store_errors,
+)
+
+
+class UsageProblem(click.ClickException):
+    """Bad input found past click's own parsing: one line on stderr, exit 2."""
+
+    exit_code = EXIT_BAD_REFERENCE
+
+
+def _print_sections(res: object) -> None:
+    from pedictl import compare as compare_lib
+
+    console = Console(highlight=False, soft_wrap=False)
+    if not console.is_terminal:
+        console = Console(highlight=False, soft_wrap=False, width=200)
+    for title, head, rows in compare_lib.sections(res):
+        t = Table(title=Text(title), title_justify="left")
+        for h in head:
+            t.add_column(Text(h))
+        for r in rows:
+            t.add_row(*[Text(c) for c in r])
+        console.print(t)
+    if res.skipped:
+        console.print(Text("not traced: " + "; ".join(res.skipped)))
+
+
+@click.command("compare")
+@click.option("--a", "sel_a", multiple=True, metavar="KEY=VALUE",
+              help="Selection A: backend=, case=, run=, outcome=, trial=ID[,ID...] (repeatable).")
+@click.option("--b", "sel_b", multiple=True, metavar="KEY=VALUE", help="Selection B, likewise.")
+@click.option("--case", help="Case of both selections (unless one names its own).")
+@click.option("--db", default=DEFAULT_DB, show_default=True, metavar="PATH|URL",
+              help="Trial database of both selections.")
+@click.option("--db-a", metavar="PATH|URL", help="Database of selection A (default --db).")
+@click.option("--db-b", metavar="PATH|URL", help="Database of selection B (default --db).")
+@click.option("--channel", "channels", multiple=True, metavar="NAME",
+              help="Channel to compare (repeatable; default: body and COM state).")
+@click.option("--json", "as_json", is_flag=True, help="Print plain JSON.")
+@click.option("--md", "as_md", is_flag=True, help="Print Markdown tables.")
+@click.option("--plot", "plot_file", type=click.Path(dir_okay=False, path_type=Path), metavar="FILE",
+              help="Draw the overlay (hardware solid, simulation dotted): .png, .pdf or .svg.")
+def compare_command(sel_a: tuple[str, ...], sel_b: tuple[str, ...], case: str | None, db: str,
+                    db_a: str | None, db_b: str | None, channels: tuple[str, ...], as_json: bool,
+                    as_md: bool, plot_file: Path | None) -> None:
+    """Compare trials of selection A with selection B, aligned on their mode transitions.
+
+    Example: pedictl compare --case mount-cart --a backend=pybullet --b backend=hardware
+    """
+    from pedictl import compare as compare_lib  # lazy: numpy and matplotlib only when used
+
+    if as_json and as_md:
+        raise UsageProblem("--json and --md exclude each other")
+    if plot_file is not None:
+        if plot_file.suffix.lower() not in (".png", ".pdf", ".svg"):
+            raise UsageProblem(f"--plot {str(plot_file)!r}: use a .png, .pdf or .svg file")
+        if not plot_file.parent.is_dir():
+            raise UsageProblem(f"--plot: directory {str(plot_file.parent)!r} does not exist")
+    try:
+        fa = compare_lib.parse_selection(sel_a, case)
+        fb = compare_lib.parse_selection(sel_b, case)
+    except compare_lib.SelectionError as exc:
+        raise UsageProblem(str(exc)) from None
+    if not sel_a and not sel_b and db_a is None and db_b is None:
+        raise UsageProblem("give two selections: --a KEY=VALUE and --b KEY=VALUE (or --db-a/--db-b)")
+    with open_readonly(db_a or db) as store_a, open_readonly(db_b or db) as store_b:
+        with store_errors():
+            try:
+                res = compare_lib.compare_stores(store_a, fa, store_b, fb, channels or None)
+            except compare_lib.SelectionError as exc:
+                raise UsageProblem(str(exc)) from None
+    if plot_file is not None:
+        try:
+            compare_lib.plot_overlay(res, plot_file, channels or None)
+        except OSError as exc:
+            raise HarnessError(f"cannot write {str(plot_file)!r}: {exc.strerror or exc}") from None
+    if as_json:
+        click.echo(json.dumps(_jsonable(res.to_dict()), indent=2, allow_nan=False))
+    elif as_md:
+        click.echo(compare_lib.to_markdown(res))
+    else:
+        _print_sections(res)
+    if plot_file is not None:
+        click.echo(f"wrote {plot_file}", err=True)
+
+
+COMMANDS: list[click.Command] = [compare_command]
