@@ -110,3 +110,20 @@ def compare_command(sel_a: tuple[str, ...], sel_b: tuple[str, ...], case: str | 
 
 
 COMMANDS: list[click.Command] = [compare_command]
+
+
+def export_mcap_cli(db: str, trial_id: int, out: object) -> None:
+    """``pedictl export TRIAL --format mcap [-o FILE]``: one trial's MCAP file (binary; to
+    stdout when no -o is given). Called by ``export`` in cli_read.py."""
+    from pedictl import mcap_export
+
+    name = getattr(out, "name", "-")
+    with open_readonly(db) as store:
+        if name in ("-", "<stdout>"):
+            n = mcap_export.export_mcap(store, [trial_id], click.get_binary_stream("stdout"))
+            return
+        try:
+            n = mcap_export.export_mcap(store, [trial_id], name)
+        except OSError as exc:
+            raise HarnessError(f"cannot write {name!r}: {exc.strerror or exc}") from None
+    click.echo(f"wrote {n} messages to {name}", err=True)

@@ -372,7 +372,7 @@ def _print_report(console: Console, groups: list[report_lib.GroupStats], db: str
 
 @click.command("export")
 @click.argument("trial_id", metavar="TRIAL", type=int)
-@click.option("--format", "fmt", type=click.Choice(["csv"]), default="csv", show_default=True,
+@click.option("--format", "fmt", type=click.Choice(["csv", "mcap"]), default="csv", show_default=True,
               help="Output format.")
 @click.option("-o", "--output", "out", type=click.File("w", lazy=True, encoding="utf-8"),
               default="-", metavar="FILE", help="Write here instead of stdout.")
@@ -380,6 +380,8 @@ def _print_report(console: Console, groups: list[report_lib.GroupStats], db: str
 def export_command(trial_id: int, fmt: str, out: TextIO, db: str) -> None:
     """Export a trial's trajectory: one column per channel ("name [unit]"), one row per tick."""
     # The file is opened lazily, at the first write, so a bad TRIAL leaves no empty file behind.
+    if fmt == "mcap":  # binary, written by pedictl/mcap_export.py (glue in cli_compare.py)
+        return __import__("pedictl.cli_compare").cli_compare.export_mcap_cli(db, trial_id, out)
     with open_readonly(db) as store:
         n_rows = export_lib.export_csv(store, trial_id, out)
     if getattr(out, "name", "-") not in ("-", "<stdout>"):
