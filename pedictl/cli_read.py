@@ -29,6 +29,7 @@ from rich.text import Text
 from pedictl import export as export_lib
 from pedictl import report as report_lib
 from pedictl.records import Outcome
+from pedictl.report_formats import format_options, report_cli
 from pedictl.store import (
     NoTrajectory,
     RunNotFound,
@@ -309,16 +310,19 @@ def _print_detail(console: Console, d: TrialDetail) -> None:
 @click.option("--min-success", type=click.FloatRange(0.0, 1.0), metavar="R",
               help="Exit 1 if any group's success rate is below R (0..1), or nothing was judged.")
 @json_option
+@format_options
 @db_option
 def report_command(
     case: str | None, backend: str | None, run_id: int | None, min_success: float | None,
-    as_json: bool, db: str,
+    as_json: bool, db: str, fmt: str | None = None, by: tuple[str, ...] = (),
 ) -> None:
     """Success rate per (case, backend) with 95 % Wilson intervals.
 
     Error trials (harness failures) are counted but left out of the rate; truncated trials
     count as not successful.
     """
+    if fmt is not None:  # per-group rows with key metrics: pedictl/report_formats.py
+        return report_cli(db, case, backend, run_id, min_success, fmt, by)
     with open_readonly(db) as store:
         groups = report_lib.success_table(store, case=case, backend=backend, run_id=run_id)
     failing = report_lib.below_threshold(groups, min_success) if min_success is not None else []

@@ -1,0 +1,189 @@
+"""``pedictl report --format table|json|csv|md``: success and key metrics per group of trials.
+
+A row is one group: by default (case, behavior segment, backend, the run's overrides) — trials
+run with different objects or ``--set`` values are never pooled. ``--by`` picks other keys
+(case, segment, backend, overrides, run). Each row has n (judged trials: errors excluded, as
+in :mod:`pedictl.report`), successes, the rate with its 95 % Wilson interval, and the median
+of each key metric over the group's trials that recorded it (units in the metric's name):
+
+- guard (5) and lift-off errors ``takeoff_err_*``, ``liftoff_err_*`` (target - actual);
+- reset-map prediction errors ``touchdown_*_pred_err*`` (actual - predicted);
+- ``apex_rise_frac_of_target``, ``object_shift_max_m``;
+- saturation: ``peak_torque_frac`` and ``qp_clipped_frac`` (QP ticks whose force was
+  clipped, of the ticks the QP ran), and any metric whose name holds ``saturation``.
+
+The behavior segment is the trial's ``params.behavior`` (a task of chained behaviors would
+name its segments there; each case is one segment today).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import click
+
+from pedictl.records import Outcome
+from pedictl.report import wilson_interval
+from pedictl.store import Store
+
+FORMATS = ("table", "json", "csv", "md")
+GROUP_KEYS = ("case", "segment", "backend", "overrides", "run")
+DEFAULT_BY = ("case", "segment", "backend", "overrides")
+KEY_METRICS = (
+    "takeoff_err_phi_rad", "takeoff_err_xd_mps", "takeoff_err_zd_mps",
+    "liftoff_err_phi_rad", "liftoff_err_xd_mps", "liftoff_err_zd_mps",
+    "touchdown_rear_pred_err_m", "touchdown_front_pred_err_m", "touchdown_t_pred_err_s",
+    "touchdown_rear_pred_err_liftoff_m", "touchdown_front_pred_err_liftoff_m",
+    "apex_rise_frac_of_target", "object_shift_max_m", "peak_torque_frac", "qp_clipped_frac",
+)
+_NEEDED = KEY_METRICS + ("qp_clipped_ticks", "qp_ticks")
+
+
+@dataclasses.dataclass
+class ReportRow:
+    """One group's counts, rate (None if nothing judged) with Wilson bounds, and medians."""
+
+    group: dict[str, str]
+    n: int
+    successes: int
+    failures: int
+    truncated: int
+    errors: int
+    rate: float | None
+    lower: float
+    upper: float
+    medians: dict[str, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def _overrides_text(config: dict[str, Any]) -> str:
+    ov = (config or {}).get("overrides") or {}
+    return ",".join(f"{k}={v}" for k, v in sorted(ov.items())) or "-"
+
+
+def report_rows(store: Store, case: str | None = None, backend: str | None = None,
+                run_id: int | None = None, by: Sequence[str] = DEFAULT_BY) -> list[ReportRow]:
+    """The report's rows, sorted by their group keys."""
+    bad = [k for k in by if k not in GROUP_KEYS]
+    if bad or not by:
+        raise ValueError(f"--by takes {', '.join(GROUP_KEYS)}; got {', '.join(bad) or 'nothing'}")
+    runs = {r.id: r for r in store.list_runs()}
+    trials = store.list_trials(case=case, backend=backend, run_id=run_id, metrics=_NEEDED)
+    segments: dict[int, str] = {}
+    groups: dict[tuple[str, ...], list[Any]] = {}
+    for t in trials:
+        if t.run_id not in segments:  # one detail per run: the segment is fixed by the case
+            segments[t.run_id] = str((store.get_trial(t.id).params or {}).get("behavior", t.case))
+        values = {"case": t.case, "segment": segments[t.run_id], "backend": t.backend,
+                  "overrides": _overrides_text(runs[t.run_id].config), "run": str(t.run_id)}
+        groups.setdefault(tuple(values[k] for k in by), []).append(t)
+    rows = []
+    for key, ts in sorted(groups.items()):
+        count = {o: sum(t.outcome is o for t in ts) for o in Outcome}
+        k, n = count[Outcome.SUCCESS], count[Outcome.SUCCESS] + count[Outcome.FAILURE] + count[Outcome.TRUNCATED]
+        lo, hi = wilson_interval(k, n)
+        med: dict[str, float] = {}
+        names = list(KEY_METRICS) + sorted({m for t in ts for m in t.metrics if "saturation" in m})
+        for name in names:
+            vals = []
+            for t in ts:
+                m = dict(t.metrics)
+                if name == "qp_clipped_frac" and m.get("qp_ticks"):
+                    m[name] = m.get("qp_clipped_ticks", math.nan) / m["qp_ticks"]
+                v = m.get(name)
+                if v is not None and math.isfinite(v):
+                    vals.append(v)
+            if vals:
+                vals.sort()
+                mid = len(vals) // 2
+                med[name] = vals[mid] if len(vals) % 2 else 0.5 * (vals[mid - 1] + vals[mid])
+        rows.append(ReportRow(dict(zip(by, key)), n, k, count[Outcome.FAILURE],
+                              count[Outcome.TRUNCATED], count[Outcome.ERROR],
+                              k / n if n else None, lo, hi, med))
+    return rows
+
+
+def _columns(rows: Sequence[ReportRow]) -> list[str]:
+    seen = [m for m in list(KEY_METRICS) + sorted({m for r in rows for m in r.medians})
+            if any(m in r.medians for r in rows)]
+    return list(dict.fromkeys(seen))
+
+
+def _cells(rows: Sequence[ReportRow], fmt_num: Callable[[float | None], str]) -> tuple[list[str], list[list[str]]]:
+    by = list(rows[0].group) if rows else list(DEFAULT_BY)
+    metrics = _columns(rows)
+    head = by + ["n", "successes", "errors", "rate", "ci95_low", "ci95_high"] + [f"median {m}" for m in metrics]
+    body = [[r.group[k] for k in by] + [str(r.n), str(r.successes), str(r.errors), fmt_num(r.rate),
+                                        fmt_num(r.lower), fmt_num(r.upper)]
+            + [fmt_num(r.medians.get(m)) for m in metrics] for r in rows]
+    return head, body
+
+
+def format_rows(rows: Sequence[ReportRow], fmt: str) -> str:
+    """The rows as ``table`` (aligned text), ``json``, ``csv`` (exact numbers) or ``md``."""
+    if fmt == "json":
+        def clean(v: Any) -> Any:
+            if isinstance(v, float) and not math.isfinite(v):
+                return None
+            if isinstance(v, dict):
+                return {k: clean(x) for k, x in v.items()}
+            return v
+        return json.dumps([clean(r.to_dict()) for r in rows], indent=2, allow_nan=False)
+    if fmt == "csv":
+        head, body = _cells(rows, lambda v: "" if v is None else repr(float(v)))
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(head)
+        w.writerows(body)
+        return buf.getvalue().rstrip("\n")
+    head, body = _cells(rows, lambda v: "—" if v is None else f"{v:.4g}")
+    if fmt == "md":
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        return "\n".join(lines + ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in body])
+    if fmt == "table":
+        widths = [max(len(h), *(len(r[i]) for r in body)) if body else len(h) for i, h in enumerate(head)]
+        out = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
+        out += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in body]
+        return "\n".join(out)
+    raise ValueError(f"unknown format {fmt!r}; formats: {', '.join(FORMATS)}")
+
+
+def format_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``--format`` and ``--by`` of ``pedictl report`` (one decorator: cli_read stays small)."""
+    f = click.option("--by", "by", multiple=True, type=click.Choice(GROUP_KEYS),
+                     help="With --format: group by these keys (repeatable; default case, "
+                          "segment, backend, overrides).")(f)
+    return click.option("--format", "fmt", type=click.Choice(FORMATS), default=None,
+                        help="Per-group rows with key-metric medians: table, json, csv or md.")(f)
+
+
+def report_cli(db: str, case: str | None, backend: str | None, run_id: int | None,
+               min_success: float | None, fmt: str, by: Sequence[str]) -> None:
+    """``pedictl report --format ...``: print the rows, then apply ``--min-success`` (exit 1)
+    to every row, whatever the format."""
+    from pedictl.cli_read import open_readonly
+
+    with open_readonly(db) as store:
+        rows = report_rows(store, case=case, backend=backend, run_id=run_id, by=tuple(by) or DEFAULT_BY)
+    if rows or fmt in ("json", "csv"):
+        click.echo(format_rows(rows, fmt))
+    else:
+        click.echo("No trials match.")
+    if min_success is None:
+        return
+    if not rows:
+        raise click.ClickException(f"no trials to judge against --min-success {min_success:g}")
+    failing = [r for r in rows if r.rate is None or r.rate < min_success]
+    if failing:
+        raise click.ClickException(
+            f"success rate below {min_success:g} in {len(failing)} group(s): " + "; ".join(
+                "/".join(r.group.values()) + (f" {r.rate:.3f} ({r.successes}/{r.n})" if r.rate is not None
+                                              else " no judged trials") for r in failing))
