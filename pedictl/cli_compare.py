@@ -127,3 +127,41 @@ def export_mcap_cli(db: str, trial_id: int, out: object) -> None:
         except OSError as exc:
             raise HarnessError(f"cannot write {name!r}: {exc.strerror or exc}") from None
     click.echo(f"wrote {n} messages to {name}", err=True)
+
+
+@click.command("import")
+@click.argument("file", type=click.Path(exists=True, dir_okay=False))
+@click.option("--case", required=True, help="The catalog case the trials ran (its criteria judge them).")
+@click.option("--backend", default="hardware", show_default=True, help="Backend label of the trials.")
+@click.option("--db", default=DEFAULT_DB, show_default=True, metavar="PATH|URL",
+              help="Trial database (created if absent).")
+@click.option("--json", "as_json", is_flag=True, help="Print the imported trials as JSON.")
+def import_command(file: str, case: str, backend: str, db: str, as_json: bool) -> None:
+    """Import physical trials logged elsewhere from a CSV (docs/compare.md: the format) as one
+    run, judged by CASE's criteria; a malformed file imports nothing (exit 2)."""
+    from pedictl.catalog import CASES
+    from pedictl.importer import ImportFormatError, import_csv
+    from pedictl.store import Store
+
+    if case not in CASES:
+        raise UsageProblem(f"unknown case {case!r}; cases: {', '.join(sorted(CASES))}")
+    with store_errors():
+        store = Store.open(db, create=True)
+        try:
+            res = import_csv(store, file, case, backend)
+        except ImportFormatError as exc:
+            raise UsageProblem(str(exc)) from None
+        finally:
+            store.close()
+    rows = [{"trial_id": tid, "index": r.index, "outcome": r.outcome.value, "reason": r.reason}
+            for tid, r in zip(res.trial_ids, res.records)]
+    if as_json:
+        click.echo(json.dumps({"run_id": res.run_id, "trials": rows}, indent=2))
+        return
+    for r in rows:
+        click.echo(f"trial {r['trial_id']} ({case} #{r['index']}): {r['outcome']}"
+                   + (f" — {r['reason']}" if r["reason"] else ""))
+    click.echo(f"run {res.run_id}: imported {len(rows)} trial(s) into {db}", err=True)
+
+
+COMMANDS.append(import_command)

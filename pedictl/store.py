@@ -758,6 +758,52 @@ class Store:
                 f"trial {record.case}#{record.index} not saved: {_one_line(exc)}"
             ) from exc
 
+    def save_run_atomic(self, info: RunInfo, records: Sequence[TrialRecord], status: RunStatus,
+                        ended_at: float) -> tuple[int, list[int]]:
+        """Save a whole run -- its row, every trial with its children -- in ONE transaction
+        (used by ``pedictl import``: a bad trial leaves nothing behind). Returns (run id,
+        trial ids). Raises :class:`TrialNotSaved` if anything cannot be stored."""
+        encoded = []
+        for rec in records:  # encode first, outside the write transaction
+            try:
+                encoded.append(None if rec.trajectory is None else trajectory_codec.encode(rec.trajectory))
+            except trajectory_codec.CodecError as exc:
+                raise TrialNotSaved(f"trial {rec.case}#{rec.index} not saved: {exc}") from exc
+        try:
+            with self._tx(write=True) as s:
+                run = RunRow(command=info.command, case=info.case, backend=info.backend, seed=info.seed,
+                             n_trials=info.n_trials, config=info.config, config_hash=info.config_hash,
+                             versions=info.versions, git_commit=info.git_commit, host=info.host,
+                             started_at=info.started_at, ended_at=ended_at, status=RunStatus(status))
+                s.add(run)
+                s.flush()
+                ids = []
+                for rec, enc in zip(records, encoded):
+                    n = len(rec.trajectory) if rec.trajectory is not None else 0
+                    trial = TrialRow(run_id=run.id, case=rec.case, backend=rec.backend, idx=rec.index,
+                                     seed=rec.seed, outcome=Outcome(rec.outcome), reason=rec.reason,
+                                     started_at=rec.started_at, duration_s=rec.duration_s,
+                                     sim_time_s=rec.sim_time_s, params=rec.params, n_ticks=n)
+                    s.add(trial)
+                    s.flush()
+                    tid = trial.id
+                    s.add_all(MetricRow(trial_id=tid, name=k, value=_nan_to_null(v)) for k, v in rec.metrics.items())
+                    s.add_all(TransitionRow(trial_id=tid, seq=i, t_s=tr.t_s, src=tr.src, dst=tr.dst,
+                                            guard=tr.guard, state=tr.state) for i, tr in enumerate(rec.transitions))
+                    s.add_all(PredictionRow(trial_id=tid, seq=i, name=p.name, t_s=p.t_s, quantity=p.quantity,
+                                            unit=p.unit, predicted=_nan_to_null(p.predicted), actual=p.actual)
+                              for i, p in enumerate(rec.predictions))
+                    if enc is not None:
+                        codec, meta, blob = enc
+                        s.add(TrajectoryRow(trial_id=tid, codec=codec, n_ticks=n, channels=list(meta), data=blob))
+                    ids.append(tid)
+                s.flush()
+                return run.id, ids
+        except DatabaseUnwritable:
+            raise
+        except (DatabaseError, TypeError, ValueError) as exc:
+            raise TrialNotSaved(f"run of {info.case} not saved: {_one_line(exc)}") from exc
+
     def end_run(self, run_id: int, status: RunStatus, ended_at: float) -> None:
         """Mark a run finished with ``status`` at ``ended_at`` [unix s]."""
         with self._tx(write=True) as s:
