@@ -384,8 +384,9 @@ def _print_report(console: Console, groups: list[report_lib.GroupStats], db: str
 def export_command(trial_id: int, fmt: str, out: TextIO, db: str) -> None:
     """Export a trial's trajectory: one column per channel ("name [unit]"), one row per tick."""
     # The file is opened lazily, at the first write, so a bad TRIAL leaves no empty file behind.
-    if fmt == "mcap":  # binary, written by pedictl/mcap_export.py (glue in cli_compare.py)
-        return __import__("pedictl.cli_compare").cli_compare.export_mcap_cli(db, trial_id, out)
+    if fmt == "mcap":  # binary: pedictl/mcap_export.py (the CLI glue is in cli_compare.py)
+        from pedictl.cli_compare import export_mcap_cli
+        return export_mcap_cli(db, trial_id, out)
     with open_readonly(db) as store:
         n_rows = export_lib.export_csv(store, trial_id, out)
     if getattr(out, "name", "-") not in ("-", "<stdout>"):

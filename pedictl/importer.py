@@ -43,9 +43,9 @@ from typing import Any
 
 import numpy as np
 
-from controllers.criteria import Outcome, TrialView
+from controllers.criteria import TrialView
 from pedictl.catalog import get_case
-from pedictl.records import Channel, RunInfo, RunStatus, Trajectory, TransitionRecord, TrialRecord
+from pedictl.records import Channel, Outcome, RunInfo, RunStatus, Trajectory, TransitionRecord, TrialRecord
 from pedictl.recorder import base_channels
 
 _HEADER = re.compile(r"^\s*([^\[\]]+?)\s*(?:\[([^\]]*)\])?\s*$")
