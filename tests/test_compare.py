@@ -172,43 +172,71 @@ def test_refused_selections_exit_2_with_one_line(twin_db, args, message):
 # --------------------------------------------------------------------------- real
 
 
-def _mode_switch_times(csv_text: str) -> list[float]:
+def _mode_switch_times(csv_text: str, modes: list[str] | None = None) -> dict:
     """Transition times read back from an exported CSV's mode channel: the first tick of each
-    new mode (the recorder writes the row after the mode switched)."""
+    new mode (the recorder writes the row after the mode switched), keyed like compare's
+    anchors, (src, dst, occurrence); mode indices name ``modes`` (the recorded graph's order)."""
     rows = list(csv.DictReader(csv_text.splitlines()))
     t = [float(r["t [s]"]) for r in rows]
-    m = [r["mode [index]"] for r in rows]
-    return [t[i] for i in range(1, len(m)) if m[i] != m[i - 1]]
+    m = [int(r["mode [index]"]) for r in rows]
+    name = (lambda i: modes[i]) if modes else str
+    out, seen = {}, {}
+    for i in range(1, len(m)):
+        if m[i] != m[i - 1]:
+            key = (name(m[i - 1]), name(m[i]))
+            seen[key] = seen.get(key, 0) + 1
+            out[(*key, seen[key])] = t[i]
+    return out
 
 
-def test_sim_against_the_emulated_robot_with_mismatch(tmp_path):
-    """One hop-level trial on pybullet and one on the hardware backend against an emulator with
-    mismatch (motor strength -10 %, ground mu 0.45, latency 2 ms): compare runs, and its
-    per-transition timing differences equal those read from the two exported CSVs."""
+def _sim_vs_emulator(tmp_path, case: str, n: int) -> dict:
+    """n trials of ``case`` on pybullet and n on the hardware backend against an emulator with
+    mismatch (motor strength -10 %, ground mu 0.45, latency 2 ms); ``compare --json`` of them,
+    checked against the transition times read back from every trial's exported CSV."""
     from hw_helpers import EmulatorProcess
 
     db = str(tmp_path / "t.db")
-    assert _run("run", "hop-level", "--trials", "1", "--db", db).exit_code == 0
+    assert _run("run", case, "--trials", str(n), "--db", db).exit_code == 0
     emu = EmulatorProcess("--motor-strength", "0.9", "--ground-friction", "0.45", "--latency-ms", "2")
     try:
-        res = _run("run", "hop-level", "--trials", "1", "--db", db, "--backend", "hardware",
+        res = _run("run", case, "--trials", str(n), "--db", db, "--backend", "hardware",
                    "--robot", emu.url, "--yes")
         assert res.exit_code == 0, res.output
     finally:
         emu.close()
-    res = _run("compare", "--db", db, "--case", "hop-level", "--a", "backend=pybullet",
+    res = _run("compare", "--db", db, "--case", case, "--a", "backend=pybullet",
                "--b", "backend=hardware", "--json")
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
     with Store.open(db, create=False) as store:
-        (sim,) = store.list_trials(backend="pybullet")
-        (hw,) = store.list_trials(backend="hardware")
-    assert hw.outcome != "error", hw.reason
-    t_sim = _mode_switch_times(_run("export", str(sim.id), "--db", db).stdout)
-    t_hw = _mode_switch_times(_run("export", str(hw.id), "--db", db).stdout)
-    n = len(out["timing"])
-    assert n >= 3  # CROUCH->DSG, DSG->A, A->LAND at least
-    assert [r["diff_median_s"] for r in out["timing"]] == pytest.approx(
-        [a - b for a, b in zip(t_sim[:n], t_hw[:n])], abs=1e-9)
+        sides = [[t for t in store.list_trials(backend=b) if t.outcome != "error"]
+                 for b in ("pybullet", "hardware")]
+    assert sides[0] and sides[1], "every emulated trial ended in error"
+    with Store.open(db, create=False) as store:
+        modes = list(store.get_trial(sides[0][0].id).params["graph"]["modes"])
+    switches = [[_mode_switch_times(_run("export", str(t.id), "--db", db).stdout, modes) for t in side]
+                for side in sides]
+    assert len(out["timing"]) >= 3  # CROUCH->DSG, DSG->(LIFTOFF|A), ... at least
+    for row in out["timing"]:
+        key = (row["src"], row["dst"], row["occurrence"])
+        pairs = [a[key] - b[key] for a in switches[0] for b in switches[1]]
+        assert row["diff_median_s"] == pytest.approx(float(np.median(pairs)), abs=1e-9)
+        assert row["diff_iqr_s"] == pytest.approx(
+            float(np.percentile(pairs, 75) - np.percentile(pairs, 25)), abs=1e-9)
+    assert out["success"]["A"]["n"] == n
+    return out
+
+
+def test_sim_against_the_emulated_robot_with_mismatch(tmp_path):
+    """One hop-level trial per side: compare runs and its timing matches the exported CSVs."""
+    out = _sim_vs_emulator(tmp_path, "hop-level", 1)
     z = next(r for r in out["channels"] if r["channel"] == "com_z" and r["mode"] == "all")
     assert 0 < z["rms_diff"] < 0.1 and math.isfinite(z["spread_a"])
+
+
+@pytest.mark.slow
+def test_five_mount_trials_each_side_against_the_emulated_robot(tmp_path):
+    """The issue's check: 5 pybullet and 5 emulated mount-stool-level trials with mismatch."""
+    out = _sim_vs_emulator(tmp_path, "mount-stool-level", 5)
+    modes = {r["mode"] for r in out["channels"]}
+    assert {"DSG", "A", "DSS"} <= modes
