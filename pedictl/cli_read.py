@@ -23,6 +23,8 @@ import sys
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any, TypeVar
 
+import os
+
 import click
 from rich.console import Console
 from rich.table import Table
@@ -37,6 +39,7 @@ if TYPE_CHECKING:  # the store (SQLAlchemy) and numpy are imported when a comman
 # Outcome values, spelled here so that building the CLI imports no numpy (pedictl.records
 # does); a test keeps them equal to pedictl.records.Outcome.
 OUTCOMES = ("success", "failure", "truncated", "error")
+from pedictl.report_formats import format_options
 
 DEFAULT_DB = "./trials.db"
 EXIT_GATE_FAILED = 1
@@ -380,16 +383,21 @@ def _print_detail(console: Console, d: TrialDetail) -> None:
 @click.option("--min-success", type=Fraction(), metavar="R",
               help="Exit 1 if any group's success rate is below R (0..1), or nothing was judged.")
 @json_option
+@format_options
 @db_option
 def report_command(
     case: str | None, backend: str | None, run_id: int | None, min_success: float | None,
-    as_json: bool, db: str,
+    as_json: bool, db: str, fmt: str | None = None, by: tuple[str, ...] = (),
 ) -> None:
     """Success rate per (case, backend) with 95 % Wilson intervals.
 
     Error trials (harness failures) are counted but left out of the rate; truncated trials
     count as not successful.
     """
+    if fmt is not None:  # per-group rows with key metrics: pedictl/report_formats.py
+        from pedictl.report_formats import report_cli
+
+        return report_cli(db, case, backend, run_id, min_success, fmt, by)
     from pedictl import report as report_lib
 
     with open_readonly(db) as store:
@@ -462,7 +470,7 @@ def _print_report(console: Console, groups: list[report_lib.GroupStats], db: str
 
 @click.command("export")
 @click.argument("trial_id", metavar="TRIAL", type=ID_TYPE)
-@click.option("--format", "fmt", type=click.Choice(["csv"]), default="csv", show_default=True,
+@click.option("--format", "fmt", type=click.Choice(["csv", "mcap"]), default="csv", show_default=True,
               help="Output format.")
 @click.option("-o", "--output", "out", type=click.Path(dir_okay=False, allow_dash=True),
               default="-", metavar="FILE", help="Write here instead of stdout.")
@@ -472,6 +480,15 @@ def export_command(trial_id: int, fmt: str, out: str, db: str) -> None:
     from pedictl import export as export_lib
     from pedictl.store import database_files
 
+    if fmt == "mcap":  # binary: pedictl/mcap_export.py (the CLI glue is in cli_compare.py)
+        from pedictl.cli_compare import export_mcap_cli
+
+        if out != "-":
+            with store_errors():
+                protected = database_files(db)
+            if any(os.path.realpath(out) == os.path.realpath(p) for p in protected):
+                raise BadInput(f"-o {out!r} is the database being read; choose another file")
+        return export_mcap_cli(db, trial_id, out)
     # The trajectory is read before anything is opened for writing, so a bad TRIAL leaves
     # no file behind; the output is checked not to be a database (the one read, or any).
     with open_readonly(db) as store:

@@ -65,14 +65,18 @@ def _mp_context() -> Any:
 
 
 def _terminate(pool: cf.ProcessPoolExecutor) -> None:
+    """Stop the pool now: kill its workers, then let its manager thread see them gone and end.
+    (Shutting down without waiting first left that thread blocked on the dead workers' pipe,
+    and the interpreter waited for it forever at exit.)"""
     procs = list(getattr(pool, "_processes", {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         with contextlib.suppress(Exception):
             p.terminate()
     for p in procs:
         with contextlib.suppress(Exception):
             p.join(timeout=5)
+    with contextlib.suppress(Exception):
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def run_pool(tasks: Sequence[Any], commit: Commit, jobs: int) -> None:
@@ -118,7 +122,10 @@ def run_pool(tasks: Sequence[Any], commit: Commit, jobs: int) -> None:
             _terminate(pool)
             raise
         pending = [t for t in pending if id(t) not in finished]
-        _terminate(pool)
+        if pending:  # a worker died: the pool is broken
+            _terminate(pool)
+        else:
+            pool.shutdown(wait=True)
         if pending:
             restarts += 1
             if restarts > MAX_POOL_RESTARTS:
