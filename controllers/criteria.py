@@ -333,3 +333,100 @@ class ObjectUndisturbed(Criterion):
         if turn.max() >= self.TURN_RAD:
             out.append(f"the object turned {math.degrees(turn.max()):.1f} deg (limit {math.degrees(self.TURN_RAD):.0f} deg)")
         return out
+
+
+# -- the leap onto a ledge (paper section 3.4) --------------------------------------------------
+
+
+class ToesOnLedgeAtEnd(Criterion):
+    """At the end all four toe tips touch the ledge's top: a tip contact with the object, the
+    tip within [-1, +2] cm of the top's height and between the near and far edges (true toe
+    positions, true object pose). ``height_m`` L1, ``length_m`` the box's length [m]."""
+
+    name = "toes_on_ledge_at_end"
+    BELOW_M = 0.01
+    ABOVE_M = 0.02
+
+    def __init__(self, height_m: float, length_m: float) -> None:
+        self.height_m, self.length_m = height_m, length_m
+
+    def check(self, v: TrialView) -> list[str]:
+        ox = float(v.get("obj_x")[-1])
+        bad = []
+        for j, a in enumerate(C.LEG_ABBREV):
+            z, x = float(v.get(f"toe_z.{a}")[-1]), float(v.get(f"toe_x.{a}")[-1]) - ox
+            on_top = (self.height_m - self.BELOW_M <= z <= self.height_m + self.ABOVE_M
+                      and abs(x) <= 0.5 * self.length_m)
+            if not (v.tips_object[j][-1] and on_top):
+                bad.append(f"{a} (z {z:.3f} m, x {x:+.3f} m from the centre)")
+        if bad:
+            return [f"at the end toe(s) not on the ledge's top: {', '.join(bad)}"]
+        return []
+
+
+class NoOverrun(Criterion):
+    """Over the whole trial the body's front (front hip and front end of the base, 0.165 m ahead
+    of the base origin) and every toe stay short of the ledge's far edge."""
+
+    name = "no_overrun"
+    BASE_HALF_LENGTH_M = 0.165
+
+    def __init__(self, length_m: float) -> None:
+        self.length_m = length_m
+
+    def check(self, v: TrialView) -> list[str]:
+        far = v.get("obj_x") + 0.5 * self.length_m
+        nose = v.get("x") + self.BASE_HALF_LENGTH_M * np.abs(np.cos(v.get("phi")))
+        toes = np.stack([v.get(f"toe_x.{a}") for a in C.LEG_ABBREV]).max(axis=0)
+        ahead = np.maximum(nose, toes) - far
+        v.metrics["far_edge_margin_m"] = float(-ahead.max())
+        if ahead.max() >= 0.0:
+            return [f"overran the ledge's far edge by {ahead.max() * 100:.1f} cm"]
+        return []
+
+
+class ModeSequence(Criterion):
+    """The recorded modes contain ``required`` in order (other modes may come between: a landing
+    mode, a declared pause). Records the sequence as metric ``mode_sequence_ok``."""
+
+    name = "mode_sequence"
+
+    def __init__(self, required: Sequence[str]) -> None:
+        self.required = list(required)
+
+    def thresholds(self) -> dict[str, Any]:
+        return {"REQUIRED": " -> ".join(self.required)}
+
+    def check(self, v: TrialView) -> list[str]:
+        visited = [v.transitions[0].src] if v.transitions else []
+        visited += [tr.dst for tr in v.transitions]
+        it = iter(visited)
+        missing = [m for m in self.required if m not in it]  # consumes: an in-order subsequence
+        v.metrics["mode_sequence_ok"] = float(not missing)
+        if missing:
+            return [f"mode sequence {' -> '.join(self.required)} not recorded (visited "
+                    f"{' -> '.join(visited)}; missing {', '.join(missing)})"]
+        return []
+
+
+def saturation_by_mode(v: TrialView, mode_names: Sequence[str], tol_nm: float = 0.01) -> dict[str, float]:
+    """Per mode: the fraction of its ticks with any motor at its torque limit, from the recorded
+    applied torques ``tau.*`` and the motor model's envelope at the recorded speed ``qd.*``
+    (robots.minitaur.motor.torque_bounds) [-]; ``tol_nm`` [N*m] below the bound counts."""
+    from robots.minitaur.motor import torque_bounds  # judge side only
+
+    motors = [n.replace("motor_", "").replace("_joint", "") for n in C.MOTOR_NAMES]
+    tau = np.stack([v.get(f"tau.{m}") for m in motors])
+    qd = np.stack([v.get(f"qd.{m}") for m in motors]).astype(float)
+    lo = np.empty_like(qd)
+    hi = np.empty_like(qd)
+    for idx in np.ndindex(qd.shape):
+        lo[idx], hi[idx] = torque_bounds(float(qd[idx]))
+    at_cap = ((tau >= hi - tol_nm) | (tau <= lo + tol_nm)).any(axis=0)
+    mode = v.get("mode").astype(int)
+    out = {}
+    for i, name in enumerate(mode_names):
+        sel = mode == i
+        if sel.any():
+            out[name] = float(at_cap[sel].mean())
+    return out

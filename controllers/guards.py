@@ -360,3 +360,17 @@ class NeverLeft(Guard):
 
     def margin(self, k: Tick) -> float:
         return -1.0 if self.touchdown.armed else k.t_mode - self.seconds
+
+
+class PairsLanded(Guard):
+    """Both pairs have touched down since the mode began (``Tick.landed``): a landing that
+    started with one pair is complete once the other is down too."""
+
+    name = "pairs_landed"
+
+    def __init__(self, name: str = "pairs_landed") -> None:
+        super().__init__()
+        self.name = name
+
+    def margin(self, k: Tick) -> float:
+        return 1.0 if (k.landed[0] and k.landed[1]) else -1.0

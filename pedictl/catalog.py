@@ -14,6 +14,7 @@ from controllers.behaviors import hop as hop_module
 from controllers.behaviors import mount as mount_module
 from controllers.behaviors.hop import Hop, HopParams
 from controllers.behaviors.mount import Mount, MountParams
+from controllers.behaviors.leap import Leap, LeapParams
 
 
 class UnknownCase(KeyError):
@@ -100,6 +101,19 @@ def _mount(name: str, description: str, object_name: str, **targets: float) -> C
     return Case(name, description, make, params, mount_module.CRITERION_KEYS)
 
 
+def _leap(name: str, description: str, object_name: str, **targets: Any) -> Case:
+    params = {**dataclasses.asdict(LeapParams(**targets)), "object": object_name}
+
+    def make(overrides: dict[str, Any] | None = None) -> Behavior:
+        from objects import load_object
+
+        merged = {**params, **(overrides or {})}
+        spec = load_object(merged.pop("object"))
+        return Leap(LeapParams(**merged), spec)
+
+    return Case(name, description, make, params, {})
+
+
 CASES: dict[str, Case] = {
     c.name: c
     for c in (
@@ -127,6 +141,17 @@ CASES: dict[str, Case] = {
                # shank's lower links then clear the lip's inner edge on landing.
                "low_cart", xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2, zdd_target_mps2=14.0,
                approach_gap_m=0.185, cage_inset_m=0.045),
+        # Leap (section 4.3, Fig. 5): departures from the paper's numbers are documented in
+        # docs/behaviors.md ("Leap") and recorded with every trial (params.departures).
+        _leap("leap-low-box", "two sequential leaps onto the low box (L1 0.22 m): DSG 1.0 m/s, DSS (0.9, 1.8) m/s",
+              "low_box", xd_target_mps=1.0, zd_target_mps=1.9, phi_target_rad=0.2, zdd_target_mps2=14.0, mu=0.7,
+              standoff_m=0.60, dss_xd_target_mps=0.9, dss_zd_target_mps=1.8, dss_zdd_target_mps2=16.0,
+              dss0_z_m=0.22),
+        _leap("leap-high-box", "two sequential leaps onto the high box (L1 0.32 m): DSG 1.0 m/s, DSS (1.1, 2.0) m/s",
+              "high_box", xd_target_mps=1.0, zd_target_mps=2.6, phi_target_rad=0.2, zdd_target_mps2=26.0, mu=0.7,
+              standoff_m=0.70, crouch_extension_m=0.10, dsg_pitch_ramp_start_s=0.09, dsg_pitch_ramp_radps=5.0,
+              front_land_dx_m=0.14, front_hover_until_rear=True, rear_reach_r_m=0.26, dss0_z_m=0.30,
+              dss_phi_offset_rad=0.0, dss_xd_target_mps=1.1, dss_zd_target_mps=2.0, dss_zdd_target_mps2=16.0),
     )
 }
 

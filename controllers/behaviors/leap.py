@@ -1,0 +1,404 @@
+"""Behavior ``leap`` (paper section 3.4, Fig. 5, eqs. 15-17): onto a fixed ledge in two
+sequential leaps — the front toes first, then a pitch-stable double-stance leap.
+
+    CROUCH (1,1) --settled--> DSG (1,1) --G_energy (15)-----> SSG (1,0) --G_past_x (16)--> A1 (0,0)
+                               ├ front_stroke_end -----------> SSG        ├ rear_liftoff --> A1
+                               └ early_liftoff --------------> A1         └ ssg_timeout --> A1
+    A1 --both_touchdown--> DSS0;  A1 --any_touchdown--> TD1 --pairs_landed--> DSS0
+    DSS0 (1,2) --dss0_done--> DSS (1,2) --G_DSS_A2 (5) [R_DSS_DSL, eq. 17]--> A2 (0,0)
+                                         ├ stroke_end / early_liftoff ---------> A2
+    A2 --touchdown--> LAND (on the ledge) --still--> STAND
+    timeouts (A1, TD1, DSS, A2) --> END (judged a failure by the criteria)
+
+* DSG: the FT template (eq. 4) injects energy with the front toes pinned; guard (15)
+  ``G_energy`` or the end of the front legs' stroke hands over to SSG (both edges declared;
+  the one that fired is recorded).
+* SSG: the rear pair alone pushes (FT wrench on the rear pair: the FSH template's role),
+  accelerating the front hip toward the ledge until guard (16) (front hip past the edge), or
+  until the rear toes leave (the pitch-up lifts them: recorded as ``rear_liftoff``).
+* A1: front toes tucked, then aimed over the edge and down onto the top; rear toes
+  recirculated toward a foothold ``rear_foothold_m`` behind the face (eq. 6's form).
+* TD1: the first pair down carries half the weight, no braking, until the other is down.
+* DSS0 (a departure from the paper, declared): a 0.1 s crouch that absorbs the A1 touchdown
+  and gives DSS its stroke.
+* DSS: the FT template; phi* = phi at DSS onset + ``dss_phi_offset_rad`` (paper: -0.2),
+  the COM velocity servoed to (xd*, zd*); guard (5) on the COM at the target's centre.
+* A2: rear legs tucked until past the edge, then reaching for the top; eq. 17's touchdown
+  times are recorded at the crossing beside what the physics did.
+* LAND: both-way height servo to L1 + 0.18 m, fore-aft damping.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from controllers.behaviors.base import DeclaredBehavior, param
+from controllers.behaviors.takeoff import CROUCH_GAINS, TakeoffParams, start_draws
+from controllers.commands import FRONT_LEGS, REAR_LEGS
+from controllers.criteria import (
+    Criterion, LandsUpright, ModeSequence, NoOverrun, OnlyToeTipsTouch, StillWithin, TakeoffInBasin,
+    ToesOnLedgeAtEnd, TrialView, first, saturation_by_mode,
+)
+from controllers.guards import (
+    Basin, Energy, HeldStill, Liftoff, PairsLanded, PastX, StrokeEnd, Timeout, Touchdown,
+)
+from controllers.hybrid import Mode, Tick, Transition
+from controllers.predictions import TouchdownEq17
+from controllers.templates.floating_torso import FloatingTorso
+from controllers.templates.leap import AimToes, Carry, StanceVelPD, clamp, world_angle_to
+from controllers.templates.stance import HoldPosture, StanceGains, StancePD
+from robots.backend import Scene, SceneObject
+from robots.minitaur import constants as C
+
+G = C.GRAVITY_MPS2
+
+#: The modes the paper's Fig. 5 names, in order, that a successful trial must have visited.
+REQUIRED_SEQUENCE = ("DSG", "SSG", "A1", "DSS", "A2", "LAND")
+#: Where plots find DSS's basin (targets and half-widths) in a trial's params.
+LEAP_BASIN_KEYS = {"xd": ["targets.dss_xd_target_mps", "targets.eps_x_mps"],
+                   "zd": ["targets.dss_zd_target_mps", "targets.eps_z_mps"]}
+
+
+@dataclasses.dataclass
+class LeapParams(TakeoffParams):
+    """Targets, gains and settings of one leap case (SI units). The DSG fields of
+    :class:`TakeoffParams` are the first leap's."""
+
+    # Start: rear toe this far from the ledge's face (paper 0.45 m; see the README: from 0.45 m
+    # the crouched front knee, 7-12 cm ahead of the hip, strikes the face during DSG).
+    standoff_m: float = param(0.60, "settings", "rear toe (at the start) to the ledge's face [m]")
+    start_leg_angle_rad: float = param(0.5, "settings", "all legs toe-forward at the start (world) [rad]")
+    # DSG (first leap) and its guards.
+    front_stroke_m: float = param(0.27, "settings", "DSG ends when a front leg is this long [m]")
+    dsg_pitch_ramp_start_s: float = param(-1.0, "gains", "from this time into DSG phi* ramps (< 0: off) [s]")
+    dsg_pitch_ramp_radps: float = param(5.0, "gains", "the ramp's rate [rad/s]")
+    ssg_ux_mps2: float = param(5.0, "targets", "eq. 15's u_x: SSG's horizontal acceleration [m/s^2]")
+    energy_zdd_f_mps2: float = param(G, "targets", "eq. 15's lower bound of the front hip's vertical accel [m/s^2]")
+    ssg_timeout_s: float = param(0.15, "settings")
+    # A1: front toes over the edge, rear toes recirculated.
+    front_tuck_r_m: float = param(0.12, "settings")
+    front_tuck_angle_rad: float = param(-0.6, "settings", "world [rad]")
+    front_over_m: float = param(0.04, "settings", "front toes this high above L1 crossing the edge [m]")
+    front_rise_m: float = param(0.03, "settings", "tucked until the front toes are this far above L1 [m]")
+    front_land_dx_m: float = param(0.18, "settings", "front toes land this far past the edge [m]")
+    front_past_m: float = param(0.02, "settings", "descend once the toes are this far past the edge [m]")
+    front_hover_m: float = param(-0.03, "settings", "aim this far above L1 while descending (until the rear is down if hover_until_rear) [m]")
+    front_hover_until_rear: bool = param(False, "settings")
+    rear_foothold_m: float = param(0.27, "settings", "rear toes aim this far behind the face [m]")
+    rear_angle_min_rad: float = param(-0.3, "settings")
+    rear_angle_max_rad: float = param(0.6, "settings")
+    rear_tuck_r_m: float = param(0.12, "settings")
+    rear_reach_r_m: float = param(0.22, "settings", "rear leg extension limit reaching for the foothold [m]")
+    carry_share: float = param(0.5, "gains", "the first pair down carries this share of the weight")
+    a1_timeout_s: float = param(0.5, "settings")
+    td1_timeout_s: float = param(0.4, "settings")
+    # DSS0 (departure): a short crouch before DSS.
+    dss0_s: float = param(0.1, "settings")
+    dss0_z_m: float = param(0.22, "settings", "body height target of the DSS0 crouch [m]")
+    dss0_xd_mps: float = param(0.3, "settings")
+    # DSS (second leap).
+    dss_phi_offset_rad: float = param(-0.2, "targets", "phi* = phi at DSS onset + this (paper -0.2) [rad]")
+    dss_xd_target_mps: float = param(0.9, "targets")
+    dss_zd_target_mps: float = param(1.8, "targets")
+    dss_zdd_target_mps2: float = param(16.0, "targets")
+    dss_stroke_m: float = param(0.28, "settings")
+    dss_timeout_s: float = param(0.4, "settings")
+    # A2 and the landing.
+    a2_rear_tuck_r_m: float = param(0.10, "settings")
+    a2_rear_tuck_angle_rad: float = param(0.0, "settings")
+    a2_rear_past_m: float = param(0.03, "settings", "rear toes this far past the edge before reaching down [m]")
+    a2_rear_land_r_m: float = param(0.20, "settings")
+    a2_rear_land_angle_rad: float = param(0.1, "settings")
+    a2_front_r_m: float = param(0.18, "settings")
+    a2_front_angle_rad: float = param(0.0, "settings")
+    a2_timeout_s: float = param(0.8, "settings")
+    land_height_m: float = param(0.18, "targets", "stand this high above the ledge's top [m]")
+    land_kd_x: float = param(25.0, "gains", "[1/s]")
+    landing_timeout_s: float = param(2.5, "settings")
+    sense_error_m: float = param(0.005, "randomization", "+- error of the sensed ledge placement")
+    randomize: bool = param(False, "randomization")
+    rand_object_dx_m: float = param(0.02, "randomization")
+    rand_friction_lo: float = param(0.4, "randomization")
+    rand_friction_hi: float = param(0.8, "randomization")
+
+
+class _Plan:
+    """What the controller plans with: the ledge's sensed face x and top, per trial; the DSG
+    and DSS targets chosen on mode entry; the A1 approach phase (latched)."""
+
+    def __init__(self) -> None:
+        self.edge_x = 0.0
+        self.l1 = 0.0
+        self.dsg_t0 = 0.0
+        self.dss_phi = 0.0
+        self.hold_phi = 0.0
+        self.front_phase = 0
+
+
+class Leap(DeclaredBehavior):
+    """Two sequential leaps onto a fixed ledge (Fig. 5)."""
+
+    name = "leap"
+
+    def __init__(self, params: LeapParams, spec: Any, driver: Any = None) -> None:
+        self.spec = spec
+        self.plan = _Plan()
+        self.plan.l1 = spec.landing_height_m
+        self._edge_sensed = 0.0
+        super().__init__(params, driver)
+
+    # -- geometry -------------------------------------------------------------------------------
+    @property
+    def length_m(self) -> float:
+        return float(self.spec.p("box.length_m"))
+
+    def rear_toe_start_x(self) -> float:
+        """World x of the rear toes at the start (robot at x = 0) [m]."""
+        p = self.p
+        return -C.HIP_X_M + p.crouch_extension_m * math.sin(p.start_leg_angle_rad)
+
+    def object_x_nominal(self) -> float:
+        """World x of the box's centre: its face ``standoff_m`` ahead of the rear toes [m]."""
+        return self.rear_toe_start_x() + self.p.standoff_m - self.spec.near_edge_x_m
+
+    def l0_m(self) -> float:
+        """Eq. 15's L0: the distance the front hip must travel to be over the edge [m]."""
+        return self.object_x_nominal() + self.spec.near_edge_x_m - C.HIP_X_M
+
+    # -- targets chosen per tick ------------------------------------------------------------------
+    def _dsg_targets(self, k: Tick) -> tuple[float, float, float]:
+        p = self.p
+        phi = p.phi_target_rad
+        if p.dsg_pitch_ramp_start_s >= 0.0:
+            phi += p.dsg_pitch_ramp_radps * max(0.0, k.t_mode - p.dsg_pitch_ramp_start_s)
+        return phi, p.xd_target_mps, p.zdd_target_mps2
+
+    def _front_a1(self, k: Tick):
+        p, pl = self.p, self.plan
+        tp = k.o.toe_pos
+        zmin = min(tp[0][2], tp[2][2])
+        xmin = min(tp[0][0], tp[2][0])
+        if pl.front_phase == 0 and zmin > pl.l1 + p.front_rise_m:
+            pl.front_phase = 1
+        if pl.front_phase == 1 and xmin > pl.edge_x + p.front_past_m:
+            pl.front_phase = 2
+        tx = pl.edge_x + p.front_land_dx_m
+        if pl.front_phase == 0:
+            return ("posture", p.front_tuck_r_m, p.front_tuck_angle_rad)
+        if pl.front_phase == 1:
+            return ("point", tx, pl.l1 + p.front_over_m, p.front_tuck_r_m, p.front_stroke_m)
+        tz = pl.l1 + p.front_hover_m
+        if not k.landed[1]:
+            # In step with the rear toes (as high above the top as they are above the floor),
+            # so both pairs land together: a pair landing alone pivots the body.
+            rear_h = max(0.0, min(tp[1][2], tp[3][2]))
+            tz += (0.02 - p.front_hover_m + rear_h) if p.front_hover_until_rear else rear_h
+        return ("point", tx, tz, p.front_tuck_r_m, p.front_stroke_m)
+
+    def _rear_a1(self, k: Tick):
+        p, pl = self.p, self.plan
+        hx, hz = k.s.hip(False)
+        fx = pl.edge_x - p.rear_foothold_m
+        ang = clamp(world_angle_to(hx, hz, fx, 0.0), p.rear_angle_min_rad, p.rear_angle_max_rad)
+        r = p.rear_tuck_r_m
+        if k.s.com_zd < 0.0:
+            r = clamp(math.hypot(fx - hx, hz), p.rear_tuck_r_m, p.rear_reach_r_m)
+        return ("posture", r, ang)
+
+    def _rear_a2(self, k: Tick):
+        p, pl = self.p, self.plan
+        tp = k.o.toe_pos
+        if min(tp[1][0], tp[3][0]) > pl.edge_x + p.a2_rear_past_m:
+            return ("posture", p.a2_rear_land_r_m, p.a2_rear_land_angle_rad)
+        return ("posture", p.a2_rear_tuck_r_m, p.a2_rear_tuck_angle_rad)
+
+    def postures_a2(self, k: Tick) -> tuple[float, float, float, float]:
+        """Eq. 17's leg postures in A2 (r_f, theta_af, r_r, theta_ar) [m, rad]: the rear leg at
+        its landing posture (the one it meets the top with)."""
+        p = self.p
+        return p.a2_front_r_m, p.a2_front_angle_rad, p.a2_rear_land_r_m, p.a2_rear_land_angle_rad
+
+    def dss_targets(self) -> tuple[float, float, float]:
+        """(phi*, xd*, zd*) of DSS as chosen at its onset [rad, m/s, m/s]."""
+        return self.plan.dss_phi, self.p.dss_xd_target_mps, self.p.dss_zd_target_mps
+
+    # -- the declaration ---------------------------------------------------------------------------
+    def graph(self):
+        p, pl = self.p, self.plan
+        z0 = {"z": 0.0}
+
+        def crouch_reset(k: Tick) -> None:
+            z0["z"] = k.s.z
+
+        def dsg_reset(k: Tick) -> None:
+            pl.dsg_t0 = k.t
+
+        def a1_reset(k: Tick) -> None:
+            pl.front_phase = 0
+
+        def hold_reset(k: Tick) -> None:
+            pl.hold_phi = k.s.phi
+
+        def dss_reset(k: Tick) -> None:
+            pl.dss_phi = k.s.phi + p.dss_phi_offset_rad
+
+        mu = p.mu
+        crouch = StancePD(CROUCH_GAINS, z=lambda k: z0["z"], phi=lambda k: 0.0, on_reset=crouch_reset)
+        dsg = FloatingTorso(self._dsg_targets, p.ft_gains(), mu=mu, use_com=p.takeoff_on_com)
+        ssg = FloatingTorso(self._dsg_targets, p.ft_gains(), front=False, rear=True, mu=mu, use_com=p.takeoff_on_com)
+        front_tuck = HoldPosture(FRONT_LEGS, p.front_tuck_r_m, p.front_tuck_angle_rad)
+        front_a1 = AimToes(FRONT_LEGS, self._front_a1, on_reset=a1_reset, unless_landed=False)
+        front_td = AimToes(FRONT_LEGS, self._front_a1)
+        rear_a1 = AimToes(REAR_LEGS, self._rear_a1, unless_landed=False)
+        rear_td = AimToes(REAR_LEGS, self._rear_a1)
+        dss0 = StanceVelPD(z=lambda k: p.dss0_z_m, xd=lambda k: p.dss0_xd_mps, phi=lambda k: pl.hold_phi,
+                           mu=mu, on_reset=hold_reset)
+        dss = FloatingTorso(lambda k: (pl.dss_phi, p.dss_xd_target_mps, p.dss_zdd_target_mps2), p.ft_gains(),
+                            mu=mu, use_com=p.takeoff_on_com)
+        dss.reset = dss_reset  # phi* chosen at DSS onset
+        front_a2 = HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad)
+        rear_a2 = AimToes(REAR_LEGS, self._rear_a2, unless_landed=False)
+        land_gains = StanceGains(kz=100.0, dz=16.0, kx=0.0, dx=p.land_kd_x, kphi=400.0, dphi=40.0)
+        land = [StancePD(land_gains, z=lambda k: pl.l1 + p.land_height_m, phi=lambda k: 0.0, pairs="landed", mu=mu),
+                HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad, unless_landed=True),
+                AimToes(REAR_LEGS, self._rear_a2)]
+        energy = Energy(self.plan.l1, self.l0_m(), p.ssg_ux_mps2, p.energy_zdd_f_mps2)
+        td_a2 = Touchdown("any", name="touchdown")
+        modes = [
+            Mode("CROUCH", "(1,1)", [crouch], description="settle on the ground, crouched"),
+            Mode("DSG", "(1,1)", [dsg], description="energy injection, FT (eq. 4) on both pairs"),
+            Mode("SSG", "(1,0)", [ssg, front_tuck], description="rear stance pushes the front hip over the edge"),
+            Mode("A1", "(0,0)", [front_a1, rear_a1], description="first flight: front toes over the edge, rear recirculated"),
+            Mode("TD1", "(1,2)", [Carry(p.carry_share, mu), front_td, rear_td],
+                 description="first pair down carries half the weight until the other lands"),
+            Mode("DSS0", "(1,2)", [dss0], description="departure: 0.1 s crouch before DSS"),
+            Mode("DSS", "(1,2)", [dss], description="pitch-stable double-stance leap, FT"),
+            Mode("A2", "(0,0)", [front_a2, rear_a2], description="second flight onto the ledge"),
+            Mode("LAND", "(2,2)", land, description="landing on the ledge"),
+            Mode("STAND", "(2,2)", land, terminal=True, description="standing on the ledge"),
+            Mode("END", "(-)", [HoldPosture((0, 1, 2, 3), 0.18, 0.0)], terminal=True,
+                 description="a timeout ended the behavior (judged by the criteria)"),
+        ]
+        edges = [
+            Transition("CROUCH", "DSG", Timeout(p.settle_s, "settled")),
+            Transition("DSG", "SSG", energy),
+            Transition("DSG", "SSG", _named(StrokeEnd(p.front_stroke_m, FRONT_LEGS), "front_stroke_end")),
+            Transition("DSG", "A1", Liftoff(after_s=0.02, name="early_liftoff")),
+            Transition("SSG", "A1", PastX(lambda k: pl.edge_x)),
+            Transition("SSG", "A1", Liftoff(name="rear_liftoff")),
+            Transition("SSG", "A1", Timeout(p.ssg_timeout_s, "ssg_timeout")),
+            Transition("A1", "DSS0", Touchdown("both", name="both_touchdown")),
+            Transition("A1", "TD1", Touchdown("any", name="any_touchdown")),
+            Transition("A1", "END", Timeout(p.a1_timeout_s, "a1_timeout")),
+            Transition("TD1", "DSS0", PairsLanded()),
+            Transition("TD1", "END", Timeout(p.td1_timeout_s, "td1_timeout")),
+            Transition("DSS0", "DSS", Timeout(p.dss0_s, "dss0_done")),
+            Transition("DSS", "A2", Basin(lambda k: self.dss_targets(), *p.basin_eps(),
+                                          aim_zd_mps=p.handover_aim_zd_mps, use_com=p.takeoff_on_com).named("G_DSS_A2"),
+                       TouchdownEq17(self.postures_a2, self.plan.l1)),
+            Transition("DSS", "A2", _named(StrokeEnd(p.dss_stroke_m), "dss_stroke_end"),
+                       TouchdownEq17(self.postures_a2, self.plan.l1)),
+            Transition("DSS", "A2", Liftoff(after_s=0.02, name="dss_early_liftoff"),
+                       TouchdownEq17(self.postures_a2, self.plan.l1)),
+            Transition("DSS", "END", Timeout(p.dss_timeout_s, "dss_timeout")),
+            Transition("A2", "LAND", td_a2),
+            Transition("A2", "END", Timeout(p.a2_timeout_s, "a2_timeout")),
+            Transition("LAND", "STAND", HeldStill(0.1, 0.05, pairs=True, name="still")),
+            Transition("LAND", "STAND", Timeout(p.landing_timeout_s, "landing_timeout")),
+        ]
+        return modes, edges, "CROUCH"
+
+    def criteria(self) -> Sequence[Criterion]:
+        return [ToesOnLedgeAtEnd(self.plan.l1, self.length_m), NoOverrun(self.length_m),
+                LandsUpright("DSS"), StillWithin("DSS"), ModeSequence(REQUIRED_SEQUENCE),
+                TakeoffInBasin("DSS", "G_DSS_A2", self.dss_targets, self.p.basin_eps()), OnlyToeTipsTouch()]
+
+    def observe(self, v: TrialView) -> None:
+        m = v.metrics
+        for mode, frac in saturation_by_mode(v, self.system.mode_names).items():
+            m[f"saturation_frac.{mode}"] = frac
+        leave_dsg = v.transition(src="DSG")
+        if leave_dsg is not None:
+            m["dsg_exit_energy_guard"] = float(leave_dsg.guard == "G_energy")
+        ssg = [tr for tr in v.transitions if tr.src == "SSG"]
+        if ssg:
+            enter = v.transition(dst="SSG")
+            m["ssg_s"] = float(ssg[0].t_s - enter.t_s)
+            m["ssg_exit_past_x"] = float(ssg[0].guard == "G_past_x")
+        m["energy_required_jpkg"] = float(Energy(self.plan.l1, self.l0_m(), self.p.ssg_ux_mps2,
+                                                 self.p.energy_zdd_f_mps2).required)
+        record_eq17(v)
+        # Where the rear toes end, behind (< 0) or past the ledge's near edge [m].
+        edge = v.get("obj_x") + self.spec.near_edge_x_m
+        rear_toes = np.minimum(v.get("toe_x.RL"), v.get("toe_x.RR"))
+        m["rear_toes_min_x_from_edge_end_m"] = float(rear_toes[-1] - edge[-1])
+
+    # -- episode -------------------------------------------------------------------------------
+    def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
+        p = self.p
+        draws = start_draws(p, rng)
+        obj = SceneObject(self.spec, self.object_x_nominal())
+        ground_mu = p.ground_friction
+        if p.randomize:
+            dx = float(rng.uniform(-p.rand_object_dx_m, p.rand_object_dx_m))
+            ground_mu = float(rng.uniform(p.rand_friction_lo, p.rand_friction_hi))
+            obj_mu = float(rng.uniform(p.rand_friction_lo, p.rand_friction_hi))
+            obj = SceneObject(self.spec, obj.x_m + dx, lateral_friction=obj_mu)
+            draws.update(object_dx_m=dx, ground_friction=ground_mu, object_friction=obj_mu)
+        err = float(rng.uniform(-p.sense_error_m, p.sense_error_m))
+        draws["object_sense_error_m"] = err
+        self._edge_sensed = obj.x_m + err + self.spec.near_edge_x_m
+        start = {k: draws[k] for k in ("start_x_m", "start_pitch_rad", "start_yaw_rad", "start_extension_m")}
+        return Scene(ground_friction=ground_mu, objects=[obj], start_leg_angle_rad=p.start_leg_angle_rad, **start), draws
+
+    def reset(self, obs: Any) -> None:
+        self.plan.edge_x = self._edge_sensed
+        DeclaredBehavior.reset(self, obs)
+
+    def params(self) -> dict[str, Any]:
+        return {**DeclaredBehavior.params(self), "object": self.spec.to_dict(),
+                "L": {"L0": self.l0_m(), "L1": self.plan.l1, "L2": self.length_m},
+                "object_x_nominal_m": self.object_x_nominal(), "takeoff_mode": "DSS", "basin_guard": "G_DSS_A2",
+                "basin_keys": LEAP_BASIN_KEYS,
+                "departures": DEPARTURES}
+
+
+def _named(g, name: str):
+    g.name = name
+    return g
+
+
+def record_eq17(v: TrialView) -> None:
+    """Fill eq. 17's predictions (recorded at DSS's exit) with the physics: the first tick
+    after lift-off at which each pair's toe tips touch the ledge; errors into ``v.metrics``
+    (``eq17_err_t_rear_s``, ``eq17_err_t_front_s``: actual - predicted) [s]."""
+    leave = v.transition(src="DSS")
+    if leave is None or leave.dst != "A2":
+        return
+    i_lift = v.liftoff_after(v.tick_of(leave.t_s))
+    if i_lift is None:
+        return
+    o = v.tips_object
+    td = {"touchdown_t_rear": first(o[1] | o[3], i_lift), "touchdown_t_front": first(o[0] | o[2], i_lift)}
+    for pr in v.predictions:
+        if pr.name != "R_DSS_DSL" or pr.quantity not in td or td[pr.quantity] is None:
+            continue
+        pr.actual = float(v.t[td[pr.quantity]])
+        key = "rear" if pr.quantity.endswith("rear") else "front"
+        v.metrics[f"eq17_err_t_{key}_s"] = pr.actual - pr.predicted
+
+#: The departures from the paper a leap trial runs with (recorded with each trial, shown by
+#: ``pedictl show``); each with its reason. See docs/behaviors.md, "Leap".
+DEPARTURES = [
+    "start 0.60/0.70 m rear toe to face (paper 0.45 m): the crouched front knee stands 7-12 cm ahead "
+    "of the hip and strikes the face from 0.45 m",
+    "DSS0, a 0.1 s crouch between the A1 landing and DSS (not in Fig. 5): it absorbs the ~-0.9 m/s "
+    "touchdown and gives DSS its stroke",
+    "DSG hands over on the front legs' stroke end as well as on guard (15), which never binds here",
+]
+
+__all__ = ["DEPARTURES", "Leap", "LeapParams", "REQUIRED_SEQUENCE", "record_eq17"]
