@@ -43,8 +43,10 @@ class BadOutput(click.ClickException):
 @click.option("--window", "window_s", type=(float, float), metavar="T0 T1",
               default=plot_lib.DEFAULT_WINDOW_S, show_default=True,
               help="Time window [s] around the take-off mode entry.")
+@click.option("--fig10", is_flag=True,
+              help="Paper Fig. 10 for a leap case: ẋ, ż, φ, z against time, basins, mode bands.")
 def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, db: str,
-                 window_s: tuple[float, float]) -> None:
+                 window_s: tuple[float, float], fig10: bool = False) -> None:
     """Plot pitch, ẋ and ż of every trial of each CASE around take-off (paper Fig. 6).
 
     Time runs from each trial's entry into the take-off mode (DSG), so repetitions overlay;
@@ -59,6 +61,16 @@ def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, db: str,
         raise BadOutput(f"output directory {str(out.parent)!r} does not exist")
     if window_s[0] >= window_s[1]:
         raise BadOutput(f"--window needs T0 < T1, got {window_s[0]:g} {window_s[1]:g}")
+    if fig10:
+        with open_readonly(db) as store:
+            for case in cases:
+                target = out if len(cases) == 1 else out.with_name(f"{out.stem}-{case}{out.suffix}")
+                try:
+                    plot_lib.build_fig10(store, case, run_id=run_id, out=target)
+                except plot_lib.NoTrialsForCase as exc:
+                    raise BadReference(str(exc)) from None
+                click.echo(f"wrote {target}: {case} (Fig. 10)")
+        return
     with open_readonly(db) as store:
         try:
             summary = plot_lib.plot_case(store, list(cases), out, run_id=run_id,

@@ -408,3 +408,72 @@ def plot_case(
         path=out,
         skipped=skipped,
     )
+
+
+# --------------------------------------------------------------------------- Fig. 10 (leap)
+
+#: Fig. 10's panels: channel, axis label (the COM's velocity: the templates' state).
+FIG10_CHANNELS = (("com_xd", "ẋ [m/s]"), ("com_zd", "ż [m/s]"), ("phi", "pitch φ [rad]"), ("z", "z [m]"))
+#: Fig. 10's mode colours (the paper's caption): DSG magenta, SSG green, A1 cyan, DSS yellow, A2 white.
+FIG10_MODE_COLOURS = {"DSG": "magenta", "SSG": "green", "A1": "cyan", "DSS": "yellow", "A2": "white"}
+
+
+def build_fig10(store: Store, case: str, run_id: int | None = None, out: Path | None = None) -> Figure:
+    """Paper Fig. 10 for one leap case: ẋ, ż, φ and z against time (from the trial's start)
+    for every repetition with a trajectory; the DSG and DSS basins of ẋ and ż shaded (target
+    ± eps, from each trial's params); vertical bands for the modes of Fig. 5 between their
+    mean entry and mean exit times over the trials. Artists carry gids ``trace:<id>:<ch>``,
+    ``basin:<mode>:<ch>`` and ``mode:<name>``. Written to ``out`` if given (format by suffix).
+    Raises :class:`NoTrialsForCase` when the case has no trials."""
+    rows = store.list_trials(case=case, run_id=run_id)
+    if not rows:
+        raise NoTrialsForCase(case, _cases_present(store, run_id), run_id)
+    fig = Figure(figsize=(8.0, 9.0))
+    axes = [fig.add_subplot(4, 1, i + 1) for i in range(4)]
+    enter: dict[str, list[float]] = {}
+    leave: dict[str, list[float]] = {}
+    basins: dict[tuple[str, str], tuple[float, float]] = {}
+    drawn = 0
+    for row in rows:
+        d = store.get_trial(row.id)
+        try:
+            traj = store.get_trajectory(row.id)
+        except NoTrajectory:
+            continue
+        if any(ch not in traj.names() for ch, _ in FIG10_CHANNELS):
+            continue
+        t = np.asarray(traj.get("t"), dtype=float)
+        style = "-" if d.backend == "hardware" else ":"  # hardware solid, simulation dotted
+        for ax, (ch, _) in zip(axes, FIG10_CHANNELS):
+            ax.plot(t, np.asarray(traj.get(ch), dtype=float), style, lw=0.9, gid=f"trace:{row.id}:{ch}")
+        drawn += 1
+        seen: set[str] = set()
+        for tr in d.transitions:
+            if tr.dst in FIG10_MODE_COLOURS and tr.dst not in seen:
+                enter.setdefault(tr.dst, []).append(tr.t_s)
+                seen.add(tr.dst)
+            if tr.src in FIG10_MODE_COLOURS and tr.src in seen and len(leave.get(tr.src, [])) < len(enter[tr.src]):
+                leave.setdefault(tr.src, []).append(tr.t_s)
+        p = d.params or {}
+        tg = p.get("targets", {})
+        for mode, xd, zd in (("DSG", "xd_target_mps", "zd_target_mps"), ("DSS", "dss_xd_target_mps", "dss_zd_target_mps")):
+            if xd in tg and zd in tg:
+                basins[(mode, "com_xd")] = (float(tg[xd]), float(tg.get("eps_x_mps", 0.1)))
+                basins[(mode, "com_zd")] = (float(tg[zd]), float(tg.get("eps_z_mps", 0.1)))
+    for (mode, ch), (c, e) in basins.items():
+        ax = axes[[n for n, _ in FIG10_CHANNELS].index(ch)]
+        ax.axhspan(c - e, c + e, color=FIG10_MODE_COLOURS[mode], alpha=0.25, gid=f"basin:{mode}:{ch}")
+    for mode, ts in enter.items():
+        t0 = float(np.mean(ts))
+        t1 = float(np.mean(leave[mode])) if leave.get(mode) else t0
+        for i, ax in enumerate(axes):
+            ax.axvspan(t0, max(t1, t0 + 1e-3), color=FIG10_MODE_COLOURS[mode], alpha=0.15,
+                       gid=f"mode:{mode}" if i == 0 else None, label=mode if i == 0 else None)
+    for ax, (_, label) in zip(axes, FIG10_CHANNELS):
+        ax.set_ylabel(label)
+    axes[-1].set_xlabel("time since trial start [s]")
+    axes[0].legend(loc="upper right", fontsize="small", ncol=5)
+    fig.suptitle(f"{case}: {drawn} repetition(s) (Fig. 10)")
+    if out is not None:
+        fig.savefig(out, format=output_format(out))
+    return fig

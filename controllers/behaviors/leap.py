@@ -49,7 +49,7 @@ from controllers.guards import (
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.predictions import TouchdownEq17
 from controllers.templates.floating_torso import FloatingTorso
-from controllers.templates.leap import AimToes, Carry, StanceVelPD, clamp, world_angle_to
+from controllers.templates.leap import AimToes, Carry, RearPush, StanceVelPD, clamp, world_angle_to
 from controllers.templates.stance import HoldPosture, StanceGains, StancePD
 from robots.backend import Scene, SceneObject
 from robots.minitaur import constants as C
@@ -197,6 +197,7 @@ class Leap(DeclaredBehavior):
             # so both pairs land together: a pair landing alone pivots the body.
             rear_h = max(0.0, min(tp[1][2], tp[3][2]))
             tz += (0.02 - p.front_hover_m + rear_h) if p.front_hover_until_rear else rear_h
+            tz = min(tz, pl.l1 + p.front_over_m)  # never above the crossing height
         return ("point", tx, tz, p.front_tuck_r_m, p.front_stroke_m)
 
     def _rear_a1(self, k: Tick):
@@ -249,7 +250,7 @@ class Leap(DeclaredBehavior):
         mu = p.mu
         crouch = StancePD(CROUCH_GAINS, z=lambda k: z0["z"], phi=lambda k: 0.0, on_reset=crouch_reset)
         dsg = FloatingTorso(self._dsg_targets, p.ft_gains(), mu=mu, use_com=p.takeoff_on_com)
-        ssg = FloatingTorso(self._dsg_targets, p.ft_gains(), front=False, rear=True, mu=mu, use_com=p.takeoff_on_com)
+        ssg = RearPush(p.ssg_ux_mps2, mu)
         front_tuck = HoldPosture(FRONT_LEGS, p.front_tuck_r_m, p.front_tuck_angle_rad)
         front_a1 = AimToes(FRONT_LEGS, self._front_a1, on_reset=a1_reset, unless_landed=False)
         front_td = AimToes(FRONT_LEGS, self._front_a1)

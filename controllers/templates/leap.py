@@ -120,3 +120,22 @@ def world_angle_to(hx: float, hz: float, tx: float, tz: float) -> float:
 
 
 __all__ = ["AimToes", "Carry", "StanceVelPD", "clamp", "world_angle_to"]
+
+
+class RearPush:
+    """SSG's rear-stance push (the FSH template's role in Fig. 5): a force on the rear toes along
+    the line from the toes to the COM, so it carries no pitch moment, with horizontal component
+    m u_x (eq. 15's constant u_x [m/s^2])."""
+
+    name = "rear_push"
+
+    def __init__(self, u_x_mps2: float, mu: float | tuple[float, float] | None = None) -> None:
+        self.u_x, self.mu = u_x_mps2, mu
+
+    def command(self, k: Tick) -> Command:
+        tp, s = k.o.toe_pos, k.s
+        dx = s.com_x - 0.5 * (tp[1][0] + tp[3][0])
+        dz = s.com_z - 0.5 * (tp[1][2] + tp[3][2])
+        fx = C.MASS_KG * self.u_x
+        fz = fx * dz / max(dx, 0.05)  # along the toe-COM line
+        return Command(stance=Stance((fx, fz, 0.0), False, True, self.mu))

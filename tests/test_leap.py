@@ -1,0 +1,196 @@
+"""Layer 1: the leap's guards (eqs. 15-16), prediction (eq. 17), templates and criteria on
+hand-made states and trajectories, and its Fig. 10 plot from a small fake store (no physics)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from controllers.criteria import ModeSequence, NoOverrun, ToesOnLedgeAtEnd, TrialView, saturation_by_mode  # noqa: E402
+from controllers.guards import Energy, PairsLanded, PastX, energy_required  # noqa: E402
+from controllers.hybrid import Tick  # noqa: E402
+from controllers.predictions import TouchdownEq17, fall_time  # noqa: E402
+from controllers.records import Channel, Trajectory, TransitionRecord  # noqa: E402
+from controllers.templates.leap import RearPush, world_angle_to  # noqa: E402
+from factories import DT_S, make_run_info  # noqa: E402
+from pedictl.catalog import get_case  # noqa: E402
+from pedictl.plot import build_fig10  # noqa: E402
+from pedictl.records import Outcome, RunStatus, TrialRecord  # noqa: E402
+from pedictl.store import Store  # noqa: E402
+from robots.backend import Observation  # noqa: E402
+from robots.minitaur import constants as C  # noqa: E402
+from robots.minitaur.motor import torque_bounds  # noqa: E402
+from robots.sagittal import SagittalState  # noqa: E402
+
+G = C.GRAVITY_MPS2
+
+
+def tick(**state: float) -> Tick:
+    s = SagittalState()
+    for k, v in state.items():
+        setattr(s, k, v)
+    return Tick(o=Observation(), s=s)
+
+
+# -- eqs. 15-17 ---------------------------------------------------------------------------------
+
+
+def test_eq15_energy_guard_fires_on_energy_gained_since_entry() -> None:
+    req = energy_required(0.22, 0.24, 5.0, G)
+    assert req == pytest.approx(G * 0.22 + 0.24 / 5.0 * G * G)
+    g = Energy(0.22, 0.24, 5.0, G)
+    k = tick(com_z=0.15)
+    g.reset(k)
+    # At rest: no energy gained.
+    assert not g.fires(k)
+    # 1/2 v^2 + g dz just above the requirement fires; just below does not.
+    v = math.sqrt(2.0 * (req - G * 0.05))
+    assert g.fires(tick(com_z=0.20, com_xd=0.0, com_zd=v + 1e-3))
+    assert not g.fires(tick(com_z=0.20, com_xd=0.0, com_zd=v - 1e-3))
+
+
+def test_eq16_past_x_reads_the_front_hip() -> None:
+    g = PastX(lambda k: 0.40)
+    # Front hip at x + d cos(phi).
+    assert g.margin(tick(x=0.20, phi=0.0)) == pytest.approx(0.20 + C.HIP_X_M - 0.40)
+    assert g.fires(tick(x=0.20, phi=0.0))
+    assert not g.fires(tick(x=0.20, phi=1.2))  # pitched up, the hip is behind the edge
+
+
+def test_eq17_touchdown_times_onto_the_ledge() -> None:
+    k = tick(x=0.0, z=0.55, phi=0.3, com_zd=1.0)
+    k.t = 2.0
+    post = (0.18, 0.0, 0.20, 0.1)
+    recs = {r.quantity: r.predicted for r in TouchdownEq17(lambda _: post, 0.22).predict(k)}
+    zr = 0.55 - C.HIP_X_M * math.sin(0.3)
+    zf = 0.55 + C.HIP_X_M * math.sin(0.3)
+    t_r = (1.0 + math.sqrt(1.0 + 2 * G * (zr - 0.20 * math.cos(0.1) - 0.22))) / G
+    t_f = (1.0 + math.sqrt(1.0 + 2 * G * (zf - 0.18 - 0.22))) / G
+    assert recs["touchdown_t_rear"] == pytest.approx(2.0 + t_r)
+    assert recs["touchdown_t_front"] == pytest.approx(2.0 + t_f)
+    assert fall_time(0.0, 0.42, 0.2, 0.0, 0.22) == pytest.approx(0.0)
+
+
+# -- templates and the landing guard -------------------------------------------------------------
+
+
+def test_rear_push_acts_along_the_toe_com_line() -> None:
+    k = tick(com_x=0.30, com_z=0.30)
+    for li in (1, 3):
+        k.o.toe_pos[li] = [0.0, 0.0, 0.0]
+    fx, fz, m = RearPush(5.0).command(k).stance.wrench
+    assert fx == pytest.approx(C.MASS_KG * 5.0) and fz == pytest.approx(fx) and m == 0.0
+    assert world_angle_to(0.0, 0.2, 0.1, 0.0) == pytest.approx(math.atan2(0.1, 0.2))
+
+
+def test_pairs_landed() -> None:
+    k = tick()
+    assert not PairsLanded().fires(k)
+    k.landed = [True, False]
+    assert not PairsLanded().fires(k)
+    k.landed = [True, True]
+    assert PairsLanded().fires(k)
+
+
+# -- criteria on hand-made trajectories ----------------------------------------------------------
+
+N = 400
+EDGE = 0.0  # the ledge's near edge; the box spans [0, 0.72], top 0.22 m
+
+
+def ledge_view(toe_z_end: float = 0.22, on_object: bool = True, nose_x: float = 0.3,
+               transitions: list[TransitionRecord] | None = None, tau: float = 1.0) -> TrialView:
+    t = np.arange(N) * 0.001
+    ch = {"t": t, "x": np.linspace(-0.4, nose_x - 0.165, N), "phi": np.zeros(N), "obj_x": np.full(N, 0.36),
+          "mode": np.where(t < 0.2, 0, 1)}
+    for a in C.LEG_ABBREV:
+        ch[f"toe_z.{a}"] = np.full(N, toe_z_end)
+        ch[f"toe_x.{a}"] = np.full(N, 0.1 if C.LEG_IS_FRONT[C.LEG_ABBREV.index(a)] else 0.05)
+        ch[f"toe_ground.{a}"] = np.zeros(N, bool)
+        ch[f"toe_object.{a}"] = np.full(N, on_object)
+    for m in C.MOTOR_NAMES:
+        n = m.replace("motor_", "").replace("_joint", "")
+        ch[f"tau.{n}"] = np.where(t < 0.2, tau, 0.0)
+        ch[f"qd.{n}"] = np.zeros(N)
+    traj = Trajectory([Channel(k, "", v) for k, v in ch.items()])
+    return TrialView(traj, transitions or [], [], False, {})
+
+
+def test_toes_on_ledge_at_end() -> None:
+    c = ToesOnLedgeAtEnd(0.22, 0.72)
+    assert c.check(ledge_view()) == []
+    assert "not on the ledge's top" in c.check(ledge_view(toe_z_end=0.0, on_object=False))[0]
+    assert c.check(ledge_view(toe_z_end=0.25))  # 3 cm up: not resting on the top
+
+
+def test_no_overrun() -> None:
+    assert NoOverrun(0.72).check(ledge_view(nose_x=0.5)) == []
+    v = ledge_view(nose_x=0.80)
+    assert "overran" in NoOverrun(0.72).check(v)[0]
+    assert v.metrics["far_edge_margin_m"] == pytest.approx(0.72 - 0.80, abs=1e-3)
+
+
+def test_mode_sequence_in_order_with_modes_between() -> None:
+    req = ["DSG", "SSG", "A1", "DSS", "A2", "LAND"]
+    path = ["CROUCH", "DSG", "SSG", "A1", "TD1", "DSS0", "DSS", "A2", "LAND", "STAND"]
+    trs = [TransitionRecord(0.1 * i, a, b, "g", {}) for i, (a, b) in enumerate(zip(path, path[1:]))]
+    assert ModeSequence(req).check(ledge_view(transitions=trs)) == []
+    no_ssg = [p for p in path if p != "SSG"]
+    trs = [TransitionRecord(0.1 * i, a, b, "g", {}) for i, (a, b) in enumerate(zip(no_ssg, no_ssg[1:]))]
+    v = ledge_view(transitions=trs)
+    assert "missing SSG" in ModeSequence(req).check(v)[0] and v.metrics["mode_sequence_ok"] == 0.0
+
+
+def test_saturation_by_mode_uses_the_motor_envelope() -> None:
+    cap = torque_bounds(0.0)[1]
+    sat = saturation_by_mode(ledge_view(tau=cap), ["DSG", "DSS"])
+    assert sat == {"DSG": 1.0, "DSS": 0.0}
+    assert saturation_by_mode(ledge_view(tau=cap - 0.5), ["DSG", "DSS"])["DSG"] == 0.0
+
+
+# -- the case and Fig. 10 -------------------------------------------------------------------------
+
+
+def test_leap_cases_declare_the_papers_graph_and_departures() -> None:
+    b = get_case("leap-low-box").make()
+    g = b.params()["graph"]
+    edges = {(e["src"], e["dst"], e["guard"]) for e in g["transitions"]}
+    assert ("DSG", "SSG", "G_energy") in edges and ("DSG", "SSG", "front_stroke_end") in edges
+    assert ("SSG", "A1", "G_past_x") in edges and ("DSS", "A2", "G_DSS_A2") in edges
+    assert "DSS0" in g["modes"] and b.params()["departures"]
+    assert b.params()["L"]["L1"] == pytest.approx(0.22)
+    assert get_case("leap-high-box").make().params()["L"]["L1"] == pytest.approx(0.32)
+
+
+def test_fig10_writes_a_png(tmp_path: Path) -> None:
+    n = 600
+    t = np.arange(n) * DT_S
+    params = {"behavior": "leap", "targets": {"xd_target_mps": 1.0, "zd_target_mps": 1.9, "eps_x_mps": 0.1,
+                                              "eps_z_mps": 0.1, "dss_xd_target_mps": 0.9, "dss_zd_target_mps": 1.8}}
+    path = ["CROUCH", "DSG", "SSG", "A1", "DSS", "A2", "LAND"]
+    with Store.open(tmp_path / "t.db") as store:
+        rid = store.begin_run(make_run_info("leap-low-box", n_trials=2))
+        for i in range(2):
+            traj = Trajectory([Channel("t", "s", t), Channel("com_xd", "m/s", np.sin(t)),
+                               Channel("com_zd", "m/s", np.cos(t)), Channel("phi", "rad", 0.1 * t),
+                               Channel("z", "m", 0.2 + 0 * t)])
+            trs = [TransitionRecord(0.05 + 0.08 * j + 0.002 * i, a, b, "g", {}) for j, (a, b) in enumerate(zip(path, path[1:]))]
+            store.save_trial(rid, TrialRecord(
+                case="leap-low-box", backend="pybullet", index=i, seed=i, outcome=Outcome.SUCCESS, reason="",
+                started_at=1.7e9, duration_s=1.0, sim_time_s=n * DT_S, metrics={}, params=params,
+                transitions=trs, predictions=[], trajectory=traj))
+        store.end_run(rid, RunStatus.COMPLETED, 1.7e9 + 1)
+    out = tmp_path / "fig10.png"
+    with Store.open(tmp_path / "t.db", create=False) as store:
+        fig = build_fig10(store, "leap-low-box", out=out)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    gids = {a.get_gid() for ax in fig.get_axes() for a in ax.patches + ax.lines if a.get_gid()}
+    assert {"basin:DSG:com_xd", "basin:DSS:com_zd", "mode:DSG", "mode:SSG", "mode:A2"} <= gids
+    assert sum(1 for g in gids if g.startswith("trace:")) == 8
