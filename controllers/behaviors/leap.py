@@ -79,6 +79,8 @@ class LeapParams(TakeoffParams):
     ssg_ux_mps2: float = param(5.0, "targets", "eq. 15's u_x: SSG's horizontal acceleration [m/s^2]")
     energy_zdd_f_mps2: float = param(G, "targets", "eq. 15's lower bound of the front hip's vertical accel [m/s^2]")
     ssg_timeout_s: float = param(0.15, "settings")
+    ssg_push: bool = param(True, "settings", "SSG pushes with the rear pair (eq. 15's u_x); off: the rear legs "
+                           "already recirculate as in A1 and the rear toes roll off with the pitch-up")
     # A1: front toes over the edge, rear toes recirculated.
     front_tuck_r_m: float = param(0.12, "settings")
     front_tuck_angle_rad: float = param(-0.6, "settings", "world [rad]")
@@ -100,6 +102,9 @@ class LeapParams(TakeoffParams):
     dss0_s: float = param(0.1, "settings")
     dss0_z_m: float = param(0.22, "settings", "body height target of the DSS0 crouch [m]")
     dss0_xd_mps: float = param(0.3, "settings")
+    dss0_equal_legs: bool = param(True, "settings", "DSS0 targets the pitch at which both pairs are equally long "
+                                  "and the height at which they are dss0_r_m long (else: dss0_z_m, pitch held)")
+    dss0_r_m: float = param(0.13, "settings", "both pairs' extension at the end of DSS0 [m]")
     # DSS (second leap).
     dss_phi_offset_rad: float = param(-0.2, "targets", "phi* = phi at DSS onset + this (paper -0.2) [rad]")
     dss_xd_target_mps: float = param(0.9, "targets")
@@ -136,6 +141,7 @@ class _Plan:
         self.dsg_t0 = 0.0
         self.dss_phi = 0.0
         self.hold_phi = 0.0
+        self.dss0_z = 0.0
         self.front_phase = 0
 
 
@@ -242,7 +248,13 @@ class Leap(DeclaredBehavior):
             pl.front_phase = 0
 
         def hold_reset(k: Tick) -> None:
-            pl.hold_phi = k.s.phi
+            pl.hold_phi, pl.dss0_z = k.s.phi, p.dss0_z_m
+            if p.dss0_equal_legs:
+                # The crouch from which DSS has both pairs' stroke: both legs dss0_r_m long.
+                tp = k.o.toe_pos
+                zf, zr = 0.5 * (tp[0][2] + tp[2][2]), 0.5 * (tp[1][2] + tp[3][2])
+                pl.hold_phi = math.asin(clamp((zf - zr) / (2.0 * C.HIP_X_M), -0.9, 0.9))
+                pl.dss0_z = 0.5 * (zf + zr) + p.dss0_r_m
 
         def dss_reset(k: Tick) -> None:
             pl.dss_phi = k.s.phi + p.dss_phi_offset_rad
@@ -256,7 +268,7 @@ class Leap(DeclaredBehavior):
         front_td = AimToes(FRONT_LEGS, self._front_a1)
         rear_a1 = AimToes(REAR_LEGS, self._rear_a1, unless_landed=False)
         rear_td = AimToes(REAR_LEGS, self._rear_a1)
-        dss0 = StanceVelPD(z=lambda k: p.dss0_z_m, xd=lambda k: p.dss0_xd_mps, phi=lambda k: pl.hold_phi,
+        dss0 = StanceVelPD(z=lambda k: pl.dss0_z, xd=lambda k: p.dss0_xd_mps, phi=lambda k: pl.hold_phi,
                            mu=mu, on_reset=hold_reset)
         dss = FloatingTorso(lambda k: (pl.dss_phi, p.dss_xd_target_mps, p.dss_zdd_target_mps2), p.ft_gains(),
                             mu=mu, use_com=p.takeoff_on_com)
@@ -272,7 +284,9 @@ class Leap(DeclaredBehavior):
         modes = [
             Mode("CROUCH", "(1,1)", [crouch], description="settle on the ground, crouched"),
             Mode("DSG", "(1,1)", [dsg], description="energy injection, FT (eq. 4) on both pairs"),
-            Mode("SSG", "(1,0)", [ssg, front_tuck], description="rear stance pushes the front hip over the edge"),
+            Mode("SSG", "(1,0)", [ssg, front_tuck] if p.ssg_push else [AimToes(REAR_LEGS, self._rear_a1, unless_landed=False), front_tuck],
+                 description="rear stance pushes the front hip over the edge" if p.ssg_push
+                 else "rear stance, the rear legs already recirculating (no push)"),
             Mode("A1", "(0,0)", [front_a1, rear_a1], description="first flight: front toes over the edge, rear recirculated"),
             Mode("TD1", "(1,2)", [Carry(p.carry_share, mu), front_td, rear_td],
                  description="first pair down carries half the weight until the other lands"),
