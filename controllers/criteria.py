@@ -430,3 +430,51 @@ def saturation_by_mode(v: TrialView, mode_names: Sequence[str], tol_nm: float = 
         if sel.any():
             out[name] = float(at_cap[sel].mean())
     return out
+
+
+def ledge_touchdown_tick(v: TrialView, after_mode: str = "DSS") -> int | None:
+    """The landing of the flight that follows ``after_mode``'s exit: the first tick anything of
+    the robot touches after the COM's apex (toes leaving a ledge may brush it just after lift-off,
+    and a ledge keeps them above the floor, so the floor-clearance test of :func:`touchdown_tick`
+    does not tell flight from stance there)."""
+    leave = v.transition(src=after_mode)
+    if leave is None:
+        return None
+    i_lift = v.liftoff_after(v.tick_of(leave.t_s))
+    if i_lift is None:
+        return None
+    i_apex = first(v.get("com_zd") < 0.0, i_lift)
+    return first(v.anything_touches, i_apex) if i_apex is not None else None
+
+
+class LedgeLandsUpright(LandsUpright):
+    """:class:`LandsUpright` from the landing on the ledge (:func:`ledge_touchdown_tick`)."""
+
+    def check(self, v: TrialView) -> list[str]:
+        i_td = ledge_touchdown_tick(v, self.takeoff_mode)
+        if i_td is None:
+            return ["no flight onto the ledge, or no touchdown after it"]
+        v.metrics["touchdown_t_s"] = float(v.t[i_td])
+        phi, roll = np.abs(v.get("phi")[i_td:]), np.abs(v.get("roll")[i_td:])
+        if phi.max() >= self.PITCH_RAD or roll.max() >= self.ROLL_RAD:
+            return [f"did not land upright (max |phi| {phi.max():.2f} rad, max |roll| {roll.max():.2f} rad)"]
+        return []
+
+
+class LedgeStillWithin(StillWithin):
+    """:class:`StillWithin` from the landing on the ledge (:func:`ledge_touchdown_tick`)."""
+
+    def check(self, v: TrialView) -> list[str]:
+        i_td = ledge_touchdown_tick(v, self.takeoff_mode)
+        if i_td is None:
+            return []  # LedgeLandsUpright names the missing touchdown
+        speed = np.sqrt(v.get("xd") ** 2 + v.get("yd") ** 2 + v.get("zd") ** 2)
+        moving = np.flatnonzero(speed[i_td:] >= self.SPEED_MPS)
+        i_still = i_td + (int(moving[-1]) + 1 if moving.size else 0)
+        if i_still >= v.n:
+            return [f"still moving at the end (speed {speed[-1]:.3f} m/s)"]
+        dt = float(v.t[i_still] - v.t[i_td])
+        v.metrics["still_after_touchdown_s"] = dt
+        if dt > self.WITHIN_S:
+            return [f"not still within {self.WITHIN_S:g} s of touchdown ({dt:.2f} s)"]
+        return []

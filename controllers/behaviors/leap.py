@@ -40,11 +40,11 @@ from controllers.behaviors.base import DeclaredBehavior, param
 from controllers.behaviors.takeoff import CROUCH_GAINS, TakeoffParams, start_draws
 from controllers.commands import FRONT_LEGS, REAR_LEGS
 from controllers.criteria import (
-    Criterion, LandsUpright, ModeSequence, NoOverrun, OnlyToeTipsTouch, StillWithin, TakeoffInBasin,
+    Criterion, LedgeLandsUpright, LedgeStillWithin, ModeSequence, NoOverrun, OnlyToeTipsTouch, TakeoffInBasin,
     ToesOnLedgeAtEnd, TrialView, first, saturation_by_mode,
 )
 from controllers.guards import (
-    Basin, Energy, HeldStill, Liftoff, PairsLanded, PastX, StrokeEnd, Timeout, Touchdown,
+    All, Basin, Energy, HeldStill, Liftoff, PairsLanded, PastX, StrokeEnd, Timeout, Touchdown,
 )
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.predictions import TouchdownEq17
@@ -105,6 +105,7 @@ class LeapParams(TakeoffParams):
     dss0_equal_legs: bool = param(True, "settings", "DSS0 targets the pitch at which both pairs are equally long "
                                   "and the height at which they are dss0_r_m long (else: dss0_z_m, pitch held)")
     dss0_r_m: float = param(0.13, "settings", "both pairs' extension at the end of DSS0 [m]")
+    dss0_phi_max_rad: float = param(1.0, "settings", "DSS0's pitch target at most this [rad]")
     # DSS (second leap).
     dss_phi_offset_rad: float = param(-0.2, "targets", "phi* = phi at DSS onset + this (paper -0.2) [rad]")
     dss_xd_target_mps: float = param(0.9, "targets")
@@ -121,6 +122,7 @@ class LeapParams(TakeoffParams):
     a2_front_r_m: float = param(0.18, "settings")
     a2_front_angle_rad: float = param(0.0, "settings")
     a2_timeout_s: float = param(0.8, "settings")
+    a2_min_flight_s: float = param(0.06, "settings", "A2's touchdown counts after this long [s]")
     land_height_m: float = param(0.18, "targets", "stand this high above the ledge's top [m]")
     land_kd_x: float = param(25.0, "gains", "[1/s]")
     landing_timeout_s: float = param(2.5, "settings")
@@ -255,6 +257,7 @@ class Leap(DeclaredBehavior):
                 zf, zr = 0.5 * (tp[0][2] + tp[2][2]), 0.5 * (tp[1][2] + tp[3][2])
                 pl.hold_phi = math.asin(clamp((zf - zr) / (2.0 * C.HIP_X_M), -0.9, 0.9))
                 pl.dss0_z = 0.5 * (zf + zr) + p.dss0_r_m
+            pl.hold_phi = min(pl.hold_phi, p.dss0_phi_max_rad)
 
         def dss_reset(k: Tick) -> None:
             pl.dss_phi = k.s.phi + p.dss_phi_offset_rad
@@ -280,7 +283,9 @@ class Leap(DeclaredBehavior):
                 HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad, unless_landed=True),
                 AimToes(REAR_LEGS, self._rear_a2)]
         energy = Energy(self.plan.l1, self.l0_m(), p.ssg_ux_mps2, p.energy_zdd_f_mps2)
-        td_a2 = Touchdown("any", name="touchdown")
+        # The front toes leave the ledge last and may brush it again just after lift-off: a touchdown
+        # counts only after a_min_flight_s in A2 (the flight lasts ~0.25 s).
+        td_a2 = All(Touchdown("any"), Timeout(p.a2_min_flight_s), name="touchdown")
         modes = [
             Mode("CROUCH", "(1,1)", [crouch], description="settle on the ground, crouched"),
             Mode("DSG", "(1,1)", [dsg], description="energy injection, FT (eq. 4) on both pairs"),
@@ -329,7 +334,7 @@ class Leap(DeclaredBehavior):
 
     def criteria(self) -> Sequence[Criterion]:
         return [ToesOnLedgeAtEnd(self.plan.l1, self.length_m), NoOverrun(self.length_m),
-                LandsUpright("DSS"), StillWithin("DSS"), ModeSequence(REQUIRED_SEQUENCE),
+                LedgeLandsUpright("DSS"), LedgeStillWithin("DSS"), ModeSequence(REQUIRED_SEQUENCE),
                 TakeoffInBasin("DSS", "G_DSS_A2", self.dss_targets, self.p.basin_eps()), OnlyToeTipsTouch()]
 
     def observe(self, v: TrialView) -> None:
