@@ -374,3 +374,20 @@ class PairsLanded(Guard):
 
     def margin(self, k: Tick) -> float:
         return 1.0 if (k.landed[0] and k.landed[1]) else -1.0
+
+
+class PairsTouching(Guard):
+    """Both pairs sense contact this tick (either toe of each pair): e.g. a double-stance push
+    starts only with the front toes really on the ledge, not bounced off it."""
+
+    name = "pairs_touching"
+
+    def __init__(self, name: str = "pairs_touching", debounce: int = 1, all_toes: bool = False) -> None:
+        super().__init__(debounce)
+        self.name, self.all_toes = name, all_toes
+
+    def margin(self, k: Tick) -> float:
+        c = k.o.toe_contact
+        if self.all_toes:  # every toe, not either of each pair
+            return 1.0 if (c[0] and c[1] and c[2] and c[3]) else -1.0
+        return 1.0 if ((c[0] or c[2]) and (c[1] or c[3])) else -1.0

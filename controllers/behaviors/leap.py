@@ -44,7 +44,7 @@ from controllers.criteria import (
     ToesOnLedgeAtEnd, TrialView, first, saturation_by_mode,
 )
 from controllers.guards import (
-    All, Basin, Energy, HeldStill, Liftoff, PairsLanded, PastX, StrokeEnd, Timeout, Touchdown,
+    All, Basin, Energy, HeldStill, Liftoff, PairsLanded, PairsTouching, PastX, StrokeEnd, Timeout, Touchdown,
 )
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.predictions import TouchdownEq17
@@ -100,6 +100,8 @@ class LeapParams(TakeoffParams):
     td1_timeout_s: float = param(0.4, "settings")
     # DSS0 (departure): a short crouch before DSS.
     dss0_s: float = param(0.1, "settings")
+    dss0_touch_ticks: int = param(5, "settings", "DSS0 ends once both pairs have touched this many ticks in a row")
+    dss0_timeout_s: float = param(0.3, "settings")
     dss0_z_m: float = param(0.22, "settings", "body height target of the DSS0 crouch [m]")
     dss0_xd_mps: float = param(0.3, "settings")
     dss0_equal_legs: bool = param(True, "settings", "DSS0 targets the pitch at which both pairs are equally long "
@@ -316,7 +318,10 @@ class Leap(DeclaredBehavior):
             Transition("A1", "END", Timeout(p.a1_timeout_s, "a1_timeout")),
             Transition("TD1", "DSS0", PairsLanded()),
             Transition("TD1", "END", Timeout(p.td1_timeout_s, "td1_timeout")),
-            Transition("DSS0", "DSS", Timeout(p.dss0_s, "dss0_done")),
+            # DSS starts after the crouch with both pairs touching (a bounced pair would be pushed
+            # with as if it stood); dss0_timeout_s starts it anyway.
+            Transition("DSS0", "DSS", All(Timeout(p.dss0_s), PairsTouching(debounce=p.dss0_touch_ticks, all_toes=True), name="dss0_done")),
+            Transition("DSS0", "DSS", Timeout(p.dss0_timeout_s, "dss0_timeout")),
             Transition("DSS", "A2", Basin(lambda k: self.dss_targets(), *p.basin_eps(),
                                           aim_zd_mps=p.handover_aim_zd_mps, use_com=p.takeoff_on_com).named("G_DSS_A2"),
                        TouchdownEq17(self.postures_a2, self.plan.l1)),
