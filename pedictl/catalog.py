@@ -144,12 +144,12 @@ CASES: dict[str, Case] = {
         # Leap (section 4.3, Fig. 5): departures from the paper's numbers are documented in
         # docs/behaviors.md ("Leap") and recorded with every trial (params.departures).
         _leap("leap-low-box", "two sequential leaps onto the low box (L1 0.22 m): DSG 1.0 m/s, DSS (0.9, 1.8) m/s",
-              "low_box", xd_target_mps=1.0, zd_target_mps=1.9, phi_target_rad=0.2, zdd_target_mps2=14.0, mu=0.7,
+              "low_box", xd_target_mps=1.0, zd_target_mps=1.9, phi_target_rad=0.2, zdd_target_mps2=14.0, mu=0.6,
               standoff_m=0.60, dsg_pitch_ramp_start_s=0.09, dsg_pitch_ramp_radps=5.0, ssg_push=False,
               dss0_equal_legs=False, dss0_z_m=0.24, dss0_phi_max_rad=0.72,
               dss_xd_target_mps=0.9, dss_zd_target_mps=1.8, dss_zdd_target_mps2=18.0),
         _leap("leap-high-box", "two sequential leaps onto the high box (L1 0.32 m): DSG 1.0 m/s, DSS (1.1, 2.0) m/s",
-              "high_box", xd_target_mps=1.0, zd_target_mps=2.6, phi_target_rad=0.2, zdd_target_mps2=26.0, mu=0.7,
+              "high_box", xd_target_mps=1.0, zd_target_mps=2.6, phi_target_rad=0.2, zdd_target_mps2=26.0, mu=0.6,
               standoff_m=0.70, crouch_extension_m=0.10, dsg_pitch_ramp_start_s=0.09, dsg_pitch_ramp_radps=5.0,
               ssg_push=False, dss0_equal_legs=False,
               front_land_dx_m=0.14, front_hover_until_rear=True, rear_reach_r_m=0.26, dss0_z_m=0.30,

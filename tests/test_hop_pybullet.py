@@ -136,7 +136,9 @@ def test_catalog_targets_are_the_papers() -> None:
     t = {n: (c.params["xd_target_mps"], c.params["zd_target_mps"], c.params["phi_target_rad"]) for n, c in CASES.items()}
     assert t["hop-level"] == (0.65, 1.5, 0.0) and t["hop-pitch"] == (0.65, 1.5, 0.2)
     assert t["hop-steep"] == (0.65, 1.6, 0.2) and t["hop-high"] == (1.1, 2.0, 0.0)
-    assert all(c.params["mu"] == 0.5 for c in CASES.values())
+    # Hop and mount share the QP's friction bound 0.5; the leap needs 0.6 (docs/behaviors.md, Leap).
+    assert all(c.params["mu"] == 0.5 for n, c in CASES.items() if not n.startswith("leap-"))
+    assert all(c.params["mu"] == 0.6 for n, c in CASES.items() if n.startswith("leap-"))
 
 
 def test_two_kilohertz_physics_under_one_kilohertz_control() -> None:

@@ -421,9 +421,14 @@ def record_eq17(v: TrialView) -> None:
 DEPARTURES = [
     "start 0.60/0.70 m rear toe to face (paper 0.45 m): the crouched front knee stands 7-12 cm ahead "
     "of the hip and strikes the face from 0.45 m",
-    "DSS0, a 0.1 s crouch between the A1 landing and DSS (not in Fig. 5): it absorbs the ~-0.9 m/s "
-    "touchdown and gives DSS its stroke",
-    "DSG hands over on the front legs' stroke end as well as on guard (15), which never binds here",
+    "DSG hands over on the front legs' stroke end as well as on guard (15), which never binds here "
+    "(it needs 6.7 J/kg; DSG has ~2.8 J/kg when the front stroke ends)",
+    "SSG without the rear push when ssg_push is off (both cases): the push along the toe-COM line lies "
+    "outside the friction cone and pitches the body nose-down; SSG then ends on rear_liftoff, not guard (16)",
+    "DSG pitch target ramps (dsg_pitch_ramp_*) so that both pairs land together after A1",
+    "DSS0, a crouch between the A1 landing and DSS (not in Fig. 5): it absorbs the ~-0.9 m/s "
+    "touchdown and gives DSS its stroke; pitch capped (dss0_phi_max_rad) to keep the chassis off the corner",
+    "DSS zdd* 18 m/s^2 on the low box (16 ran one seed in five out of rear stroke)",
 ]
 
 __all__ = ["DEPARTURES", "Leap", "LeapParams", "REQUIRED_SEQUENCE", "record_eq17"]
