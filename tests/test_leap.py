@@ -194,3 +194,34 @@ def test_fig10_writes_a_png(tmp_path: Path) -> None:
     gids = {a.get_gid() for ax in fig.get_axes() for a in ax.patches + ax.lines if a.get_gid()}
     assert {"basin:DSG:com_xd", "basin:DSS:com_zd", "mode:DSG", "mode:SSG", "mode:A2"} <= gids
     assert sum(1 for g in gids if g.startswith("trace:")) == 8
+
+
+def test_pairs_touching_either_toe_or_all_toes() -> None:
+    from controllers.guards import PairsTouching
+
+    k = tick()
+    k.o.toe_contact = [True, True, False, False]  # FL and RL only
+    assert PairsTouching().fires(k) and not PairsTouching(all_toes=True).fires(k)
+    k.o.toe_contact = [True, True, True, True]
+    assert PairsTouching(all_toes=True).fires(k)
+
+
+def test_ledge_landing_is_the_first_contact_after_the_apex() -> None:
+    """The front toes brush the ledge just after lift-off (pitch still 0.6 rad): that is not the
+    landing; the first contact after the COM's apex is, and from there the body is upright."""
+    from controllers.criteria import LedgeLandsUpright, ledge_touchdown_tick
+
+    n = 600
+    t = np.arange(n) * 0.001
+    lift, brush, apex, land = 100, 110, 250, 400
+    touching = (t < lift * 1e-3) | ((t >= brush * 1e-3) & (t < (brush + 5) * 1e-3)) | (t >= land * 1e-3)
+    ch = {"t": t, "phi": np.where(t < land * 1e-3, 0.6, 0.2), "roll": np.zeros(n),
+          "com_zd": np.where(t < apex * 1e-3, 1.0, -1.0),
+          "ground_contact_links": np.zeros(n, np.int64), "object_contact_links": np.zeros(n, np.int64)}
+    for a in C.LEG_ABBREV:
+        ch[f"toe_ground.{a}"] = np.zeros(n, bool)
+        ch[f"toe_object.{a}"] = touching
+    trs = [TransitionRecord(0.099, "DSS", "A2", "G_DSS_A2", {})]
+    v = TrialView(Trajectory([Channel(k, "", x) for k, x in ch.items()]), trs, [], False, {})
+    assert ledge_touchdown_tick(v) == land
+    assert LedgeLandsUpright("DSS").check(v) == []
