@@ -333,3 +333,148 @@ class ObjectUndisturbed(Criterion):
         if turn.max() >= self.TURN_RAD:
             out.append(f"the object turned {math.degrees(turn.max()):.1f} deg (limit {math.degrees(self.TURN_RAD):.0f} deg)")
         return out
+
+
+# -- the leap onto a ledge (paper section 3.4) --------------------------------------------------
+
+
+class ToesOnLedgeAtEnd(Criterion):
+    """At the end all four toe tips touch the ledge's top: a tip contact with the object, the
+    tip within [-1, +2] cm of the top's height and between the near and far edges (true toe
+    positions, true object pose). ``height_m`` L1, ``length_m`` the box's length [m]."""
+
+    name = "toes_on_ledge_at_end"
+    BELOW_M = 0.01
+    ABOVE_M = 0.02
+
+    def __init__(self, height_m: float, length_m: float) -> None:
+        self.height_m, self.length_m = height_m, length_m
+
+    def check(self, v: TrialView) -> list[str]:
+        ox = float(v.get("obj_x")[-1])
+        bad = []
+        for j, a in enumerate(C.LEG_ABBREV):
+            z, x = float(v.get(f"toe_z.{a}")[-1]), float(v.get(f"toe_x.{a}")[-1]) - ox
+            on_top = (self.height_m - self.BELOW_M <= z <= self.height_m + self.ABOVE_M
+                      and abs(x) <= 0.5 * self.length_m)
+            if not (v.tips_object[j][-1] and on_top):
+                bad.append(f"{a} (z {z:.3f} m, x {x:+.3f} m from the centre)")
+        if bad:
+            return [f"at the end toe(s) not on the ledge's top: {', '.join(bad)}"]
+        return []
+
+
+class NoOverrun(Criterion):
+    """Over the whole trial the body's front (front hip and front end of the base, 0.165 m ahead
+    of the base origin) and every toe stay short of the ledge's far edge."""
+
+    name = "no_overrun"
+    BASE_HALF_LENGTH_M = 0.165
+
+    def __init__(self, length_m: float) -> None:
+        self.length_m = length_m
+
+    def check(self, v: TrialView) -> list[str]:
+        far = v.get("obj_x") + 0.5 * self.length_m
+        nose = v.get("x") + self.BASE_HALF_LENGTH_M * np.abs(np.cos(v.get("phi")))
+        toes = np.stack([v.get(f"toe_x.{a}") for a in C.LEG_ABBREV]).max(axis=0)
+        ahead = np.maximum(nose, toes) - far
+        v.metrics["far_edge_margin_m"] = float(-ahead.max())
+        if ahead.max() >= 0.0:
+            return [f"overran the ledge's far edge by {ahead.max() * 100:.1f} cm"]
+        return []
+
+
+class ModeSequence(Criterion):
+    """The recorded modes contain ``required`` in order (other modes may come between: a landing
+    mode, a declared pause). Records the sequence as metric ``mode_sequence_ok``."""
+
+    name = "mode_sequence"
+
+    def __init__(self, required: Sequence[str]) -> None:
+        self.required = list(required)
+
+    def thresholds(self) -> dict[str, Any]:
+        return {"REQUIRED": " -> ".join(self.required)}
+
+    def check(self, v: TrialView) -> list[str]:
+        visited = [v.transitions[0].src] if v.transitions else []
+        visited += [tr.dst for tr in v.transitions]
+        it = iter(visited)
+        missing = [m for m in self.required if m not in it]  # consumes: an in-order subsequence
+        v.metrics["mode_sequence_ok"] = float(not missing)
+        if missing:
+            return [f"mode sequence {' -> '.join(self.required)} not recorded (visited "
+                    f"{' -> '.join(visited)}; missing {', '.join(missing)})"]
+        return []
+
+
+def saturation_by_mode(v: TrialView, mode_names: Sequence[str], tol_nm: float = 0.01) -> dict[str, float]:
+    """Per mode: the fraction of its ticks with any motor at its torque limit, from the recorded
+    applied torques ``tau.*`` and the motor model's envelope at the recorded speed ``qd.*``
+    (robots.minitaur.motor.torque_bounds) [-]; ``tol_nm`` [N*m] below the bound counts."""
+    from robots.minitaur.motor import torque_bounds  # judge side only
+
+    motors = [n.replace("motor_", "").replace("_joint", "") for n in C.MOTOR_NAMES]
+    tau = np.stack([v.get(f"tau.{m}") for m in motors])
+    qd = np.stack([v.get(f"qd.{m}") for m in motors]).astype(float)
+    lo = np.empty_like(qd)
+    hi = np.empty_like(qd)
+    for idx in np.ndindex(qd.shape):
+        lo[idx], hi[idx] = torque_bounds(float(qd[idx]))
+    at_cap = ((tau >= hi - tol_nm) | (tau <= lo + tol_nm)).any(axis=0)
+    mode = v.get("mode").astype(int)
+    out = {}
+    for i, name in enumerate(mode_names):
+        sel = mode == i
+        if sel.any():
+            out[name] = float(at_cap[sel].mean())
+    return out
+
+
+def ledge_touchdown_tick(v: TrialView, after_mode: str = "DSS") -> int | None:
+    """The landing of the flight that follows ``after_mode``'s exit: the first tick anything of
+    the robot touches after the COM's apex (toes leaving a ledge may brush it just after lift-off,
+    and a ledge keeps them above the floor, so the floor-clearance test of :func:`touchdown_tick`
+    does not tell flight from stance there)."""
+    leave = v.transition(src=after_mode)
+    if leave is None:
+        return None
+    i_lift = v.liftoff_after(v.tick_of(leave.t_s))
+    if i_lift is None:
+        return None
+    i_apex = first(v.get("com_zd") < 0.0, i_lift)
+    return first(v.anything_touches, i_apex) if i_apex is not None else None
+
+
+class LedgeLandsUpright(LandsUpright):
+    """:class:`LandsUpright` from the landing on the ledge (:func:`ledge_touchdown_tick`)."""
+
+    def check(self, v: TrialView) -> list[str]:
+        i_td = ledge_touchdown_tick(v, self.takeoff_mode)
+        if i_td is None:
+            return ["no flight onto the ledge, or no touchdown after it"]
+        v.metrics["touchdown_t_s"] = float(v.t[i_td])
+        phi, roll = np.abs(v.get("phi")[i_td:]), np.abs(v.get("roll")[i_td:])
+        if phi.max() >= self.PITCH_RAD or roll.max() >= self.ROLL_RAD:
+            return [f"did not land upright (max |phi| {phi.max():.2f} rad, max |roll| {roll.max():.2f} rad)"]
+        return []
+
+
+class LedgeStillWithin(StillWithin):
+    """:class:`StillWithin` from the landing on the ledge (:func:`ledge_touchdown_tick`)."""
+
+    def check(self, v: TrialView) -> list[str]:
+        i_td = ledge_touchdown_tick(v, self.takeoff_mode)
+        if i_td is None:
+            return []  # LedgeLandsUpright names the missing touchdown
+        speed = np.sqrt(v.get("xd") ** 2 + v.get("yd") ** 2 + v.get("zd") ** 2)
+        moving = np.flatnonzero(speed[i_td:] >= self.SPEED_MPS)
+        i_still = i_td + (int(moving[-1]) + 1 if moving.size else 0)
+        if i_still >= v.n:
+            return [f"still moving at the end (speed {speed[-1]:.3f} m/s)"]
+        dt = float(v.t[i_still] - v.t[i_td])
+        v.metrics["still_after_touchdown_s"] = dt
+        if dt > self.WITHIN_S:
+            return [f"not still within {self.WITHIN_S:g} s of touchdown ({dt:.2f} s)"]
+        return []
