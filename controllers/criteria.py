@@ -240,15 +240,19 @@ def touchdown_tick(v: TrialView, after_mode: str) -> int | None:
     return first(v.anything_touches, i_clear) if i_clear is not None else None
 
 
-class LandsUpright(Criterion):
+class _AfterTakeoff(Criterion):
+    """A criterion on what follows the flight after ``takeoff_mode``."""
+
+    def __init__(self, takeoff_mode: str = "DSG") -> None:
+        self.takeoff_mode = takeoff_mode
+
+
+class LandsUpright(_AfterTakeoff):
     """From touchdown to the end |phi| < 0.5 rad and |roll| < 0.3 rad."""
 
     name = "lands_upright"
     PITCH_RAD = 0.5
     ROLL_RAD = 0.3
-
-    def __init__(self, takeoff_mode: str = "DSG") -> None:
-        self.takeoff_mode = takeoff_mode
 
     def check(self, v: TrialView) -> list[str]:
         i_td = touchdown_tick(v, self.takeoff_mode)
@@ -265,15 +269,12 @@ class LandsUpright(Criterion):
         return []
 
 
-class StillWithin(Criterion):
+class StillWithin(_AfterTakeoff):
     """The body is still (speed < 0.05 m/s, staying so to the end) within 2 s of touchdown."""
 
     name = "still_within"
     SPEED_MPS = 0.05
     WITHIN_S = 2.0
-
-    def __init__(self, takeoff_mode: str = "DSG") -> None:
-        self.takeoff_mode = takeoff_mode
 
     def check(self, v: TrialView) -> list[str]:
         i_td = touchdown_tick(v, self.takeoff_mode)

@@ -37,7 +37,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from controllers.behaviors.base import DeclaredBehavior, param
-from controllers.behaviors.takeoff import CROUCH_GAINS, TakeoffParams, start_draws
+from controllers.behaviors.takeoff import CROUCH_GAINS, TakeoffParams, object_scene
 from controllers.commands import FRONT_LEGS, REAR_LEGS
 from controllers.criteria import (
     Criterion, LedgeLandsUpright, LedgeStillWithin, ModeSequence, NoOverrun, OnlyToeTipsTouch, TakeoffInBasin,
@@ -51,7 +51,7 @@ from controllers.predictions import TouchdownEq17
 from controllers.templates.floating_torso import FloatingTorso
 from controllers.templates.leap import AimToes, Carry, RearPush, StanceVelPD, clamp, world_angle_to
 from controllers.templates.stance import HoldPosture, StanceGains, StancePD
-from robots.backend import Scene, SceneObject
+from robots.backend import Scene
 from robots.minitaur import constants as C
 
 G = C.GRAVITY_MPS2
@@ -364,21 +364,10 @@ class Leap(DeclaredBehavior):
 
     # -- episode -------------------------------------------------------------------------------
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
-        p = self.p
-        draws = start_draws(p, rng)
-        obj = SceneObject(self.spec, self.object_x_nominal())
-        ground_mu = p.ground_friction
-        if p.randomize:
-            dx = float(rng.uniform(-p.rand_object_dx_m, p.rand_object_dx_m))
-            ground_mu = float(rng.uniform(p.rand_friction_lo, p.rand_friction_hi))
-            obj_mu = float(rng.uniform(p.rand_friction_lo, p.rand_friction_hi))
-            obj = SceneObject(self.spec, obj.x_m + dx, lateral_friction=obj_mu)
-            draws.update(object_dx_m=dx, ground_friction=ground_mu, object_friction=obj_mu)
-        err = float(rng.uniform(-p.sense_error_m, p.sense_error_m))
-        draws["object_sense_error_m"] = err
-        self._edge_sensed = obj.x_m + err + self.spec.near_edge_x_m
-        start = {k: draws[k] for k in ("start_x_m", "start_pitch_rad", "start_yaw_rad", "start_extension_m")}
-        return Scene(ground_friction=ground_mu, objects=[obj], start_leg_angle_rad=p.start_leg_angle_rad, **start), draws
+        scene, draws, x_sensed = object_scene(self.p, self.spec, self.object_x_nominal(), rng, movable=False,
+                                              start_leg_angle_rad=self.p.start_leg_angle_rad)
+        self._edge_sensed = x_sensed + self.spec.near_edge_x_m
+        return scene, draws
 
     def reset(self, obs: Any) -> None:
         self.plan.edge_x = self._edge_sensed

@@ -34,7 +34,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from controllers.behaviors.base import DeclaredBehavior, param
-from controllers.behaviors.takeoff import BASIN_KEYS, TakeoffParams, start_draws, takeoff_fragment
+from controllers.behaviors.takeoff import BASIN_KEYS, TakeoffParams, object_scene, takeoff_fragment
 from controllers.commands import FRONT_LEGS, REAR_LEGS
 from controllers.criteria import (
     Criterion, ObjectUndisturbed, OnlyToeTipsTouch, RollUpright, TakeoffInBasin, TrialView, first, object_shift,
@@ -48,7 +48,7 @@ from controllers.templates.pregrasp_cage import (
 )
 from controllers.templates.stance import HoldPosture, ReleaseLegs, StanceGains, StancePD
 from controllers.touchdowns import record_touchdown_predictions
-from robots.backend import Scene, SceneObject
+from robots.backend import Scene
 from robots.minitaur import constants as C
 
 G = C.GRAVITY_MPS2
@@ -274,22 +274,8 @@ class Mount(DeclaredBehavior):
 
     # -- episode ---------------------------------------------------------------------------------
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
-        p = self.p
-        draws = start_draws(p, rng)
-        obj = SceneObject(self.spec, self.object_x_nominal())
-        ground_mu = p.ground_friction
-        if p.randomize:
-            dx = float(rng.uniform(-p.rand_object_dx_m, p.rand_object_dx_m))
-            ground_mu = float(rng.uniform(p.rand_friction_lo, p.rand_friction_hi))
-            obj_mu = float(rng.uniform(p.rand_friction_lo, p.rand_friction_hi))
-            mass = float(rng.uniform(1.0 - p.rand_mass_frac, 1.0 + p.rand_mass_frac))
-            obj = SceneObject(self.spec, obj.x_m + dx, mass_scale=mass, lateral_friction=obj_mu)
-            draws.update(object_dx_m=dx, ground_friction=ground_mu, object_friction=obj_mu, object_mass_scale=mass)
-        err = float(rng.uniform(-p.sense_error_m, p.sense_error_m))
-        draws["object_sense_error_m"] = err
-        self._obj_x_sensed = obj.x_m + err
-        start = {k: draws[k] for k in ("start_x_m", "start_pitch_rad", "start_yaw_rad", "start_extension_m")}
-        return Scene(ground_friction=ground_mu, objects=[obj], **start), draws
+        scene, draws, self._obj_x_sensed = object_scene(self.p, self.spec, self.object_x_nominal(), rng)
+        return scene, draws
 
     def reset(self, obs: Any) -> None:
         self.obj_x = self._obj_x_sensed

@@ -23,6 +23,7 @@ from controllers.guards import Basin, Liftoff, StrokeEnd, Timeout
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.templates.floating_torso import FloatingTorso, FTGains
 from controllers.templates.stance import StanceGains, StancePD
+from robots.backend import Scene, SceneObject
 
 CROUCH_GAINS = StanceGains(kz=200.0, dz=30.0, kx=0.0, dx=20.0, kphi=900.0, dphi=60.0)
 
@@ -80,6 +81,33 @@ def start_draws(p: TakeoffParams, rng: np.random.Generator) -> dict[str, float]:
         "start_yaw_rad": float(rng.uniform(-p.perturb_yaw_rad, p.perturb_yaw_rad)),
         "start_extension_m": p.crouch_extension_m + float(rng.uniform(-p.perturb_extension_m, p.perturb_extension_m)),
     }
+
+
+def object_scene(p: Any, spec: Any, x_nominal_m: float, rng: np.random.Generator, movable: bool = True,
+                 **scene_kw: Any) -> tuple[Scene, dict[str, float], float]:
+    """A trial's world with one object: the start perturbation, and with ``p.randomize`` the
+    object's placement (+-rand_object_dx_m), ground and object friction and (``movable``) mass,
+    drawn in that order; then the controller's sensing error of the placement.
+
+    Returns the scene, the draws (recorded) and the object's *sensed* x [m], which the controller
+    plans with (it never knows the friction or the mass)."""
+    draws = start_draws(p, rng)
+    obj = SceneObject(spec, x_nominal_m)
+    ground_mu = p.ground_friction
+    if p.randomize:
+        dx = float(rng.uniform(-p.rand_object_dx_m, p.rand_object_dx_m))
+        ground_mu = float(rng.uniform(p.rand_friction_lo, p.rand_friction_hi))
+        obj_mu = float(rng.uniform(p.rand_friction_lo, p.rand_friction_hi))
+        draws.update(object_dx_m=dx, ground_friction=ground_mu, object_friction=obj_mu)
+        mass = 1.0
+        if movable:
+            mass = float(rng.uniform(1.0 - p.rand_mass_frac, 1.0 + p.rand_mass_frac))
+            draws["object_mass_scale"] = mass
+        obj = SceneObject(spec, obj.x_m + dx, mass_scale=mass, lateral_friction=obj_mu)
+    err = float(rng.uniform(-p.sense_error_m, p.sense_error_m))
+    draws["object_sense_error_m"] = err
+    start = {k: draws[k] for k in ("start_x_m", "start_pitch_rad", "start_yaw_rad", "start_extension_m")}
+    return Scene(ground_friction=ground_mu, objects=[obj], **start, **scene_kw), draws, obj.x_m + err
 
 
 class _EntryHeight:
