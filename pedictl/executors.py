@@ -65,18 +65,18 @@ def _mp_context() -> Any:
 
 
 def _terminate(pool: cf.ProcessPoolExecutor) -> None:
-    """Stop the pool now: kill its workers, then let its manager thread see them gone and end.
-    (Shutting down without waiting first left that thread blocked on the dead workers' pipe,
-    and the interpreter waited for it forever at exit.)"""
+    """Stop the pool: cancel what is queued and let each worker finish the trial it is running
+    (at most one each), so no worker dies half-way through sending a result. A worker killed
+    mid-send left the pool's manager thread blocked on the pipe, and the interpreter waited for
+    that thread forever at exit. A second interrupt while waiting kills the workers."""
     procs = list(getattr(pool, "_processes", {}).values())
-    for p in procs:
-        with contextlib.suppress(Exception):
-            p.terminate()
-    for p in procs:
-        with contextlib.suppress(Exception):
-            p.join(timeout=5)
-    with contextlib.suppress(Exception):
+    try:
         pool.shutdown(wait=True, cancel_futures=True)
+    except BaseException:
+        for p in procs:
+            with contextlib.suppress(Exception):
+                p.terminate()
+        raise
 
 
 def run_pool(tasks: Sequence[Any], commit: Commit, jobs: int) -> None:
@@ -122,10 +122,7 @@ def run_pool(tasks: Sequence[Any], commit: Commit, jobs: int) -> None:
             _terminate(pool)
             raise
         pending = [t for t in pending if id(t) not in finished]
-        if pending:  # a worker died: the pool is broken
-            _terminate(pool)
-        else:
-            pool.shutdown(wait=True)
+        _terminate(pool)
         if pending:
             restarts += 1
             if restarts > MAX_POOL_RESTARTS:
