@@ -227,6 +227,7 @@ def _sim_vs_emulator(tmp_path, case: str, n: int) -> dict:
     return out
 
 
+@pytest.mark.slow
 def test_sim_against_the_emulated_robot_with_mismatch(tmp_path):
     """Two hop-level trials per side (a loaded machine can stall the emulated link into an error
     trial, which compare leaves out): compare runs and its timing matches the exported CSVs."""

@@ -23,6 +23,7 @@ host to +-3.5 N*m (the robot clamps again). ``apply`` returns the clamped torque
 from __future__ import annotations
 
 import collections
+import gc
 import math
 import random
 import select
@@ -364,8 +365,8 @@ class HardwareBackend(Backend):
                            f"(is the robot bridge or `pedictl emulate-robot` running?)")
 
     def reset(self, scene: Scene) -> Observation:
-        if self.armed:
-            self._stop_robot()
+        if self.armed or getattr(self, "_gc_paused", False):
+            self._stop_robot()  # also resumes the collector a failed arm left paused
         self._latched = None
         self._clear_trial()
         self._hello()
@@ -384,6 +385,12 @@ class HardwareBackend(Backend):
             raise BackendError("robot latched off in a fresh session: " + self._fault_text())
         if not self._ask("Arm the motors (torque on)?"):
             raise OperatorStop("arming not confirmed (pass --yes to arm without asking)")
+        # While armed the loop must not stall: a collector pause of tens of ms (a large heap, as
+        # in a long test session) trips the robot's 20 ms watchdog. Collect before arming.
+        gc.collect()
+        if gc.isenabled():
+            gc.disable()
+            self._gc_paused = True
         status, text = self._request(MsgType.ARM, b"", 1.0, "arm")
         if status:
             raise BackendError(f"robot refused to arm: {text}")
@@ -425,6 +432,9 @@ class HardwareBackend(Backend):
     def _stop_robot(self) -> None:
         """Damping, then motors off: DISARM (the robot damps for its disarm time, then turns
         the motors off), sent three times against loss; the watchdog covers the rest."""
+        if getattr(self, "_gc_paused", False):
+            gc.enable()
+            self._gc_paused = False
         if not self.session:
             return
         self._ctl_seq += 1
