@@ -241,10 +241,16 @@ def touchdown_tick(v: TrialView, after_mode: str) -> int | None:
 
 
 class _AfterTakeoff(Criterion):
-    """A criterion on what follows the flight after ``takeoff_mode``."""
+    """A criterion on what follows the flight after ``takeoff_mode``; subclasses choose which
+    touchdown it is judged from by overriding :meth:`touchdown`."""
+
+    no_touchdown = "no flight with every toe clear of the ground, or no touchdown after it"
 
     def __init__(self, takeoff_mode: str = "DSG") -> None:
         self.takeoff_mode = takeoff_mode
+
+    def touchdown(self, v: TrialView) -> int | None:
+        return touchdown_tick(v, self.takeoff_mode)
 
 
 class LandsUpright(_AfterTakeoff):
@@ -255,9 +261,9 @@ class LandsUpright(_AfterTakeoff):
     ROLL_RAD = 0.3
 
     def check(self, v: TrialView) -> list[str]:
-        i_td = touchdown_tick(v, self.takeoff_mode)
+        i_td = self.touchdown(v)
         if i_td is None:
-            return ["no flight with every toe clear of the ground, or no touchdown after it"]
+            return [self.no_touchdown]
         v.metrics["touchdown_t_s"] = float(v.t[i_td])
         lift = v.transition(src=self.takeoff_mode)
         i_lift = v.liftoff_after(v.tick_of(lift.t_s)) if lift else None
@@ -277,7 +283,7 @@ class StillWithin(_AfterTakeoff):
     WITHIN_S = 2.0
 
     def check(self, v: TrialView) -> list[str]:
-        i_td = touchdown_tick(v, self.takeoff_mode)
+        i_td = self.touchdown(v)
         if i_td is None:
             return []  # LandsUpright names the missing touchdown
         speed = np.sqrt(v.get("xd") ** 2 + v.get("yd") ** 2 + v.get("zd") ** 2)
@@ -451,31 +457,14 @@ def ledge_touchdown_tick(v: TrialView, after_mode: str = "DSS") -> int | None:
 class LedgeLandsUpright(LandsUpright):
     """:class:`LandsUpright` from the landing on the ledge (:func:`ledge_touchdown_tick`)."""
 
-    def check(self, v: TrialView) -> list[str]:
-        i_td = ledge_touchdown_tick(v, self.takeoff_mode)
-        if i_td is None:
-            return ["no flight onto the ledge, or no touchdown after it"]
-        v.metrics["touchdown_t_s"] = float(v.t[i_td])
-        phi, roll = np.abs(v.get("phi")[i_td:]), np.abs(v.get("roll")[i_td:])
-        if phi.max() >= self.PITCH_RAD or roll.max() >= self.ROLL_RAD:
-            return [f"did not land upright (max |phi| {phi.max():.2f} rad, max |roll| {roll.max():.2f} rad)"]
-        return []
+    no_touchdown = "no flight onto the ledge, or no touchdown after it"
+
+    def touchdown(self, v: TrialView) -> int | None:
+        return ledge_touchdown_tick(v, self.takeoff_mode)
 
 
 class LedgeStillWithin(StillWithin):
     """:class:`StillWithin` from the landing on the ledge (:func:`ledge_touchdown_tick`)."""
 
-    def check(self, v: TrialView) -> list[str]:
-        i_td = ledge_touchdown_tick(v, self.takeoff_mode)
-        if i_td is None:
-            return []  # LedgeLandsUpright names the missing touchdown
-        speed = np.sqrt(v.get("xd") ** 2 + v.get("yd") ** 2 + v.get("zd") ** 2)
-        moving = np.flatnonzero(speed[i_td:] >= self.SPEED_MPS)
-        i_still = i_td + (int(moving[-1]) + 1 if moving.size else 0)
-        if i_still >= v.n:
-            return [f"still moving at the end (speed {speed[-1]:.3f} m/s)"]
-        dt = float(v.t[i_still] - v.t[i_td])
-        v.metrics["still_after_touchdown_s"] = dt
-        if dt > self.WITHIN_S:
-            return [f"not still within {self.WITHIN_S:g} s of touchdown ({dt:.2f} s)"]
-        return []
+    def touchdown(self, v: TrialView) -> int | None:
+        return ledge_touchdown_tick(v, self.takeoff_mode)
