@@ -350,14 +350,27 @@ def _print_detail(console: Console, d: TrialDetail) -> None:
             t.add_row(_t(name), _t(json.dumps(_jsonable(value))))
         console.print(t)
 
+    task = len(d.segments) > 1
+    if task:
+        t = Table(title="segments (behaviors of the task, each judged on its own span)", title_justify="left")
+        for col, just in [("#", "right"), ("behavior", "left"), ("outcome", "left"), ("t0 [s]", "right"),
+                          ("t1 [s]", "right"), ("transitions", "right"), ("reason", "left")]:
+            t.add_column(_t(col), justify=just)  # type: ignore[arg-type]
+        for i, sg in enumerate(d.segments):
+            t.add_row(str(i), _t(sg.name), _outcome(sg.outcome), _num(sg.t0_s, "{:.4f}"),
+                      _num(sg.t1_s, "{:.4f}"), str(len(sg.transitions)), _t(sg.reason or "—"))
+        console.print(t)
+
     if d.transitions:
         t = Table(title="transitions", title_justify="left")
-        for col, just in [("#", "right"), ("t [s]", "right"), ("from", "left"), ("to", "left"),
-                          ("guard", "left"), ("state", "left")]:
+        cols = [("#", "right"), ("t [s]", "right")] + ([("segment", "left")] if task else [])
+        for col, just in cols + [("from", "left"), ("to", "left"), ("guard", "left"), ("state", "left")]:
             t.add_column(_t(col), justify=just)  # type: ignore[arg-type]
+        owner = {id(tr): sg.name for sg in d.segments for tr in sg.transitions}
         for i, tr in enumerate(d.transitions):
             state = ", ".join(f"{k}={_num(v, '{:.4g}')}" for k, v in tr.state.items())
-            t.add_row(str(i), f"{tr.t_s:.4f}", _t(tr.src), _t(tr.dst), _t(tr.guard), _t(state))
+            seg = [_t(owner.get(id(tr), "?"))] if task else []
+            t.add_row(str(i), f"{tr.t_s:.4f}", *seg, _t(tr.src), _t(tr.dst), _t(tr.guard), _t(state))
         console.print(t)
 
     if d.predictions:
@@ -389,10 +402,11 @@ def report_command(
     case: str | None, backend: str | None, run_id: int | None, min_success: float | None,
     as_json: bool, db: str, fmt: str | None = None, by: tuple[str, ...] = (),
 ) -> None:
-    """Success rate per (case, backend) with 95 % Wilson intervals.
+    """Success rate per (case, segment, backend, configuration) with 95 % Wilson intervals.
 
     Error trials (harness failures) are counted but left out of the rate; truncated trials
-    count as not successful.
+    count as not successful. Trials with other objects or --set values are other rows; a task
+    has a row for the whole and one per behavior segment.
     """
     if fmt is not None:  # per-group rows with key metrics: pedictl/report_formats.py
         from pedictl.report_formats import report_cli
@@ -416,7 +430,7 @@ def report_command(
             "duplicates_ignored": duplicates,
             "unfinished_runs": unfinished,
             "min_success": min_success,
-            "below_min_success": [f"{g.case}/{g.backend}" for g in failing],
+            "below_min_success": [g.label for g in failing],
         })
     else:
         _print_report(_console(), groups, db)
@@ -438,7 +452,7 @@ def report_command(
         raise click.ClickException(
             f"success rate below {min_success:g} in {len(failing)} group(s): "
             + "; ".join(
-                f"{g.case}/{g.backend} "
+                f"{g.label} "
                 + (f"{g.rate:.3f} ({g.successes}/{g.n})" if g.rate is not None
                    else "no judged trials")
                 for g in failing
@@ -450,18 +464,21 @@ def _print_report(console: Console, groups: list[report_lib.GroupStats], db: str
     if not groups:
         console.print("No trials match.")
         return
-    table = Table(title=_t(f"Success rates in {db} (errors excluded from n; each trial key once)"),
-                  title_justify="left")
-    for col, just in [("case", "left"), ("backend", "left"), ("n", "right"),
-                      ("success", "right"), ("failure", "right"), ("truncated", "right"),
-                      ("error", "right"), ("rate", "right"), ("95% CI", "right")]:
+    table = Table(title=_t(f"Success rates in {db} (errors excluded from n; each trial key once; "
+                           f"different configurations never pooled)"), title_justify="left")
+    tasks = any(g.segment == "task" or g.not_reached for g in groups)
+    cols = [("case", "left"), ("segment", "left"), ("backend", "left"), ("variant", "left"), ("n", "right"),
+            ("success", "right"), ("failure", "right"), ("truncated", "right"), ("error", "right")]
+    cols += [("not reached", "right")] if tasks else []
+    cols += [("rate", "right"), ("95% CI", "right")]
+    for col, just in cols:
         table.add_column(_t(col), justify=just)  # type: ignore[arg-type]
     for g in groups:
-        table.add_row(
-            _t(g.case), _t(g.backend), str(g.n), str(g.successes), str(g.failures),
-            str(g.truncated), str(g.errors), _num(g.rate, "{:.3f}"),
-            _t(f"[{g.lower:.3f}, {g.upper:.3f}]"),
-        )
+        row = [_t(g.case), _t(g.segment), _t(g.backend), _t(g.variant), str(g.n), str(g.successes),
+               str(g.failures), str(g.truncated), str(g.errors)]
+        row += [str(g.not_reached)] if tasks else []
+        row += [_num(g.rate, "{:.3f}"), _t(f"[{g.lower:.3f}, {g.upper:.3f}]")]
+        table.add_row(*row)
     console.print(table)
 
 

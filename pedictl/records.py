@@ -15,6 +15,7 @@ from controllers.records import (  # noqa: F401  (re-exported)
     Channel,
     Outcome,
     PredictionRecord,
+    SegmentRecord,
     Trajectory,
     TransitionRecord,
 )
@@ -40,6 +41,9 @@ class TrialRecord:
     metrics: named scalars (SI units in the name or documented by the behavior), e.g.
         "takeoff_err_xd_mps", "touchdown_pred_err_m", "peak_torque_frac", "tick_p50_us".
     params: what the trial was run with (targets, perturbations, object parameters, ...).
+    segments: a task's behavior segments; their metrics are also in ``metrics``, prefixed by
+        the segment's name ("dismount.front_hip_peak_m"), and their transitions and
+        predictions are those of ``transitions`` / ``predictions``, in order.
     """
 
     case: str
@@ -56,6 +60,9 @@ class TrialRecord:
     transitions: list[TransitionRecord]
     predictions: list[PredictionRecord]
     trajectory: Trajectory | None
+    # A task's behaviors, each judged on its own span (:class:`SegmentRecord`); empty for a
+    # single behavior, which the store keeps as one segment spanning the whole trial.
+    segments: list[SegmentRecord] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass

@@ -1,4 +1,17 @@
-"""Success rates per (case, backend) with 95 % Wilson score intervals.
+"""Success rates per (case, segment, backend, configuration) with 95 % Wilson score intervals.
+
+Which trials are pooled
+-----------------------
+Only trials of the same experiment: the same case, behavior segment, backend and
+configuration -- the trial's configuration hash covers the resolved parameters (``--set``
+values), the object's content (``--object-file``), the backend's settings and the trial
+settings. Trials of the same case with another object or other overrides are another row,
+labelled by what differs (``variant``).
+
+A task (behaviors chained in one world, e.g. ``mount -> dismount``) has a row for the task
+as a whole (segment ``task``) and one for each of its behaviors, each judged on its own
+segment; a behavior not reached (an earlier one failed) is counted as ``not reached`` and
+left out of that behavior's n.
 
 Which trials count
 ------------------
@@ -27,7 +40,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from pathlib import PurePath
+from typing import Any, Iterable
 
 from pedictl.records import Outcome
 from pedictl.store import Store
@@ -56,10 +70,12 @@ def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, flo
 
 @dataclasses.dataclass
 class GroupStats:
-    """Outcome counts and success rate of one (case, backend) group.
+    """Outcome counts and success rate of one (case, segment, backend, configuration) group.
 
-    n: judged trials (successes + failures + truncated; errors excluded).
+    n: judged trials (successes + failures + truncated; errors and not-reached excluded).
     rate: successes / n, or None when n == 0. lower / upper: 95 % Wilson bounds.
+    segment: the behavior (or ``task`` for a task as a whole); config_hash: the configuration;
+    variant: what it changes from the case's defaults, in words ("-" for nothing).
     """
 
     case: str
@@ -74,14 +90,26 @@ class GroupStats:
     upper: float
     duplicates: int = 0  # trials not counted: an earlier trial had the same key
     unfinished_runs: list[int] = dataclasses.field(default_factory=list)
+    segment: str = ""
+    config_hash: str | None = None
+    variant: str = "-"
+    not_reached: int = 0
+
+    @property
+    def label(self) -> str:
+        """case/segment/backend[/variant], for messages."""
+        parts = [self.case] + ([self.segment] if self.segment and self.segment != self.case else [])
+        parts.append(self.backend)
+        return "/".join(parts + ([self.variant] if self.variant != "-" else []))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
 def group_stats(case: str, backend: str, counts: dict[Outcome, int], duplicates: int = 0,
-                unfinished_runs: list[int] | None = None) -> GroupStats:
-    """Build the stats of one group from its per-outcome (distinct) trial counts."""
+                unfinished_runs: list[int] | None = None, **group: Any) -> GroupStats:
+    """Build the stats of one group from its per-outcome (distinct) trial counts; ``group``:
+    segment, config_hash, variant, not_reached."""
     k = counts.get(Outcome.SUCCESS, 0)
     f = counts.get(Outcome.FAILURE, 0)
     t = counts.get(Outcome.TRUNCATED, 0)
@@ -89,17 +117,50 @@ def group_stats(case: str, backend: str, counts: dict[Outcome, int], duplicates:
     n = k + f + t
     lower, upper = wilson_interval(k, n)
     return GroupStats(case, backend, n, k, f, t, e, k / n if n else None, lower, upper,
-                      duplicates, list(unfinished_runs or []))
+                      duplicates, list(unfinished_runs or []), **group)
+
+
+def variant_labels(runs: Iterable[Any]) -> dict[str, str]:
+    """Configuration hash -> what that configuration changes, in words: the ``--set`` values
+    and the object (a file by name and content hash), from the runs' recorded cells."""
+    out: dict[str, str] = {}
+    for r in runs:
+        cfg = r.config or {}
+        cells = cfg.get("cells") or []
+        if not cells:  # a run recorded before campaigns had cells
+            ov = cfg.get("overrides") or {}
+            out.setdefault(r.config_hash, ",".join(f"{k}={v}" for k, v in sorted(ov.items())) or "-")
+            continue
+        for c in cells:
+            parts = [f"{k}={v}" for k, v in sorted((c.get("overrides_text") or c.get("overrides") or {}).items())]
+            obj = c.get("object") or {}
+            src = str(obj.get("source") or "")
+            if "/" in src or src.endswith(".toml"):  # a user's file: its name and content
+                parts.append(f"object={PurePath(src).name}@{str(obj.get('sha256', ''))[:8]}")
+            h = c.get("trial_config_hash")
+            if h:
+                out.setdefault(h, ",".join(parts) or "-")
+    return out
 
 
 def success_table(
     store: Store, case: str | None = None, backend: str | None = None, run_id: int | None = None
 ) -> list[GroupStats]:
-    """Success statistics per (case, backend) over the trials matching the filters, sorted by
-    case then backend, each trial key counted once. Error trials are counted but excluded
-    from the rate (module docstring)."""
-    return [group_stats(u.case, u.backend, u.counts, u.duplicates, u.unfinished_runs)
-            for u in store.count_unique(case=case, backend=backend, run_id=run_id)]
+    """Success statistics per (case, segment, backend, configuration) over the trials matching
+    the filters, each trial key counted once (module docstring). Two configurations that read
+    alike (e.g. another version of the backend) are told apart by their hash's head."""
+    labels = variant_labels(store.list_runs())
+    groups = [group_stats(u.case, u.backend, u.counts, u.duplicates, u.unfinished_runs,
+                          segment=u.segment, config_hash=u.config_hash,
+                          variant=labels.get(u.config_hash or "", "-"), not_reached=u.not_reached)
+              for u in store.count_unique(case=case, backend=backend, run_id=run_id)]
+    hashes: dict[tuple[str, str, str], set[str | None]] = {}
+    for g in groups:
+        hashes.setdefault((g.case, g.backend, g.variant), set()).add(g.config_hash)
+    for g in groups:
+        if len(hashes[(g.case, g.backend, g.variant)]) > 1:
+            g.variant = f"{g.variant} #{(g.config_hash or '?')[:8]}"
+    return groups
 
 
 def below_threshold(groups: list[GroupStats], min_success: float) -> list[GroupStats]:

@@ -1,7 +1,8 @@
 """``pedictl report --format table|json|csv|md``: success and key metrics per group of trials.
 
-A row is one group: by default (case, behavior segment, backend, the run's overrides) — trials
-run with different objects or ``--set`` values are never pooled. ``--by`` picks other keys
+A row is one group: by default (case, behavior segment, backend, configuration) — trials run
+with different objects or ``--set`` values are never pooled (the ``overrides`` key is the
+configuration, labelled by what it changes). Each trial key is counted once. ``--by`` picks other keys
 (case, segment, backend, overrides, run). Each row has n (judged trials: errors excluded, as
 in :mod:`pedictl.report`), successes, the rate with its 95 % Wilson interval, and the median
 of each key metric over the group's trials that recorded it (units in the metric's name):
@@ -12,8 +13,10 @@ of each key metric over the group's trials that recorded it (units in the metric
 - saturation: ``peak_torque_frac`` and ``qp_clipped_frac`` (QP ticks whose force was
   clipped, of the ticks the QP ran), and any metric whose name holds ``saturation``.
 
-The behavior segment is the trial's ``params.behavior`` (a task of chained behaviors would
-name its segments there; each case is one segment today).
+The behavior segment is the behavior a trial ran; a task (behaviors chained in one world) has
+a row for the task as a whole (``task``) and one per behavior, whose medians are of that
+behavior's own metrics (stored with its name as prefix). A behavior not reached (an earlier one
+failed) is left out of its row's n.
 """
 
 from __future__ import annotations
@@ -65,11 +68,6 @@ class ReportRow:
         return dataclasses.asdict(self)
 
 
-def _overrides_text(config: dict[str, Any]) -> str:
-    ov = (config or {}).get("overrides") or {}
-    return ",".join(f"{k}={v}" for k, v in sorted(ov.items())) or "-"
-
-
 def report_rows(store: "Store", case: str | None = None, backend: str | None = None,
                 run_id: int | None = None, by: Sequence[str] = DEFAULT_BY) -> list[ReportRow]:
     """The report's rows, sorted by their group keys."""
@@ -79,27 +77,47 @@ def report_rows(store: "Store", case: str | None = None, backend: str | None = N
     bad = [k for k in by if k not in GROUP_KEYS]
     if bad or not by:
         raise ValueError(f"--by takes {', '.join(GROUP_KEYS)}; got {', '.join(bad) or 'nothing'}")
-    runs = {r.id: r for r in store.list_runs()}
-    trials = store.list_trials(case=case, backend=backend, run_id=run_id, metrics=_NEEDED)
-    segments: dict[int, str] = {}
-    groups: dict[tuple[str, ...], list[Any]] = {}
+    from pedictl.report import variant_labels
+    from pedictl.store import trial_groups
+
+    runs = store.list_runs()
+    labels = variant_labels(runs)
+    segs = store.segment_outcomes(case=case, backend=backend, run_id=run_id)
+    names = sorted({n for ss in segs.values() if len(ss) > 1 for n, _ in ss})
+    needed = list(_NEEDED) + [f"{n}.{m}" for n in names for m in _NEEDED]
+    trials = store.list_trials(case=case, backend=backend, run_id=run_id, metrics=needed)
+    hashes: dict[str, set[str | None]] = {}
     for t in trials:
-        if t.run_id not in segments:  # one detail per run: the segment is fixed by the case
-            segments[t.run_id] = str((store.get_trial(t.id).params or {}).get("behavior", t.case))
-        values = {"case": t.case, "segment": segments[t.run_id], "backend": t.backend,
-                  "overrides": _overrides_text(runs[t.run_id].config), "run": str(t.run_id)}
-        groups.setdefault(tuple(values[k] for k in by), []).append(t)
+        hashes.setdefault(labels.get(t.config_hash or "", "-"), set()).add(t.config_hash)
+
+    def variant(h: str | None) -> str:
+        label = labels.get(h or "", "-")
+        return f"{label} #{(h or '?')[:8]}" if len(hashes[label]) > 1 else label
+
+    groups: dict[tuple[str, ...], list[Any]] = {}
+    seen: set[tuple[Any, ...]] = set()
+    for t in trials:
+        if (t.case, t.backend, t.config_hash, t.seed, t.idx) in seen:
+            continue  # the same trial key again: counted once
+        seen.add((t.case, t.backend, t.config_hash, t.seed, t.idx))
+        own = segs.get(t.id, [])
+        for seg, outcome in trial_groups(t.case, t.outcome.value, own):
+            prefix = f"{seg}." if len(own) > 1 and seg != "task" else ""
+            m = {k[len(prefix):]: v for k, v in t.metrics.items() if k.startswith(prefix)} if prefix else t.metrics
+            values = {"case": t.case, "segment": seg, "backend": t.backend,
+                      "overrides": variant(t.config_hash), "run": str(t.run_id)}
+            groups.setdefault(tuple(values[k] for k in by), []).append((outcome, m))
     rows = []
     for key, ts in sorted(groups.items()):
-        count = {o: sum(t.outcome is o for t in ts) for o in Outcome}
+        count = {o: sum(oc == o.value for oc, _ in ts) for o in Outcome}
         k, n = count[Outcome.SUCCESS], count[Outcome.SUCCESS] + count[Outcome.FAILURE] + count[Outcome.TRUNCATED]
         lo, hi = wilson_interval(k, n)
         med: dict[str, float] = {}
-        names = list(KEY_METRICS) + sorted({m for t in ts for m in t.metrics if "saturation" in m})
+        names = list(KEY_METRICS) + sorted({m for _, ms in ts for m in ms if "saturation" in m})
         for name in names:
             vals = []
-            for t in ts:
-                m = dict(t.metrics)
+            for _, ms in ts:
+                m = dict(ms)
                 if name == "qp_clipped_frac" and m.get("qp_ticks"):
                     m[name] = m.get("qp_clipped_ticks", math.nan) / m["qp_ticks"]
                 v = m.get(name)

@@ -137,14 +137,13 @@ def run_trial(
     if backend_metrics is not None:
         metrics.update(backend_metrics())
     params = {**behavior.params(), "draws": draws, "engine": backend.engine_info(), **(extra_params or {})}
-    segments = getattr(behavior, "segments", None)
-    if segments:  # a task: each behavior's span, verdict, metrics, transitions
-        params["segments"] = [seg.to_dict() for seg in segments]
+    # A task: each behavior's span, verdict, metrics, transitions (kept as segments by the store).
+    segments = list(getattr(behavior, "segments", None) or []) if error is None and stopped is None else []
     return TrialRecord(
         case=case, backend=backend.name, index=index, seed=seed, outcome=outcome, reason=reason,
         started_at=started, duration_s=duration, sim_time_s=float(len(traj) * dt), metrics=metrics,
         params=params, transitions=transitions, predictions=predictions,
-        trajectory=traj if settings.keep_trajectory else None,
+        trajectory=traj if settings.keep_trajectory else None, segments=segments,
     )
 
 

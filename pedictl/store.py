@@ -6,7 +6,12 @@ Layout (see ``trials.db-schema/schema.sql`` for the exact DDL):
   versions, git commit, host, start/end times [unix s], status).
 - ``trials``: one row per trial, scalar columns only; index on (case, backend, outcome).
 - ``metrics``: one row per scalar metric of a trial (never one row per sample).
-- ``transitions`` / ``predictions``: the hybrid-mode switches and the reset-map predictions.
+- ``transitions`` / ``predictions``: the hybrid-mode switches and the reset-map predictions,
+  each tagged with the behavior segment it belongs to.
+- ``segments``: a trial's behavior segments (a task chains behaviors in one world, each judged
+  on its own span): name, span [s], outcome (``not_reached`` after a failed one) and reason.
+  A single behavior is one segment spanning the trial. A segment's metrics are the trial's
+  metrics prefixed by its name (``dismount.front_hip_peak_m``) when the trial has several.
 - ``trajectories``: each trial's recorded channels as ONE compressed blob
   (:mod:`pedictl.trajectory_codec`) with the channel names, units and dtypes beside it.
 
@@ -54,6 +59,7 @@ from pedictl.records import (
     PredictionRecord,
     RunInfo,
     RunStatus,
+    SegmentRecord,
     Trajectory,
     TransitionRecord,
     TrialRecord,
@@ -290,6 +296,7 @@ class TransitionRow(Base):
     dst: Mapped[str] = mapped_column(sa.String(100))
     guard: Mapped[str] = mapped_column(sa.String(100))
     state: Mapped[dict[str, float]] = mapped_column(sa.JSON)
+    segment: Mapped[int | None] = mapped_column(sa.Integer)  # segments.seq (revision 0003)
 
 
 class PredictionRow(Base):
@@ -308,6 +315,33 @@ class PredictionRow(Base):
     unit: Mapped[str] = mapped_column(sa.String(50))
     predicted: Mapped[float | None] = mapped_column(sa.Float)  # NULL only for a NaN prediction
     actual: Mapped[float | None] = mapped_column(sa.Float)
+    segment: Mapped[int | None] = mapped_column(sa.Integer)  # segments.seq (revision 0003)
+
+
+SEGMENT_OUTCOMES = ("success", "failure", "truncated", "error", "not_reached")
+
+
+class SegmentRow(Base):
+    """One behavior's span of a trial (revision 0003): a task chains behaviors in one world
+    and judges each on its own segment; ``not_reached``: not run, an earlier one failed.
+    ``t0_s`` / ``t1_s`` [s] are NULL for a segment not reached."""
+
+    __tablename__ = "segments"
+    __table_args__ = (
+        sa.CheckConstraint("outcome IN ('success', 'failure', 'truncated', 'error', 'not_reached')",
+                           name="segment_outcome"),
+    )
+
+    trial_id: Mapped[int] = mapped_column(
+        sa.ForeignKey("trials.id", ondelete="CASCADE"), primary_key=True
+    )
+    seq: Mapped[int] = mapped_column(sa.Integer, primary_key=True)  # order within the trial
+    name: Mapped[str] = mapped_column(sa.String(100))
+    behavior: Mapped[str] = mapped_column(sa.String(100))
+    t0_s: Mapped[float | None] = mapped_column(sa.Float)
+    t1_s: Mapped[float | None] = mapped_column(sa.Float)
+    outcome: Mapped[str] = mapped_column(sa.String(16))
+    reason: Mapped[str] = mapped_column(sa.Text)
 
 
 class TrajectoryRow(Base):
@@ -448,6 +482,9 @@ class TrialDetail(TrialSummary):
     predictions: list[PredictionRecord] = dataclasses.field(default_factory=list)
     channels: list[dict[str, str]] = dataclasses.field(default_factory=list)  # [{name, unit, dtype}]
     run: RunSummary | None = None
+    # Behavior segments, each with its own transitions and predictions and, for a task, its own
+    # metrics (the trial's ``NAME.*`` metrics without the prefix); one for a single behavior.
+    segments: list[SegmentRecord] = dataclasses.field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON view; predictions gain ``error`` = actual - predicted (None if unknown)."""
@@ -459,7 +496,11 @@ class TrialDetail(TrialSummary):
                  "actual": _finite_or_none(p.actual), "error": _finite_or_none(err)}
             )
         d = super().to_dict()
-        d.update(predictions=preds, run=self.run.to_dict() if self.run else None)
+        d.update(predictions=preds, run=self.run.to_dict() if self.run else None,
+                 segments=[{**sg.to_dict(), "t0_s": _finite_or_none(sg.t0_s), "t1_s": _finite_or_none(sg.t1_s),
+                            "metrics": {k: _finite_or_none(v) for k, v in sg.metrics.items()},
+                            "transitions": len(sg.transitions), "predictions": len(sg.predictions)}
+                           for sg in self.segments])
         return d
 
 
@@ -475,17 +516,28 @@ class OutcomeCount:
 
 @dataclasses.dataclass
 class UniqueCounts:
-    """Outcome counts of one (case, backend) with each trial key counted once.
+    """Outcome counts of one group -- (case, segment, backend, configuration) -- with each
+    trial key counted once.
 
-    counts: outcome -> distinct trials (the first saved of each key); duplicates: trials
-    ignored because an earlier one had the same key; unfinished_runs: ids of the runs that
-    contributed trials but did not complete (running, abandoned, interrupted, failed)."""
+    segment: the behavior segment (a single behavior's name, or for a task ``TASK_SEGMENT``,
+    the whole task, and each of its behaviors); config_hash: the trials' configuration (what
+    determines a trial but its seed and index: parameters, object content, backend, settings),
+    so that different experiments are never pooled. counts: outcome -> distinct trials (the
+    first saved of each key); not_reached: a task's behavior not run (an earlier one failed);
+    duplicates: trials ignored because an earlier one had the same key; unfinished_runs: ids
+    of the runs that contributed trials but did not complete."""
 
     case: str
     backend: str
     counts: dict[Outcome, int]
     duplicates: int
     unfinished_runs: list[int]
+    segment: str = ""
+    config_hash: str | None = None
+    not_reached: int = 0
+
+
+TASK_SEGMENT = "task"  # the group of a task trial judged as a whole (its behaviors have their own)
 
 
 # --------------------------------------------------------------------------- schema files
@@ -1030,25 +1082,7 @@ class Store:
                 s.add(trial)
                 s.flush()  # assigns trial.id for the child rows
                 tid = trial.id
-                s.add_all(
-                    MetricRow(trial_id=tid, name=k, value=_nan_to_null(v))
-                    for k, v in record.metrics.items()
-                )
-                s.add_all(
-                    TransitionRow(trial_id=tid, seq=i, t_s=tr.t_s, src=tr.src, dst=tr.dst,
-                                  guard=tr.guard, state=tr.state)
-                    for i, tr in enumerate(record.transitions)
-                )
-                s.add_all(
-                    PredictionRow(trial_id=tid, seq=i, name=p.name, t_s=p.t_s,
-                                  quantity=p.quantity, unit=p.unit,
-                                  predicted=_nan_to_null(p.predicted), actual=p.actual)
-                    for i, p in enumerate(record.predictions)
-                )
-                if encoded is not None:
-                    codec, meta, blob = encoded
-                    s.add(TrajectoryRow(trial_id=tid, codec=codec, n_ticks=len(record.trajectory),
-                                        channels=list(meta), data=blob))
+                s.add_all(_child_rows(tid, record, encoded))
                 s.flush()
                 return tid
         except (RunNotFound, DatabaseUnwritable):
@@ -1089,15 +1123,7 @@ class Store:
                     s.add(trial)
                     s.flush()
                     tid = trial.id
-                    s.add_all(MetricRow(trial_id=tid, name=k, value=_nan_to_null(v)) for k, v in rec.metrics.items())
-                    s.add_all(TransitionRow(trial_id=tid, seq=i, t_s=tr.t_s, src=tr.src, dst=tr.dst,
-                                            guard=tr.guard, state=tr.state) for i, tr in enumerate(rec.transitions))
-                    s.add_all(PredictionRow(trial_id=tid, seq=i, name=p.name, t_s=p.t_s, quantity=p.quantity,
-                                            unit=p.unit, predicted=_nan_to_null(p.predicted), actual=p.actual)
-                              for i, p in enumerate(rec.predictions))
-                    if enc is not None:
-                        codec, meta, blob = enc
-                        s.add(TrajectoryRow(trial_id=tid, codec=codec, n_ticks=n, channels=list(meta), data=blob))
+                    s.add_all(_child_rows(tid, rec, enc))
                     ids.append(tid)
                 s.flush()
                 return run.id, ids
@@ -1142,45 +1168,81 @@ class Store:
     def count_unique(
         self, case: str | None = None, backend: str | None = None, run_id: int | None = None
     ) -> list[UniqueCounts]:
-        """Outcome counts per (case, backend) with each trial key (case, config hash, seed,
-        index) counted once: the first saved trial of a key stands for it, later copies are
-        counted in ``duplicates``. Sorted by case, backend."""
+        """Outcome counts per (case, segment, backend, configuration hash) with each trial key
+        (case, config hash, seed, index) counted once: the first saved trial of a key stands
+        for it, later copies are counted in ``duplicates``. A task trial counts in its
+        ``TASK_SEGMENT`` group and in each of its behaviors' groups. Sorted by case, backend,
+        configuration (first seen first), then segment order."""
         q = (sa.select(TrialRow.id, TrialRow.case, TrialRow.backend, TrialRow.config_hash,
                        TrialRow.seed, TrialRow.idx, TrialRow.outcome, TrialRow.run_id,
                        RunRow.status, RunRow.host, RunRow.pid, RunRow.heartbeat_at,
                        RunRow.started_at)
              .join(RunRow, RunRow.id == TrialRow.run_id).order_by(TrialRow.id))
+        q = self._filter(q, case, backend, run_id)
+        groups: dict[tuple[Any, ...], UniqueCounts] = {}
+        order: dict[tuple[Any, ...], tuple[Any, ...]] = {}
+        seen: set[tuple[Any, ...]] = set()
+        run_states: dict[int, str] = {}
+        with self._tx() as s:
+            segs = self._segment_outcomes(s, q)
+            # One pass in Python over narrow rows: ~10k trials in a few tens of ms, and the
+            # same code on every database (no dialect-specific DISTINCT ON / window functions).
+            for (tid, c, b, h, seed, idx, outcome, rid, status, host, pid, hb,
+                 started) in s.execute(q):
+                key = (c, b, h, seed, idx)
+                dup = key in seen
+                seen.add(key)
+                if rid not in run_states:
+                    run_states[rid] = run_state(status, host, pid, hb, started)
+                for pos, (seg, o) in enumerate(trial_groups(c, Outcome(outcome).value, segs.get(tid, []))):
+                    gk = (c, b, h, seg)
+                    g = groups.get(gk)
+                    if g is None:
+                        g = groups[gk] = UniqueCounts(c, b, {}, 0, [], seg, h)
+                        order[gk] = (c, b, len(order), pos)
+                    if dup:  # counted once per trial: in its first group
+                        g.duplicates += pos == 0
+                        continue
+                    if o == "not_reached":
+                        g.not_reached += 1
+                    else:
+                        g.counts[Outcome(o)] = g.counts.get(Outcome(o), 0) + 1
+                    if run_states[rid] != RunStatus.COMPLETED.value and rid not in g.unfinished_runs:
+                        g.unfinished_runs.append(rid)
+        first = {}
+        for gk, (c, b, n, pos) in order.items():  # a configuration's groups stay together
+            first.setdefault((c, b, gk[2]), n)
+        return [groups[k] for k in sorted(groups, key=lambda k: (k[0], k[1], first[(k[0], k[1], k[2])], order[k][3]))]
+
+    def _filter(self, q: Any, case: str | None, backend: str | None, run_id: int | None) -> Any:
+        """``q`` restricted to the trials of ``case``, ``backend`` and ``run_id`` (those given)."""
         if run_id is not None:
             _check_id(run_id, RunNotFound, "run", self.name)
+            q = q.where(TrialRow.run_id == run_id)
         if case is not None:
             q = q.where(TrialRow.case == case)
         if backend is not None:
             q = q.where(TrialRow.backend == backend)
-        if run_id is not None:
-            q = q.where(TrialRow.run_id == run_id)
-        groups: dict[tuple[str, str], UniqueCounts] = {}
-        seen: set[tuple[Any, ...]] = set()
-        run_states: dict[int, str] = {}
+        return q
+
+    @staticmethod
+    def _segment_outcomes(s: Session, trials: Any) -> dict[int, list[tuple[str, str]]]:
+        """(name, outcome) of each segment, in order, of the trials ``trials`` selects."""
+        listed = trials.with_only_columns(TrialRow.id).order_by(None).subquery()
+        out: dict[int, list[tuple[str, str]]] = {}
+        for tid, name, outcome in s.execute(
+                sa.select(SegmentRow.trial_id, SegmentRow.name, SegmentRow.outcome)
+                .where(SegmentRow.trial_id.in_(sa.select(listed.c.id)))
+                .order_by(SegmentRow.trial_id, SegmentRow.seq)):
+            out.setdefault(tid, []).append((name, outcome))
+        return out
+
+    def segment_outcomes(self, case: str | None = None, backend: str | None = None,
+                         run_id: int | None = None) -> dict[int, list[tuple[str, str]]]:
+        """Trial id -> [(segment name, outcome), ...] in order, for the trials matching."""
+        q = self._filter(sa.select(TrialRow.id), case, backend, run_id)
         with self._tx() as s:
-            # One pass in Python over narrow rows: ~10k trials in a few tens of ms, and the
-            # same code on every database (no dialect-specific DISTINCT ON / window functions).
-            for (_id, c, b, h, seed, idx, outcome, rid, status, host, pid, hb,
-                 started) in s.execute(q):
-                g = groups.get((c, b))
-                if g is None:
-                    g = groups[(c, b)] = UniqueCounts(c, b, {}, 0, [])
-                key = (c, b, h, seed, idx)
-                if key in seen:
-                    g.duplicates += 1
-                    continue
-                seen.add(key)
-                o = Outcome(outcome)
-                g.counts[o] = g.counts.get(o, 0) + 1
-                if rid not in run_states:
-                    run_states[rid] = run_state(status, host, pid, hb, started)
-                if run_states[rid] != RunStatus.COMPLETED.value and rid not in g.unfinished_runs:
-                    g.unfinished_runs.append(rid)
-        return [groups[k] for k in sorted(groups)]
+            return self._segment_outcomes(s, q)
 
     def list_trials(
         self,
@@ -1241,19 +1303,26 @@ class Store:
                 for m in s.scalars(sa.select(MetricRow).where(MetricRow.trial_id == trial_id)
                                    .order_by(MetricRow.name))
             }
-            transitions = [
-                TransitionRecord(t_s=r.t_s, src=r.src, dst=r.dst, guard=r.guard, state=r.state)
-                for r in s.scalars(sa.select(TransitionRow)
-                                   .where(TransitionRow.trial_id == trial_id)
-                                   .order_by(TransitionRow.seq))
-            ]
-            predictions = [
-                PredictionRecord(name=r.name, t_s=r.t_s, quantity=r.quantity, unit=r.unit,
-                                 predicted=_null_to_nan(r.predicted), actual=r.actual)
-                for r in s.scalars(sa.select(PredictionRow)
-                                   .where(PredictionRow.trial_id == trial_id)
-                                   .order_by(PredictionRow.seq))
-            ]
+            tr_rows = list(s.scalars(sa.select(TransitionRow).where(TransitionRow.trial_id == trial_id)
+                                     .order_by(TransitionRow.seq)))
+            pr_rows = list(s.scalars(sa.select(PredictionRow).where(PredictionRow.trial_id == trial_id)
+                                     .order_by(PredictionRow.seq)))
+            transitions = [TransitionRecord(t_s=r.t_s, src=r.src, dst=r.dst, guard=r.guard, state=r.state)
+                           for r in tr_rows]
+            predictions = [PredictionRecord(name=r.name, t_s=r.t_s, quantity=r.quantity, unit=r.unit,
+                                            predicted=_null_to_nan(r.predicted), actual=r.actual)
+                           for r in pr_rows]
+            seg_rows = list(s.scalars(sa.select(SegmentRow).where(SegmentRow.trial_id == trial_id)
+                                      .order_by(SegmentRow.seq)))
+            segments = []
+            for r in seg_rows:
+                prefix = f"{r.name}."
+                own = ({k[len(prefix):]: v for k, v in metrics.items() if k.startswith(prefix)}
+                       if len(seg_rows) > 1 else {})
+                segments.append(SegmentRecord(
+                    r.name, r.behavior, _null_to_nan(r.t0_s), _null_to_nan(r.t1_s), r.outcome, r.reason, own,
+                    [tr for tr, row in zip(transitions, tr_rows) if (row.segment or 0) == r.seq],
+                    [p for p, row in zip(predictions, pr_rows) if (row.segment or 0) == r.seq]))
             channels = s.scalar(
                 sa.select(TrajectoryRow.channels).where(TrajectoryRow.trial_id == trial_id)
             ) or []
@@ -1263,6 +1332,7 @@ class Store:
             return TrialDetail(
                 **{**common, "metrics": metrics}, params=t.params, transitions=transitions,
                 predictions=predictions, channels=list(channels), run=_run_summary(t.run, n or 0),
+                segments=segments,
             )
 
     def get_trajectory(self, trial_id: int) -> Trajectory:
@@ -1311,6 +1381,56 @@ def _check_id(n: int, missing: type[StoreError], what: str, name: str) -> int:
     if not isinstance(n, int) or not 0 <= n <= MAX_ID:
         raise missing(f"no {what} with id {n} in {name}")
     return n
+
+
+def trial_groups(case: str, outcome: str, segments: Sequence[tuple[str, str]]) -> list[tuple[str, str]]:
+    """The (segment, outcome) groups one trial counts in: a single behavior in its own (with the
+    trial's outcome); a task as a whole (``TASK_SEGMENT``) and in each of its behaviors."""
+    if len(segments) > 1:
+        return [(TASK_SEGMENT, outcome), *segments]
+    return [(segments[0][0] if segments else case, outcome)]
+
+
+def _segments_of(record: TrialRecord) -> tuple[list[SegmentRecord], list[int], list[int]]:
+    """The record's behavior segments -- one spanning the whole trial for a single behavior --
+    and the segment (its position) of each transition and of each prediction."""
+    segs = list(record.segments)
+    if not segs:
+        t = record.trajectory.get("t") if record.trajectory is not None and len(record.trajectory) else None
+        t0, t1 = (float(t[0]), float(t[-1])) if t is not None else (0.0, float(record.sim_time_s))
+        name = str((record.params or {}).get("behavior") or record.case)
+        segs = [SegmentRecord(name, name, t0, t1, Outcome(record.outcome).value, record.reason, {},
+                              list(record.transitions), list(record.predictions))]
+
+    def owners(items: Sequence[Any], per_segment: Sequence[int]) -> list[int]:
+        if sum(per_segment) == len(items):  # a task lists its segments' items in order
+            return [k for k, n in enumerate(per_segment) for _ in range(n)]
+        starts = [(k, sg.t0_s) for k, sg in enumerate(segs) if math.isfinite(sg.t0_s)]
+        return [max((k for k, t0 in starts if t0 <= it.t_s), default=0) for it in items]
+
+    return (segs, owners(record.transitions, [len(sg.transitions) for sg in segs]),
+            owners(record.predictions, [len(sg.predictions) for sg in segs]))
+
+
+def _child_rows(tid: int, record: TrialRecord, encoded: tuple[str, Any, bytes] | None) -> list[Base]:
+    """Everything of one trial but its row: metrics, segments, transitions, predictions, the
+    trajectory blob (``encoded`` by :mod:`pedictl.trajectory_codec`, or None)."""
+    segs, tr_seg, pr_seg = _segments_of(record)
+    rows: list[Base] = [MetricRow(trial_id=tid, name=k, value=_nan_to_null(v))
+                        for k, v in record.metrics.items()]
+    rows += [SegmentRow(trial_id=tid, seq=k, name=sg.name, behavior=sg.behavior,
+                        t0_s=_nan_to_null(sg.t0_s), t1_s=_nan_to_null(sg.t1_s),
+                        outcome=str(sg.outcome), reason=sg.reason) for k, sg in enumerate(segs)]
+    rows += [TransitionRow(trial_id=tid, seq=i, t_s=tr.t_s, src=tr.src, dst=tr.dst, guard=tr.guard,
+                           state=tr.state, segment=tr_seg[i]) for i, tr in enumerate(record.transitions)]
+    rows += [PredictionRow(trial_id=tid, seq=i, name=p.name, t_s=p.t_s, quantity=p.quantity,
+                           unit=p.unit, predicted=_nan_to_null(p.predicted), actual=p.actual,
+                           segment=pr_seg[i]) for i, p in enumerate(record.predictions)]
+    if encoded is not None:
+        codec, meta, blob = encoded
+        rows.append(TrajectoryRow(trial_id=tid, codec=codec, n_ticks=len(record.trajectory),
+                                  channels=list(meta), data=blob))
+    return rows
 
 
 def _nan_to_null(v: float | None) -> float | None:

@@ -72,8 +72,10 @@ def test_different_overrides_are_different_trials(tmp_path: Path, fake_world) ->
     db = tmp_path / "t.db"
     run_push(db, "--seed", "5")
     run_push(db, "--seed", "5", "--set", "goal_m=0.011")
-    (g,) = json.loads(invoke("report", "--json", "--db", str(db)).stdout)["groups"]
-    assert g["n"] == 4 and g["duplicates"] == 0
+    a, b = json.loads(invoke("report", "--json", "--db", str(db)).stdout)["groups"]
+    # Not copies of each other (no duplicates), and not one experiment either: two rows.
+    assert (a["n"], b["n"]) == (2, 2) and a["duplicates"] == b["duplicates"] == 0
+    assert (a["variant"], b["variant"]) == ("-", "goal_m=0.011")
 
 
 def test_default_seed_is_fresh_per_run_recorded_and_reproducible(tmp_path: Path, fake_world) -> None:

@@ -305,11 +305,12 @@ def schema_with_v2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     with store_mod.schema_dir() as real:
         copy = tmp_path / "schema"
         shutil.copytree(real, copy, ignore=shutil.ignore_patterns("__pycache__"))
-    (copy / "versions" / "0002_test.py").write_text(textwrap.dedent("""
+    head = store_mod.known_revisions()[0]
+    (copy / "versions" / "9003_test.py").write_text(textwrap.dedent(f"""
         import sqlalchemy as sa
         from alembic import op
         revision = "pedictl_9003"
-        down_revision = "pedictl_0002"
+        down_revision = "{head}"
         branch_labels = depends_on = None
         def upgrade():
             with op.batch_alter_table("trials") as b:
@@ -331,15 +332,15 @@ def schema_with_v2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
 
 
 def test_older_revision_is_upgraded(db_path: Path, schema_with_v2) -> None:
-    # Build a database at pedictl_0002 (the shipped head) by hand.
+    # Build a database at the shipped head by hand.
     from alembic import command
 
     with store_mod.schema_dir() as d:
         eng = sa.create_engine(f"sqlite:///{db_path}")
         with eng.begin() as conn:
-            command.upgrade(store_mod._alembic_config(d, conn), "pedictl_0002")
+            command.upgrade(store_mod._alembic_config(d, conn), "pedictl_0003")
         eng.dispose()
-    assert _revision(db_path) == "pedictl_0002"
+    assert _revision(db_path) == "pedictl_0003"
     with Store.open(db_path) as s:  # the "newer pedictl" knows 9003 and upgrades
         assert s.revision == "pedictl_9003"
     assert _revision(db_path) == "pedictl_9003"

@@ -27,7 +27,7 @@ from pedictl import backends, catalog
 from pedictl import campaign as camp
 from pedictl.cli import cli
 from pedictl.records import RunStatus
-from pedictl.store import Store
+from pedictl.store import Store, known_revisions
 
 REQUIRED = os.environ.get("PEDICTL_TEST_PG_REQUIRED") == "1"
 
@@ -166,7 +166,7 @@ def test_postgresql_stores_strict_json_and_reads_read_only(pg_url: str) -> None:
         rec = make_trial_record()
         rec.params["draws"] = {"x": float("nan"), "y": float("inf")}
         tid = s.save_trial(rid, rec)
-        assert s.revision == "pedictl_0002"
+        assert s.revision == known_revisions()[0]
     with Store.open(pg_url, create=False) as s:
         assert s.get_trial(tid).params["draws"] == {"x": None, "y": None}
         with s.engine.connect() as conn, pytest.raises(sa.exc.DBAPIError, match="read-only"):

@@ -269,7 +269,7 @@ def test_upgrade_from_0001_keeps_every_row_and_backfills_keys(db_path: Path) -> 
     con.commit()
     con.close()
     with Store.open(db_path) as s:
-        assert s.revision == "pedictl_0002"
+        assert s.revision == store_mod.known_revisions()[0]
         t = s.list_trials()[0]
         assert t.config_hash == "abc" and t.cell == 0
         assert s.get_trial(1).metrics == {"m": 1.5}
@@ -323,7 +323,8 @@ def test_count_unique_counts_each_key_once(db_path: Path) -> None:
             s.end_run(rid, RunStatus.COMPLETED, time.time())
         rid = s.begin_run(make_run_info(seed=3))  # a different configuration: not a copy
         s.save_trial(rid, make_trial_record(index=0, seed=10), config_hash="h2")
-        (g,) = s.count_unique()
-    assert g.counts == {Outcome.SUCCESS: 2, Outcome.FAILURE: 1}
-    assert g.duplicates == 2
-    assert g.unfinished_runs == [3]  # the last run was never ended
+        g1, g2 = s.count_unique()  # another configuration is another experiment: not pooled
+    assert (g1.config_hash, g2.config_hash) == ("h1", "h2")
+    assert g1.counts == {Outcome.SUCCESS: 1, Outcome.FAILURE: 1} and g2.counts == {Outcome.SUCCESS: 1}
+    assert g1.duplicates == 2 and g2.duplicates == 0
+    assert g1.unfinished_runs == [] and g2.unfinished_runs == [3]  # the last run was never ended

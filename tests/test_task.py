@@ -31,10 +31,10 @@ def test_a_task_runs_its_behaviors_in_one_world_each_judged_on_its_segment() -> 
     first, second = Named("first", 0.01), Named("second", 0.05)
     rec = run_trial(FakeBackend(), Task("push-twice", [first, second]), "push-twice", 0, 1)
     assert rec.outcome is Outcome.SUCCESS, rec.reason
-    segs = rec.params["segments"]
-    assert [s["name"] for s in segs] == ["first", "second"] and all(s["outcome"] == "success" for s in segs)
+    segs = rec.segments
+    assert [s.name for s in segs] == ["first", "second"] and all(s.outcome == "success" for s in segs)
     # No reset between them: the second starts where the first ended.
-    assert segs[1]["t0_s"] >= segs[0]["t1_s"]
+    assert segs[1].t0_s >= segs[0].t1_s
     assert rec.metrics["second.start_x_m"] > 0.01 > rec.metrics["first.start_x_m"]
     assert [t.guard for t in rec.transitions] == ["past_goal", "past_goal"]
 
@@ -44,5 +44,5 @@ def test_a_failed_behavior_stops_the_task_and_the_rest_is_not_reached() -> None:
     rec = run_trial(FakeBackend(), Task("push-twice", [first, second]), "push-twice", 0, 1)
     assert rec.outcome is Outcome.FAILURE
     assert rec.reason == "first: pushed the wrong way; second: not reached"
-    assert [s["outcome"] for s in rec.params["segments"]] == ["failure", NOT_REACHED]
+    assert [s.outcome for s in rec.segments] == ["failure", NOT_REACHED]
     assert second.ticks == 0  # never run

@@ -72,8 +72,23 @@ CREATE TABLE predictions (
 	unit VARCHAR(50) NOT NULL,
 	predicted FLOAT,
 	actual FLOAT,
+	segment INTEGER,
 	CONSTRAINT pk_predictions PRIMARY KEY (trial_id, seq),
 	CONSTRAINT fk_predictions_trial_id_trials FOREIGN KEY(trial_id) REFERENCES trials (id) ON DELETE CASCADE
+);
+
+CREATE TABLE segments (
+	trial_id INTEGER NOT NULL,
+	seq INTEGER NOT NULL,
+	name VARCHAR(100) NOT NULL,
+	behavior VARCHAR(100) NOT NULL,
+	t0_s FLOAT,
+	t1_s FLOAT,
+	outcome VARCHAR(16) NOT NULL,
+	reason TEXT NOT NULL,
+	CONSTRAINT pk_segments PRIMARY KEY (trial_id, seq),
+	CONSTRAINT ck_segments_segment_outcome CHECK (outcome IN ('success', 'failure', 'truncated', 'error', 'not_reached')),
+	CONSTRAINT fk_segments_trial_id_trials FOREIGN KEY(trial_id) REFERENCES trials (id) ON DELETE CASCADE
 );
 
 CREATE TABLE trajectories (
@@ -94,6 +109,7 @@ CREATE TABLE transitions (
 	dst VARCHAR(100) NOT NULL,
 	guard VARCHAR(100) NOT NULL,
 	state JSON NOT NULL,
+	segment INTEGER,
 	CONSTRAINT pk_transitions PRIMARY KEY (trial_id, seq),
 	CONSTRAINT fk_transitions_trial_id_trials FOREIGN KEY(trial_id) REFERENCES trials (id) ON DELETE CASCADE
 );
