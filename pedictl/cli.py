@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import shlex
 import sys
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
@@ -298,10 +299,41 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
 @click.option("--case", "case_name", type=CaseName(), default="hop-level", show_default=True,
               metavar="CASE", help="The case whose trials are timed.")
 @click.option("--json", "as_json", is_flag=True)
-def bench(n_trials: int, case_name: str, as_json: bool) -> None:
-    """Benchmark the trial loop of CASE against bare stepping of the same world."""
+@click.option("--process", is_flag=True,
+              help="Instead: `pedictl run CASE --trials N` as a whole process against a plain loop of "
+                   "pybullet_envs' Minitaur, in ticks per wall second (3 alternations, median).")
+@click.option("--campaign", "campaign", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              metavar="FILE", help="Instead: the campaign FILE serial and with --jobs; wall-time ratio and "
+                                   "whether both recorded the same trials bit for bit.")
+@click.option("--jobs", type=click.IntRange(min=2), default=2, show_default=True, help="With --campaign.")
+@click.option("--cell-trials", type=click.IntRange(min=1), default=None,
+              help="With --campaign: this many trials per cell instead of the file's.")
+def bench(n_trials: int, case_name: str, as_json: bool, process: bool = False, campaign: Path | None = None,
+          jobs: int = 2, cell_trials: int | None = None) -> None:
+    """Benchmark the trial loop of CASE against bare stepping of the same world (or, with
+    --process / --campaign, whole processes)."""
     from rich.console import Console
 
+    if process or campaign is not None:
+        from pedictl import bench_process
+
+        if process and campaign is not None:
+            raise click.UsageError("--process and --campaign are two benchmarks; give one")
+        res = (bench_process.process_bench(case_name, n_trials=max(n_trials, 5)) if process
+               else bench_process.campaign_bench(campaign, jobs=jobs, trials=cell_trials))
+        if as_json:
+            click.echo(json.dumps(res, indent=2))
+        elif process:
+            click.echo(f"pedictl run {case_name} --trials {res['trials']} as a whole process: "
+                       f"{res['pedictl_ticks_per_s']:.0f} ticks/s; plain pybullet_envs Minitaur loop (same "
+                       f"{res['ticks']} ticks, whole process): {res['plain_ticks_per_s']:.0f} ticks/s; ratio "
+                       f"{res['ratio_median']:.2f} (median of {res['repeats']}: "
+                       + ", ".join(f"{r:.2f}" for r in res["ratios"]) + f"); in CPU time {res['cpu_ratio_median']:.2f}")
+        else:
+            click.echo(f"{Path(res['campaign']).name}: {res['trials']} trials; serial {res['serial_s']:.1f} s, "
+                       f"--jobs {jobs} {res['pooled_s']:.1f} s, ratio {res['ratio']:.2f}; "
+                       f"same trials bit for bit: {res['same_trials']}")
+        return
     from pedictl.bench import run_bench
 
     res = run_bench(n_trials=n_trials, case_name=case_name)
