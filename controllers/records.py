@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:  # channels hold numpy arrays, but reading a record needs no numpy: a read
+    import numpy as np  # command that never touches a trajectory starts ~0.1 s sooner
 
 
 class Outcome(str, enum.Enum):
