@@ -18,7 +18,7 @@ import numpy as np
 from controllers.behaviors.base import Behavior
 from pedictl.recorder import Recorder
 from pedictl.records import Outcome, TrialRecord
-from robots.backend import Backend, BackendError, OperatorStop
+from robots.backend import Backend, BackendError, OperatorStop, SafetyStop
 
 
 class NonFiniteState(RuntimeError):
@@ -65,6 +65,7 @@ def run_trial(
     truncated = False
     error: str | None = None
     stopped: str | None = None
+    safety: str | None = None  # the robot's safety layer stopped it (a limit its motion tripped)
     loop_s = loop_cpu_s = float("nan")
     perf = time.perf_counter
     try:
@@ -111,6 +112,8 @@ def run_trial(
         loop_cpu_s = time.process_time() - cpu0
     except OperatorStop as exc:  # the operator ended it: truncated, not a harness error
         stopped = f"operator stop: {exc}"
+    except SafetyStop as exc:  # the robot's limits, tripped by the behavior's motion: a failure
+        safety = f"robot safety stop: {exc}"
     except (BackendError, NonFiniteState, ArithmeticError, MemoryError) as exc:
         # A failed world or a numeric blow-up ends this trial as an error; the campaign goes on.
         error = f"{type(exc).__name__}: {exc}"
@@ -128,6 +131,9 @@ def run_trial(
         outcome, reason, metrics = Outcome.ERROR, error, {}
     elif stopped is not None:
         outcome, reason, metrics = Outcome.TRUNCATED, stopped, {}
+    elif safety is not None:  # judged on what was recorded up to the stop; a failure whatever it says
+        j = behavior.judge(traj, transitions, predictions, True)
+        outcome, reason, metrics = Outcome.FAILURE, "; ".join([safety] + ([j.reason] if j.reason else [])), j.metrics
     else:
         j = behavior.judge(traj, transitions, predictions, truncated)
         outcome, reason, metrics = j.outcome, j.reason, j.metrics

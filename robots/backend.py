@@ -27,6 +27,14 @@ class BackendError(RuntimeError):
     """The world failed: a simulator error, a lost link, a motor fault."""
 
 
+class SafetyStop(BackendError):
+    """The robot's own safety layer stopped it because of how it moved -- a joint left its
+    allowed range, the body tilted past its limit -- with the link and the host's commands in
+    order. The behavior drove the robot out of its envelope: the trial is a *failure* of the
+    behavior (judged on what was recorded up to the stop), not a harness error. A stop that
+    follows missed commands (the watchdog) stays a :class:`BackendError`."""
+
+
 class OperatorStop(RuntimeError):
     """The operator stopped the trial (e-stop, Ctrl-C on the robot side)."""
 

@@ -14,12 +14,15 @@ from robots.backend import Backend, BackendError, Observation, Scene, Truth
 
 
 class FakeBackend(Backend):
-    """A point mass on a line: x_dd = mean(tau). ``fail_at`` raises a BackendError at that tick."""
+    """A point mass on a line: x_dd = mean(tau). ``fail_at`` raises ``fail_with`` (a
+    BackendError by default) at that tick."""
 
     name = "fake"
 
-    def __init__(self, fail_at: int | None = None, **_: object) -> None:
+    def __init__(self, fail_at: int | None = None, fail_with: type[BackendError] = BackendError,
+                 **_: object) -> None:
         self.fail_at = fail_at
+        self.fail_with = fail_with
         self.obs = Observation()
         self.ticks = 0
         self.closed = False
@@ -44,7 +47,7 @@ class FakeBackend(Backend):
     def step(self) -> None:
         self.ticks += 1
         if self.fail_at is not None and self.ticks >= self.fail_at:
-            raise BackendError("link lost")
+            raise self.fail_with("link lost" if self.fail_with is BackendError else "joint-limit trip")
         o = self.obs
         o.xd += self._u * self.control_dt_s
         o.x += o.xd * self.control_dt_s

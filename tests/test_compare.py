@@ -216,7 +216,11 @@ def _sim_vs_emulator(tmp_path, case: str, n: int) -> dict:
         modes = list(store.get_trial(sides[0][0].id).params["graph"]["modes"])
     switches = [[_mode_switch_times(_run("export", str(t.id), "--db", db).stdout, modes) for t in side]
                 for side in sides]
-    assert len(out["timing"]) >= 3  # CROUCH->DSG, DSG->(LIFTOFF|A), ... at least
+    # The transitions every trial of both sides went through: at least the take-off's start. Under
+    # this mismatch the emulated robot often fails (weaker motors end DSG on the stroke before
+    # guard (5); a slipping leg trips the joint limit, a failure of the behavior), so later
+    # transitions need not be shared.
+    assert len(out["timing"]) >= 1
     for row in out["timing"]:
         key = (row["src"], row["dst"], row["occurrence"])
         pairs = [a[key] - b[key] for a in switches[0] for b in switches[1]]
@@ -230,7 +234,8 @@ def _sim_vs_emulator(tmp_path, case: str, n: int) -> dict:
 @pytest.mark.slow
 def test_sim_against_the_emulated_robot_with_mismatch(tmp_path):
     """Two hop-level trials per side (a loaded machine can stall the emulated link into an error
-    trial, which compare leaves out): compare runs and its timing matches the exported CSVs."""
+    trial, which compare leaves out; a joint-limit trip is a failure and is compared): compare
+    runs and its timing matches the exported CSVs."""
     out = _sim_vs_emulator(tmp_path, "hop-level", 2)
     z = next(r for r in out["channels"] if r["channel"] == "com_z" and r["mode"] == "all")
     assert 0 < z["rms_diff"] < 0.1 and math.isfinite(z["spread_a"])

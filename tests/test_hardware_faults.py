@@ -329,3 +329,21 @@ def test_the_robots_e_stop_is_an_operator_stop(emu, robot):
         hold(b, 1.0, during=lambda t: t == 50 and emu.set_faults(estop_now=True))
     st = emu.monitor()
     assert st["safety"] == "DAMP" and "ESTOP" in st["faults_named"]
+
+
+def test_a_joint_driven_past_its_range_is_a_safety_stop_not_a_link_error(emu, robot):
+    """Legs servoed past the joints' upper limit (3.7 rad): the robot damps with JOINT_LIMIT and
+    the driver raises SafetyStop (the runner records a failure of the behavior); a watchdog trip
+    stays a plain BackendError (test above)."""
+    from robots.backend import SafetyStop
+
+    b = robot()
+    with pytest.raises(SafetyStop, match="joint_limit"):
+        obs = b.read()
+        for tick in range(2000):
+            if tick:
+                obs = b.read()
+            b.truth()
+            b.apply([max(-3.0, min(3.0, 8.0 * (4.2 - q) - 0.1 * v)) for q, v in zip(obs.q, obs.qd)])
+            b.step()
+    assert "JOINT_LIMIT" in emu.monitor()["faults_named"]

@@ -97,3 +97,14 @@ def test_an_operator_stop_truncates_the_trial() -> None:
 
     rec = run_trial(Stopping(), PushBehavior(goal_m=10.0), "push", 0, 1)
     assert rec.outcome is Outcome.TRUNCATED and "e-stop" in rec.reason
+
+
+def test_a_safety_stop_by_the_robot_is_a_failure_judged_on_what_was_recorded() -> None:
+    """The robot's limits tripped by the behavior's own motion (not a lost link): a failure of
+    the behavior, with the stop named first in the reason, not a harness error."""
+    from robots.backend import SafetyStop
+
+    rec = run_trial(FakeBackend(fail_at=30, fail_with=SafetyStop), PushBehavior(), "push", 0, 1)
+    assert rec.outcome is Outcome.FAILURE
+    assert rec.reason.startswith("robot safety stop: joint-limit trip")
+    assert rec.trajectory is not None and len(rec.trajectory) == 30

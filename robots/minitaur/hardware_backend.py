@@ -32,7 +32,7 @@ import time
 from typing import Any, Callable, Sequence
 from urllib.parse import urlparse
 
-from robots.backend import Backend, BackendError, Observation, OperatorStop, Scene, Truth
+from robots.backend import Backend, BackendError, Observation, OperatorStop, SafetyStop, Scene, Truth
 from robots.minitaur import constants as C
 from robots.minitaur import protocol as P
 from robots.minitaur.protocol import Fault, MsgType, Safety
@@ -423,11 +423,11 @@ class HardwareBackend(Backend):
         names = [f.name.lower() for f in Fault if f and st.fault_bits & f and f != Fault.FROZEN]
         return f"safety {Safety(st.safety).name}, faults {', '.join(names) or 'none'}"
 
-    def _latch(self, reason: str) -> None:
+    def _latch(self, reason: str, kind: type[BackendError] = BackendError) -> None:
         self._latched = reason
         self.lifecycle = "error"
         self._stop_robot()
-        raise BackendError(reason)
+        raise kind(reason)
 
     def _stop_robot(self) -> None:
         """Damping, then motors off: DISARM (the robot damps for its disarm time, then turns
@@ -480,7 +480,13 @@ class HardwareBackend(Backend):
             raise OperatorStop("e-stop pressed on the robot")
         if self._st.safety != Safety.ARMED:
             why = self.meta.get("last_safety_event")
-            self._latch(f"robot stopped ({self._fault_text()})" + (f": {why}" if why else ""))
+            bits = self._st.fault_bits
+            # The robot's motion tripped its limits while the host kept its deadlines: the
+            # behavior's failure. After a missed-command trip (or anything else): an error.
+            motion = bool(bits & (Fault.JOINT_LIMIT | Fault.TILT)) and not bits & (
+                Fault.WATCHDOG_DAMP | Fault.WATCHDOG_OFF | Fault.OVERTEMP | Fault.LOW_BATTERY)
+            self._latch(f"robot stopped ({self._fault_text()})" + (f": {why}" if why else ""),
+                        SafetyStop if motion else BackendError)
         if self._loss.full and self._loss.fraction > self.loss_alarm:
             self._latch(f"link loss alarm: {self._loss.fraction:.0%} of the last {self.loss_window} state "
                         f"packets lost (limit {self.loss_alarm:.0%})")
