@@ -24,7 +24,7 @@ def test_help_imports_nothing_heavy() -> None:
     mods = _modules_after(
         "import sys\nfrom pedictl.cli import cli\n"
         "try:\n    cli.main(['--help'], standalone_mode=False)\nexcept SystemExit:\n    pass\n"
-        "for name in ('run', 'report', 'plot', 'export'):\n"
+        "for name in ('run', 'report', 'plot', 'export', 'render'):\n"
         "    try:\n        cli.main([name, '--help'], standalone_mode=False)\n"
         "    except SystemExit:\n        pass\n")
     loaded = sorted(m for m in mods if m.split(".")[0] in HEAVY)
