@@ -112,21 +112,58 @@ def compare_command(sel_a: tuple[str, ...], sel_b: tuple[str, ...], case: str | 
 COMMANDS: list[click.Command] = [compare_command]
 
 
-def export_mcap_cli(db: str, trial_id: int, out: object) -> None:
-    """``pedictl export TRIAL --format mcap [-o FILE]``: one trial's MCAP file (binary; to
-    stdout when no -o is given). Called by ``export`` in cli_read.py."""
+def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | None = None,
+                    single_file: bool = False) -> None:
+    """``pedictl export TRIAL [TRIAL ...] --format mcap [-o FILE|DIR] [--run RUN_ID]
+    [--single-file]``. Called by ``export`` in cli_read.py.
+
+    One trial: one MCAP file (to stdout when no -o is given). Several (or -o an existing
+    directory): one ``trial_<id>.mcap`` per trial into the directory -o, created if absent;
+    with ``--single-file`` one file whose topics are prefixed ``/trial_<id>``. Every trial is
+    checked (exists, has a trajectory) before anything is written."""
     from pedictl import mcap_export
 
     name = out if isinstance(out, str) else getattr(out, "name", "-")
+    to_stdout = name in ("-", "<stdout>")
     with open_readonly(db) as store:
-        if name in ("-", "<stdout>"):
-            n = mcap_export.export_mcap(store, [trial_id], click.get_binary_stream("stdout"))
+        with store_errors():
+            ids = list(dict.fromkeys(trial_ids))
+            if run_id is not None:
+                store.get_run(run_id)  # RunNotFound
+                ids += [t.id for t in store.list_trials(run_id=run_id) if t.id not in ids]
+            if not ids:
+                raise UsageProblem(f"run {run_id} has no trials")
+            mcap_export.check_trials(store, ids)
+        per_trial = not single_file and (len(ids) > 1 or (not to_stdout and Path(name).is_dir()))
+        if per_trial:
+            if to_stdout:
+                raise UsageProblem(f"{len(ids)} trials: give -o DIR (one file per trial) or "
+                                   f"--single-file")
+            d = Path(name)
+            if d.exists() and not d.is_dir():
+                raise UsageProblem(f"-o {name!r} is a file; several trials go into a directory "
+                                   f"(or use --single-file)")
+            if not d.parent.is_dir():
+                raise UsageProblem(f"-o {name!r}: directory {str(d.parent)!r} does not exist")
+            try:
+                d.mkdir(exist_ok=True)
+                paths = mcap_export.export_mcap_per_trial(store, ids, d)
+            except OSError as exc:
+                raise HarnessError(f"cannot write into {name!r}: {exc.strerror or exc}") from None
+            click.echo(f"wrote {len(paths)} files to {name}: "
+                       + ", ".join(p.name for p in paths), err=True)
             return
+        if to_stdout:
+            mcap_export.export_mcap(store, ids, click.get_binary_stream("stdout"))
+            return
+        if Path(name).is_dir():
+            raise UsageProblem(f"-o {name!r} is a directory; --single-file writes one file")
         try:
-            n = mcap_export.export_mcap(store, [trial_id], name)
+            n = mcap_export.export_mcap(store, ids, name)
         except OSError as exc:
             raise HarnessError(f"cannot write {name!r}: {exc.strerror or exc}") from None
-    click.echo(f"wrote {n} messages to {name}", err=True)
+    what = f" of {len(ids)} trials (topics /trial_<id>/...)" if len(ids) > 1 else ""
+    click.echo(f"wrote {n} messages{what} to {name}", err=True)
 
 
 @click.command("import")

@@ -469,26 +469,43 @@ def _print_report(console: Console, groups: list[report_lib.GroupStats], db: str
 
 
 @click.command("export")
-@click.argument("trial_id", metavar="TRIAL", type=ID_TYPE)
+@click.argument("trial_ids", metavar="TRIAL [TRIAL ...]", type=ID_TYPE, nargs=-1)
 @click.option("--format", "fmt", type=click.Choice(["csv", "mcap"]), default="csv", show_default=True,
               help="Output format.")
-@click.option("-o", "--output", "out", type=click.Path(dir_okay=False, allow_dash=True),
-              default="-", metavar="FILE", help="Write here instead of stdout.")
+@click.option("-o", "--output", "out", type=click.Path(allow_dash=True),
+              default="-", metavar="FILE|DIR",
+              help="Write here instead of stdout; several trials in MCAP: a directory, one "
+                   "trial_<id>.mcap per trial (created if absent).")
+@click.option("--run", "run_id", type=ID_TYPE, metavar="RUN_ID",
+              help="MCAP: every trial of this run (besides any TRIAL given).")
+@click.option("--single-file", is_flag=True,
+              help="MCAP: all trials in one file, each trial's topics under /trial_<id>.")
 @db_option
-def export_command(trial_id: int, fmt: str, out: str, db: str) -> None:
-    """Export a trial's trajectory: one column per channel ("name [unit]"), one row per tick."""
+def export_command(trial_ids: tuple[int, ...], fmt: str, out: str, run_id: int | None,
+                   single_file: bool, db: str) -> None:
+    """Export trials: CSV (one trial: one column per channel, "name [unit]", one row per tick)
+    or MCAP (one or several trials: one file each into a directory, or --single-file)."""
     from pedictl import export as export_lib
     from pedictl.store import database_files
 
     if fmt == "mcap":  # binary: pedictl/mcap_export.py (the CLI glue is in cli_compare.py)
         from pedictl.cli_compare import export_mcap_cli
 
+        if not trial_ids and run_id is None:
+            raise BadInput("name a TRIAL (or several, or --run RUN_ID) to export")
         if out != "-":
             with store_errors():
                 protected = database_files(db)
             if any(os.path.realpath(out) == os.path.realpath(p) for p in protected):
                 raise BadInput(f"-o {out!r} is the database being read; choose another file")
-        return export_mcap_cli(db, trial_id, out)
+        return export_mcap_cli(db, list(trial_ids), out, run_id=run_id, single_file=single_file)
+    if single_file or run_id is not None:
+        raise BadInput("--single-file and --run go with --format mcap (CSV exports one trial)")
+    if len(trial_ids) != 1:
+        raise BadInput("CSV exports one trial at a time; name one TRIAL (several: --format mcap)")
+    (trial_id,) = trial_ids
+    if out != "-" and os.path.isdir(out):
+        raise BadInput(f"-o {out!r} is a directory; CSV writes one file")
     # The trajectory is read before anything is opened for writing, so a bad TRIAL leaves
     # no file behind; the output is checked not to be a database (the one read, or any).
     with open_readonly(db) as store:

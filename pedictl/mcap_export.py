@@ -28,7 +28,7 @@ from typing import IO, Any
 import numpy as np
 
 from pedictl.records import Trajectory
-from pedictl.store import Store, TrialDetail
+from pedictl.store import NoTrajectory, Store, TrialDetail
 
 GROUPS = ("body", "joints", "toes", "object", "qp", "mode", "other")
 _BODY = {"x", "y", "z", "phi", "roll", "yaw", "xd", "yd", "zd", "phid", "roll_rate", "yaw_rate"}
@@ -210,11 +210,22 @@ def export_mcap(store: Store, trial_ids: Iterable[int], out: str | os.PathLike |
     return n
 
 
-def export_mcap_per_trial(store: Store, trial_ids: Iterable[int], directory: str | os.PathLike) -> list[Path]:
-    """One MCAP file per trial, ``DIR/trial_<id>.mcap`` (no topic prefix); returns the paths."""
-    d = Path(directory)
-    paths = []
+def check_trials(store: Store, trial_ids: Iterable[int]) -> None:
+    """Raise the store's TrialNotFound / NoTrajectory for the first id that cannot be exported
+    (reads no trajectory)."""
     for tid in trial_ids:
+        if not store.get_trial(tid).channels:
+            raise NoTrajectory(f"trial {tid} was saved without a trajectory")
+
+
+def export_mcap_per_trial(store: Store, trial_ids: Iterable[int], directory: str | os.PathLike) -> list[Path]:
+    """One MCAP file per trial, ``DIR/trial_<id>.mcap`` (no topic prefix); returns the paths.
+    Every id is checked first (:func:`check_trials`), so a bad one writes no file."""
+    d = Path(directory)
+    ids = list(trial_ids)
+    check_trials(store, ids)
+    paths = []
+    for tid in ids:
         p = d / f"trial_{tid}.mcap"
         export_mcap(store, [tid], p, prefix_topics=False)
         paths.append(p)

@@ -87,6 +87,52 @@ def test_several_trials_in_one_file_get_a_topic_prefix_or_one_file_each(db, tmp_
         _check_trial(topics, meta, store, 2)
 
 
+def test_the_cli_exports_several_trials_one_file_each_or_one_prefixed_file(db, tmp_path):
+    outdir = tmp_path / "mcaps"  # created by the export
+    res = _run("export", "1", "2", "--format", "mcap", "-o", str(outdir), "--db", db)
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in outdir.iterdir()) == ["trial_1.mcap", "trial_2.mcap"]
+    with Store.open(db, create=False) as store:
+        for tid in (1, 2):
+            topics, meta = M.read_mcap(outdir / f"trial_{tid}.mcap")
+            assert not any(t.startswith("/trial_") for t in topics)
+            _check_trial(topics, meta, store, tid)
+    # --run: every trial of the run, into an existing directory.
+    again = tmp_path / "again"
+    again.mkdir()
+    res = _run("export", "--run", "1", "--format", "mcap", "-o", str(again), "--db", db)
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in again.iterdir()) == ["trial_1.mcap", "trial_2.mcap"]
+    one = tmp_path / "both.mcap"
+    res = _run("export", "1", "2", "--format", "mcap", "--single-file", "-o", str(one), "--db", db)
+    assert res.exit_code == 0, res.output
+    topics, meta = M.read_mcap(one)
+    assert {t.split("/")[1] for t in topics} == {"trial_1", "trial_2"}
+    with Store.open(db, create=False) as store:
+        for tid in (1, 2):
+            _check_trial(topics, meta, store, tid, prefix=f"/trial_{tid}")
+
+
+def test_several_trials_refuse_what_cannot_hold_them(db, tmp_path):
+    a_file = tmp_path / "f.mcap"
+    a_file.write_bytes(b"keep")
+    cases = [
+        (["export", "1", "2", "--format", "mcap"], "give -o DIR"),  # stdout, one file per trial
+        (["export", "1", "2", "--format", "mcap", "-o", str(a_file)], "is a file"),
+        (["export", "1", "2", "--format", "mcap", "-o", str(tmp_path / "no" / "d")], "does not exist"),
+        (["export", "1", "2", "--format", "csv", "-o", str(tmp_path / "x.csv")], "CSV exports one trial"),
+        (["export", "1", "--single-file", "-o", str(tmp_path / "x.csv")], "go with --format mcap"),
+        (["export", "--format", "mcap", "-o", str(tmp_path / "d")], "name a TRIAL"),
+        (["export", "1", "99", "--format", "mcap", "-o", str(tmp_path / "d")], "no trial with id 99"),
+        (["export", "--run", "42", "--format", "mcap", "-o", str(tmp_path / "d")], "no run with id 42"),
+    ]
+    for args, text in cases:
+        res = _run(*args, "--db", db)
+        assert res.exit_code == 2 and text in res.stderr, (args, res.output)
+    assert a_file.read_bytes() == b"keep"
+    assert not (tmp_path / "d").exists() and not (tmp_path / "x.csv").exists()
+
+
 def test_schemas_are_json_schema_with_units(db, tmp_path):
     from mcap.reader import make_reader
 
