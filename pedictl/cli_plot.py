@@ -1,11 +1,15 @@
-"""``pedictl plot``: the paper's Fig. 6 (pitch, x_dot, z_dot through take-off) of recorded cases.
+"""``pedictl plot``: the paper's figures of recorded cases, trials of every backend together
+(robot solid, simulation dotted): Fig. 6 (take-off: pitch, x_dot, z_dot; hop and mount cases),
+Fig. 8 (dismount: the front hip's height and its limit) and Fig. 10 (leap). The figure follows
+the cases' behavior (``--figure`` picks one).
 
 Read-only like the other read commands: the store is opened with ``create=False``, one
-library call (:func:`pedictl.plot.plot_case`) draws and writes the file, and a one-line
+library call (:func:`pedictl.plot.plot_figure`) draws and writes the file, and a one-line
 summary goes to stdout (skipped trials, one line each, to stderr).
 
 Exit codes: 0 written; 2 bad input (a case without trials, a missing run, a missing output
-directory, an unsupported suffix, an empty window); 3 database or I/O error.
+directory, an unsupported suffix, an empty window, cases that call for different figures);
+3 database or I/O error.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ class _LazyPlot:
 
     FORMATS = ("png", "pdf", "svg")
     DEFAULT_WINDOW_S = (-0.05, 0.35)
+    FIGURES = ("6", "8", "10")
 
     def __getattr__(self, name: str):
         from pedictl import plot
@@ -60,15 +65,21 @@ class BadOutput(click.ClickException):
 @click.option("--window", "window_s", type=(float, float), metavar="T0 T1",
               default=plot_lib.DEFAULT_WINDOW_S, show_default=True,
               help="Time window [s] around the take-off mode entry.")
-@click.option("--fig10", is_flag=True,
-              help="Paper Fig. 10 for a leap case: ẋ, ż, φ, z against time, basins, mode bands.")
+@click.option("--figure", type=click.Choice(plot_lib.FIGURES), metavar="6|8|10",
+              help="The paper figure to draw (default: the one the cases' behavior calls for: "
+                   "6 take-off (hop, mount), 8 dismount, 10 leap).")
+@click.option("--fig10", is_flag=True, help="The same as --figure 10.")
 def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, db: str,
-                 window_s: tuple[float, float], fig10: bool = False) -> None:
-    """Plot pitch, ẋ and ż of every trial of each CASE around take-off (paper Fig. 6).
+                 window_s: tuple[float, float], figure: str | None = None,
+                 fig10: bool = False) -> None:
+    """Plot the paper's figure of every trial of each CASE, trials of every backend together:
+    robot (hardware) solid, simulation dotted.
 
-    Time runs from each trial's entry into the take-off mode (DSG), so repetitions overlay;
-    shaded bands are each case's basin of guard (5), target ± eps; dots mark the exit from
-    the mode (behavior termination), the cyan band spans those exits.
+    Fig. 6 (hop, mount): pitch, ẋ and ż around take-off, time from each trial's entry into the
+    take-off mode (DSG); shaded bands are each case's basin of guard (5), dots the exits from
+    the mode, the cyan band spans them (--window). Fig. 8 (mount → dismount tasks): the front
+    hip's height over the dismount, the case's limit of guard (13) in red. Fig. 10 (leap): ẋ,
+    ż, φ and z, the DSG and DSS basins, the modes' mean spans.
     """
     try:
         plot_lib.output_format(out)
@@ -79,28 +90,25 @@ def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, db: str,
     if window_s[0] >= window_s[1]:
         raise BadOutput(f"--window needs T0 < T1, got {window_s[0]:g} {window_s[1]:g}")
     if fig10:
-        with open_readonly(db) as store:
-            for case in cases:
-                target = out if len(cases) == 1 else out.with_name(f"{out.stem}-{case}{out.suffix}")
-                try:
-                    plot_lib.build_fig10(store, case, run_id=run_id, out=target)
-                except plot_lib.NoTrialsForCase as exc:
-                    raise BadReference(str(exc)) from None
-                click.echo(f"wrote {target}: {case} (Fig. 10)")
-        return
+        if figure not in (None, "10"):
+            raise BadOutput(f"--fig10 and --figure {figure} disagree")
+        figure = "10"
     with open_readonly(db) as store:
         try:
-            summary = plot_lib.plot_case(store, list(cases), out, run_id=run_id,
-                                         window_s=window_s)
+            summary = plot_lib.plot_figure(store, list(cases), out, run_id=run_id,
+                                           window_s=window_s, figure=figure)
         except plot_lib.NoTrialsForCase as exc:
             raise BadReference(str(exc)) from None
+        except ValueError as exc:
+            raise BadOutput(str(exc)) from None
         except OSError as exc:
             raise HarnessError(f"cannot write {str(out)!r}: {exc.strerror or exc}") from None
     for s in summary.skipped:
         click.echo(f"skipped trial {s.trial_id} ({s.case}): {s.reason}", err=True)
+    fig_txt = "" if summary.figure == "6" else f" (Fig. {summary.figure})"
     click.echo(
-        f"wrote {summary.path}: {', '.join(summary.cases)}; {summary.trials_drawn} trial(s) "
-        f"drawn, {summary.trials_skipped} skipped"
+        f"wrote {summary.path}: {', '.join(summary.cases)}{fig_txt}; {summary.trials_drawn} "
+        f"trial(s) drawn, {summary.trials_skipped} skipped"
     )
 
 

@@ -1,8 +1,14 @@
-"""The paper's Fig. 6 for recorded trials: pitch, x_dot and z_dot through the take-off.
+"""The paper's figures of recorded trials, from both backends at once: Fig. 6 (take-off: hop,
+mount), Fig. 8 (dismount: the front hip's height) and Fig. 10 (leap).
 
-One figure, three stacked axes sharing time (pitch phi [rad], x_dot [m/s], z_dot [m/s]).
-Every trial of a case is one line per axis, all of a case's trials in one colour (a family
-of traces). Time is measured from the trial's entry into the take-off mode (DSG for hop: the
+In every figure, as in the paper, trials from a robot are drawn solid and trials from a
+simulator dotted (:func:`is_simulated`: the pybullet backend; every other backend label, e.g.
+``hardware`` or an imported lab's, is a physical robot). :func:`figure_for` picks the figure a
+case's trials call for (:func:`plot_figure` writes it); ``pedictl plot`` uses them.
+
+**Fig. 6.** One figure, three stacked axes sharing time (pitch phi [rad], x_dot [m/s], z_dot
+[m/s]). Every trial of a case is one line per axis, all of a case's trials in one colour (a
+family of traces; unsuccessful trials faded). Time is measured from the trial's entry into the take-off mode (DSG for hop: the
 first transition whose dst is that mode), so repetitions overlay. On each axis the case's
 task-target basin of guard (5), target +- eps, is a horizontal band in the case's colour.
 The behavior's termination, the exit from the take-off mode (whichever guard fired), is a
@@ -23,13 +29,25 @@ plot without changes here):
                   are drawn as crosses instead of dots.
 
 Use :func:`plot_case` to write a file, or :func:`load_cases` + :func:`build_figure` to get
-the matplotlib Figure without writing anything. Figures are built on matplotlib's
+the matplotlib Figure without writing anything.
+
+**Fig. 8** (:func:`load_dismount_cases`, :func:`build_fig8`): the front hip's height [m]
+against time from the dismount segment's start, one panel per case (object), every repetition
+a line (robot: the case's colour, solid; simulation: black, dotted), and the case's limit of
+guard (13) as a red horizontal line. The trials are tasks whose params list their segments
+(``params.segments``, see :class:`controllers.records.SegmentRecord`); the dismount segment's
+span [t0_s, t1_s] is cut from the trajectory, the height is that of the front hip from the
+recorded base x, z, phi (:meth:`robots.sagittal.SagittalState.hip`), the limit is the metric
+``<segment>.front_hip_limit_m``.
+
+**Fig. 10** (:func:`build_fig10`): one column per leap case. Figures are built on matplotlib's
 object API (no pyplot, no GUI backend): rendering uses Agg (png) or the pdf/svg canvases.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -98,6 +116,7 @@ class TrialTrace:
     exit_guard: str | None
     exit_values: dict[str, float]
     basin_exit: bool  # the exit was through the basin guard (5)
+    backend: str = "pybullet"
 
 
 @dataclasses.dataclass
@@ -141,6 +160,7 @@ class PlotSummary:
     trials_skipped: int
     path: Path
     skipped: list[SkippedTrial] = dataclasses.field(default_factory=list)
+    figure: str = "6"  # the paper figure drawn: "6", "8" or "10"
 
 
 # --------------------------------------------------------------------------- loading
@@ -258,6 +278,7 @@ def load_cases(
                 series={ch: y[keep] for ch, y in series_all.items()},
                 exit_t=exit_t, exit_guard=exit_guard, exit_values=exit_values,
                 basin_exit=exit_guard is not None and _is_basin_guard(exit_guard, mode, params),
+                backend=row.backend,
             ))
         out.append(ct)
     return out
@@ -277,11 +298,44 @@ def _fmt(v: float) -> str:
     return f"{v:.4g}"
 
 
+#: Backends that simulate (drawn dotted); any other label is a physical robot (solid).
+SIMULATED_BACKENDS = ("pybullet", "fake")
+
+
+def is_simulated(backend: str) -> bool:
+    """Whether trials of ``backend`` come from a simulator (the paper draws them dotted)."""
+    return backend in SIMULATED_BACKENDS
+
+
+def line_style(backend: str) -> str:
+    """The paper's line style: robot (hardware) solid, simulation dotted."""
+    return ":" if is_simulated(backend) else "-"
+
+
+def backend_handles(backends: set[str], sim_color: str = "black",
+                    robot_color: str = "black") -> list[Line2D]:
+    """Legend entries for the line styles of the backends drawn."""
+    robot = sorted(b for b in backends if not is_simulated(b))
+    sim = sorted(b for b in backends if is_simulated(b))
+    out = []
+    if robot:
+        out.append(Line2D([], [], color=robot_color, ls="-", lw=1.1,
+                          label=f"robot ({', '.join(robot)}): solid"))
+    if sim:
+        out.append(Line2D([], [], color=sim_color, ls=":", lw=1.3,
+                          label=f"simulation ({', '.join(sim)}): dotted"))
+    return out
+
+
 def _legend_label(ct: CaseTraces) -> str:
     targets = ", ".join(f"{_SYMBOL[ch]} = {_fmt(tg)} ± {eps:g} {_UNIT[ch]}"
                         for ch, (tg, eps) in ct.basin.items())
     n = len(ct.traces)
     extra = f", {len(ct.skipped)} skipped" if ct.skipped else ""
+    backends = sorted({tr.backend for tr in ct.traces})
+    if len(backends) > 1:
+        extra += " (" + ", ".join(f"{b} {sum(tr.backend == b for tr in ct.traces)}"
+                                  for b in backends) + ")"
     varies = " (targets vary; first shown)" if ct.basin_varies else ""
     return (f"{ct.case}: {targets}{varies}\n"
             f"    {n} trial{'s' * (n != 1)}, {ct.successes} success{'es' * (ct.successes != 1)}"
@@ -329,8 +383,9 @@ def build_figure(
                 ax.axvspan(lo, hi, color=TERMINATION_COLOR, alpha=0.35, lw=0,
                            gid=f"termination:{ct.case}", zorder=0.4)
             for tr in ct.traces:
-                ls = "-" if tr.outcome is Outcome.SUCCESS else "--"
-                ax.plot(tr.t, tr.series[ch], color=color, lw=1.1, ls=ls, alpha=0.85,
+                ok = tr.outcome is Outcome.SUCCESS
+                ax.plot(tr.t, tr.series[ch], color=color, lw=1.1 if ok else 0.9,
+                        ls=line_style(tr.backend), alpha=0.85 if ok else 0.35,
                         gid=f"trace:{ct.case}:{tr.trial_id}", zorder=2)
                 if tr.exit_t is not None and t0 <= tr.exit_t <= t1:
                     if not tr.basin_exit:
@@ -359,8 +414,10 @@ def build_figure(
         handles.append(Line2D([], [], ls="none", marker="X", mfc="white", mec="black",
                               label=f"{mode_txt} exit on another guard "
                                     f"({', '.join(sorted(other_guards))})"))
+    handles += backend_handles({tr.backend for ct in cases for tr in ct.traces})
     if any(tr.outcome is not Outcome.SUCCESS for ct in cases for tr in ct.traces):
-        handles.append(Line2D([], [], color="black", ls="--", lw=1, label="unsuccessful trial"))
+        handles.append(Line2D([], [], color="black", lw=0.9, alpha=0.35,
+                              label="unsuccessful trial (faded)"))
     fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=7.5,
                frameon=False)
     names = ", ".join(ct.case for ct in cases)
@@ -410,6 +467,167 @@ def plot_case(
     )
 
 
+# --------------------------------------------------------------------------- Fig. 8 (dismount)
+
+DISMOUNT_BEHAVIOR = "dismount"
+LIMIT_METRIC = "front_hip_limit_m"  # per segment; in the trial's metrics as <segment>.<this>
+LIMIT_COLOR = "red"
+SIM_COLOR_FIG8 = "black"  # the paper: simulation black and dotted
+FIG8_COLORS = [c for c in CASE_COLORS if c != "#d62728"]  # no red: red is the limit
+
+
+@dataclasses.dataclass
+class HipTrace:
+    """One trial's front hip height over its dismount segment.
+
+    t: [s] from the segment's start; height: [m] the front hip's z; limit: [m] the case's
+    limit of guard (13) recorded with the trial (None if it was not)."""
+
+    trial_id: int
+    idx: int
+    backend: str
+    outcome: Outcome
+    t: np.ndarray
+    height: np.ndarray
+    limit: float | None
+
+
+@dataclasses.dataclass
+class DismountCase:
+    """Everything Fig. 8 draws for one case (one object)."""
+
+    case: str
+    traces: list[HipTrace]
+    skipped: list[SkippedTrial]
+
+    @property
+    def limits(self) -> list[float]:
+        """The distinct limits [m] the drawn trials recorded, sorted."""
+        return sorted({tr.limit for tr in self.traces if tr.limit is not None})
+
+
+def dismount_segment(params: dict[str, Any]) -> dict[str, Any] | None:
+    """The first segment of a task trial whose behavior is the dismount (None if none)."""
+    for seg in params.get("segments") or []:
+        if isinstance(seg, dict) and DISMOUNT_BEHAVIOR in (seg.get("behavior"), seg.get("name")):
+            return seg
+    return None
+
+
+def front_hip_height(x: np.ndarray, z: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """The front hip's world height [m] from the base's x, z [m] and pitch phi [rad, nose-up]:
+    :meth:`robots.sagittal.SagittalState.hip` at every sample."""
+    from robots.sagittal import SagittalState
+
+    st = SagittalState()
+    out = np.empty(len(z), dtype=float)
+    for i, (xi, zi, pi) in enumerate(zip(x.tolist(), z.tolist(), phi.tolist())):
+        st.x, st.z, st.phi = xi, zi, pi
+        out[i] = st.hip(front=True)[1]
+    return out
+
+
+def _limit_of(metrics: dict[str, float], seg: dict[str, Any]) -> float | None:
+    for v in (metrics.get(f"{seg.get('name', DISMOUNT_BEHAVIOR)}.{LIMIT_METRIC}"),
+              (seg.get("metrics") or {}).get(LIMIT_METRIC)):
+        if v is not None and np.isfinite(v):
+            return float(v)
+    return None
+
+
+def load_dismount_cases(store: Store, case: str | Sequence[str],
+                        run_id: int | None = None) -> list[DismountCase]:
+    """Read every trial of each case and cut the front hip's height over its dismount segment.
+
+    Raises :class:`NoTrialsForCase` for a case without trials and the store's errors. Trials
+    without a dismount segment, whose dismount was not reached, without a trajectory or
+    without x, z, phi are skipped with the reason."""
+    cases = [case] if isinstance(case, str) else list(dict.fromkeys(case))
+    if not cases:
+        raise ValueError("no case to plot")
+    if run_id is not None:
+        store.get_run(run_id)
+    rows = {c: store.list_trials(case=c, run_id=run_id) for c in cases}
+    for c in cases:
+        if not rows[c]:
+            raise NoTrialsForCase(c, _cases_present(store, run_id), run_id)
+    out = []
+    for c in cases:
+        dc = DismountCase(c, [], [])
+        for row in rows[c]:
+            d = store.get_trial(row.id)
+            seg = dismount_segment(d.params or {})
+
+            def skip(reason: str) -> None:
+                dc.skipped.append(SkippedTrial(row.id, c, reason))
+
+            if seg is None:
+                skip("no dismount segment")
+                continue
+            # A segment not reached has NaN times (null in the stored JSON).
+            t0, t1 = (float(v) if isinstance(v, (int, float)) else math.nan
+                      for v in (seg.get("t0_s"), seg.get("t1_s")))
+            if not (np.isfinite(t0) and np.isfinite(t1)):
+                skip(f"dismount {seg.get('outcome', 'not reached')}")
+                continue
+            try:
+                traj = store.get_trajectory(row.id)
+            except NoTrajectory:
+                skip("no trajectory")
+                continue
+            missing = [n for n in ("t", "x", "z", "phi") if n not in traj.names()]
+            if missing:
+                skip(f"trajectory lacks channel(s) {', '.join(missing)}")
+                continue
+            t = np.asarray(traj.get("t"), dtype=float)
+            keep = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+            h = front_hip_height(*(np.asarray(traj.get(n), dtype=float)[keep] for n in ("x", "z", "phi")))
+            dc.traces.append(HipTrace(row.id, row.idx, row.backend, d.outcome, t[keep] - t0, h,
+                                      _limit_of(d.metrics, seg)))
+        out.append(dc)
+    return out
+
+
+def build_fig8(cases: Sequence[DismountCase], title: str | None = None) -> Figure:
+    """Paper Fig. 8 of loaded dismount cases (pure): one panel per case, the front hip's height
+    against time from the dismount's start; robot trials solid in the case's colour,
+    simulated ones black dotted, unsuccessful ones faded; the limit a red line. Artists carry
+    gids ``trace:<case>:<trial id>`` and ``limit:<case>``."""
+    n = len(cases)
+    fig = Figure(figsize=(8.0, 2.4 + 2.2 * n), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0])
+    backends: set[str] = set()
+    for k, (ax, dc) in enumerate(zip(axes, cases)):
+        color = FIG8_COLORS[k % len(FIG8_COLORS)]
+        for tr in dc.traces:
+            backends.add(tr.backend)
+            ok = tr.outcome is Outcome.SUCCESS
+            ax.plot(tr.t, tr.height, ls=line_style(tr.backend),
+                    color=SIM_COLOR_FIG8 if is_simulated(tr.backend) else color,
+                    lw=1.2 if ok else 0.9, alpha=0.9 if ok else 0.35,
+                    gid=f"trace:{dc.case}:{tr.trial_id}", zorder=2)
+        for lim in dc.limits:
+            ax.axhline(lim, color=LIMIT_COLOR, lw=1.6, gid=f"limit:{dc.case}", zorder=3)
+        n_ok = sum(tr.outcome is Outcome.SUCCESS for tr in dc.traces)
+        lim_txt = (", limit " + ", ".join(f"{v:.3g}" for v in dc.limits) + " m") if dc.limits else \
+            ", limit not recorded"
+        skipped = f", {len(dc.skipped)} skipped" if dc.skipped else ""
+        ax.set_title(f"{dc.case}: {len(dc.traces)} trial(s), {n_ok} success(es){skipped}{lim_txt}",
+                     fontsize=9, loc="left")
+        ax.set_ylabel("front hip z [m]")
+        ax.grid(True, lw=0.4, alpha=0.5)
+    axes[-1].set_xlabel("time since the dismount's start [s]")
+    handles = [Line2D([], [], color=LIMIT_COLOR, lw=1.6,
+                      label="maximum front hip height of guard (13)")]
+    handles += backend_handles(backends, sim_color=SIM_COLOR_FIG8, robot_color=FIG8_COLORS[0])
+    if any(tr.outcome is not Outcome.SUCCESS for dc in cases for tr in dc.traces):
+        handles.append(Line2D([], [], color="black", lw=0.9, alpha=0.35,
+                              label="unsuccessful trial (faded)"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize=7.5, frameon=False)
+    fig.suptitle(title or "Dismount: the front hip's height per trial (Fig. 8)", fontsize=11)
+    return fig
+
+
 # --------------------------------------------------------------------------- Fig. 10 (leap)
 
 #: Fig. 10's panels: channel, axis label (the COM's velocity: the templates' state).
@@ -418,62 +636,165 @@ FIG10_CHANNELS = (("com_xd", "ẋ [m/s]"), ("com_zd", "ż [m/s]"), ("phi", "pitc
 FIG10_MODE_COLOURS = {"DSG": "magenta", "SSG": "green", "A1": "cyan", "DSS": "yellow", "A2": "white"}
 
 
-def build_fig10(store: Store, case: str, run_id: int | None = None, out: Path | None = None) -> Figure:
-    """Paper Fig. 10 for one leap case: ẋ, ż, φ and z against time (from the trial's start)
-    for every repetition with a trajectory; the DSG and DSS basins of ẋ and ż shaded (target
-    ± eps, from each trial's params); vertical bands for the modes of Fig. 5 between their
-    mean entry and mean exit times over the trials. Artists carry gids ``trace:<id>:<ch>``,
-    ``basin:<mode>:<ch>`` and ``mode:<name>``. Written to ``out`` if given (format by suffix).
-    Raises :class:`NoTrialsForCase` when the case has no trials."""
-    rows = store.list_trials(case=case, run_id=run_id)
-    if not rows:
-        raise NoTrialsForCase(case, _cases_present(store, run_id), run_id)
-    fig = Figure(figsize=(8.0, 9.0))
-    axes = [fig.add_subplot(4, 1, i + 1) for i in range(4)]
-    enter: dict[str, list[float]] = {}
-    leave: dict[str, list[float]] = {}
-    basins: dict[tuple[str, str], tuple[float, float]] = {}
-    drawn = 0
-    for row in rows:
-        d = store.get_trial(row.id)
-        try:
-            traj = store.get_trajectory(row.id)
-        except NoTrajectory:
-            continue
-        if any(ch not in traj.names() for ch, _ in FIG10_CHANNELS):
-            continue
-        t = np.asarray(traj.get("t"), dtype=float)
-        style = "-" if d.backend == "hardware" else ":"  # hardware solid, simulation dotted
-        for ax, (ch, _) in zip(axes, FIG10_CHANNELS):
-            ax.plot(t, np.asarray(traj.get(ch), dtype=float), style, lw=0.9, gid=f"trace:{row.id}:{ch}")
-        drawn += 1
-        seen: set[str] = set()
-        for tr in d.transitions:
-            if tr.dst in FIG10_MODE_COLOURS and tr.dst not in seen:
-                enter.setdefault(tr.dst, []).append(tr.t_s)
-                seen.add(tr.dst)
-            if tr.src in FIG10_MODE_COLOURS and tr.src in seen and len(leave.get(tr.src, [])) < len(enter[tr.src]):
-                leave.setdefault(tr.src, []).append(tr.t_s)
-        p = d.params or {}
-        tg = p.get("targets", {})
-        for mode, xd, zd in (("DSG", "xd_target_mps", "zd_target_mps"), ("DSS", "dss_xd_target_mps", "dss_zd_target_mps")):
-            if xd in tg and zd in tg:
-                basins[(mode, "com_xd")] = (float(tg[xd]), float(tg.get("eps_x_mps", 0.1)))
-                basins[(mode, "com_zd")] = (float(tg[zd]), float(tg.get("eps_z_mps", 0.1)))
-    for (mode, ch), (c, e) in basins.items():
-        ax = axes[[n for n, _ in FIG10_CHANNELS].index(ch)]
-        ax.axhspan(c - e, c + e, color=FIG10_MODE_COLOURS[mode], alpha=0.25, gid=f"basin:{mode}:{ch}")
-    for mode, ts in enter.items():
-        t0 = float(np.mean(ts))
-        t1 = float(np.mean(leave[mode])) if leave.get(mode) else t0
-        for i, ax in enumerate(axes):
-            ax.axvspan(t0, max(t1, t0 + 1e-3), color=FIG10_MODE_COLOURS[mode], alpha=0.15,
-                       gid=f"mode:{mode}" if i == 0 else None, label=mode if i == 0 else None)
-    for ax, (_, label) in zip(axes, FIG10_CHANNELS):
-        ax.set_ylabel(label)
-    axes[-1].set_xlabel("time since trial start [s]")
-    axes[0].legend(loc="upper right", fontsize="small", ncol=5)
-    fig.suptitle(f"{case}: {drawn} repetition(s) (Fig. 10)")
+def build_fig10(store: Store, case: str | Sequence[str], run_id: int | None = None,
+                out: Path | None = None) -> Figure:
+    """Paper Fig. 10 for one or more leap cases, one column each: ẋ, ż, φ and z against time
+    (from the trial's start) for every repetition with a trajectory, in the case's colour,
+    robot trials solid and simulated ones dotted (unsuccessful ones faded); the DSG and DSS
+    basins of ẋ and ż shaded in the case's colour (target ± eps, from the trials' params,
+    labelled with their mode); vertical bands in the paper's mode colours between each mode's
+    mean entry and mean exit times over the column's trials. Artists carry gids
+    ``trace:<id>:<ch>``, ``basin:<mode>:<ch>`` and ``mode:<name>``. Written to ``out`` if given
+    (format by suffix). Raises :class:`NoTrialsForCase` when a case has no trials."""
+    cases = [case] if isinstance(case, str) else list(dict.fromkeys(case))
+    if not cases:
+        raise ValueError("no case to plot")
+    if run_id is not None:
+        store.get_run(run_id)
+    rows_of = {c: store.list_trials(case=c, run_id=run_id) for c in cases}
+    for c in cases:
+        if not rows_of[c]:
+            raise NoTrialsForCase(c, _cases_present(store, run_id), run_id)
+    ncol = len(cases)
+    fig = Figure(figsize=(8.0 if ncol == 1 else 5.0 * ncol, 9.0), layout="constrained")
+    grid = fig.subplots(len(FIG10_CHANNELS), ncol, sharex="col", squeeze=False)
+    backends: set[str] = set()
+    any_failed = False
+    for k, c in enumerate(cases):
+        axes = list(grid[:, k])
+        color = CASE_COLORS[k % len(CASE_COLORS)]
+        enter: dict[str, list[float]] = {}
+        leave: dict[str, list[float]] = {}
+        basins: dict[tuple[str, str], tuple[float, float]] = {}
+        drawn = 0
+        for row in rows_of[c]:
+            d = store.get_trial(row.id)
+            try:
+                traj = store.get_trajectory(row.id)
+            except NoTrajectory:
+                continue
+            if any(ch not in traj.names() for ch, _ in FIG10_CHANNELS):
+                continue
+            t = np.asarray(traj.get("t"), dtype=float)
+            ok = d.outcome is Outcome.SUCCESS
+            any_failed |= not ok
+            backends.add(d.backend)
+            for ax, (ch, _) in zip(axes, FIG10_CHANNELS):
+                ax.plot(t, np.asarray(traj.get(ch), dtype=float), ls=line_style(d.backend),
+                        color=color, lw=0.9, alpha=0.9 if ok else 0.35, gid=f"trace:{row.id}:{ch}")
+            drawn += 1
+            seen: set[str] = set()
+            for tr in d.transitions:
+                if tr.dst in FIG10_MODE_COLOURS and tr.dst not in seen:
+                    enter.setdefault(tr.dst, []).append(tr.t_s)
+                    seen.add(tr.dst)
+                if tr.src in FIG10_MODE_COLOURS and tr.src in seen and \
+                        len(leave.get(tr.src, [])) < len(enter[tr.src]):
+                    leave.setdefault(tr.src, []).append(tr.t_s)
+            p = d.params or {}
+            tg = p.get("targets", {})
+            for mode, xd, zd in (("DSG", "xd_target_mps", "zd_target_mps"),
+                                 ("DSS", "dss_xd_target_mps", "dss_zd_target_mps")):
+                if xd in tg and zd in tg:
+                    basins[(mode, "com_xd")] = (float(tg[xd]), float(tg.get("eps_x_mps", 0.1)))
+                    basins[(mode, "com_zd")] = (float(tg[zd]), float(tg.get("eps_z_mps", 0.1)))
+        for (mode, ch), (cen, e) in basins.items():
+            ax = axes[[n for n, _ in FIG10_CHANNELS].index(ch)]
+            ax.axhspan(cen - e, cen + e, color=color, alpha=0.22, lw=0, gid=f"basin:{mode}:{ch}")
+            ax.annotate(mode, (0.005, cen), xycoords=("axes fraction", "data"), fontsize=7,
+                        va="center", color=color)
+        for mode, ts in enter.items():
+            t0 = float(np.mean(ts))
+            t1 = float(np.mean(leave[mode])) if leave.get(mode) else t0
+            for i, ax in enumerate(axes):
+                ax.axvspan(t0, max(t1, t0 + 1e-3), color=FIG10_MODE_COLOURS[mode], alpha=0.15,
+                           lw=0, gid=f"mode:{mode}" if i == 0 else None,
+                           label=mode if i == 0 else None)
+        for ax, (_, label) in zip(axes, FIG10_CHANNELS):
+            ax.set_ylabel(label)
+            ax.grid(True, lw=0.4, alpha=0.5)
+        axes[-1].set_xlabel("time since trial start [s]")
+        axes[0].set_title(f"{c}: {drawn} repetition(s)", fontsize=9, loc="left")
+        if enter:
+            axes[0].legend(loc="upper right", fontsize="small", ncol=5)
+    handles = backend_handles(backends, sim_color=CASE_COLORS[0], robot_color=CASE_COLORS[0])
+    if any_failed:
+        handles.append(Line2D([], [], color="black", lw=0.9, alpha=0.35,
+                              label="unsuccessful trial (faded)"))
+    if handles:
+        fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=7.5,
+                   frameon=False)
+    fig.suptitle(f"Leap: {', '.join(cases)} (Fig. 10)", fontsize=11)
     if out is not None:
-        fig.savefig(out, format=output_format(out))
+        fig.savefig(out, format=output_format(out), dpi=150)
     return fig
+
+
+# --------------------------------------------------------------------------- which figure
+
+FIGURES = ("6", "8", "10")
+
+
+def figure_for(params: dict[str, Any]) -> str:
+    """The paper figure a trial's params call for: "8" for a task with a dismount segment,
+    "10" for a leap, "6" (take-off) otherwise (hop, mount)."""
+    if dismount_segment(params) is not None:
+        return "8"
+    if params.get("behavior") == "leap":
+        return "10"
+    return "6"
+
+
+def figures_of_cases(store: Store, cases: Sequence[str], run_id: int | None = None) -> dict[str, str]:
+    """case -> the figure its first trial (of ``run_id`` if given) calls for.
+
+    Raises :class:`NoTrialsForCase` for a case without trials."""
+    out = {}
+    if run_id is not None:
+        store.get_run(run_id)
+    for c in dict.fromkeys(cases):
+        rows = store.list_trials(case=c, run_id=run_id, limit=1)
+        if not rows:
+            raise NoTrialsForCase(c, _cases_present(store, run_id), run_id)
+        out[c] = figure_for(store.get_trial(rows[0].id).params or {})
+    return out
+
+
+def plot_figure(store: Store, cases: Sequence[str], out: Path, run_id: int | None = None,
+                window_s: tuple[float, float] = DEFAULT_WINDOW_S,
+                figure: str | None = None) -> PlotSummary:
+    """Write the paper figure the cases call for (or ``figure``: "6", "8" or "10") to ``out``.
+
+    Cases that call for different figures are refused (ValueError naming them). Raises what
+    :func:`plot_case` raises."""
+    out = Path(out)
+    fmt = output_format(out)
+    if not out.parent.is_dir():
+        raise FileNotFoundError(f"output directory {str(out.parent)!r} does not exist")
+    cases = list(dict.fromkeys(cases))
+    if figure is None:
+        kinds = figures_of_cases(store, cases, run_id)
+        if len(set(kinds.values())) > 1:
+            raise ValueError("the cases call for different figures: " + "; ".join(
+                f"{c}: Fig. {k}" for c, k in kinds.items()) + "; plot them separately")
+        figure = next(iter(kinds.values()))
+    if figure not in FIGURES:
+        raise ValueError(f"no paper figure {figure!r}; figures: {', '.join(FIGURES)}")
+    if figure == "6":
+        summary = plot_case(store, cases, out, run_id=run_id, window_s=window_s)
+        summary.figure = "6"
+        return summary
+    if figure == "8":
+        dcs = load_dismount_cases(store, cases, run_id)
+        fig = build_fig8(dcs)
+        fig.savefig(out, format=fmt, dpi=150)
+        skipped = [sk for dc in dcs for sk in dc.skipped]
+        return PlotSummary(cases=cases, trials_drawn=sum(len(dc.traces) for dc in dcs),
+                           trials_skipped=len(skipped), path=out, skipped=skipped, figure="8")
+    fig = build_fig10(store, cases, run_id=run_id)
+    fig.savefig(out, format=fmt, dpi=150)
+    drawn = sum(1 for ax in fig.get_axes() for ln in ax.lines
+                if (ln.get_gid() or "").endswith(f":{FIG10_CHANNELS[0][0]}"))
+    total = sum(len(store.list_trials(case=c, run_id=run_id)) for c in cases)
+    return PlotSummary(cases=cases, trials_drawn=drawn, trials_skipped=total - drawn, path=out,
+                       figure="10")

@@ -49,3 +49,4 @@ def test_constants_spelled_twice_agree() -> None:
     assert cli_read.OUTCOMES == tuple(o.value for o in records.Outcome)
     assert cli_plot.plot_lib.FORMATS == plot.FORMATS
     assert cli_plot.plot_lib.DEFAULT_WINDOW_S == plot.DEFAULT_WINDOW_S
+    assert cli_plot.plot_lib.FIGURES == plot.FIGURES
