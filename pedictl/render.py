@@ -5,7 +5,8 @@ Nothing is simulated again. The trial's recorded states are put back into a fres
 (``getCameraImage``, software, no GPU or window):
 
 * the robot: base pose from the recorded ``x y z`` [m] and ``roll phi yaw`` [rad] (pitch phi is
-  nose-up positive, pybullet's rotation about +y nose-down), the 8 motors from ``q.*`` [rad]
+  nose-up positive, pybullet's rotation about +y nose-down; y, roll, yaw are 0 where a log
+  lacks them), the 8 motors from ``q.*`` [rad]
   (pedictl's sign convention, times each motor's direction), and each leg's two knees set so
   that the five-bar closes at that motor mean (:func:`robots.minitaur.kinematics.knee_angle`, as
   the pybullet backend sets them at reset). The URDF is the one the trial ran on (untilted or
@@ -54,7 +55,8 @@ DPI = 100
 
 _MOTORS = ("front_leftL", "front_leftR", "back_leftL", "back_leftR",
            "front_rightL", "front_rightR", "back_rightL", "back_rightR")
-BODY_CHANNELS = ("t", "x", "y", "z", "phi", "roll", "yaw")
+BODY_CHANNELS = ("t", "x", "z", "phi")
+OPTIONAL_BODY_CHANNELS = ("y", "roll", "yaw")  # 0 where not recorded (a sagittal mocap log)
 MOTOR_CHANNELS = tuple(f"q.{m}" for m in _MOTORS)
 OBJECT_CHANNELS = ("obj_x", "obj_y", "obj_z", "obj_yaw")
 
@@ -221,6 +223,9 @@ class ReplayWorld:
                          for leg in C.LEG_NAMES]
         names = set(traj.names())
         self.cols = {n: np.asarray(traj.get(n), dtype=float) for n in (*BODY_CHANNELS, *MOTOR_CHANNELS)}
+        for n in OPTIONAL_BODY_CHANNELS:
+            self.cols[n] = (np.nan_to_num(np.asarray(traj.get(n), dtype=float)) if n in names
+                            else np.zeros(len(traj)))
         self.obj = None
         spec_d = _object_spec_dict(params)
         if spec_d is not None and all(n in names for n in OBJECT_CHANNELS):
@@ -349,6 +354,12 @@ def render_frames(detail: TrialDetail, traj: Trajectory, fmt: str = "png",
                           f"its robot state cannot be put back")
     t = np.asarray(traj.get("t"), dtype=float)
     chosen = choose_frames(detail, t, fmt, frames=frames, at=at)
+    needed = np.column_stack([np.asarray(traj.get(n), dtype=float)
+                              for n in (*BODY_CHANNELS, *MOTOR_CHANNELS)])
+    gaps = [float(t[i]) for i, _ in chosen if not np.all(np.isfinite(needed[i]))]
+    if gaps:
+        raise RenderError(f"trial {detail.id}: the robot's state is not recorded (NaN) at "
+                          f"t = {', '.join(f'{v:.3f}' for v in gaps[:5])} s")
     world = ReplayWorld(detail.params or {}, traj)
     try:
         # Frame the camera on the whole trial (sampled), so that every choice of frames shares it.
