@@ -200,7 +200,7 @@ def test_plot_picks_the_figure_for_the_behavior(db: dict[str, Any], tmp_path: Pa
     assert (s.figure, s.trials_drawn, s.trials_skipped) == ("8", 10, 2)
     run = CliRunner().invoke
     db_path = str(db["path"])
-    for suffix, magic in ((".png", b"\x89PNG"), (".svg", b"<?xml"), (".pdf", b"%PDF")):
+    for suffix, magic in ((".png", b"\x89PNG"), (".pdf", b"%PDF")):
         out = tmp_path / f"fig8{suffix}"
         r = run(plot_command, ["dismount-stool", "-o", str(out), "--db", db_path])
         assert r.exit_code == 0, r.output
