@@ -10,6 +10,7 @@ I/O error.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import click
@@ -118,7 +119,7 @@ def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | No
     [--single-file]``. Called by ``export`` in cli_read.py.
 
     One trial: one MCAP file (to stdout when no -o is given). Several (or -o an existing
-    directory): one ``trial_<id>.mcap`` per trial into the directory -o, created if absent;
+    directory, or one ending in /): one ``trial_<id>.mcap`` per trial into the directory -o, created if absent;
     with ``--single-file`` one file whose topics are prefixed ``/trial_<id>``. Every trial is
     checked (exists, has a trajectory) before anything is written."""
     from pedictl import mcap_export
@@ -134,7 +135,8 @@ def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | No
             if not ids:
                 raise UsageProblem(f"run {run_id} has no trials")
             mcap_export.check_trials(store, ids)
-        per_trial = not single_file and (len(ids) > 1 or (not to_stdout and Path(name).is_dir()))
+        as_dir = not to_stdout and (Path(name).is_dir() or name.endswith(("/", os.sep)))
+        per_trial = not single_file and (len(ids) > 1 or as_dir)
         if per_trial:
             if to_stdout:
                 raise UsageProblem(f"{len(ids)} trials: give -o DIR (one file per trial) or "

@@ -64,7 +64,7 @@ class BadOutput(click.ClickException):
               help="Trial database: a file path or an SQLAlchemy URL.")
 @click.option("--window", "window_s", type=(float, float), metavar="T0 T1",
               default=plot_lib.DEFAULT_WINDOW_S, show_default=True,
-              help="Time window [s] around the take-off mode entry.")
+              help="Fig. 6: time window [s] around the take-off mode entry.")
 @click.option("--figure", type=click.Choice(plot_lib.FIGURES), metavar="6|8|10",
               help="The paper figure to draw (default: the one the cases' behavior calls for: "
                    "6 take-off (hop, mount), 8 dismount, 10 leap).")

@@ -24,7 +24,8 @@ Outputs, by the file's suffix: ``.png`` or ``.pdf`` a strip of frames (one row o
 :data:`ONE_ROW_MAX` frames, else rows of about 6; ``columns`` sets it),
 each captioned with its time [s] and mode; ``.gif`` an animation (matplotlib's PillowWriter),
 played back in real time. By default the strip has a frame at the trial's start, at every mode
-transition and at the end; a GIF a frame every :data:`GIF_PERIOD_S`. ``frames=N`` asks for N
+transition and at the end; a GIF a frame every :data:`GIF_PERIOD_S` (at most
+:data:`MAX_FRAMES`, spaced wider for a long trial). ``frames=N`` asks for N
 frames evenly spaced over the trial, ``at=[t, ...]`` for frames at those times [s].
 """
 
@@ -164,7 +165,7 @@ def choose_frames(detail: TrialDetail, t: np.ndarray, fmt: str, frames: int | No
             raise RenderError(f"--frames must be at least 1, got {frames}")
         out = [plain(v) for v in np.linspace(t0, t1, frames)] if frames > 1 else [plain(t0)]
     elif fmt == "gif":
-        n = max(2, int(round((t1 - t0) / GIF_PERIOD_S)) + 1)
+        n = min(MAX_FRAMES, max(2, int(round((t1 - t0) / GIF_PERIOD_S)) + 1))  # long: sparser
         out = [plain(v) for v in np.linspace(t0, t1, n)]
     else:
         out = [(0, f"t = {t[0]:.3f} s   {_initial_mode(detail)}")]

@@ -103,6 +103,10 @@ def test_the_cli_exports_several_trials_one_file_each_or_one_prefixed_file(db, t
     res = _run("export", "--run", "1", "--format", "mcap", "-o", str(again), "--db", db)
     assert res.exit_code == 0, res.output
     assert sorted(p.name for p in again.iterdir()) == ["trial_1.mcap", "trial_2.mcap"]
+    # One trial into a directory named with a trailing slash: trial_<id>.mcap inside it.
+    res = _run("export", "2", "--format", "mcap", "-o", f"{tmp_path / 'single'}/", "--db", db)
+    assert res.exit_code == 0, res.output
+    assert [p.name for p in (tmp_path / "single").iterdir()] == ["trial_2.mcap"]
     one = tmp_path / "both.mcap"
     res = _run("export", "1", "2", "--format", "mcap", "--single-file", "-o", str(one), "--db", db)
     assert res.exit_code == 0, res.output
