@@ -14,6 +14,7 @@ directory, an unsupported suffix, an empty window, cases that call for different
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import click
@@ -60,8 +61,10 @@ class BadOutput(click.ClickException):
               type=click.Path(dir_okay=False, path_type=Path),
               help="Figure file; the format follows the suffix: "
                    + ", ".join(f".{f}" for f in plot_lib.FORMATS) + ".")
-@click.option("--db", default=DEFAULT_DB, show_default=True, metavar="PATH|URL",
-              help="Trial database: a file path or an SQLAlchemy URL.")
+@click.option("--db", "dbs", multiple=True, default=(DEFAULT_DB,), show_default=True,
+              metavar="PATH|URL",
+              help="Trial database: a file path or an SQLAlchemy URL. Repeatable: the trials "
+                   "of several databases (a simulation's, a lab's) drawn together.")
 @click.option("--window", "window_s", type=(float, float), metavar="T0 T1",
               default=plot_lib.DEFAULT_WINDOW_S, show_default=True,
               help="Fig. 6: time window [s] around the take-off mode entry.")
@@ -69,7 +72,7 @@ class BadOutput(click.ClickException):
               help="The paper figure to draw (default: the one the cases' behavior calls for: "
                    "6 take-off (hop, mount), 8 dismount, 10 leap).")
 @click.option("--fig10", is_flag=True, help="The same as --figure 10.")
-def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, db: str,
+def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, dbs: tuple[str, ...],
                  window_s: tuple[float, float], figure: str | None = None,
                  fig10: bool = False) -> None:
     """Plot the paper's figure of every trial of each CASE, trials of every backend together:
@@ -93,9 +96,12 @@ def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, db: str,
         if figure not in (None, "10"):
             raise BadOutput(f"--fig10 and --figure {figure} disagree")
         figure = "10"
-    with open_readonly(db) as store:
+    if run_id is not None and len(set(dbs)) > 1:
+        raise BadOutput("--run names a run of one database; give one --db with it")
+    with contextlib.ExitStack() as stack:
+        stores = [stack.enter_context(open_readonly(db)) for db in dict.fromkeys(dbs)]
         try:
-            summary = plot_lib.plot_figure(store, list(cases), out, run_id=run_id,
+            summary = plot_lib.plot_figure(stores, list(cases), out, run_id=run_id,
                                            window_s=window_s, figure=figure)
         except plot_lib.NoTrialsForCase as exc:
             raise BadReference(str(exc)) from None

@@ -206,8 +206,40 @@ def _cases_present(store: Store, run_id: int | None) -> list[str]:
     return sorted({c.case for c in store.count_outcomes(run_id=run_id)})
 
 
+#: One trial store, or several (e.g. a simulation database and a lab's): their trials are
+#: drawn together; trial ids are each database's own.
+Stores = Store | Sequence[Store]
+
+
+def _store_list(store: Stores) -> list[Store]:
+    return [store] if isinstance(store, Store) else list(store)
+
+
+def case_rows(store: Stores, cases: Sequence[str],
+              run_id: int | None = None) -> dict[str, list[tuple[Store, Any]]]:
+    """case -> [(store, trial summary), ...] of every trial of the case in the stores (of run
+    ``run_id`` if given: only with one store, whose run it names).
+
+    Raises :class:`NoTrialsForCase` for a case with no trial in any store, ValueError for a
+    run id with several stores, and the store's errors (RunNotFound)."""
+    stores = _store_list(store)
+    if not stores:
+        raise ValueError("no trial database to read")
+    if run_id is not None:
+        if len(stores) > 1:
+            raise ValueError("a run id names a run of one database; give one database with --run")
+        stores[0].get_run(run_id)  # RunNotFound for a run that does not exist
+    rows = {c: [(st, r) for st in stores for r in st.list_trials(case=c, run_id=run_id)]
+            for c in cases}
+    for c in cases:
+        if not rows[c]:
+            present = sorted({x for st in stores for x in _cases_present(st, run_id)})
+            raise NoTrialsForCase(c, present, run_id)
+    return rows
+
+
 def load_cases(
-    store: Store,
+    store: Stores,
     case: str | Sequence[str],
     run_id: int | None = None,
     window_s: tuple[float, float] = DEFAULT_WINDOW_S,
@@ -223,19 +255,14 @@ def load_cases(
     cases = [case] if isinstance(case, str) else list(dict.fromkeys(case))
     if not cases:
         raise ValueError("no case to plot")
-    if run_id is not None:
-        store.get_run(run_id)  # RunNotFound for a run that does not exist
-    rows = {c: store.list_trials(case=c, run_id=run_id) for c in cases}
-    for c in cases:
-        if not rows[c]:
-            raise NoTrialsForCase(c, _cases_present(store, run_id), run_id)
+    rows = case_rows(store, cases, run_id)
 
     out: list[CaseTraces] = []
     for c in cases:
         ct = CaseTraces(c, DEFAULT_TAKEOFF_MODE, {}, False, [], [])
         first = True
-        for row in rows[c]:
-            detail = store.get_trial(row.id)
+        for st, row in rows[c]:
+            detail = st.get_trial(row.id)
             params = detail.params or {}
             mode = str(params.get("takeoff_mode") or DEFAULT_TAKEOFF_MODE)
 
@@ -250,7 +277,7 @@ def load_cases(
             t_in = trs[i_in].t_s
             exit_tr = next((tr for tr in trs[i_in + 1:] if tr.src == mode), None)
             try:
-                traj = store.get_trajectory(row.id)
+                traj = st.get_trajectory(row.id)
             except NoTrajectory:
                 skip("no trajectory")
                 continue
@@ -439,7 +466,7 @@ def output_format(out: Path) -> str:
 
 
 def plot_case(
-    store: Store,
+    store: Stores,
     case: str | list[str],
     out: Path,
     run_id: int | None = None,
@@ -535,7 +562,7 @@ def _limit_of(metrics: dict[str, float], seg: dict[str, Any]) -> float | None:
     return None
 
 
-def load_dismount_cases(store: Store, case: str | Sequence[str],
+def load_dismount_cases(store: Stores, case: str | Sequence[str],
                         run_id: int | None = None) -> list[DismountCase]:
     """Read every trial of each case and cut the front hip's height over its dismount segment.
 
@@ -545,17 +572,12 @@ def load_dismount_cases(store: Store, case: str | Sequence[str],
     cases = [case] if isinstance(case, str) else list(dict.fromkeys(case))
     if not cases:
         raise ValueError("no case to plot")
-    if run_id is not None:
-        store.get_run(run_id)
-    rows = {c: store.list_trials(case=c, run_id=run_id) for c in cases}
-    for c in cases:
-        if not rows[c]:
-            raise NoTrialsForCase(c, _cases_present(store, run_id), run_id)
+    rows = case_rows(store, cases, run_id)
     out = []
     for c in cases:
         dc = DismountCase(c, [], [])
-        for row in rows[c]:
-            d = store.get_trial(row.id)
+        for st, row in rows[c]:
+            d = st.get_trial(row.id)
             seg = dismount_segment(d.params or {})
 
             def skip(reason: str) -> None:
@@ -571,7 +593,7 @@ def load_dismount_cases(store: Store, case: str | Sequence[str],
                 skip(f"dismount {seg.get('outcome', 'not reached')}")
                 continue
             try:
-                traj = store.get_trajectory(row.id)
+                traj = st.get_trajectory(row.id)
             except NoTrajectory:
                 skip("no trajectory")
                 continue
@@ -636,7 +658,7 @@ FIG10_CHANNELS = (("com_xd", "ẋ [m/s]"), ("com_zd", "ż [m/s]"), ("phi", "pitc
 FIG10_MODE_COLOURS = {"DSG": "magenta", "SSG": "green", "A1": "cyan", "DSS": "yellow", "A2": "white"}
 
 
-def build_fig10(store: Store, case: str | Sequence[str], run_id: int | None = None,
+def build_fig10(store: Stores, case: str | Sequence[str], run_id: int | None = None,
                 out: Path | None = None) -> Figure:
     """Paper Fig. 10 for one or more leap cases, one column each: ẋ, ż, φ and z against time
     (from the trial's start) for every repetition with a trajectory, in the case's colour,
@@ -649,12 +671,7 @@ def build_fig10(store: Store, case: str | Sequence[str], run_id: int | None = No
     cases = [case] if isinstance(case, str) else list(dict.fromkeys(case))
     if not cases:
         raise ValueError("no case to plot")
-    if run_id is not None:
-        store.get_run(run_id)
-    rows_of = {c: store.list_trials(case=c, run_id=run_id) for c in cases}
-    for c in cases:
-        if not rows_of[c]:
-            raise NoTrialsForCase(c, _cases_present(store, run_id), run_id)
+    rows_of = case_rows(store, cases, run_id)
     ncol = len(cases)
     fig = Figure(figsize=(8.0 if ncol == 1 else 5.0 * ncol, 9.0), layout="constrained")
     grid = fig.subplots(len(FIG10_CHANNELS), ncol, sharex="col", squeeze=False)
@@ -667,10 +684,10 @@ def build_fig10(store: Store, case: str | Sequence[str], run_id: int | None = No
         leave: dict[str, list[float]] = {}
         basins: dict[tuple[str, str], tuple[float, float]] = {}
         drawn = 0
-        for row in rows_of[c]:
-            d = store.get_trial(row.id)
+        for st, row in rows_of[c]:
+            d = st.get_trial(row.id)
             try:
-                traj = store.get_trajectory(row.id)
+                traj = st.get_trajectory(row.id)
             except NoTrajectory:
                 continue
             if any(ch not in traj.names() for ch, _ in FIG10_CHANNELS):
@@ -707,8 +724,10 @@ def build_fig10(store: Store, case: str | Sequence[str], run_id: int | None = No
             t0 = float(np.mean(ts))
             t1 = float(np.mean(leave[mode])) if leave.get(mode) else t0
             for i, ax in enumerate(axes):
-                ax.axvspan(t0, max(t1, t0 + 1e-3), color=FIG10_MODE_COLOURS[mode], alpha=0.15,
-                           lw=0, gid=f"mode:{mode}" if i == 0 else None,
+                white = FIG10_MODE_COLOURS[mode] == "white"  # A2: outlined to be seen
+                ax.axvspan(t0, max(t1, t0 + 1e-3), fc=FIG10_MODE_COLOURS[mode],
+                           alpha=0.5 if white else 0.15, ec="0.6" if white else "none",
+                           lw=0.6 if white else 0, gid=f"mode:{mode}" if i == 0 else None,
                            label=mode if i == 0 else None)
         for ax, (_, label) in zip(axes, FIG10_CHANNELS):
             ax.set_ylabel(label)
@@ -745,25 +764,24 @@ def figure_for(params: dict[str, Any]) -> str:
     return "6"
 
 
-def figures_of_cases(store: Store, cases: Sequence[str], run_id: int | None = None) -> dict[str, str]:
+def figures_of_cases(store: Stores, cases: Sequence[str],
+                     run_id: int | None = None) -> dict[str, str]:
     """case -> the figure its first trial (of ``run_id`` if given) calls for.
 
     Raises :class:`NoTrialsForCase` for a case without trials."""
+    rows = case_rows(store, list(dict.fromkeys(cases)), run_id)
     out = {}
-    if run_id is not None:
-        store.get_run(run_id)
-    for c in dict.fromkeys(cases):
-        rows = store.list_trials(case=c, run_id=run_id, limit=1)
-        if not rows:
-            raise NoTrialsForCase(c, _cases_present(store, run_id), run_id)
-        out[c] = figure_for(store.get_trial(rows[0].id).params or {})
+    for c, found in rows.items():
+        st, row = found[0]
+        out[c] = figure_for(st.get_trial(row.id).params or {})
     return out
 
 
-def plot_figure(store: Store, cases: Sequence[str], out: Path, run_id: int | None = None,
+def plot_figure(store: Stores, cases: Sequence[str], out: Path, run_id: int | None = None,
                 window_s: tuple[float, float] = DEFAULT_WINDOW_S,
                 figure: str | None = None) -> PlotSummary:
-    """Write the paper figure the cases call for (or ``figure``: "6", "8" or "10") to ``out``.
+    """Write the paper figure the cases call for (or ``figure``: "6", "8" or "10") to ``out``,
+    from the trials of one store or several.
 
     Cases that call for different figures are refused (ValueError naming them). Raises what
     :func:`plot_case` raises."""
@@ -795,6 +813,6 @@ def plot_figure(store: Store, cases: Sequence[str], out: Path, run_id: int | Non
     fig.savefig(out, format=fmt, dpi=150)
     drawn = sum(1 for ax in fig.get_axes() for ln in ax.lines
                 if (ln.get_gid() or "").endswith(f":{FIG10_CHANNELS[0][0]}"))
-    total = sum(len(store.list_trials(case=c, run_id=run_id)) for c in cases)
+    total = sum(len(found) for found in case_rows(store, cases, run_id).values())
     return PlotSummary(cases=cases, trials_drawn=drawn, trials_skipped=total - drawn, path=out,
                        figure="10")

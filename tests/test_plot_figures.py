@@ -244,3 +244,34 @@ def test_fig10_one_column_per_case_hardware_solid_simulation_dotted(db: dict[str
     high = {matplotlib.colors.to_hex(lines[f"trace:{t}:z"].get_color())
             for t in db["ids"]["leap-high-box-sim"] + db["ids"]["leap-high-box-hw"]}
     assert len(low) == 1 and len(high) == 1 and low != high
+
+
+# --------------------------------------------------------------------------- several databases
+
+
+def test_trials_of_several_databases_are_drawn_together(tmp_path: Path) -> None:
+    sim_db, lab_db = tmp_path / "sim.db", tmp_path / "lab.db"
+    with Store.open(sim_db) as store:
+        save(store, "dismount-stool", "pybullet", [dismount_like("dismount-stool", i, "pybullet") for i in range(3)])
+        save(store, "hop-level", "pybullet", [hop_like("hop-level", 0, 0.0, 0.09)])
+    with Store.open(lab_db) as store:
+        save(store, "dismount-stool", "hardware", [dismount_like("dismount-stool", i, "hardware") for i in range(2)])
+    with Store.open(sim_db, create=False) as s1, Store.open(lab_db, create=False) as s2:
+        (dc,) = load_dismount_cases([s1, s2], "dismount-stool")
+        assert sorted(tr.backend for tr in dc.traces) == ["hardware"] * 2 + ["pybullet"] * 3
+        with pytest.raises(ValueError, match="one database"):
+            load_dismount_cases([s1, s2], "dismount-stool", run_id=1)
+    run = CliRunner().invoke
+    out = tmp_path / "f8.png"
+    r = run(plot_command, ["dismount-stool", "-o", str(out), "--db", str(sim_db), "--db", str(lab_db)])
+    assert r.exit_code == 0, r.output
+    assert "(Fig. 8); 5 trial(s) drawn, 0 skipped" in r.stdout and out.exists()
+    r = run(plot_command, ["dismount-stool", "-o", str(out), "--db", str(lab_db)])
+    assert r.exit_code == 0 and "2 trial(s) drawn" in r.stdout
+    r = run(plot_command, ["dismount-stool", "--run", "1", "-o", str(out), "--db", str(sim_db),
+                           "--db", str(lab_db)])
+    assert r.exit_code == 2 and "one database" in r.stderr
+    r = run(plot_command, ["hop-level", "-o", str(out), "--db", str(lab_db), "--db", str(sim_db)])
+    assert r.exit_code == 0 and "1 trial(s) drawn" in r.stdout  # a case in only one database
+    r = run(plot_command, ["leap-low-box", "-o", str(out), "--db", str(lab_db), "--db", str(sim_db)])
+    assert r.exit_code == 2 and "cases present: dismount-stool, hop-level" in r.stderr
