@@ -32,6 +32,7 @@ frames evenly spaced over the trial, ``at=[t, ...]`` for frames at those times [
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 from collections.abc import Sequence
@@ -204,10 +205,12 @@ class ReplayWorld:
         import pybullet_data
 
         from robots.minitaur import constants as C
+        from robots.minitaur.kinematics import knee_angle
         from robots.minitaur.urdf import STOCK_URDF, untilted_urdf_path
 
         self.p = pybullet
         self.C = C
+        self.knee_angle = knee_angle
         self.cid = pybullet.connect(pybullet.DIRECT)
         if self.cid < 0:
             raise RenderError("pybullet: cannot start an off-screen physics client")
@@ -248,8 +251,7 @@ class ReplayWorld:
 
     def pose(self, i: int) -> bool:
         """Put the robot and object at tick ``i``; returns whether the object is shown."""
-        p, cid, C, c = self.p, self.cid, self.C, self.cols
-        from robots.minitaur.kinematics import knee_angle
+        p, cid, C, c, knee_angle = self.p, self.cid, self.C, self.cols, self.knee_angle
 
         quat = p.getQuaternionFromEuler([c["roll"][i], -c["phi"][i], c["yaw"][i]])
         p.resetBasePositionAndOrientation(self.robot, [c["x"][i], c["y"][i], c["z"][i]], quat,
@@ -330,8 +332,6 @@ class _Client:
         self.client_id = cid
 
     def __getattr__(self, name: str) -> Any:
-        import functools
-
         import pybullet
 
         attr = getattr(pybullet, name)
