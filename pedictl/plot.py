@@ -8,8 +8,9 @@ case's trials call for (:func:`plot_figure` writes it); ``pedictl plot`` uses th
 
 **Fig. 6.** One figure, three stacked axes sharing time (pitch phi [rad], x_dot [m/s], z_dot
 [m/s]). Every trial of a case is one line per axis, all of a case's trials in one colour (a
-family of traces; unsuccessful trials faded). Time is measured from the trial's entry into the take-off mode (DSG for hop: the
-first transition whose dst is that mode), so repetitions overlay. On each axis the case's
+family of traces; unsuccessful trials faded). Time is measured from the trial's entry into the
+take-off mode (DSG for hop: the first transition whose dst is that mode), so repetitions
+overlay. On each axis the case's
 task-target basin of guard (5), target +- eps, is a horizontal band in the case's colour.
 The behavior's termination, the exit from the take-off mode (whichever guard fired), is a
 dot on each trace, and the span of those exit times over the case's trials is a cyan
@@ -40,8 +41,11 @@ span [t0_s, t1_s] is cut from the trajectory, the height is that of the front hi
 recorded base x, z, phi (:meth:`robots.sagittal.SagittalState.hip`), the limit is the metric
 ``<segment>.front_hip_limit_m``.
 
-**Fig. 10** (:func:`build_fig10`): one column per leap case. Figures are built on matplotlib's
-object API (no pyplot, no GUI backend): rendering uses Agg (png) or the pdf/svg canvases.
+**Fig. 10** (:func:`build_fig10`): ẋ, ż, φ, z against time, one column per leap case.
+
+Every loader takes one store or several (:data:`Stores`: a simulation's database and a lab's
+drawn together). Figures are built on matplotlib's object API (no pyplot, no GUI backend):
+rendering uses Agg (png) or the pdf/svg canvases.
 """
 
 from __future__ import annotations
@@ -215,6 +219,15 @@ def _store_list(store: Stores) -> list[Store]:
     return [store] if isinstance(store, Store) else list(store)
 
 
+def takeoff_params(params: dict[str, Any]) -> dict[str, Any]:
+    """The params that describe a trial's take-off: its own, or for a task (behaviors chained,
+    e.g. mount → dismount) its first behavior's, which takes off."""
+    behaviors = params.get("behaviors")
+    if "takeoff_mode" not in params and behaviors and isinstance(params.get(behaviors[0]), dict):
+        return params[behaviors[0]]
+    return params
+
+
 def case_rows(store: Stores, cases: Sequence[str],
               run_id: int | None = None) -> dict[str, list[tuple[Store, Any]]]:
     """case -> [(store, trial summary), ...] of every trial of the case in the stores (of run
@@ -263,7 +276,7 @@ def load_cases(
         first = True
         for st, row in rows[c]:
             detail = st.get_trial(row.id)
-            params = detail.params or {}
+            params = takeoff_params(detail.params or {})
             mode = str(params.get("takeoff_mode") or DEFAULT_TAKEOFF_MODE)
 
             def skip(reason: str) -> None:

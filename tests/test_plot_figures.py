@@ -275,3 +275,15 @@ def test_trials_of_several_databases_are_drawn_together(tmp_path: Path) -> None:
     assert r.exit_code == 0 and "1 trial(s) drawn" in r.stdout  # a case in only one database
     r = run(plot_command, ["leap-low-box", "-o", str(out), "--db", str(lab_db), "--db", str(sim_db)])
     assert r.exit_code == 2 and "cases present: dismount-stool, hop-level" in r.stderr
+
+
+def test_fig6_of_a_task_reads_the_take_off_of_its_first_behavior(tmp_path: Path) -> None:
+    rec = hop_like("mount-dismount", 0, 0.2, 0.1)
+    mount_params = dict(rec.params, takeoff_mode="DSG")
+    rec = dataclasses.replace(rec, params={"task": "mount-dismount", "behaviors": ["mount", "dismount"],
+                                           "mount": mount_params, "dismount": {}})
+    with Store.open(tmp_path / "t.db") as store:
+        save(store, "mount-dismount", "pybullet", [rec])
+        (ct,) = load_cases(store, "mount-dismount")
+    assert ct.basin == {"phi": (0.2, 0.05), "xd": (0.65, 0.1), "zd": (1.5, 0.1)}
+    assert len(ct.traces) == 1 and ct.traces[0].basin_exit
