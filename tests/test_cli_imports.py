@@ -24,7 +24,7 @@ def test_help_imports_nothing_heavy() -> None:
     mods = _modules_after(
         "import sys\nfrom pedictl.cli import cli\n"
         "try:\n    cli.main(['--help'], standalone_mode=False)\nexcept SystemExit:\n    pass\n"
-        "for name in ('run', 'report', 'plot', 'export'):\n"
+        "for name in ('run', 'report', 'plot', 'export', 'render'):\n"
         "    try:\n        cli.main([name, '--help'], standalone_mode=False)\n"
         "    except SystemExit:\n        pass\n")
     loaded = sorted(m for m in mods if m.split(".")[0] in HEAVY)
@@ -49,3 +49,4 @@ def test_constants_spelled_twice_agree() -> None:
     assert cli_read.OUTCOMES == tuple(o.value for o in records.Outcome)
     assert cli_plot.plot_lib.FORMATS == plot.FORMATS
     assert cli_plot.plot_lib.DEFAULT_WINDOW_S == plot.DEFAULT_WINDOW_S
+    assert cli_plot.plot_lib.FIGURES == plot.FIGURES
