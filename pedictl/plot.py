@@ -35,8 +35,8 @@ the matplotlib Figure without writing anything.
 **Fig. 8** (:func:`load_dismount_cases`, :func:`build_fig8`): the front hip's height [m]
 against time from the dismount segment's start, one panel per case (object), every repetition
 a line (robot: the case's colour, solid; simulation: black, dotted), and the case's limit of
-guard (13) as a red horizontal line. The trials are tasks whose params list their segments
-(``params.segments``, see :class:`controllers.records.SegmentRecord`); the dismount segment's
+guard (13) as a red horizontal line. The trials are tasks whose behavior segments the store
+keeps (:attr:`pedictl.store.TrialDetail.segments`); the dismount segment's
 span [t0_s, t1_s] is cut from the trajectory, the height is that of the front hip from the
 recorded base x, z, phi (:meth:`robots.sagittal.SagittalState.hip`), the limit is the metric
 ``<segment>.front_hip_limit_m``.
@@ -546,10 +546,10 @@ class DismountCase:
         return sorted({tr.limit for tr in self.traces if tr.limit is not None})
 
 
-def dismount_segment(params: dict[str, Any]) -> dict[str, Any] | None:
-    """The first segment of a task trial whose behavior is the dismount (None if none)."""
-    for seg in params.get("segments") or []:
-        if isinstance(seg, dict) and DISMOUNT_BEHAVIOR in (seg.get("behavior"), seg.get("name")):
+def dismount_segment(segments: Sequence[Any]) -> Any | None:
+    """The first of a trial's segments (:class:`SegmentRecord`) that is the dismount, or None."""
+    for seg in segments or []:
+        if DISMOUNT_BEHAVIOR in (seg.behavior, seg.name):
             return seg
     return None
 
@@ -568,8 +568,7 @@ def front_hip_height(x: np.ndarray, z: np.ndarray, phi: np.ndarray) -> np.ndarra
 
 
 def _limit_of(metrics: dict[str, float], seg: dict[str, Any]) -> float | None:
-    for v in (metrics.get(f"{seg.get('name', DISMOUNT_BEHAVIOR)}.{LIMIT_METRIC}"),
-              (seg.get("metrics") or {}).get(LIMIT_METRIC)):
+    for v in (metrics.get(f"{seg.name}.{LIMIT_METRIC}"), (seg.metrics or {}).get(LIMIT_METRIC)):
         if v is not None and np.isfinite(v):
             return float(v)
     return None
@@ -591,7 +590,7 @@ def load_dismount_cases(store: Stores, case: str | Sequence[str],
         dc = DismountCase(c, [], [])
         for st, row in rows[c]:
             d = st.get_trial(row.id)
-            seg = dismount_segment(d.params or {})
+            seg = dismount_segment(d.segments)
 
             def skip(reason: str) -> None:
                 dc.skipped.append(SkippedTrial(row.id, c, reason))
@@ -599,11 +598,9 @@ def load_dismount_cases(store: Stores, case: str | Sequence[str],
             if seg is None:
                 skip("no dismount segment")
                 continue
-            # A segment not reached has NaN times (null in the stored JSON).
-            t0, t1 = (float(v) if isinstance(v, (int, float)) else math.nan
-                      for v in (seg.get("t0_s"), seg.get("t1_s")))
+            t0, t1 = seg.t0_s, seg.t1_s  # NaN for a segment not reached
             if not (np.isfinite(t0) and np.isfinite(t1)):
-                skip(f"dismount {seg.get('outcome', 'not reached')}")
+                skip(f"dismount {seg.outcome}")
                 continue
             try:
                 traj = st.get_trajectory(row.id)
@@ -767,10 +764,10 @@ def build_fig10(store: Stores, case: str | Sequence[str], run_id: int | None = N
 FIGURES = ("6", "8", "10")
 
 
-def figure_for(params: dict[str, Any]) -> str:
-    """The paper figure a trial's params call for: "8" for a task with a dismount segment,
-    "10" for a leap, "6" (take-off) otherwise (hop, mount)."""
-    if dismount_segment(params) is not None:
+def figure_for(params: dict[str, Any], segments: Sequence[Any] = ()) -> str:
+    """The paper figure a trial calls for: "8" for a task with a dismount segment, "10" for a
+    leap, "6" (take-off) otherwise (hop, mount)."""
+    if dismount_segment(segments) is not None:
         return "8"
     if params.get("behavior") == "leap":
         return "10"
@@ -786,7 +783,8 @@ def figures_of_cases(store: Stores, cases: Sequence[str],
     out = {}
     for c, found in rows.items():
         st, row = found[0]
-        out[c] = figure_for(st.get_trial(row.id).params or {})
+        d = st.get_trial(row.id)
+        out[c] = figure_for(d.params or {}, d.segments)
     return out
 
 

@@ -33,6 +33,7 @@ from pedictl.records import (  # noqa: E402
     Channel,
     Outcome,
     RunStatus,
+    SegmentRecord,
     Trajectory,
     TransitionRecord,
     TrialRecord,
@@ -59,21 +60,18 @@ def dismount_like(case: str, index: int, backend: str, *, amp: float = 0.06,
     limit = LIMITS[case]
     t0, t1 = SEG if reached else (math.nan, math.nan)
     segs = [
-        {"name": "mount", "behavior": "mount", "t0_s": 0.0, "t1_s": SEG[0], "outcome": "success",
-         "reason": "", "metrics": {}, "transitions": [], "predictions": []},
-        {"name": "dismount", "behavior": "dismount", "t0_s": t0, "t1_s": t1,
-         "outcome": outcome.value if reached else "not_reached", "reason": "",
-         "metrics": {"front_hip_limit_m": limit} if reached else {}, "transitions": [],
-         "predictions": []},
+        SegmentRecord("mount", "mount", 0.0, SEG[0], "success", "", {}, [], []),
+        SegmentRecord("dismount", "dismount", t0, t1, outcome.value if reached else "not_reached", "",
+                      {"front_hip_limit_m": limit} if reached else {}, [], []),
     ]
     return TrialRecord(
         case=case, backend=backend, index=index, seed=index, outcome=outcome, reason="",
         started_at=1.7e9 + index, duration_s=1.0, sim_time_s=n * DT_S,
         metrics={"dismount.front_hip_limit_m": limit} if reached else {},
         params={"task": case, "behaviors": ["mount", "dismount"], "mount": {"behavior": "mount"},
-                "dismount": {"behavior": "dismount"}, "segments": segs},
+                "dismount": {"behavior": "dismount"}},
         transitions=[TransitionRecord(0.1, "CROUCH", "DSG", "settled", {})], predictions=[],
-        trajectory=traj,
+        trajectory=traj, segments=segs,
     )
 
 
@@ -193,7 +191,8 @@ def test_fig8_front_hip_height_over_the_dismount_segment_with_the_limit(db: dict
 
 def test_plot_picks_the_figure_for_the_behavior(db: dict[str, Any], tmp_path: Path) -> None:
     with Store.open(db["path"], create=False) as store:
-        assert figure_for(store.get_trial(db["ids"]["dismount-cart-sim"][0]).params) == "8"
+        d = store.get_trial(db["ids"]["dismount-cart-sim"][0])
+        assert figure_for(d.params, d.segments) == "8"
         assert figure_for(store.get_trial(db["ids"]["leap-low-box-sim"][0]).params) == "10"
         assert figure_for(store.get_trial(db["ids"]["hop-sim"][0]).params) == "6"
         s = plot_figure(store, ["dismount-stool", "dismount-cart"], tmp_path / "f8.png")
