@@ -225,3 +225,73 @@ def test_ledge_landing_is_the_first_contact_after_the_apex() -> None:
     v = TrialView(Trajectory([Channel(k, "", x) for k, x in ch.items()]), trs, [], False, {})
     assert ledge_touchdown_tick(v) == land
     assert LedgeLandsUpright("DSS").check(v) == []
+
+
+# -- corner clearance and friction bounds ------------------------------------------------------
+
+
+def _legs_folded_q(n: int, r: float = 0.15) -> np.ndarray:
+    """(8, n) motor angles with every leg at extension r [m], straight down in the body."""
+    from robots.minitaur.kinematics import motor_angles
+
+    q = np.zeros((8, n))
+    for leg in range(4):
+        q_l, q_r = motor_angles(r, 0.0, C.LEG_SIDE[leg])
+        q[2 * leg], q[2 * leg + 1] = q_l, q_r
+    return q
+
+
+def test_chassis_distance_on_hand_made_poses() -> None:
+    from controllers.behaviors.leap_geometry import CHASSIS_HALF_HEIGHT_M, CHASSIS_HALF_LENGTH_M, chassis_distance
+
+    x, z, phi = np.array([0.0, 0.0, 0.0, 0.0]), np.array([0.5] * 4), np.array([0.0, 0.0, 0.0, math.pi / 2])
+    cx = np.array([0.0, 0.3, 0.0, 0.0])
+    cz = 0.40
+    d = chassis_distance(x, z, phi, cx, cz)
+    assert d[0] == pytest.approx(0.10 - CHASSIS_HALF_HEIGHT_M)                       # straight below
+    assert d[1] == pytest.approx(math.hypot(0.3 - CHASSIS_HALF_LENGTH_M, 0.1 - CHASSIS_HALF_HEIGHT_M))  # off the end
+    assert d[3] == pytest.approx(-CHASSIS_HALF_HEIGHT_M)  # pitched vertical: inside, 3.5 cm from a side
+    assert d[3] < 0.0
+
+
+def test_corner_clearance_parts_locate_hips_and_toes() -> None:
+    from controllers.behaviors.leap_geometry import LINK_HALF_WIDTH_M, MOTOR_RADIUS_M, corner_clearance_parts
+
+    q = _legs_folded_q(1, r=0.15)
+    # Body level at z 0.40: the front toe straight under the front hip at z 0.25.
+    hip_x = C.HIP_X_M
+    parts = corner_clearance_parts(np.zeros(1), np.full(1, 0.40), np.zeros(1), q, hip_x, 0.40)
+    assert parts["motor.FL"][0] == pytest.approx(-MOTOR_RADIUS_M)  # the corner on the hip axis
+    parts = corner_clearance_parts(np.zeros(1), np.full(1, 0.40), np.zeros(1), q, hip_x, 0.20)
+    assert parts["lower.FL"][0] == pytest.approx(0.05 - LINK_HALF_WIDTH_M, abs=1e-9)  # 5 cm below the toe
+    assert parts["lower.RL"][0] > 0.3 and parts["chassis"][0] == pytest.approx(
+        math.hypot(hip_x - 0.165, 0.20 - 0.365))
+
+
+def test_corner_clearance_metrics_stop_legs_at_the_landing() -> None:
+    from controllers.behaviors.leap_geometry import MOTOR_CHANNELS, corner_clearance
+
+    n = 4
+    q = _legs_folded_q(n)
+    ch = {"t": np.arange(n) * DT_S, "x": np.zeros(n), "z": np.full(n, 0.40), "phi": np.zeros(n)}
+    ch.update({name: q[i] for i, name in enumerate(MOTOR_CHANNELS)})
+    traj = Trajectory([Channel(k, "", v) for k, v in ch.items()])
+    v = TrialView(traj, [], [], False)
+    # The corner 2 cm below the front toe at ticks 2-3 only (after the "landing" at tick 2).
+    corner_x = np.array([5.0, 5.0, C.HIP_X_M, C.HIP_X_M])
+    m = corner_clearance(v, corner_x, 0.23, 0, legs_until=2)
+    assert m["corner_clearance_legs_m"] > 1.0  # the legs are judged only before tick 2
+    assert m["corner_clearance_m"] == pytest.approx(min(m["corner_clearance_base_m"], m["corner_clearance_motors_m"]))
+    m_all = corner_clearance(v, corner_x, 0.23, 0, legs_until=None)
+    assert m_all["corner_clearance_legs_m"] == pytest.approx(0.02 - 0.005, abs=1e-9)
+    assert m_all["corner_clearance_t_s"] == pytest.approx(2 * DT_S)
+
+
+def test_leap_friction_bound_never_exceeds_the_worlds_least_friction() -> None:
+    case = get_case("leap-low-box")
+    nominal = case.make()
+    assert nominal.friction_bounds() == (pytest.approx(case.params["mu"]), pytest.approx(case.params["mu"]))
+    rand = case.make({"randomize": True})
+    assert rand.friction_bounds() == (pytest.approx(0.4), pytest.approx(0.4))
+    slippery = case.make({"ground_friction": 0.45})
+    assert slippery.friction_bounds()[0] == pytest.approx(0.45)

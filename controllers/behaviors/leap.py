@@ -41,8 +41,9 @@ from controllers.behaviors.takeoff import CROUCH_GAINS, TakeoffParams, object_sc
 from controllers.commands import FRONT_LEGS, REAR_LEGS
 from controllers.criteria import (
     Criterion, LedgeLandsUpright, LedgeStillWithin, ModeSequence, NoOverrun, OnlyToeTipsTouch, TakeoffInBasin,
-    ToesOnLedgeAtEnd, TrialView, first, saturation_by_mode,
+    ToesOnLedgeAtEnd, TrialView, first, ledge_touchdown_tick, saturation_by_mode,
 )
+from controllers.behaviors.leap_geometry import corner_clearance
 from controllers.guards import (
     All, Basin, Energy, HeldStill, Liftoff, PairsLanded, PairsTouching, PastX, StrokeEnd, Timeout, Touchdown,
 )
@@ -179,6 +180,22 @@ class Leap(DeclaredBehavior):
         """Eq. 15's L0: the distance the front hip must travel to be over the edge [m]."""
         return self.object_x_nominal() + self.spec.near_edge_x_m - C.HIP_X_M
 
+    # -- the QP's friction bounds -------------------------------------------------------------
+    def friction_bounds(self) -> tuple[float, float]:
+        """(ground, ledge): the QP's friction bound for toes on the floor and on the box's top.
+
+        ``mu`` capped by the least friction the case's world may have: with ``randomize`` the
+        draws' lower bound ``rand_friction_lo``, else the nominal ``ground_friction`` and the
+        object's ``surface.lateral_friction``. The controller never knows a trial's draw; a bound
+        above the world's friction lets the QP ask for forces the toes cannot hold (at 0.6 on
+        ground 0.42-0.51 the front toes slid back in DSG)."""
+        p = self.p
+        if p.randomize:
+            lo_ground = lo_ledge = p.rand_friction_lo
+        else:
+            lo_ground, lo_ledge = p.ground_friction, float(self.spec.p("surface.lateral_friction"))
+        return min(p.mu, lo_ground), min(p.mu, lo_ledge)
+
     # -- targets chosen per tick ------------------------------------------------------------------
     def _dsg_targets(self, k: Tick) -> tuple[float, float, float]:
         p = self.p
@@ -264,24 +281,25 @@ class Leap(DeclaredBehavior):
         def dss_reset(k: Tick) -> None:
             pl.dss_phi = k.s.phi + p.dss_phi_offset_rad
 
-        mu = p.mu
+        mu_g, mu_l = self.friction_bounds()
+        on_ledge = (mu_l, mu_g)  # (front, rear): front toes on the top, rear on the floor
         crouch = StancePD(CROUCH_GAINS, z=lambda k: z0["z"], phi=lambda k: 0.0, on_reset=crouch_reset)
-        dsg = FloatingTorso(self._dsg_targets, p.ft_gains(), mu=mu, use_com=p.takeoff_on_com)
-        ssg = RearPush(p.ssg_ux_mps2, mu)
+        dsg = FloatingTorso(self._dsg_targets, p.ft_gains(), mu=mu_g, use_com=p.takeoff_on_com)
+        ssg = RearPush(p.ssg_ux_mps2, mu_g)
         front_tuck = HoldPosture(FRONT_LEGS, p.front_tuck_r_m, p.front_tuck_angle_rad)
         front_a1 = AimToes(FRONT_LEGS, self._front_a1, on_reset=a1_reset, unless_landed=False)
         front_td = AimToes(FRONT_LEGS, self._front_a1)
         rear_a1 = AimToes(REAR_LEGS, self._rear_a1, unless_landed=False)
         rear_td = AimToes(REAR_LEGS, self._rear_a1)
         dss0 = StanceVelPD(z=lambda k: pl.dss0_z, xd=lambda k: p.dss0_xd_mps, phi=lambda k: pl.hold_phi,
-                           mu=mu, on_reset=hold_reset)
+                           mu=on_ledge, on_reset=hold_reset)
         dss = FloatingTorso(lambda k: (pl.dss_phi, p.dss_xd_target_mps, p.dss_zdd_target_mps2), p.ft_gains(),
-                            mu=mu, use_com=p.takeoff_on_com)
+                            mu=on_ledge, use_com=p.takeoff_on_com)
         dss.reset = dss_reset  # phi* chosen at DSS onset
         front_a2 = HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad)
         rear_a2 = AimToes(REAR_LEGS, self._rear_a2, unless_landed=False)
         land_gains = StanceGains(kz=100.0, dz=16.0, kx=0.0, dx=p.land_kd_x, kphi=400.0, dphi=40.0)
-        land = [StancePD(land_gains, z=lambda k: pl.l1 + p.land_height_m, phi=lambda k: 0.0, pairs="landed", mu=mu),
+        land = [StancePD(land_gains, z=lambda k: pl.l1 + p.land_height_m, phi=lambda k: 0.0, pairs="landed", mu=mu_l),
                 HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad, unless_landed=True),
                 AimToes(REAR_LEGS, self._rear_a2)]
         energy = Energy(self.plan.l1, self.l0_m(), p.ssg_ux_mps2, p.energy_zdd_f_mps2)
@@ -295,7 +313,7 @@ class Leap(DeclaredBehavior):
                  description="rear stance pushes the front hip over the edge" if p.ssg_push
                  else "rear stance, the rear legs already recirculating (no push)"),
             Mode("A1", "(0,0)", [front_a1, rear_a1], description="first flight: front toes over the edge, rear recirculated"),
-            Mode("TD1", "(1,2)", [Carry(p.carry_share, mu), front_td, rear_td],
+            Mode("TD1", "(1,2)", [Carry(p.carry_share, on_ledge), front_td, rear_td],
                  description="first pair down carries half the weight until the other lands"),
             Mode("DSS0", "(1,2)", [dss0], description="departure: 0.1 s crouch before DSS"),
             Mode("DSS", "(1,2)", [dss], description="pitch-stable double-stance leap, FT"),
@@ -361,6 +379,11 @@ class Leap(DeclaredBehavior):
         edge = v.get("obj_x") + self.spec.near_edge_x_m
         rear_toes = np.minimum(v.get("toe_x.RL"), v.get("toe_x.RR"))
         m["rear_toes_min_x_from_edge_end_m"] = float(rear_toes[-1] - edge[-1])
+        # How far the robot passes from the box's corner (the near top edge), from DSG on; the
+        # legs until the landing on the ledge (their toes then stand on the top by design).
+        enter = v.transition(dst="DSG")
+        if enter is not None:
+            m.update(corner_clearance(v, edge, self.plan.l1, v.tick_of(enter.t_s), ledge_touchdown_tick(v, "DSS")))
 
     # -- episode -------------------------------------------------------------------------------
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
