@@ -143,11 +143,17 @@ CASES: dict[str, Case] = {
                approach_gap_m=0.185, cage_inset_m=0.045),
         # Leap (section 4.3, Fig. 5): departures from the paper's numbers are documented in
         # docs/behaviors.md ("Leap") and recorded with every trial (params.departures).
+        # QP friction bound 0.4: the least friction --randomize draws (0.4-0.8), so nominal and
+        # randomized trials run the same controller. With the smaller horizontal forces DSG leaves
+        # slower (xd ~0.75 m/s), hence the 0.55 m start and the pitch ramp from 0.07 s; phi* in DSS
+        # steps -0.1 rad and ramps at -1 rad/s (about -0.2 rad at lift-off, the paper's value), so
+        # the body flies A2 nose-down and the pairs land closer together; front legs 0.24 m in A2.
         _leap("leap-low-box", "two sequential leaps onto the low box (L1 0.22 m): DSG 1.0 m/s, DSS (0.9, 1.8) m/s",
-              "low_box", xd_target_mps=1.0, zd_target_mps=1.9, phi_target_rad=0.2, zdd_target_mps2=14.0, mu=0.6,
-              standoff_m=0.60, dsg_pitch_ramp_start_s=0.09, dsg_pitch_ramp_radps=5.0, ssg_push=False,
+              "low_box", xd_target_mps=1.0, zd_target_mps=1.9, phi_target_rad=0.2, zdd_target_mps2=14.0, mu=0.4,
+              standoff_m=0.55, dsg_pitch_ramp_start_s=0.07, dsg_pitch_ramp_radps=5.0, ssg_push=False,
               dss0_equal_legs=False, dss0_z_m=0.24, dss0_phi_max_rad=0.72,
-              dss_xd_target_mps=0.9, dss_zd_target_mps=1.8, dss_zdd_target_mps2=18.0),
+              dss_phi_offset_rad=-0.1, dss_pitch_rate_radps=-1.0,
+              dss_xd_target_mps=0.9, dss_zd_target_mps=1.8, dss_zdd_target_mps2=18.0, a2_front_r_m=0.24),
         _leap("leap-high-box", "two sequential leaps onto the high box (L1 0.32 m): DSG 1.0 m/s, DSS (1.1, 2.0) m/s",
               "high_box", xd_target_mps=1.0, zd_target_mps=2.6, phi_target_rad=0.2, zdd_target_mps2=26.0, mu=0.6,
               standoff_m=0.70, crouch_extension_m=0.10, dsg_pitch_ramp_start_s=0.09, dsg_pitch_ramp_radps=5.0,

@@ -26,6 +26,20 @@ sequential leaps — the front toes first, then a pitch-stable double-stance lea
 * A2: rear legs tucked until past the edge, then reaching for the top; eq. 17's touchdown
   times are recorded at the crossing beside what the physics did.
 * LAND: both-way height servo to L1 + 0.18 m, fore-aft damping.
+
+Departures from the paper's graph (each recorded per trial in :data:`DEPARTURES`, with its
+reason; ``pedictl show`` prints them and each mode's description says so):
+
+* guard (15) is declared but the front legs' stroke end always fires first (the energy it asks
+  for is not there when the stroke runs out);
+* SSG is kept as a contact mode without the push: it ends on ``rear_liftoff`` after 5-8 ms, never
+  on guard (16); A1 is a real flight that recirculates the rear legs;
+* TD1 and DSS0 are added modes (pairs landing apart; the crouch that gives DSS its stroke);
+* the DSG pitch target ramps (both pairs land together); the high box holds the DSS pitch;
+* the QP's friction bound never exceeds the world's least friction (:meth:`Leap.friction_bounds`).
+
+Every trial records the corner clearance (:mod:`controllers.behaviors.leap_geometry`): how far
+the chassis, motors and legs pass from the box's near top edge [m].
 """
 
 from __future__ import annotations
@@ -111,6 +125,8 @@ class LeapParams(TakeoffParams):
     dss0_phi_max_rad: float = param(1.0, "settings", "DSS0's pitch target at most this [rad]")
     # DSS (second leap).
     dss_phi_offset_rad: float = param(-0.2, "targets", "phi* = phi at DSS onset + this (paper -0.2) [rad]")
+    dss_pitch_rate_radps: float = param(0.0, "targets", "phi* moves at this rate through DSS (< 0: nose-down, "
+                                        "so the body flies A2 pitching down and lands flatter) [rad/s]")
     dss_xd_target_mps: float = param(0.9, "targets")
     dss_zd_target_mps: float = param(1.8, "targets")
     dss_zdd_target_mps2: float = param(16.0, "targets")
@@ -128,6 +144,10 @@ class LeapParams(TakeoffParams):
     a2_min_flight_s: float = param(0.06, "settings", "A2's touchdown counts after this long [s]")
     land_height_m: float = param(0.18, "targets", "stand this high above the ledge's top [m]")
     land_kd_x: float = param(25.0, "gains", "[1/s]")
+    land_f_min_n: float = param(2.0, "gains", "LAND: least normal force of each landed pair [N] (grip while the "
+                                "pitch servo unloads a pair)")
+    land_kphi: float = param(400.0, "gains", "LAND: pitch stiffness [N*m/rad]")
+    land_dphi: float = param(40.0, "gains", "LAND: pitch damping [N*m*s/rad]")
     landing_timeout_s: float = param(2.5, "settings")
     sense_error_m: float = param(0.005, "randomization", "+- error of the sensed ledge placement")
     randomize: bool = param(False, "randomization")
@@ -145,6 +165,7 @@ class _Plan:
         self.l1 = 0.0
         self.dsg_t0 = 0.0
         self.dss_phi = 0.0
+        self.dss_phi_now = 0.0
         self.hold_phi = 0.0
         self.dss0_z = 0.0
         self.front_phase = 0
@@ -250,9 +271,17 @@ class Leap(DeclaredBehavior):
         p = self.p
         return p.a2_front_r_m, p.a2_front_angle_rad, p.a2_rear_land_r_m, p.a2_rear_land_angle_rad
 
+    def _dss_ft_targets(self, k: Tick) -> tuple[float, float, float]:
+        """DSS's FT targets this tick (phi* [rad], xd* [m/s], zdd* [m/s^2]): phi* from its onset
+        value at ``dss_pitch_rate_radps``; the value is kept for guard (5) and the criteria."""
+        p, pl = self.p, self.plan
+        pl.dss_phi_now = pl.dss_phi + p.dss_pitch_rate_radps * k.t_mode
+        return pl.dss_phi_now, p.dss_xd_target_mps, p.dss_zdd_target_mps2
+
     def dss_targets(self) -> tuple[float, float, float]:
-        """(phi*, xd*, zd*) of DSS as chosen at its onset [rad, m/s, m/s]."""
-        return self.plan.dss_phi, self.p.dss_xd_target_mps, self.p.dss_zd_target_mps
+        """(phi*, xd*, zd*) of DSS [rad, m/s, m/s]: phi* as chosen at its onset, moved at
+        ``dss_pitch_rate_radps`` up to the latest DSS tick (after the trial: the lift-off's)."""
+        return self.plan.dss_phi_now, self.p.dss_xd_target_mps, self.p.dss_zd_target_mps
 
     # -- the declaration ---------------------------------------------------------------------------
     def graph(self):
@@ -279,7 +308,7 @@ class Leap(DeclaredBehavior):
             pl.hold_phi = min(pl.hold_phi, p.dss0_phi_max_rad)
 
         def dss_reset(k: Tick) -> None:
-            pl.dss_phi = k.s.phi + p.dss_phi_offset_rad
+            pl.dss_phi = pl.dss_phi_now = k.s.phi + p.dss_phi_offset_rad
 
         mu_g, mu_l = self.friction_bounds()
         on_ledge = (mu_l, mu_g)  # (front, rear): front toes on the top, rear on the floor
@@ -293,13 +322,15 @@ class Leap(DeclaredBehavior):
         rear_td = AimToes(REAR_LEGS, self._rear_a1)
         dss0 = StanceVelPD(z=lambda k: pl.dss0_z, xd=lambda k: p.dss0_xd_mps, phi=lambda k: pl.hold_phi,
                            mu=on_ledge, on_reset=hold_reset)
-        dss = FloatingTorso(lambda k: (pl.dss_phi, p.dss_xd_target_mps, p.dss_zdd_target_mps2), p.ft_gains(),
+        dss = FloatingTorso(self._dss_ft_targets, p.ft_gains(),
                             mu=on_ledge, use_com=p.takeoff_on_com)
         dss.reset = dss_reset  # phi* chosen at DSS onset
         front_a2 = HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad)
         rear_a2 = AimToes(REAR_LEGS, self._rear_a2, unless_landed=False)
-        land_gains = StanceGains(kz=100.0, dz=16.0, kx=0.0, dx=p.land_kd_x, kphi=400.0, dphi=40.0)
-        land = [StancePD(land_gains, z=lambda k: pl.l1 + p.land_height_m, phi=lambda k: 0.0, pairs="landed", mu=mu_l),
+        land_gains = StanceGains(kz=100.0, dz=16.0, kx=0.0, dx=p.land_kd_x, kphi=p.land_kphi, dphi=p.land_dphi)
+        land_pd = StancePD(land_gains, z=lambda k: pl.l1 + p.land_height_m, phi=lambda k: 0.0, pairs="landed",
+                           mu=mu_l, f_min=p.land_f_min_n)
+        land = [land_pd,
                 HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad, unless_landed=True),
                 AimToes(REAR_LEGS, self._rear_a2)]
         energy = Energy(self.plan.l1, self.l0_m(), p.ssg_ux_mps2, p.energy_zdd_f_mps2)
@@ -308,14 +339,16 @@ class Leap(DeclaredBehavior):
         td_a2 = All(Touchdown("any"), Timeout(p.a2_min_flight_s), name="touchdown")
         modes = [
             Mode("CROUCH", "(1,1)", [crouch], description="settle on the ground, crouched"),
-            Mode("DSG", "(1,1)", [dsg], description="energy injection, FT (eq. 4) on both pairs"),
+            Mode("DSG", "(1,1)", [dsg], description="energy injection, FT (eq. 4) on both pairs; leaves on guard (15) or, first "
+                 "in practice (a departure), the front legs' stroke end"),
             Mode("SSG", "(1,0)", [ssg, front_tuck] if p.ssg_push else [AimToes(REAR_LEGS, self._rear_a1, unless_landed=False), front_tuck],
                  description="rear stance pushes the front hip over the edge" if p.ssg_push
-                 else "rear stance, the rear legs already recirculating (no push)"),
+                 else "departure: rear stance without the push, the rear legs already recirculating; "
+                      "ends when the rear toes leave (guard (16) not reached)"),
             Mode("A1", "(0,0)", [front_a1, rear_a1], description="first flight: front toes over the edge, rear recirculated"),
             Mode("TD1", "(1,2)", [Carry(p.carry_share, on_ledge), front_td, rear_td],
-                 description="first pair down carries half the weight until the other lands"),
-            Mode("DSS0", "(1,2)", [dss0], description="departure: 0.1 s crouch before DSS"),
+                 description="departure (added): first pair down carries half the weight until the other lands"),
+            Mode("DSS0", "(1,2)", [dss0], description="departure (added): 0.1 s crouch before DSS"),
             Mode("DSS", "(1,2)", [dss], description="pitch-stable double-stance leap, FT"),
             Mode("A2", "(0,0)", [front_a2, rear_a2], description="second flight onto the ledge"),
             Mode("LAND", "(2,2)", land, description="landing on the ledge"),
@@ -428,19 +461,29 @@ def record_eq17(v: TrialView) -> None:
         key = "rear" if pr.quantity.endswith("rear") else "front"
         v.metrics[f"eq17_err_t_{key}_s"] = pr.actual - pr.predicted
 
-#: The departures from the paper a leap trial runs with (recorded with each trial, shown by
-#: ``pedictl show``); each with its reason. See docs/behaviors.md, "Leap".
+#: The departures from the paper's graph and numbers a leap trial runs with (recorded with each
+#: trial as ``params.departures``, shown by ``pedictl show``), each with its reason. See the
+#: module docstring and docs/behaviors.md, "Leap".
 DEPARTURES = [
     "start 0.60/0.70 m rear toe to face (paper 0.45 m): the crouched front knee stands 7-12 cm ahead "
     "of the hip and strikes the face from 0.45 m",
-    "DSG hands over on the front legs' stroke end as well as on guard (15), which never binds here "
-    "(it needs 6.7 J/kg; DSG has ~2.8 J/kg when the front stroke ends)",
-    "SSG without the rear push when ssg_push is off (both cases): the push along the toe-COM line lies "
-    "outside the friction cone and pitches the body nose-down; SSG then ends on rear_liftoff, not guard (16)",
-    "DSG pitch target ramps (dsg_pitch_ramp_*) so that both pairs land together after A1",
-    "DSS0, a crouch between the A1 landing and DSS (not in Fig. 5): it absorbs the ~-0.9 m/s "
-    "touchdown and gives DSS its stroke; pitch capped (dss0_phi_max_rad) to keep the chassis off the corner",
-    "DSS zdd* 18 m/s^2 on the low box (16 ran one seed in five out of rear stroke)",
+    "guard (15) kept but not the way out of DSG: DSG also hands over on the front legs' stroke end, which "
+    "always fires first (15 needs 6.7 J/kg on the low box; DSG has ~2.8 J/kg when the front stroke ends)",
+    "SSG kept as a contact mode but without the paper's rear push (ssg_push off): the push along the toe-COM "
+    "line lies outside the friction cone and pitches the body nose-down; SSG lasts 5-8 ms and ends on "
+    "rear_liftoff, never on guard (16) (the front hip is still ~0.2 m behind the edge)",
+    "A1 is a real ~0.25-0.36 s flight with the rear legs recirculated toward a foothold behind the face "
+    "(the paper integrates a short A1 into R_SSG,DSS)",
+    "TD1 added: the first pair down carries half the weight until the other lands",
+    "DSG pitch target ramps at 5 rad/s from 0.09 s (dsg_pitch_ramp_*) so that both pairs land together "
+    "after A1",
+    "DSS0 added, a crouch between the A1 landing and DSS (not in Fig. 5): it absorbs the ~-0.9 m/s "
+    "touchdown and gives DSS its stroke; pitch held (capped at dss0_phi_max_rad) to keep the chassis off the corner",
+    "DSS also leaves on its stroke end or an early lift-off (guard (5) is what a success must reach)",
+    "the QP's friction bound is mu (0.6) capped by the world's least friction: rand_friction_lo (0.4) "
+    "with --randomize, else the nominal ground and box friction (hop and mount run at 0.5)",
+    "leap-low-box: DSS zdd* 18 m/s^2 (16 ran one seed in five out of rear stroke); leap-high-box: DSS "
+    "pitch held at its onset value (dss_phi_offset_rad 0, paper -0.2) and DSG zdd* 26 m/s^2",
 ]
 
 __all__ = ["DEPARTURES", "Leap", "LeapParams", "REQUIRED_SEQUENCE", "record_eq17"]
