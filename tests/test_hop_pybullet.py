@@ -136,9 +136,11 @@ def test_catalog_targets_are_the_papers() -> None:
     t = {n: (c.params["xd_target_mps"], c.params["zd_target_mps"], c.params["phi_target_rad"]) for n, c in CASES.items()}
     assert t["hop-level"] == (0.65, 1.5, 0.0) and t["hop-pitch"] == (0.65, 1.5, 0.2)
     assert t["hop-steep"] == (0.65, 1.6, 0.2) and t["hop-high"] == (1.1, 2.0, 0.0)
-    # Hop and mount share the QP's friction bound 0.5; the leap needs 0.6 (docs/behaviors.md, Leap).
+    # Hop and mount share the QP's friction bound 0.5; the low-box leap runs at 0.4 (the least
+    # friction --randomize draws), the high box at 0.6 capped to 0.4 when randomized
+    # (docs/behaviors.md, Leap).
     assert all(c.params["mu"] == 0.5 for n, c in CASES.items() if not n.startswith("leap-"))
-    assert all(c.params["mu"] == 0.6 for n, c in CASES.items() if n.startswith("leap-"))
+    assert CASES["leap-low-box"].params["mu"] == 0.4 and CASES["leap-high-box"].params["mu"] == 0.6
 
 
 def test_two_kilohertz_physics_under_one_kilohertz_control() -> None:

@@ -291,7 +291,9 @@ def test_leap_friction_bound_never_exceeds_the_worlds_least_friction() -> None:
     case = get_case("leap-low-box")
     nominal = case.make()
     assert nominal.friction_bounds() == (pytest.approx(case.params["mu"]), pytest.approx(case.params["mu"]))
-    rand = case.make({"randomize": True})
-    assert rand.friction_bounds() == (pytest.approx(0.4), pytest.approx(0.4))
-    slippery = case.make({"ground_friction": 0.45})
-    assert slippery.friction_bounds()[0] == pytest.approx(0.45)
+    high = get_case("leap-high-box")
+    assert high.make({"randomize": True}).friction_bounds() == (pytest.approx(0.4), pytest.approx(0.4))
+    assert high.make({"ground_friction": 0.45}).friction_bounds() == (pytest.approx(0.45), pytest.approx(0.6))
+    for name in ("leap-low-box", "leap-high-box"):
+        c = get_case(name)
+        assert max(c.make({"randomize": True}).friction_bounds()) <= c.params["rand_friction_lo"]
