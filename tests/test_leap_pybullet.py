@@ -1,6 +1,8 @@
-"""Layer 3: the leap onto the low box on pybullet, judged by the real criteria."""
+"""Layer 3: the leap onto the boxes on pybullet, judged by the real criteria."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import pytest
 
@@ -8,6 +10,8 @@ from pedictl.catalog import get_case
 from pedictl.records import Outcome
 from pedictl.runner import run_trial, trial_seed
 from robots.minitaur.pybullet_backend import PybulletBackend
+
+MID_BOX = str(Path(__file__).resolve().parent.parent / "examples" / "objects" / "mid_box.toml")
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +22,9 @@ def backend():
 
 
 def _trial(backend, case: str, i: int = 0, seed: int = 0, **overrides):
-    return run_trial(backend, get_case(case).make(overrides), case, i, trial_seed(seed, i))
+    c = get_case(case)
+    res = c.resolve({k: str(v) for k, v in overrides.items()})
+    return run_trial(backend, c.make({k: res[k] for k in overrides}), case, i, trial_seed(seed, i))
 
 
 def test_low_box_leap_lands_on_the_ledge_through_the_papers_modes(backend) -> None:
@@ -34,6 +40,7 @@ def test_low_box_leap_lands_on_the_ledge_through_the_papers_modes(backend) -> No
     m = rec.metrics
     assert m["liftoff_in_basin"] == 1.0 and m["mode_sequence_ok"] == 1.0
     assert 0.0 <= m["saturation_frac.DSS"] <= 1.0 and "saturation_frac.DSG" in m
+    assert m["corner_clearance_base_m"] >= 0.02 and m["corner_clearance_m"] >= 0.02
     eq17 = [p for p in rec.predictions if p.name == "R_DSS_DSL"]
     assert {p.quantity for p in eq17} == {"touchdown_t_rear", "touchdown_t_front"}
     assert all(p.actual is not None for p in eq17)
@@ -42,6 +49,33 @@ def test_low_box_leap_lands_on_the_ledge_through_the_papers_modes(backend) -> No
 
 @pytest.mark.slow
 def test_low_box_campaign_five_of_five(backend) -> None:
-    """Measured: 5/5 with run seed 0 and 5/5 with seed 1 (nominal world, no --randomize)."""
-    outcomes = [_trial(backend, "leap-low-box", i).outcome for i in range(5)]
-    assert outcomes.count(Outcome.SUCCESS) == 5
+    """Measured: 5/5 with run seeds 0 and 1 (nominal world), corner clearance 4.0-5.4 cm."""
+    recs = [_trial(backend, "leap-low-box", i) for i in range(5)]
+    assert [r.outcome for r in recs].count(Outcome.SUCCESS) == 5
+    assert min(r.metrics["corner_clearance_m"] for r in recs) >= 0.02
+
+
+@pytest.mark.slow
+def test_low_box_randomized_campaign(backend) -> None:
+    """Measured: 20/20 with run seeds 0 and 1 (placement +-2 cm, ground and ledge friction
+    0.4-0.8); every link at least 3.0 cm from the box's corner."""
+    recs = [_trial(backend, "leap-low-box", i, seed=0, randomize=True) for i in range(20)]
+    assert [r.outcome for r in recs].count(Outcome.SUCCESS) >= 18
+    assert min(r.metrics["corner_clearance_m"] for r in recs if r.outcome is Outcome.SUCCESS) >= 0.02
+
+
+@pytest.mark.slow
+def test_a_users_box_between_the_two_heights(backend) -> None:
+    """A 0.25 m box from an object file with the low box's targets: measured 5/5 on seeds 0
+    and 1 (the legs pass the corner 1.1-2.3 cm away, the chassis 3.2-3.5 cm)."""
+    recs = [_trial(backend, "leap-low-box", i, object=MID_BOX) for i in range(5)]
+    assert [r.outcome for r in recs].count(Outcome.SUCCESS) >= 4
+    assert all(r.params["L"]["L1"] == pytest.approx(0.25) for r in recs)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="high box 0/5 (docs/behaviors.md, Leap): DSS saturates its motors and ends on "
+                          "its stroke short of zd*, and the chassis meets the corner", strict=False)
+def test_high_box_campaign_five_of_five(backend) -> None:
+    recs = [_trial(backend, "leap-high-box", i) for i in range(5)]
+    assert [r.outcome for r in recs].count(Outcome.SUCCESS) == 5
