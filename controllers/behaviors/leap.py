@@ -21,8 +21,10 @@ sequential leaps — the front toes first, then a pitch-stable double-stance lea
 * TD1: the first pair down carries half the weight, no braking, until the other is down.
 * DSS0 (a departure from the paper, declared): a 0.1 s crouch that absorbs the A1 touchdown
   and gives DSS its stroke.
-* DSS: the FT template; phi* = phi at DSS onset + ``dss_phi_offset_rad`` (paper: -0.2),
-  the COM velocity servoed to (xd*, zd*); guard (5) on the COM at the target's centre.
+* DSS: the FT template; phi* = phi at DSS onset + ``dss_phi_offset_rad``, then moving at
+  ``dss_pitch_rate_radps`` (low box: -0.1 rad and -1 rad/s, about the paper's -0.2 at lift-off;
+  high box: held), the COM velocity servoed to (xd*, zd*); guard (5) on the COM at the target's
+  centre and phi* as it stands at that tick.
 * A2: rear legs tucked until past the edge, then reaching for the top; eq. 17's touchdown
   times are recorded at the crossing beside what the physics did.
 * LAND: both-way height servo to L1 + 0.18 m, fore-aft damping.
@@ -349,7 +351,8 @@ class Leap(DeclaredBehavior):
             Mode("TD1", "(1,2)", [Carry(p.carry_share, on_ledge), front_td, rear_td],
                  description="departure (added): first pair down carries half the weight until the other lands"),
             Mode("DSS0", "(1,2)", [dss0], description="departure (added): 0.1 s crouch before DSS"),
-            Mode("DSS", "(1,2)", [dss], description="pitch-stable double-stance leap, FT"),
+            Mode("DSS", "(1,2)", [dss], description="pitch-stable double-stance leap, FT; phi* from the onset pitch "
+                 "+ dss_phi_offset_rad, moving at dss_pitch_rate_radps (a departure where non-zero)"),
             Mode("A2", "(0,0)", [front_a2, rear_a2], description="second flight onto the ledge"),
             Mode("LAND", "(2,2)", land, description="landing on the ledge"),
             Mode("STAND", "(2,2)", land, terminal=True, description="standing on the ledge"),
@@ -465,25 +468,28 @@ def record_eq17(v: TrialView) -> None:
 #: trial as ``params.departures``, shown by ``pedictl show``), each with its reason. See the
 #: module docstring and docs/behaviors.md, "Leap".
 DEPARTURES = [
-    "start 0.60/0.70 m rear toe to face (paper 0.45 m): the crouched front knee stands 7-12 cm ahead "
+    "start 0.55/0.70 m rear toe to face (paper 0.45 m): the crouched front knee stands 7-12 cm ahead "
     "of the hip and strikes the face from 0.45 m",
     "guard (15) kept but not the way out of DSG: DSG also hands over on the front legs' stroke end, which "
-    "always fires first (15 needs 6.7 J/kg on the low box; DSG has ~2.8 J/kg when the front stroke ends)",
+    "always fires first (15 needs 5.7 J/kg on the low box; DSG has gained ~2.3 J/kg when the front stroke ends)",
     "SSG kept as a contact mode but without the paper's rear push (ssg_push off): the push along the toe-COM "
     "line lies outside the friction cone and pitches the body nose-down; SSG lasts 5-8 ms and ends on "
     "rear_liftoff, never on guard (16) (the front hip is still ~0.2 m behind the edge)",
     "A1 is a real ~0.25-0.36 s flight with the rear legs recirculated toward a foothold behind the face "
     "(the paper integrates a short A1 into R_SSG,DSS)",
     "TD1 added: the first pair down carries half the weight until the other lands",
-    "DSG pitch target ramps at 5 rad/s from 0.09 s (dsg_pitch_ramp_*) so that both pairs land together "
-    "after A1",
+    "DSG pitch target ramps at 5 rad/s from 0.07 s (high box 0.09 s; dsg_pitch_ramp_*) so that both pairs "
+    "land together after A1",
     "DSS0 added, a crouch between the A1 landing and DSS (not in Fig. 5): it absorbs the ~-0.9 m/s "
     "touchdown and gives DSS its stroke; pitch held (capped at dss0_phi_max_rad) to keep the chassis off the corner",
     "DSS also leaves on its stroke end or an early lift-off (guard (5) is what a success must reach)",
-    "the QP's friction bound is mu (0.6) capped by the world's least friction: rand_friction_lo (0.4) "
-    "with --randomize, else the nominal ground and box friction (hop and mount run at 0.5)",
-    "leap-low-box: DSS zdd* 18 m/s^2 (16 ran one seed in five out of rear stroke); leap-high-box: DSS "
-    "pitch held at its onset value (dss_phi_offset_rad 0, paper -0.2) and DSG zdd* 26 m/s^2",
+    "the QP's friction bound is mu capped by the world's least friction: rand_friction_lo (0.4) with "
+    "--randomize, else the nominal ground and box friction; the low box runs at 0.4 always (hop and mount 0.5)",
+    "leap-low-box: DSS phi* steps -0.1 rad and ramps at -1 rad/s (about the paper's -0.2 at lift-off): with "
+    "the step alone the rear pair lands first and the body pivots nose-down over it; front legs 0.24 m in A2; "
+    "DSS zdd* 18 m/s^2 (16 ran one seed in five out of rear stroke)",
+    "leap-high-box: DSS pitch held at its onset value (dss_phi_offset_rad 0, paper -0.2: from rest in the "
+    "DSS pose the -0.2 version failed every trial of the prototype study) and DSG zdd* 26 m/s^2",
 ]
 
 __all__ = ["DEPARTURES", "Leap", "LeapParams", "REQUIRED_SEQUENCE", "record_eq17"]
