@@ -210,9 +210,16 @@ class OnlyToeTipsTouch(Criterion):
 
     name = "only_toe_tips_touch"
 
+    def __init__(self, surfaces: Sequence[str] = ("ground", "object")) -> None:
+        """``surfaces``: which of "ground" and "object" are checked (a dismount checks the
+        ground here and the object with its own criteria)."""
+        self.surfaces = tuple(surfaces)
+
     def check(self, v: TrialView) -> list[str]:
         reasons = []
         for surface, channel in (("ground", "ground_contact_links"), ("object", "object_contact_links")):
+            if surface not in self.surfaces:
+                continue
             mask = v.get(channel).astype(np.int64)
             bad = np.flatnonzero(mask)
             v.metrics[f"non_tip_{surface}_contact_ticks"] = float(bad.size)
@@ -468,3 +475,156 @@ class LedgeStillWithin(StillWithin):
 
     def touchdown(self, v: TrialView) -> int | None:
         return ledge_touchdown_tick(v, self.takeoff_mode)
+
+
+# -- the dismount (paper section 3.3) ------------------------------------------------------------
+
+
+def front_release_tick(v: TrialView, hold_s: float = 0.02) -> int | None:
+    """The front toes' lift-off from the object: the first tick from which neither front toe tip
+    touches the object for ``hold_s`` [s] (contacts chatter while a toe unloads)."""
+    o = v.tips_object
+    on = o[0] | o[2]
+    n_hold = max(1, int(round(hold_s / max(float(v.t[1] - v.t[0]), 1e-6)))) if v.n > 1 else 1
+    off = ~on
+    run = 0
+    for i in range(v.n):
+        run = run + 1 if off[i] else 0
+        if run >= n_hold:
+            return i - n_hold + 1
+    return None
+
+
+def dismount_landing_tick(v: TrialView) -> int | None:
+    """The landing after a dismount's flight: the first tick touching the ground after the first
+    tick (after the front toes' release) with every toe 2 cm above the floor."""
+    i_r = front_release_tick(v)
+    i_clear = v.clear_after(i_r)
+    if i_clear is None:
+        return None
+    on_ground = v.tips_ground.any(axis=0) | (v.get("ground_contact_links") != 0)
+    return first(on_ground, i_clear)
+
+
+def front_hip_height(v: TrialView) -> np.ndarray:
+    """Per tick: the true front hip's height [m], z + d sin(phi)."""
+    return v.get("z") + C.HIP_X_M * np.sin(v.get("phi"))
+
+
+class FrontHipUnderLimit(Criterion):
+    """The front hip never rises above the case's limit (L2 - 0.1 m - margin) and no robot link
+    touches the object at or above its upper shelf's / seat's underside less ``SHELF_TOL_M``
+    (the highest robot-object contact point, ``object_contact_z_max``). Records the peak, the
+    limit and the margin (limit - peak)."""
+
+    name = "front_hip_under_limit"
+    SHELF_TOL_M = 0.01
+
+    def __init__(self, limit_m: float, max_height_m: float) -> None:
+        self.limit_m, self.max_height_m = limit_m, max_height_m
+
+    def check(self, v: TrialView) -> list[str]:
+        zf = front_hip_height(v)
+        i = int(np.argmax(zf))
+        peak = float(zf[i])
+        v.metrics.update(front_hip_peak_m=peak, front_hip_limit_m=self.limit_m,
+                         front_hip_margin_m=self.limit_m - peak)
+        out = []
+        if peak > self.limit_m:
+            out.append(f"the front hip rose to {peak:.3f} m, above the limit {self.limit_m:.3f} m "
+                       f"(t = {v.t[i]:.3f} s)")
+        if "object_contact_z_max" in v.traj.names() and math.isfinite(self.max_height_m):
+            zc = v.get("object_contact_z_max").astype(float)
+            high = np.flatnonzero(np.nan_to_num(zc, nan=-np.inf) >= self.max_height_m - self.SHELF_TOL_M)
+            if high.size:
+                out.append(f"the robot touched the object's upper shelf/seat ({high.size} ticks, first at "
+                           f"t = {v.t[int(high[0])]:.3f} s, at z {float(np.nanmax(zc)):.3f} m)")
+        return out
+
+
+class ObjectStillOnRelease(ObjectUndisturbed):
+    """:class:`ObjectUndisturbed` over the segment (< 3 cm, < 5 deg from the segment's start),
+    recording the peak fore-aft force the toes put on the object while they release it (from the
+    segment's start to the front toes' lift-off) [N]."""
+
+    def check(self, v: TrialView) -> list[str]:
+        out = super().check(v)
+        names = v.traj.names()
+        if all(f"toe_object_fx.{a}" in names for a in C.LEG_ABBREV):
+            fx = sum(v.get(f"toe_object_fx.{a}").astype(float) for a in C.LEG_ABBREV)
+            i_r = front_release_tick(v)
+            end = v.n if i_r is None else max(i_r, 1)
+            v.metrics["peak_object_force_x_N"] = float(np.abs(fx[:end]).max()) if end else 0.0
+        return out
+
+
+class NoObjectContactAfterRelease(Criterion):
+    """From the front toes' lift-off (:func:`front_release_tick`) on, no robot link touches the
+    object (toe tips included)."""
+
+    name = "no_object_contact_after_release"
+
+    def check(self, v: TrialView) -> list[str]:
+        i_r = front_release_tick(v)
+        if i_r is None:
+            return ["the front toes never left the object"]
+        v.metrics["release_t_s"] = float(v.t[i_r])
+        touch = v.tips_object.any(axis=0) | (v.get("object_contact_links") != 0)
+        bad = np.flatnonzero(touch[i_r:])
+        if bad.size:
+            i = i_r + int(bad[0])
+            links = v.link_names(int(np.bitwise_or.reduce(v.get("object_contact_links").astype(np.int64)[i_r:])))
+            tips = [a for j, a in enumerate(C.LEG_ABBREV) if v.tips_object[j][i_r:].any()]
+            what = ", ".join([f"{a} toe tip" for a in tips] + links)
+            return [f"after the front toes' lift-off the robot touched the object ({what}; {bad.size} ticks, "
+                    f"first at t = {v.t[i]:.3f} s)"]
+        return []
+
+
+class EndsBehindObject(Criterion):
+    """At the end all four toe tips touch the ground and the robot's front (toes, front hip and
+    the base's nose, 0.165 m ahead of its centre) is behind the object's near outer face
+    (``near_outer_x_m``, object frame) by more than ``MARGIN_M``. Records the clearance [m]."""
+
+    name = "ends_behind_object"
+    MARGIN_M = 0.0
+    NOSE_M = 0.165
+
+    def __init__(self, near_outer_x_m: float) -> None:
+        self.near_outer_x_m = near_outer_x_m
+
+    def check(self, v: TrialView) -> list[str]:
+        out = []
+        off = [a for j, a in enumerate(C.LEG_ABBREV) if not v.tips_ground[j][-1]]
+        if off:
+            out.append(f"at the end the toe(s) {', '.join(off)} are not on the ground")
+        x, phi = float(v.get("x")[-1]), float(v.get("phi")[-1])
+        front = max([float(v.get(f"toe_x.{a}")[-1]) for a in C.LEG_ABBREV]
+                    + [x + max(C.HIP_X_M, self.NOSE_M) * math.cos(phi)])
+        face = float(v.get("obj_x")[-1]) + self.near_outer_x_m
+        v.metrics["end_clearance_m"] = face - front
+        if front >= face - self.MARGIN_M:
+            out.append(f"the robot does not end behind the object's near face ({(front - face) * 100:.1f} cm past it)")
+        return out
+
+
+class DismountLandsUpright(LandsUpright):
+    """:class:`LandsUpright` from the dismount's landing (:func:`dismount_landing_tick`)."""
+
+    no_touchdown = "no flight clear of the ground after the release, or no landing after it"
+
+    def __init__(self) -> None:
+        super().__init__("SSG")
+
+    def touchdown(self, v: TrialView) -> int | None:
+        return dismount_landing_tick(v)
+
+
+class DismountStillWithin(StillWithin):
+    """:class:`StillWithin` from the dismount's landing."""
+
+    def __init__(self) -> None:
+        super().__init__("SSG")
+
+    def touchdown(self, v: TrialView) -> int | None:
+        return dismount_landing_tick(v)

@@ -15,6 +15,8 @@ from controllers.behaviors import mount as mount_module
 from controllers.behaviors.hop import Hop, HopParams
 from controllers.behaviors.mount import Mount, MountParams
 from controllers.behaviors.leap import Leap, LeapParams
+from controllers.behaviors.dismount import Dismount, DismountParams
+from controllers.behaviors.task import Task
 
 
 class UnknownCase(KeyError):
@@ -114,6 +116,35 @@ def _leap(name: str, description: str, object_name: str, **targets: Any) -> Case
     return Case(name, description, make, params, {})
 
 
+#: The mount the dismount tasks start with, per object kind: the catalog's own mount cases' targets.
+_MOUNT_FOR = {
+    "stool": dict(xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.0),
+    "cart": dict(xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2, zdd_target_mps2=14.0,
+                 approach_gap_m=0.185, cage_inset_m=0.045),
+}
+
+
+def _dismount(name: str, description: str, object_name: str, kind: str, **targets: Any) -> Case:
+    """A dismount case: the task mount -> dismount on one object, in one world. Its parameters are
+    the dismount's, ``object`` and ``randomize`` (both behaviors), and the mount's as ``mount.KEY``."""
+    mount_params = dataclasses.asdict(MountParams(**_MOUNT_FOR[kind]))
+    mount_params.pop("randomize")
+    params: dict[str, Any] = {**dataclasses.asdict(DismountParams(**targets)), "object": object_name,
+                              "randomize": False, **{f"mount.{k}": v for k, v in mount_params.items()}}
+
+    def make(overrides: dict[str, Any] | None = None) -> Behavior:
+        from objects import load_object
+
+        merged = {**params, **(overrides or {})}
+        spec = load_object(merged.pop("object"))
+        randomize = bool(merged.pop("randomize"))
+        mp = {k[len("mount."):]: merged.pop(k) for k in list(merged) if k.startswith("mount.")}
+        mount = Mount(MountParams(**mp, randomize=randomize), spec)
+        return Task(name, [mount, Dismount(DismountParams(**merged), spec)])
+
+    return Case(name, description, make, params, mount_module.CRITERION_KEYS)
+
+
 CASES: dict[str, Case] = {
     c.name: c
     for c in (
@@ -154,6 +185,14 @@ CASES: dict[str, Case] = {
               ssg_push=False, dss0_equal_legs=False,
               front_land_dx_m=0.14, front_hover_until_rear=True, rear_reach_r_m=0.26, dss0_z_m=0.30,
               dss_phi_offset_rad=0.0, dss_xd_target_mps=1.1, dss_zd_target_mps=2.0, dss_zdd_target_mps2=16.0),
+        # Dismount (section 4.2, Fig. 8): the task mount -> dismount from the mount's held grasp. The
+        # front-hip limits are the paper's (L2 - 0.1 m shank rise, less a margin of 2 / 1 / 7 cm).
+        _dismount("dismount-stool", "mount the stool, then release it and leap back (front hip under 0.35 m)",
+                  "stool", "stool", front_hip_limit_m=0.35),
+        _dismount("dismount-low-cart", "mount the low cart, then release it and leap back (front hip under 0.43 m)",
+                  "low_cart", "cart", front_hip_limit_m=0.43),
+        _dismount("dismount-high-cart", "mount the high cart, then release it and leap back (front hip under 0.55 m)",
+                  "high_cart", "cart", front_hip_limit_m=0.55),
     )
 }
 

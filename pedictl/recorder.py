@@ -44,9 +44,11 @@ def base_channels() -> list[tuple[str, str, str]]:
     ch += [(f"toe_fn.{a}", "N", "f4") for a in LEG_ABBREV]
     ch += [(f"toe_object.{a}", "bool", "b1") for a in LEG_ABBREV]
     ch += [(f"toe_object_fn.{a}", "N", "f4") for a in LEG_ABBREV]
+    ch += [(f"toe_object_fx.{a}", "N", "f4") for a in LEG_ABBREV]
     ch += [("obj_x", "m", "f8"), ("obj_y", "m", "f8"), ("obj_z", "m", "f4"), ("obj_yaw", "rad", "f8"),
            ("obj_xd", "m/s", "f4"), ("obj_yd", "m/s", "f4"), ("obj_yaw_rate", "rad/s", "f4"),
-           ("object_contact_links", "bitmask", "i8"), ("ground_contact_links", "bitmask", "i8")]
+           ("object_contact_links", "bitmask", "i8"), ("ground_contact_links", "bitmask", "i8"),
+           ("object_contact_z_max", "m", "f4")]
     ch += [("cmd_fx", "N", "f4"), ("cmd_fz", "N", "f4"), ("cmd_m", "N*m", "f4")]
     ch += [(n, "N", "f4") for n in ("f_fx", "f_fz", "f_rx", "f_rz")]
     ch += [("qp_contact_front", "bool", "b1"), ("qp_contact_rear", "bool", "b1")]
@@ -86,8 +88,9 @@ class Recorder:
         row += tr.tip_ground_fn
         row += tr.tip_object
         row += tr.tip_object_fn
+        row += tr.tip_object_fx
         row += (tr.obj_x, tr.obj_y, tr.obj_z, tr.obj_yaw, tr.obj_xd, tr.obj_yd, tr.obj_yaw_rate,
-                tr.object_links, tr.ground_links)
+                tr.object_links, tr.ground_links, tr.object_contact_z_max)
         row += wrench
         row += f
         row += qp_contact

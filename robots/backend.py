@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import math
 from typing import Any, Sequence
 
 
@@ -92,6 +93,8 @@ class Truth:
     * ground_links / object_links: bitmask of the robot links touching the ground / an object
       anywhere but at a toe tip (bit k: link k, bit 31: the base; names in
       ``engine_info()["contact_link_bits"]``); a shank contact sets its lower leg's bit;
+    * tip_object_fx: the fore-aft force each toe tip puts on the object [N];
+      object_contact_z_max: the highest robot-object contact point [m] (NaN: no contact);
     * obj_*: pose of the scene object's frame (origin on the floor under its centre) and twist.
     """
 
@@ -121,6 +124,8 @@ class Truth:
     tip_ground_fn: list[float] = dataclasses.field(default_factory=lambda: [0.0] * N_LEGS)
     tip_object: list[bool] = dataclasses.field(default_factory=lambda: [False] * N_LEGS)
     tip_object_fn: list[float] = dataclasses.field(default_factory=lambda: [0.0] * N_LEGS)
+    #: Fore-aft (world x) force each toe tip puts on the object [N] (normal and friction parts).
+    tip_object_fx: list[float] = dataclasses.field(default_factory=lambda: [0.0] * N_LEGS)
     ground_links: int = 0
     object_links: int = 0
     obj_x: float = 0.0
@@ -130,6 +135,9 @@ class Truth:
     obj_xd: float = 0.0
     obj_yd: float = 0.0
     obj_yaw_rate: float = 0.0
+    #: Height of the highest robot-object contact point this tick [m] (NaN: nothing touches it):
+    #: tells a touch on an object's upper shelf or seat from one on its lower shelf.
+    object_contact_z_max: float = math.nan
 
 
 @dataclasses.dataclass

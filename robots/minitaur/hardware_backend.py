@@ -42,7 +42,7 @@ PHASE_S = 0.0002  # a tick starts this long after its STATE packet arrives (phas
 TRUTH_MISSING_ON_ROBOT = [
     "com_x", "com_y", "com_z", "com_xd", "com_yd", "com_zd", "toe_pos (truth: copied from the robot's kinematics)",
     "tip_ground (from the robot's toe contact sensing)", "tip_object", "tip_ground_fn", "tip_object_fn",
-    "ground_links", "object_links",
+    "tip_object_fx", "ground_links", "object_links", "object_contact_z_max",
 ]
 
 
@@ -331,8 +331,9 @@ class HardwareBackend(Backend):
             tr.toe_pos[i][:] = o.toe_pos[i]
             tr.tip_ground[i] = o.toe_contact[i]
             tr.tip_object[i] = False
-            tr.tip_ground_fn[i] = tr.tip_object_fn[i] = math.nan
+            tr.tip_ground_fn[i] = tr.tip_object_fn[i] = tr.tip_object_fx[i] = math.nan
         tr.ground_links = tr.object_links = 0
+        tr.object_contact_z_max = math.nan
 
     # -- lifecycle -------------------------------------------------------------------------------
     def _ask(self, prompt: str) -> bool:

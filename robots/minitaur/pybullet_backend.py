@@ -318,9 +318,10 @@ class PybulletBackend(Backend):
         tr, o = self._truth, self._obs
         for li in range(4):
             tr.tip_ground[li] = tr.tip_object[li] = False
-            tr.tip_ground_fn[li] = tr.tip_object_fn[li] = 0.0
+            tr.tip_ground_fn[li] = tr.tip_object_fn[li] = tr.tip_object_fx[li] = 0.0
             o.toe_contact[li] = False
         omask = gmask = 0
+        zmax = math.nan
         leg_of, plane, rob = self._lower_leg_of, self._plane, self._robot
         r2 = TOE_TIP_RADIUS_M * TOE_TIP_RADIUS_M
         for c in self._get_contacts(bodyA=rob):
@@ -342,13 +343,21 @@ class PybulletBackend(Backend):
                     tr.tip_ground_fn[li] += fn
                 else:
                     gmask |= 1 << (link if link >= 0 else 31)
-            elif at_tip:
-                tr.tip_object[li] = True
-                tr.tip_object_fn[li] += fn
             else:
-                omask |= 1 << (link if link >= 0 else 31)
+                z = c[6][2]
+                if not z <= zmax:  # also when zmax is NaN
+                    zmax = z
+                if at_tip:
+                    tr.tip_object[li] = True
+                    tr.tip_object_fn[li] += fn
+                    # The force on the robot (body A) is fn n - f1 d1 - f2 d2 (n: contactNormalOnB);
+                    # the toe puts its opposite on the object.
+                    tr.tip_object_fx[li] -= fn * c[7][0] - c[10] * c[11][0] - c[12] * c[13][0]
+                else:
+                    omask |= 1 << (link if link >= 0 else 31)
         tr.ground_links = gmask
         tr.object_links = omask
+        tr.object_contact_z_max = zmax
 
     def _estimate(self) -> None:
         """The controller's body state: the truth, plus Gaussian noise when configured."""

@@ -1,0 +1,510 @@
+"""Behavior ``dismount`` (paper Fig. 4, eqs. 8-14): let go of a caster-wheeled object held in
+the mount's pre-grasp cage and leap back to the ground behind it, the front hip never above the
+object's upper shelf / seat, without dragging the object.
+
+    PRE (1,2) --pre_done--> DSS (1,2) --G_hip_height (12) / front_stroke_end / front_liftoff / dss_timeout--> SSG (1,0)
+    SSG --G_apex (13) [R_SSG_DSG, eq. 14] / G_pitch_rate [eq. 14] / rear_liftoff [eq. 14] / ssg_timeout--> A (0,0)
+    A --touchdown--> LAND (1,1) --still--> STAND;   A --flight_timeout--> END;   LAND --landing_timeout--> STAND
+
+* PRE (a departure, see docs/behaviors.md): from the mount's held grasp the body is moved, over
+  ``pre_ramp_s`` and held ``pre_hold_s``, to the crouch the push starts from: ``pre_drop_m``
+  lower and with the front hip ``pre_hip_ahead_m`` ahead of the front toes. The front toes push
+  straight down (friction bound 0): the object feels no horizontal force.
+* DSS: the four-leg push. The front toes' ground reaction force is kept vertical -- eq. 8,
+  u_theta,f = -(u_r,f / r_f) tan(theta_a,f), is the leg-space statement of "f_x = 0 at the front
+  toe" and is realised here by the allocation QP's front friction bound 0 (see
+  :func:`eq8_vertical_push`); the rear toes carry the horizontal force (friction bound ``mu``).
+  The body wrench: back ``dss_ax_mps2``, up ``dss_az_mps2``, pitch toward ``dss_phi_max_rad`` at
+  ``dss_phi_rate_radps``. Leaves on guard (12) (:class:`controllers.guards.HipHeight`), read as
+  zd_f <= sqrt(2 a (limit - z_f)) with a = -zdd_f of eq. 11 in SSG (eq. 12 as printed,
+  sqrt(2 (L2 - z_f) zdd_f0^2), is not a velocity), or on the front stroke's end.
+* SSG: rear stance alone with the open-loop toe force of eqs. 9-10, (f_x, f_z) = (-u_x, u_x/mu)
+  (:func:`ssg_toe_force`, :func:`eq10_leg_inputs`): u_z = u_x / mu is the least normal force that
+  keeps the toe pinned for a conservative friction mu. The front toes rise straight up over the
+  rim/lip, then fold back. Leaves on guard (13) (the front hip's apex) or, a departure, on the
+  pitch-rate guard phid <= -``ssg_pitch_rate_radps``: the rear-only push spins the body nose-down,
+  and at the apex guard the body already turns at -3.8...-4.6 rad/s and lands at |phi| ~ 0.55.
+* A: flight. Eq. 14's rear-toe landing prediction is recorded at the crossing in both forms
+  (:class:`controllers.predictions.RearLandingEq14`): as printed, x_RT = xd0 sqrt(2/g (z0 -
+  r_r cos theta_a,r)), a fall from rest in z that ignores zd0, placed at the rear toe under the
+  hip; and our reading, the rear toe at x_hip,r0 + r_r sin theta_a,r + xd0 t with t eq. 7's fall
+  time from the rear hip's height z_r0 rising at zd0 (the COM's). The rear legs hold
+  (``rear_land_r_m``, ``rear_land_angle_rad``) in the world (shortened to ``rear_swing_r_m``
+  while swinging there); the front legs are swung back behind the hips (r ``front_back_r_m`` at
+  world angle ``front_back_angle_rad``) and brought forward to their landing posture only as far as
+  a clearance check allows (the leg's reach stays ``front_clear_m`` behind the rim/lip's outer
+  face, now and ``front_lookahead_s`` ahead).
+* LAND (DSG (1,1)): the first pair down carries half the weight, no braking; an airborne leg of
+  a pair that has landed holds its flight posture for ``land_hold_s`` (under force control it
+  could swing into the object); once all four toes are down the stance P-D damps the motion out
+  with its x target frozen there. STAND after the body is still.
+
+The controller plans with the object's *sensed* placement handed over by the mount
+(:meth:`Dismount.take_over`); nothing is teleported: a dismount runs only after a mount, in a
+task (controllers/behaviors/task.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from controllers.behaviors.base import DeclaredBehavior, param
+from controllers.commands import FRONT_LEGS, REAR_LEGS, Command, Posture, Stance, ToeForce
+from controllers.criteria import (
+    Criterion, DismountLandsUpright, DismountStillWithin, EndsBehindObject, FrontHipUnderLimit,
+    NoObjectContactAfterRelease, ObjectStillOnRelease, OnlyToeTipsTouch, TrialView, dismount_landing_tick,
+    front_release_tick,
+)
+from controllers.guards import Apex, Guard, HeldStill, HipHeight, Liftoff, PitchRate, StrokeEnd, Timeout, Touchdown
+from controllers.hybrid import Mode, Tick, Transition
+from controllers.predictions import RearLandingEq14
+from controllers.templates.leap import AimToes, clamp
+from controllers.templates.stance import StanceGains, stance_wrench
+from robots.backend import Scene
+from robots.minitaur import constants as C
+
+G = C.GRAVITY_MPS2
+
+#: What the upper shanks rise above the hip (paper section 4.2) [m].
+SHANK_ABOVE_HIP_M = 0.10
+
+
+# -- the paper's formulas, pure -----------------------------------------------------------------
+
+
+def eq8_vertical_push(u_r: float, r: float, theta_a: float) -> float:
+    """Eq. 8: the leg-angle input [N] that keeps a leg's ground reaction force vertical,
+    u_theta = -(u_r / r) tan(theta_a) * r = -u_r tan(theta_a).
+
+    Our reading: eq. 8 as printed, -(u_r / r) tan theta_a, is a torque per metre; with u_r the
+    force along the leg (toe -> hip positive) [N] and u_theta the *tangential* force at the toe
+    [N] (the leg torque over r, positive turning the toe forward), the GRF is vertical iff
+    u_theta = -u_r tan theta_a. theta_a: the leg's world angle [rad], toe forward positive."""
+    return -u_r * math.tan(theta_a)
+
+
+def leg_force_to_grf(u_r: float, u_theta: float, theta_a: float) -> tuple[float, float]:
+    """World ground reaction force (f_x, f_z) [N] on the toe of a leg at world angle theta_a
+    [rad] pushing with u_r along the leg (toe -> hip) and u_theta tangential (toe forward) [N]:
+    the leg's unit vector hip -> toe is (sin, -cos) theta_a; the force on the robot is
+    u_r (-sin, cos) + u_theta' with the tangential direction (cos, sin) theta_a scaled by -1
+    (the ground pushes back on a toe swung forward)."""
+    s, c = math.sin(theta_a), math.cos(theta_a)
+    return -u_r * s - u_theta * c, u_r * c - u_theta * s
+
+
+def ssg_toe_force(u_x_n: float, mu: float) -> tuple[float, float]:
+    """Eq. 9: the rear stance force on the robot (f_x, f_z) [N] = (-u_x, u_x / mu): u_x backward
+    [N], u_z = u_x / mu the least normal force that keeps the toe pinned for friction mu."""
+    if mu <= 0.0:
+        raise ValueError("mu must be > 0")
+    return -u_x_n, u_x_n / mu
+
+
+def eq10_leg_inputs(u_x_n: float, mu: float, theta_a: float) -> tuple[float, float]:
+    """Eq. 10: the rear leg's inputs (u_r, u_theta) [N] that produce eq. 9's force at a leg at
+    world angle theta_a [rad] (the inverse of :func:`leg_force_to_grf`):
+    u_r = u_x sin theta_a + (u_x/mu) cos theta_a, u_theta = u_x cos theta_a - (u_x/mu) sin theta_a.
+    As printed, eq. 10's first line reads u_x sin - u_x cos (the 1/mu dropped) and its second
+    carries a factor r (a torque); we read both as the tangential/axial forces here."""
+    fx, fz = ssg_toe_force(u_x_n, mu)
+    s, c = math.sin(theta_a), math.cos(theta_a)
+    u_r = -fx * s + fz * c
+    u_t = -fx * c - fz * s
+    return u_r, u_t
+
+
+def eq11_front_hip_accel(u_x_n: float, kappa: float, mu: float, theta_ar: float,
+                         m_b: float = C.MASS_KG) -> float:
+    """Eq. 11 as printed: the front hip's vertical acceleration in SSG [m/s^2],
+    zdd_f = -g + u_x (kappa - 1)(1 + theta_ar^2 - 2 theta_ar mu) / (m_b kappa mu)."""
+    return -G + u_x_n * (kappa - 1.0) * (1.0 + theta_ar * theta_ar - 2.0 * theta_ar * mu) / (m_b * kappa * mu)
+
+
+def hip_limit(max_height_m: float, margin_m: float) -> float:
+    """The front hip's height limit [m]: L2 less what the upper shanks rise above the hip
+    (0.1 m, section 4.2) less a margin."""
+    return max_height_m - SHANK_ABOVE_HIP_M - margin_m
+
+
+# -- parameters -----------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class DismountParams:
+    """Targets, gains and settings of one dismount (SI units)."""
+
+    front_hip_limit_m: float = param(0.0, "targets", "guard (12)'s limit; <= 0: L2 - 0.10 - hip_limit_margin_m [m]")
+    hip_limit_margin_m: float = param(0.02, "targets", "margin below L2 - 0.10 when the limit is derived [m]")
+    mu: float = param(0.5, "gains", "the QP's friction bound at the rear toes (ground)")
+    # PRE (departure): the crouch the push starts from.
+    pre_ramp_s: float = param(0.4, "settings")
+    pre_hold_s: float = param(0.2, "settings")
+    pre_drop_m: float = param(0.04, "settings", "body lowered this much [m]")
+    pre_hip_ahead_m: float = param(-0.02, "settings", "front hip this far ahead of the front toes (< 0: behind) [m]")
+    pre_kx: float = param(60.0, "gains", "[1/s^2]")
+    pre_dx: float = param(15.0, "gains", "[1/s]")
+    # DSS: the four-leg push, front GRF vertical (eq. 8).
+    dss_ax_mps2: float = param(6.0, "targets", "body acceleration backward [m/s^2]")
+    dss_az_mps2: float = param(3.0, "targets", "body acceleration upward [m/s^2]")
+    dss_phi_max_rad: float = param(0.35, "targets", "pitch target ramps toward this [rad]")
+    dss_phi_rate_radps: float = param(2.0, "targets", "at this rate [rad/s]")
+    dss_kphi: float = param(400.0, "gains", "[1/s^2]")
+    dss_dphi: float = param(40.0, "gains", "[1/s]")
+    front_stroke_m: float = param(0.27, "settings", "DSS ends when a front leg is this long [m]")
+    dss_timeout_s: float = param(0.35, "settings")
+    # SSG: eqs. 9-10.
+    ssg_ux_n: float = param(48.0, "targets", "eq. 9's u_x, backward [N]")
+    ssg_mu: float = param(0.58, "targets", "eq. 9's conservative friction: u_z = u_x / mu")
+    ssg_pitch_rate_radps: float = param(3.0, "settings", "leave SSG when phid <= -this [rad/s] (departure)")
+    ssg_timeout_s: float = param(0.15, "settings")
+    hip_decel_mps2: float = param(0.0, "gains", "guard (12)'s deceleration a; <= 0: -zdd_f of eq. 11 [m/s^2]")
+    front_rise_m: float = param(0.03, "settings", "front toes rise this far above the rim/lip top first [m]")
+    front_fold_r_m: float = param(0.13, "settings", "then fold back at this extension [m]")
+    # A: flight postures.
+    front_back_r_m: float = param(0.22, "settings")
+    front_back_angle_rad: float = param(-1.3, "settings", "front legs behind the hips (world) [rad]")
+    front_land_r_m: float = param(0.20, "settings")
+    front_land_angle_rad: float = param(0.0, "settings", "world [rad]")
+    front_clear_m: float = param(0.04, "settings", "front leg reach kept this far behind the outer face [m]")
+    front_lookahead_s: float = param(0.03, "settings")
+    rear_land_r_m: float = param(0.20, "settings")
+    rear_land_angle_rad: float = param(-0.30, "settings", "world [rad]")
+    rear_swing_r_m: float = param(0.14, "settings", "rear legs this short while swinging to the landing angle [m]")
+    flight_timeout_s: float = param(0.8, "settings")
+    # LAND / STAND.
+    land_hold_s: float = param(0.25, "settings", "an airborne leg of a landed pair holds its posture this long [s]")
+    land_height_m: float = param(0.18, "targets")
+    land_kd_x: float = param(20.0, "gains", "[1/s]")
+    still_mps: float = param(0.05, "settings")
+    still_s: float = param(0.1, "settings")
+    landing_timeout_s: float = param(2.5, "settings")
+
+
+# -- plan and templates ----------------------------------------------------------------------------
+
+
+class _Plan:
+    """What the controller plans with: the sensed object's near outer face, rim/lip top and
+    L2; the PRE targets (chosen on entry); the entry pitch of DSS; the front legs' phase."""
+
+    def __init__(self) -> None:
+        self.obj_x = 0.0
+        self.x0 = self.z0 = self.phi0 = 0.0
+        self.x_pre = self.z_pre = 0.0
+        self.t_pre = 0.0
+        self.dss_phi0 = self.dss_t0 = 0.0
+        self.front_toe_x = 0.0
+        self.front_phase = 0
+
+
+class _PrePD:
+    """PRE: both pairs in stance, the body's (x, z) ramped to the push's crouch, pitch held;
+    front toes straight down (friction bound 0, no yaw shift on them)."""
+
+    name = "pre_crouch"
+
+    def __init__(self, b: "Dismount") -> None:
+        self.b = b
+
+    def reset(self, k: Tick) -> None:
+        p, pl = self.b.p, self.b.plan
+        tp = k.o.toe_pos
+        xf = 0.5 * (tp[0][0] + tp[2][0])
+        pl.x0, pl.z0, pl.phi0, pl.t_pre = k.s.x, k.s.z, k.s.phi, k.t
+        # The front hip pre_hip_ahead_m ahead of the front toes: x = xf + ahead - d cos(phi).
+        pl.x_pre = xf + p.pre_hip_ahead_m - C.HIP_X_M * math.cos(k.s.phi)
+        pl.z_pre = k.s.z - p.pre_drop_m
+
+    def command(self, k: Tick) -> Command:
+        p, pl = self.b.p, self.b.plan
+        a = clamp((k.t - pl.t_pre) / p.pre_ramp_s, 0.0, 1.0) if p.pre_ramp_s > 0 else 1.0
+        x_t = pl.x0 + a * (pl.x_pre - pl.x0)
+        z_t = pl.z0 + a * (pl.z_pre - pl.z0)
+        gains = StanceGains(kz=200.0, dz=30.0, kx=p.pre_kx, dx=p.pre_dx, kphi=400.0, dphi=40.0)
+        w = stance_wrench(k.s, gains, z_t, pl.phi0, x_t)
+        return Command(stance=Stance(w, True, True, mu=(0.0, p.mu), yaw_pairs=(False, True)))
+
+
+class _DSSPush:
+    """DSS: the body wrench (F_x, F_z, M) = (-m a_x, m (g + a_z), I_yy (k (phi*(t) - phi) - d phid))
+    on both pairs, the front toes' force vertical (eq. 8, friction bound 0 in the QP)."""
+
+    name = "dss_vertical_push"
+
+    def __init__(self, b: "Dismount") -> None:
+        self.b = b
+
+    def reset(self, k: Tick) -> None:
+        self.b.plan.dss_phi0, self.b.plan.dss_t0 = k.s.phi, k.t
+
+    def phi_target(self, k: Tick) -> float:
+        p, pl = self.b.p, self.b.plan
+        return min(pl.dss_phi0 + p.dss_phi_rate_radps * (k.t - pl.dss_t0), max(p.dss_phi_max_rad, pl.dss_phi0))
+
+    def command(self, k: Tick) -> Command:
+        p, s = self.b.p, k.s
+        m = C.PITCH_INERTIA_KGM2 * (p.dss_kphi * (self.phi_target(k) - s.phi) - p.dss_dphi * s.phid)
+        w = (-C.MASS_KG * p.dss_ax_mps2, C.MASS_KG * (G + p.dss_az_mps2), m)
+        return Command(stance=Stance(w, True, True, mu=(0.0, p.mu), yaw_pairs=(False, True)))
+
+
+class _RearEq9:
+    """SSG: each rear toe pushes with half of eq. 9's force (-u_x, u_x / mu), open loop through
+    the leg's J^T (eq. 10's map)."""
+
+    name = "ssg_rear_eq9"
+
+    def __init__(self, u_x_n: float, mu: float) -> None:
+        self.fx, self.fz = ssg_toe_force(u_x_n, mu)
+
+    def command(self, k: Tick) -> Command:
+        f = ToeForce(0.5 * self.fx, 0.5 * self.fz)
+        return Command(legs={li: f for li in REAR_LEGS})
+
+
+class _FrontOff(Guard):
+    """The front toes have left the object: neither senses contact for ``ticks`` ticks, at least
+    ``after_s`` into the mode."""
+
+    name = "front_liftoff"
+
+    def __init__(self, after_s: float = 0.02, ticks: int = 3) -> None:
+        super().__init__(debounce=ticks)
+        self.after_s = after_s
+
+    def margin(self, k: Tick) -> float:
+        c = k.o.toe_contact
+        return -1.0 if (c[0] or c[2] or k.t_mode < self.after_s) else 1.0
+
+
+class _Landing:
+    """LAND: per pair, stance once both of its toes have touched (or ``hold_s`` after its first
+    toe did; until then the pair holds its flight posture, so an airborne leg cannot swing into
+    the object under force control). While one pair is down it carries half the weight, no
+    braking; once all four toes are down, the stance P-D to ``z`` [m], pitch 0, x frozen there."""
+
+    name = "dismount_landing"
+
+    def __init__(self, b: "Dismount") -> None:
+        self.b = b
+        self.first = [math.inf, math.inf]
+        self.both = [False, False]
+        self.x_freeze: float | None = None
+
+    def reset(self, k: Tick) -> None:
+        self.first = [math.inf, math.inf]
+        self.both = [False, False]
+        self.x_freeze = None
+        self.touched = [False] * 4
+
+    def command(self, k: Tick) -> Command:
+        p = self.b.p
+        c = k.o.toe_contact
+        for li in range(4):
+            self.touched[li] = self.touched[li] or c[li]
+        in_stance = [False, False]
+        for pi, legs in ((0, FRONT_LEGS), (1, REAR_LEGS)):
+            if any(c[li] for li in legs):
+                self.first[pi] = min(self.first[pi], k.t)
+            both = all(self.touched[li] for li in legs)
+            in_stance[pi] = both or (k.t - self.first[pi] >= p.land_hold_s)
+        legs_cmd = {}
+        for pi, legs, post in ((0, FRONT_LEGS, Posture(p.front_land_r_m, p.front_land_angle_rad)),
+                               (1, REAR_LEGS, Posture(p.rear_land_r_m, p.rear_land_angle_rad))):
+            if not in_stance[pi]:
+                for li in legs:
+                    legs_cmd[li] = post
+        if not (in_stance[0] or in_stance[1]):
+            return Command(legs=legs_cmd)
+        if in_stance[0] and in_stance[1]:
+            if self.x_freeze is None and all(self.touched):
+                self.x_freeze = k.s.x
+            gains = StanceGains(kz=100.0, dz=16.0, kx=25.0 if self.x_freeze is not None else 0.0,
+                                dx=p.land_kd_x, kphi=400.0, dphi=40.0)
+            w = stance_wrench(k.s, gains, p.land_height_m, 0.0, self.x_freeze)
+        else:
+            w = (0.0, 0.5 * C.MASS_KG * G, 0.0)
+        return Command(stance=Stance(w, in_stance[0], in_stance[1], mu=p.mu), legs=legs_cmd)
+
+
+# -- the behavior -------------------------------------------------------------------------------------
+
+
+class Dismount(DeclaredBehavior):
+    """Release a held object and leap back to the ground behind it (Fig. 4)."""
+
+    name = "dismount"
+
+    def __init__(self, params: DismountParams, spec: Any, driver: Any = None) -> None:
+        self.spec = spec
+        self.plan = _Plan()
+        super().__init__(params, driver)
+
+    # -- geometry -------------------------------------------------------------------------------
+    @property
+    def front_hip_limit_m(self) -> float:
+        """Guard (12)'s front hip limit [m] (the case's, or L2 - 0.10 - margin)."""
+        p = self.p
+        if p.front_hip_limit_m > 0.0:
+            return p.front_hip_limit_m
+        return hip_limit(self.spec.max_height_m, p.hip_limit_margin_m)
+
+    def outer_face_x(self) -> float:
+        """World x of the rim/lip's near outer face (sensed placement) [m]."""
+        return self.plan.obj_x + self.spec.near_outer_x_m
+
+    def hip_decel(self) -> float:
+        """Guard (12)'s a [m/s^2]: the parameter, or -zdd_f of eq. 11 (kappa = mu, the rear leg
+        at its landing angle) floored at g."""
+        p = self.p
+        if p.hip_decel_mps2 > 0.0:
+            return p.hip_decel_mps2
+        return max(G, -eq11_front_hip_accel(p.ssg_ux_n, p.ssg_mu, p.ssg_mu, abs(p.rear_land_angle_rad)))
+
+    def rear_posture(self, k: Tick) -> tuple[float, float]:
+        """Eq. 14's rear leg in flight: (r_r [m], theta_a,r [rad])."""
+        return self.p.rear_land_r_m, self.p.rear_land_angle_rad
+
+    # -- leg targets -----------------------------------------------------------------------------
+    def _front_ssg(self, k: Tick):
+        p, pl = self.p, self.plan
+        tp = k.o.toe_pos
+        top = self.spec.clear_height_m + p.front_rise_m
+        if pl.front_phase == 0 and min(tp[0][2], tp[2][2]) > top - 0.005:
+            pl.front_phase = 1
+        if pl.front_phase == 0:
+            return ("point", pl.front_toe_x, top + 0.01, 0.10, 0.28)
+        return ("posture", p.front_fold_r_m, p.front_back_angle_rad)
+
+    def _front_a(self, k: Tick):
+        p = self.p
+        s = k.s
+        hx, _ = s.hip(True)
+        hxd, _ = s.hip_velocity(True)
+        hx_ahead = max(hx, hx + hxd * p.front_lookahead_s)
+        room = self.outer_face_x() - p.front_clear_m - hx_ahead  # how far ahead of the hip the leg may reach
+        r = p.front_back_r_m
+        if room <= 0.0:  # the hip itself is not yet clear of the face: the whole leg stays behind it
+            return ("posture", r, p.front_back_angle_rad)
+        ang = clamp(math.asin(clamp(room / r, -1.0, 1.0)), p.front_back_angle_rad, p.front_land_angle_rad)
+        if ang >= p.front_land_angle_rad - 1e-9:
+            return ("posture", p.front_land_r_m, p.front_land_angle_rad)
+        return ("posture", r, ang)
+
+    def _rear_a(self, k: Tick):
+        p = self.p
+        if abs(k.s.theta_a_r - p.rear_land_angle_rad) > 0.15:
+            return ("posture", p.rear_swing_r_m, p.rear_land_angle_rad)
+        return ("posture", p.rear_land_r_m, p.rear_land_angle_rad)
+
+    # -- the declaration -------------------------------------------------------------------------------
+    def graph(self):
+        p, pl = self.p, self.plan
+
+        def ssg_reset(k: Tick) -> None:
+            tp = k.o.toe_pos
+            pl.front_toe_x = 0.5 * (tp[0][0] + tp[2][0])
+            pl.front_phase = 0
+
+        eq14 = RearLandingEq14(self.rear_posture)
+        front_ssg = AimToes(FRONT_LEGS, self._front_ssg, unless_landed=False, on_reset=ssg_reset)
+        modes = [
+            Mode("PRE", "(1,2)", [_PrePD(self)], description="departure: crouch to the push's start, front GRF vertical"),
+            Mode("DSS", "(1,2)", [_DSSPush(self)], description="four-leg push, front GRF vertical (eq. 8)"),
+            Mode("SSG", "(1,0)", [_RearEq9(p.ssg_ux_n, p.ssg_mu), front_ssg],
+                 description="rear stance, eqs. 9-10; front toes up over the rim/lip, then folded back"),
+            Mode("A", "(0,0)", [AimToes(FRONT_LEGS, self._front_a, unless_landed=False),
+                                AimToes(REAR_LEGS, self._rear_a, unless_landed=False)],
+                 description="flight: front legs behind the hips until clear of the object"),
+            Mode("LAND", "(1,1)", [_Landing(self)], description="DSG: land behind the object and damp"),
+            Mode("STAND", "(1,1)", [_Landing(self)], terminal=True, description="standing behind the object"),
+            Mode("END", "(-)", [AimToes((0, 1, 2, 3), lambda k: ("posture", 0.18, 0.0), unless_landed=False)],
+                 terminal=True, description="a timeout ended the behavior (judged by the criteria)"),
+        ]
+        stroke = StrokeEnd(p.front_stroke_m, FRONT_LEGS)
+        stroke.name = "front_stroke_end"
+        pitch = PitchRate(p.ssg_pitch_rate_radps)
+        pitch.name = "G_pitch_rate"
+        edges = [
+            Transition("PRE", "DSS", Timeout(p.pre_ramp_s + p.pre_hold_s, "pre_done")),
+            Transition("DSS", "SSG", HipHeight(self.front_hip_limit_m, self.hip_decel())),
+            Transition("DSS", "SSG", stroke),
+            Transition("DSS", "SSG", _FrontOff()),
+            Transition("DSS", "SSG", Timeout(p.dss_timeout_s, "dss_timeout")),
+            Transition("SSG", "A", Apex(), eq14),
+            Transition("SSG", "A", pitch, eq14),
+            Transition("SSG", "A", Liftoff(name="rear_liftoff"), eq14),
+            Transition("SSG", "A", Timeout(p.ssg_timeout_s, "ssg_timeout"), eq14),
+            Transition("A", "LAND", Touchdown("any", name="touchdown")),
+            Transition("A", "END", Timeout(p.flight_timeout_s, "flight_timeout")),
+            Transition("LAND", "STAND", HeldStill(p.still_s, p.still_mps, name="still")),
+            Transition("LAND", "STAND", Timeout(p.landing_timeout_s, "landing_timeout")),
+        ]
+        return modes, edges, "PRE"
+
+    def criteria(self) -> Sequence[Criterion]:
+        return [FrontHipUnderLimit(self.front_hip_limit_m, self.spec.max_height_m), ObjectStillOnRelease(),
+                NoObjectContactAfterRelease(), OnlyToeTipsTouch(surfaces=("ground",)),
+                EndsBehindObject(self.spec.near_outer_x_m), DismountLandsUpright(), DismountStillWithin()]
+
+    def observe(self, v: TrialView) -> None:
+        """Eq. 14's errors (actual - predicted rear toe landing x, both forms) and the durations."""
+        i_land = dismount_landing_tick(v)
+        g = v.tips_ground
+        if i_land is not None:
+            i_rear = None
+            for i in range(i_land, v.n):
+                if g[1][i] or g[3][i]:
+                    i_rear = i
+                    break
+            if i_rear is not None:
+                xs = [v.get(f"toe_x.{a}")[i_rear] for j, a in ((1, "RL"), (3, "RR")) if g[j][i_rear]]
+                actual = float(np.mean(xs))
+                for pr in v.predictions:
+                    if pr.name != "R_SSG_DSG":
+                        continue
+                    pr.actual = actual
+                    key = "eq14_err_printed_m" if pr.quantity == "rear_toe_landing_x_eq14" else "eq14_err_m"
+                    v.metrics[key] = float(actual - pr.predicted)
+        for a, b in (("PRE", "DSS"), ("DSS", "SSG"), ("SSG", "A"), ("A", "LAND")):
+            ta, tb = v.transition(dst=a), v.transition(dst=b)
+            if tb is not None:
+                t0 = ta.t_s if ta is not None else float(v.t[0])
+                v.metrics[f"{a.lower()}_s"] = float(tb.t_s - t0)
+        for src in ("DSS", "SSG"):
+            tr = v.transition(src=src)
+            if tr is not None:
+                v.metrics[f"{src.lower()}_exit_{tr.guard}"] = 1.0
+
+    # -- episode ---------------------------------------------------------------------------------
+    def take_over(self, prev: Any) -> None:
+        """Start from the behavior before (a mount): its sensed object placement."""
+        self.plan.obj_x = float(getattr(prev, "obj_x", self.plan.obj_x))
+
+    def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
+        raise NotImplementedError("a dismount starts from a mount's held grasp: run it in a task (mount -> dismount)")
+
+    def params(self) -> dict[str, Any]:
+        return {**super().params(), "object": self.spec.to_dict(), "front_hip_limit_m": self.front_hip_limit_m,
+                "hip_decel_mps2_used": self.hip_decel(), "L2": self.spec.max_height_m,
+                "departures": DEPARTURES}
+
+
+#: Departures from the paper, recorded with every trial (docs/behaviors.md gives the reasons).
+DEPARTURES = {
+    "PRE": "a crouch mode before DSS: body lowered and the front hip moved ahead of the front toes",
+    "DSS_four_legs": "DSS pushes with all four legs (front GRF vertical, eq. 8), not the front legs alone",
+    "SSG_pitch_rate_guard": "SSG also leaves on phid <= -ssg_pitch_rate_radps, before guard (13)",
+    "front_legs_back": "front legs swung behind the hips in flight until clear of the object",
+    "LAND_hold": "airborne leg of a landed pair holds its posture; x target frozen once four toes are down",
+    "eq12_reading": "zd_f <= sqrt(2 a (limit - z_f)), a = -zdd_f of eq. 11",
+    "eq14_reading": "rear toe at x_hip + r sin(theta) + xd0 t, t from eq. 7 with zd0",
+}
+
+__all__ = ["DEPARTURES", "Dismount", "DismountParams", "eq8_vertical_push", "eq10_leg_inputs",
+           "eq11_front_hip_accel", "hip_limit", "leg_force_to_grf", "ssg_toe_force"]
