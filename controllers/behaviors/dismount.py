@@ -34,10 +34,11 @@ object's upper shelf / seat, without dragging the object.
   world angle ``front_back_angle_rad``) and brought forward to their landing posture only as far as
   a clearance check allows (the leg's reach stays ``front_clear_m`` behind the rim/lip's outer
   face, now and ``front_lookahead_s`` ahead).
-* LAND (DSG (1,1)): the first pair down carries half the weight, no braking; an airborne leg of
-  a pair that has landed holds its flight posture for ``land_hold_s`` (under force control it
-  could swing into the object); once all four toes are down the stance P-D damps the motion out
-  with its x target frozen there. STAND after the body is still.
+* LAND (DSG (1,1)): each pair is in stance once both its toes have touched (or ``land_hold_s``
+  after the first did: until then it holds its flight posture, so an airborne leg cannot swing
+  into the object under force control); the stance P-D brakes the height from the first
+  touchdown but not x until all four toes are down, then damps x toward where they were
+  (target frozen there). STAND after the body is still.
 
 The controller plans with the object's *sensed* placement handed over by the mount
 (:meth:`Dismount.take_over`); nothing is teleported: a dismount runs only after a mount, in a
@@ -177,8 +178,11 @@ class DismountParams:
     rear_swing_r_m: float = param(0.14, "settings", "rear legs this short while swinging to the landing angle [m]")
     flight_timeout_s: float = param(0.8, "settings")
     # LAND / STAND.
-    land_hold_s: float = param(0.25, "settings", "an airborne leg of a landed pair holds its posture this long [s]")
+    land_hold_s: float = param(0.05, "settings", "an airborne leg of a landed pair holds its posture this long [s]")
     land_height_m: float = param(0.18, "targets")
+    land_kz: float = param(150.0, "gains", "[1/s^2]")
+    land_dz: float = param(25.0, "gains", "[1/s]")
+    land_kx: float = param(25.0, "gains", "[1/s^2] toward the x where all four toes were down")
     land_kd_x: float = param(20.0, "gains", "[1/s]")
     still_mps: float = param(0.05, "settings")
     still_s: float = param(0.1, "settings")
@@ -321,14 +325,13 @@ class _Landing:
                     legs_cmd[li] = post
         if not (in_stance[0] or in_stance[1]):
             return Command(legs=legs_cmd)
-        if in_stance[0] and in_stance[1]:
-            if self.x_freeze is None and all(self.touched):
-                self.x_freeze = k.s.x
-            gains = StanceGains(kz=100.0, dz=16.0, kx=25.0 if self.x_freeze is not None else 0.0,
-                                dx=p.land_kd_x, kphi=400.0, dphi=40.0)
-            w = stance_wrench(k.s, gains, p.land_height_m, 0.0, self.x_freeze)
-        else:
-            w = (0.0, 0.5 * C.MASS_KG * G, 0.0)
+        if self.x_freeze is None and in_stance[0] and in_stance[1] and all(self.touched):
+            self.x_freeze = k.s.x
+        frozen = self.x_freeze is not None
+        # Height braked from the first touchdown; no fore-aft braking until all four toes are down.
+        gains = StanceGains(kz=p.land_kz, dz=p.land_dz, kx=p.land_kx if frozen else 0.0,
+                            dx=p.land_kd_x if frozen else 0.0, kphi=400.0, dphi=40.0)
+        w = stance_wrench(k.s, gains, p.land_height_m, 0.0, self.x_freeze)
         return Command(stance=Stance(w, in_stance[0], in_stance[1], mu=p.mu), legs=legs_cmd)
 
 
