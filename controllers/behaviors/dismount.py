@@ -163,7 +163,7 @@ class DismountParams:
     ssg_mu: float = param(0.58, "targets", "eq. 9's conservative friction: u_z = u_x / mu")
     ssg_pitch_rate_radps: float = param(3.0, "settings", "leave SSG when phid <= -this [rad/s] (departure)")
     ssg_timeout_s: float = param(0.15, "settings")
-    hip_decel_mps2: float = param(0.0, "gains", "guard (12)'s deceleration a; <= 0: -zdd_f of eq. 11 [m/s^2]")
+    hip_decel_mps2: float = param(10.0, "gains", "guard (12)'s deceleration a; <= 0: -zdd_f of eq. 11 [m/s^2]")
     front_rise_m: float = param(0.03, "settings", "front toes rise this far above the rim/lip top first [m]")
     front_fold_r_m: float = param(0.13, "settings", "then fold back at this extension [m]")
     # A: flight postures.
