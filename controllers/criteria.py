@@ -535,10 +535,10 @@ class FrontHipUnderLimit(Criterion):
                        f"(t = {v.t[i]:.3f} s)")
         if "object_contact_z_max" in v.traj.names() and math.isfinite(self.max_height_m):
             zc = v.get("object_contact_z_max").astype(float)
-            high = np.flatnonzero(np.nan_to_num(zc, nan=-np.inf) >= self.max_height_m - self.SHELF_TOL_M)
+            high = np.flatnonzero(zc >= self.max_height_m - self.SHELF_TOL_M)
             if high.size:
                 out.append(f"the robot touched the object's upper shelf/seat ({high.size} ticks, first at "
-                           f"t = {v.t[int(high[0])]:.3f} s, at z {float(np.nanmax(zc)):.3f} m)")
+                           f"t = {v.t[int(high[0])]:.3f} s, at z {float(zc.max()):.3f} m)")
         return out
 
 

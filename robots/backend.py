@@ -94,7 +94,7 @@ class Truth:
       anywhere but at a toe tip (bit k: link k, bit 31: the base; names in
       ``engine_info()["contact_link_bits"]``); a shank contact sets its lower leg's bit;
     * tip_object_fx: the fore-aft force each toe tip puts on the object [N];
-      object_contact_z_max: the highest robot-object contact point [m] (NaN: no contact);
+      object_contact_z_max: the highest robot-object contact point [m] (0: no contact);
     * obj_*: pose of the scene object's frame (origin on the floor under its centre) and twist.
     """
 
@@ -135,9 +135,9 @@ class Truth:
     obj_xd: float = 0.0
     obj_yd: float = 0.0
     obj_yaw_rate: float = 0.0
-    #: Height of the highest robot-object contact point this tick [m] (NaN: nothing touches it):
+    #: Height of the highest robot-object contact point this tick [m] (0: nothing touches it):
     #: tells a touch on an object's upper shelf or seat from one on its lower shelf.
-    object_contact_z_max: float = math.nan
+    object_contact_z_max: float = 0.0
 
 
 @dataclasses.dataclass

@@ -170,7 +170,7 @@ def dismount_like(**override: np.ndarray) -> dict[str, np.ndarray]:
     ch = {"t": t, "x": x, "y": np.zeros(N), "z": z, "phi": np.full(N, 0.1), "roll": np.zeros(N),
           "xd": np.where((t >= 0.40) & (t < 1.0), -1.0, 0.0), "yd": np.zeros(N), "zd": np.zeros(N),
           "ground_contact_links": np.zeros(N, np.int64), "object_contact_links": np.zeros(N, np.int64),
-          "object_contact_z_max": np.where(grasp, 0.08, np.nan),
+          "object_contact_z_max": np.where(grasp, 0.08, 0.0),
           "obj_x": np.full(N, OBJ_X), "obj_y": np.zeros(N), "obj_yaw": np.zeros(N)}
     for j, a in enumerate(LEG_ABBREV):
         front = a in ("FL", "FR")
@@ -225,7 +225,7 @@ def test_each_criterion_can_fail_and_every_broken_one_is_listed() -> None:
     # The front hip above the limit.
     assert any("above the limit" in r for r in broken(z=np.where((t > 0.55) & (t < 0.6), 0.40, 0.24)))
     # A link on the upper shelf / seat (contact at L2).
-    zc = np.where(t < 0.40, 0.08, np.nan)
+    zc = np.where(t < 0.40, 0.08, 0.0)
     zc[300] = 0.47
     assert any("upper shelf/seat" in r for r in broken(object_contact_z_max=zc))
     # The object dragged 4 cm, or turned 6 deg.

@@ -133,11 +133,19 @@ def test_five_of_five(case) -> None:
 
 
 def test_catalog_targets_are_the_papers() -> None:
-    t = {n: (c.params["xd_target_mps"], c.params["zd_target_mps"], c.params["phi_target_rad"]) for n, c in CASES.items()}
+    # A dismount case is the task mount -> dismount: its mount's targets are "mount.KEY", the mount cases'.
+    tasks = {n for n in CASES if n.startswith("dismount-")}
+    for n, mount in (("dismount-stool", "mount-stool-level"), ("dismount-low-cart", "mount-cart"),
+                     ("dismount-high-cart", "mount-cart")):
+        assert {k: CASES[n].params[f"mount.{k}"] for k in CASES[mount].params if k not in ("object", "randomize")} \
+            == {k: v for k, v in CASES[mount].params.items() if k not in ("object", "randomize")}
+    t = {n: (c.params["xd_target_mps"], c.params["zd_target_mps"], c.params["phi_target_rad"])
+         for n, c in CASES.items() if n not in tasks}
     assert t["hop-level"] == (0.65, 1.5, 0.0) and t["hop-pitch"] == (0.65, 1.5, 0.2)
     assert t["hop-steep"] == (0.65, 1.6, 0.2) and t["hop-high"] == (1.1, 2.0, 0.0)
     # Hop and mount share the QP's friction bound 0.5; the leap needs 0.6 (docs/behaviors.md, Leap).
-    assert all(c.params["mu"] == 0.5 for n, c in CASES.items() if not n.startswith("leap-"))
+    assert all(c.params["mu"] == 0.5 for n, c in CASES.items() if not n.startswith("leap-") and n not in tasks)
+    assert all(c.params["mount.mu"] == 0.5 for n, c in CASES.items() if n in tasks)
     assert all(c.params["mu"] == 0.6 for n, c in CASES.items() if n.startswith("leap-"))
 
 

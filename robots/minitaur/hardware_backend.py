@@ -333,7 +333,7 @@ class HardwareBackend(Backend):
             tr.tip_object[i] = False
             tr.tip_ground_fn[i] = tr.tip_object_fn[i] = tr.tip_object_fx[i] = math.nan
         tr.ground_links = tr.object_links = 0
-        tr.object_contact_z_max = math.nan
+        tr.object_contact_z_max = 0.0
 
     # -- lifecycle -------------------------------------------------------------------------------
     def _ask(self, prompt: str) -> bool:

@@ -321,7 +321,7 @@ class PybulletBackend(Backend):
             tr.tip_ground_fn[li] = tr.tip_object_fn[li] = tr.tip_object_fx[li] = 0.0
             o.toe_contact[li] = False
         omask = gmask = 0
-        zmax = math.nan
+        zmax = 0.0
         leg_of, plane, rob = self._lower_leg_of, self._plane, self._robot
         r2 = TOE_TIP_RADIUS_M * TOE_TIP_RADIUS_M
         for c in self._get_contacts(bodyA=rob):
@@ -345,7 +345,7 @@ class PybulletBackend(Backend):
                     gmask |= 1 << (link if link >= 0 else 31)
             else:
                 z = c[6][2]
-                if not z <= zmax:  # also when zmax is NaN
+                if z > zmax:
                     zmax = z
                 if at_tip:
                     tr.tip_object[li] = True
