@@ -8,7 +8,9 @@ object's upper shelf / seat, without dragging the object.
 
 * PRE (a departure, see docs/behaviors.md): from the mount's held grasp the body is moved, over
   ``pre_ramp_s`` and held ``pre_hold_s``, to the crouch the push starts from: ``pre_drop_m``
-  lower and with the front hip ``pre_hip_ahead_m`` ahead of the front toes. The front toes push
+  lower and with the front hip ``pre_hip_ahead_m`` ahead of the front toes (the rear toes at most
+  ``pre_rear_ahead_max_m`` ahead of the rear hip: that wins when the mount landed them far
+  forward, a posture the mount does not choose for the dismount). The front toes push
   straight down (friction bound 0): the object feels no horizontal force.
 * DSS: the four-leg push. The front toes' ground reaction force is kept vertical -- eq. 8,
   u_theta,f = -(u_r,f / r_f) tan(theta_a,f), is the leg-space statement of "f_x = 0 at the front
@@ -147,6 +149,7 @@ class DismountParams:
     pre_hold_s: float = param(0.2, "settings")
     pre_drop_m: float = param(0.04, "settings", "body lowered this much [m]")
     pre_hip_ahead_m: float = param(-0.02, "settings", "front hip this far ahead of the front toes (< 0: behind) [m]")
+    pre_rear_ahead_max_m: float = param(0.10, "settings", "rear toes at most this far ahead of the rear hip [m]")
     pre_kx: float = param(60.0, "gains", "[1/s^2]")
     pre_dx: float = param(15.0, "gains", "[1/s]")
     # DSS: the four-leg push, front GRF vertical (eq. 8).
@@ -220,8 +223,12 @@ class _PrePD:
         tp = k.o.toe_pos
         xf = 0.5 * (tp[0][0] + tp[2][0])
         pl.x0, pl.z0, pl.phi0, pl.t_pre = k.s.x, k.s.z, k.s.phi, k.t
-        # The front hip pre_hip_ahead_m ahead of the front toes: x = xf + ahead - d cos(phi).
-        pl.x_pre = xf + p.pre_hip_ahead_m - C.HIP_X_M * math.cos(k.s.phi)
+        xr = 0.5 * (tp[1][0] + tp[3][0])
+        # The front hip pre_hip_ahead_m ahead of the front toes: x = xf + ahead - d cos(phi); but
+        # the rear toes no more than pre_rear_ahead_max_m ahead of the rear hip (a mount that
+        # landed its rear toes far forward would have them under the body, pushing it nose-up).
+        dc = C.HIP_X_M * math.cos(k.s.phi)
+        pl.x_pre = max(xf + p.pre_hip_ahead_m - dc, xr - p.pre_rear_ahead_max_m + dc)
         pl.z_pre = k.s.z - p.pre_drop_m
 
     def command(self, k: Tick) -> Command:
