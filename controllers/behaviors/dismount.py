@@ -143,7 +143,7 @@ class DismountParams:
 
     front_hip_limit_m: float = param(0.0, "targets", "guard (12)'s limit; <= 0: L2 - 0.10 - hip_limit_margin_m [m]")
     hip_limit_margin_m: float = param(0.02, "targets", "margin below L2 - 0.10 when the limit is derived [m]")
-    mu: float = param(0.5, "gains", "the QP's friction bound at the rear toes (ground)")
+    mu: float = param(0.38, "gains", "the QP's friction bound at the toes on the ground (randomized ground friction goes down to 0.4)")
     # PRE (departure): the crouch the push starts from.
     pre_ramp_s: float = param(0.4, "settings")
     pre_hold_s: float = param(0.2, "settings")
@@ -162,8 +162,8 @@ class DismountParams:
     front_stroke_m: float = param(0.27, "settings", "DSS ends when a front leg is this long [m]")
     dss_timeout_s: float = param(0.35, "settings")
     # SSG: eqs. 9-10.
-    ssg_ux_n: float = param(48.0, "targets", "eq. 9's u_x, backward [N]")
-    ssg_mu: float = param(0.58, "targets", "eq. 9's conservative friction: u_z = u_x / mu")
+    ssg_ux_n: float = param(34.0, "targets", "eq. 9's u_x, backward [N]")
+    ssg_mu: float = param(0.40, "targets", "eq. 9's conservative friction: u_z = u_x / mu")
     ssg_pitch_rate_radps: float = param(3.0, "settings", "leave SSG when phid <= -this [rad/s] (departure)")
     ssg_timeout_s: float = param(0.15, "settings")
     hip_decel_mps2: float = param(10.0, "gains", "guard (12)'s deceleration a; <= 0: -zdd_f of eq. 11 [m/s^2]")
@@ -182,10 +182,11 @@ class DismountParams:
     flight_timeout_s: float = param(0.8, "settings")
     # LAND / STAND.
     land_hold_s: float = param(0.05, "settings", "an airborne leg of a landed pair holds its posture this long [s]")
+    land_lost_s: float = param(0.02, "settings", "a landed pair with no toe touching this long holds its posture [s]")
     land_height_m: float = param(0.18, "targets")
     land_kz: float = param(150.0, "gains", "[1/s^2]")
     land_dz: float = param(25.0, "gains", "[1/s]")
-    land_kx: float = param(25.0, "gains", "[1/s^2] toward the x where all four toes were down")
+    land_kx: float = param(0.0, "gains", "[1/s^2] toward the x where all four toes were down (0: damping only)")
     land_kd_x: float = param(20.0, "gains", "[1/s]")
     still_mps: float = param(0.05, "settings")
     still_s: float = param(0.1, "settings")
@@ -312,6 +313,7 @@ class _Landing:
         self.both = [False, False]
         self.x_freeze = None
         self.touched = [False] * 4
+        self.last = [-math.inf, -math.inf]
 
     def command(self, k: Tick) -> Command:
         p = self.b.p
@@ -322,8 +324,11 @@ class _Landing:
         for pi, legs in ((0, FRONT_LEGS), (1, REAR_LEGS)):
             if any(c[li] for li in legs):
                 self.first[pi] = min(self.first[pi], k.t)
+                self.last[pi] = k.t
             both = all(self.touched[li] for li in legs)
-            in_stance[pi] = both or (k.t - self.first[pi] >= p.land_hold_s)
+            # A pair that has left the ground again (neither toe touching for land_lost_s) holds its
+            # posture rather than push into the air.
+            in_stance[pi] = (both or (k.t - self.first[pi] >= p.land_hold_s)) and k.t - self.last[pi] <= p.land_lost_s
         legs_cmd = {}
         for pi, legs, post in ((0, FRONT_LEGS, Posture(p.front_land_r_m, p.front_land_angle_rad)),
                                (1, REAR_LEGS, Posture(p.rear_land_r_m, p.rear_land_angle_rad))):
