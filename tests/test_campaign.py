@@ -276,7 +276,8 @@ def test_the_paper_campaign_names_only_existing_cases() -> None:
     assert {"hop-level", "mount-stool-level", "mount-stool-pitch", "mount-cart"} <= {c.case for c in spec.cells}
     assert all(c.n_trials == 5 for c in spec.cells)
     text = (REPO / "campaigns" / "paper.toml").read_text()
-    assert "# cases = [\"dismount-" in text and "# cases = [\"leap-" in text
+    assert {"dismount-stool", "dismount-low-cart", "dismount-high-cart"} <= {c.case for c in spec.cells}
+    assert "# cases = [\"leap-" in text
 
 
 # --------------------------------------------------------------------------- process pool

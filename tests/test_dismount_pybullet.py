@@ -1,0 +1,65 @@
+"""Layer 3: the dismount cases on pybullet -- the task mount -> dismount in one world, each
+segment judged by its own criteria on the recorded ground truth."""
+
+from __future__ import annotations
+
+import pytest
+
+from pedictl.catalog import get_case
+from pedictl.records import Outcome
+from pedictl.runner import run_trial, trial_seed
+from robots.minitaur.pybullet_backend import PybulletBackend
+
+DISMOUNT_CASES = ["dismount-stool", "dismount-low-cart", "dismount-high-cart"]
+#: Successes (both segments) reached with --randomize, 20 trials, seed 0 (docs/behaviors.md,
+#: Dismount): asserted as found, not as the goal (18/20).
+RANDOMIZED_REACHED = {"dismount-stool": 15, "dismount-low-cart": 16, "dismount-high-cart": 16}
+
+
+@pytest.fixture(scope="module")
+def backend():
+    b = PybulletBackend()
+    yield b
+    b.close()
+
+
+def _trial(backend, case: str, i: int = 0, seed: int = 0, **overrides):
+    c = get_case(case)
+    return run_trial(backend, c.make(c.resolve({k: str(v) for k, v in overrides.items()})), case, i,
+                     trial_seed(seed, i))
+
+
+def test_low_cart_dismount_from_the_mounts_grasp(backend) -> None:
+    rec = _trial(backend, "dismount-low-cart")
+    assert rec.outcome is Outcome.SUCCESS, rec.reason
+    segs = rec.params["segments"]
+    assert [s["name"] for s in segs] == ["mount", "dismount"]
+    assert all(s["outcome"] == "success" for s in segs)
+    assert segs[1]["t0_s"] >= segs[0]["t1_s"]  # one world: the dismount starts where the mount ended
+    guards = [t.guard for t in rec.transitions]
+    assert guards[guards.index("grasp_held") + 1] == "pre_done"
+    m = rec.metrics
+    assert m["dismount.front_hip_limit_m"] == pytest.approx(0.43)
+    assert m["dismount.front_hip_peak_m"] < 0.43 and m["dismount.front_hip_margin_m"] > 0
+    assert m["dismount.object_shift_max_m"] < 0.03
+    for k in ("peak_object_force_x_N", "eq14_err_m", "eq14_err_printed_m"):
+        assert k in segs[1]["metrics"] and f"dismount.{k}" in m
+    assert {p.quantity for p in rec.predictions if p.name == "R_SSG_DSG"} == {
+        "rear_toe_landing_x", "rear_toe_landing_x_eq14"}
+    assert rec.params["dismount"]["departures"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", DISMOUNT_CASES)
+def test_five_of_five(backend, case) -> None:
+    recs = [_trial(backend, case, i) for i in range(5)]
+    assert [r.outcome for r in recs] == [Outcome.SUCCESS] * 5, [r.reason for r in recs]
+    assert all(r.metrics["dismount.front_hip_margin_m"] > 0 for r in recs)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", DISMOUNT_CASES)
+def test_randomized_twenty(backend, case) -> None:
+    recs = [_trial(backend, case, i, randomize=True) for i in range(20)]
+    n_ok = sum(r.outcome is Outcome.SUCCESS for r in recs)
+    assert n_ok >= RANDOMIZED_REACHED[case], [r.reason for r in recs if r.outcome is not Outcome.SUCCESS]
