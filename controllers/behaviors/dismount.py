@@ -60,7 +60,6 @@ from controllers.commands import FRONT_LEGS, REAR_LEGS, Command, Posture, Stance
 from controllers.criteria import (
     Criterion, DismountLandsUpright, DismountStillWithin, EndsBehindObject, FrontHipUnderLimit,
     NoObjectContactAfterRelease, ObjectStillOnRelease, OnlyToeTipsTouch, TrialView, dismount_landing_tick,
-    front_release_tick,
 )
 from controllers.guards import Apex, Guard, HeldStill, HipHeight, Liftoff, PitchRate, StrokeEnd, Timeout, Touchdown
 from controllers.hybrid import Mode, Tick, Transition
@@ -80,22 +79,23 @@ SHANK_ABOVE_HIP_M = 0.10
 
 
 def eq8_vertical_push(u_r: float, r: float, theta_a: float) -> float:
-    """Eq. 8: the leg-angle input [N] that keeps a leg's ground reaction force vertical,
-    u_theta = -(u_r / r) tan(theta_a) * r = -u_r tan(theta_a).
+    """Eq. 8: the tangential input u_theta [N] that keeps a leg's ground reaction force vertical
+    for a push u_r [N] along the leg of extension r [m] at world angle theta_a [rad].
 
-    Our reading: eq. 8 as printed, -(u_r / r) tan theta_a, is a torque per metre; with u_r the
-    force along the leg (toe -> hip positive) [N] and u_theta the *tangential* force at the toe
-    [N] (the leg torque over r, positive turning the toe forward), the GRF is vertical iff
-    u_theta = -u_r tan theta_a. theta_a: the leg's world angle [rad], toe forward positive."""
+    Our reading: eq. 8 as printed, u_theta = -(u_r / r) tan theta_a, is a torque per metre; with
+    u_theta the tangential force at the toe (the leg torque over r, :func:`leg_force_to_grf`)
+    the GRF is vertical iff u_theta = -u_r tan theta_a (r drops out; the leg torque is r times
+    it). In the behavior the allocation QP's front friction bound 0 imposes the same condition."""
+    del r  # the tangential force does not depend on the extension; the torque would be r u_theta
     return -u_r * math.tan(theta_a)
 
 
 def leg_force_to_grf(u_r: float, u_theta: float, theta_a: float) -> tuple[float, float]:
     """World ground reaction force (f_x, f_z) [N] on the toe of a leg at world angle theta_a
-    [rad] pushing with u_r along the leg (toe -> hip) and u_theta tangential (toe forward) [N]:
-    the leg's unit vector hip -> toe is (sin, -cos) theta_a; the force on the robot is
-    u_r (-sin, cos) + u_theta' with the tangential direction (cos, sin) theta_a scaled by -1
-    (the ground pushes back on a toe swung forward)."""
+    [rad] (toe forward positive) from its inputs: u_r [N], the push along the leg, and u_theta
+    [N], the tangential force the leg puts on the ground (positive toward the toe's forward swing).
+    With e_r = (sin, -cos) theta_a the unit vector hip -> toe and e_t = (cos, sin) theta_a, the
+    ground pushes back: GRF = -u_r e_r - u_theta e_t."""
     s, c = math.sin(theta_a), math.cos(theta_a)
     return -u_r * s - u_theta * c, u_r * c - u_theta * s
 
@@ -143,7 +143,8 @@ class DismountParams:
 
     front_hip_limit_m: float = param(0.0, "targets", "guard (12)'s limit; <= 0: L2 - 0.10 - hip_limit_margin_m [m]")
     hip_limit_margin_m: float = param(0.02, "targets", "margin below L2 - 0.10 when the limit is derived [m]")
-    mu: float = param(0.38, "gains", "the QP's friction bound at the toes on the ground (randomized ground friction goes down to 0.4)")
+    mu: float = param(0.38, "gains", "the QP's friction bound at the toes on the ground "
+                      "(randomized ground friction goes down to 0.4)")
     # PRE (departure): the crouch the push starts from.
     pre_ramp_s: float = param(0.4, "settings")
     pre_hold_s: float = param(0.2, "settings")
@@ -305,12 +306,12 @@ class _Landing:
     def __init__(self, b: "Dismount") -> None:
         self.b = b
         self.first = [math.inf, math.inf]
-        self.both = [False, False]
+        self.last = [-math.inf, -math.inf]
+        self.touched = [False] * 4
         self.x_freeze: float | None = None
 
     def reset(self, k: Tick) -> None:
         self.first = [math.inf, math.inf]
-        self.both = [False, False]
         self.x_freeze = None
         self.touched = [False] * 4
         self.last = [-math.inf, -math.inf]
@@ -517,7 +518,9 @@ DEPARTURES = {
     "SSG_pitch_rate_guard": "SSG also leaves on phid <= -ssg_pitch_rate_radps, before guard (13)",
     "front_legs_back": "front legs swung behind the hips in flight until clear of the object",
     "LAND_hold": "airborne leg of a landed pair holds its posture; x target frozen once four toes are down",
-    "eq12_reading": "zd_f <= sqrt(2 a (limit - z_f)), a = -zdd_f of eq. 11",
+    "eq12_reading": "zd_f <= sqrt(2 a (limit - z_f)); a = hip_decel_mps2 (10 m/s^2), not eq. 11's -zdd_f "
+                    "(with eq. 11's value the stool's hip peaked at the limit)",
+    "friction": "QP friction bound 0.38 and eq. 9's mu 0.4: randomized ground friction goes down to 0.4",
     "eq14_reading": "rear toe at x_hip + r sin(theta) + xd0 t, t from eq. 7 with zd0",
 }
 
