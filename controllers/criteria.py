@@ -533,7 +533,9 @@ class FrontHipUnderLimit(Criterion):
         if peak > self.limit_m:
             out.append(f"the front hip rose to {peak:.3f} m, above the limit {self.limit_m:.3f} m "
                        f"(t = {v.t[i]:.3f} s)")
-        if "object_contact_z_max" in v.traj.names() and math.isfinite(self.max_height_m):
+        missing = v.engine_info.get("truth_missing", [])
+        if ("object_contact_z_max" in v.traj.names() and "object_contact_z_max" not in missing
+                and math.isfinite(self.max_height_m)):
             zc = v.get("object_contact_z_max").astype(float)
             high = np.flatnonzero(zc >= self.max_height_m - self.SHELF_TOL_M)
             if high.size:
@@ -550,7 +552,8 @@ class ObjectStillOnRelease(ObjectUndisturbed):
     def check(self, v: TrialView) -> list[str]:
         out = super().check(v)
         names = v.traj.names()
-        if all(f"toe_object_fx.{a}" in names for a in C.LEG_ABBREV):
+        if all(f"toe_object_fx.{a}" in names for a in C.LEG_ABBREV) and \
+                "tip_object_fx" not in v.engine_info.get("truth_missing", []):
             fx = sum(v.get(f"toe_object_fx.{a}").astype(float) for a in C.LEG_ABBREV)
             i_r = front_release_tick(v)
             end = v.n if i_r is None else max(i_r, 1)
