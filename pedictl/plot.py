@@ -35,7 +35,7 @@ the matplotlib Figure without writing anything.
 **Fig. 8** (:func:`load_dismount_cases`, :func:`build_fig8`): the front hip's height [m]
 against time from the dismount segment's start, one panel per case (object), every repetition
 a line (robot: the case's colour, solid; simulation: black, dotted), and the case's limit of
-guard (13) as a red horizontal line. The trials are tasks whose behavior segments the store
+guard (12) as a red horizontal line. The trials are tasks whose behavior segments the store
 keeps (:attr:`pedictl.store.TrialDetail.segments`); the dismount segment's
 span [t0_s, t1_s] is cut from the trajectory, the height is that of the front hip from the
 recorded base x, z, phi (:meth:`robots.sagittal.SagittalState.hip`), the limit is the metric
@@ -521,7 +521,7 @@ class HipTrace:
     """One trial's front hip height over its dismount segment.
 
     t: [s] from the segment's start; height: [m] the front hip's z; limit: [m] the case's
-    limit of guard (13) recorded with the trial (None if it was not)."""
+    limit of guard (12) recorded with the trial (None if it was not)."""
 
     trial_id: int
     idx: int
@@ -650,7 +650,7 @@ def build_fig8(cases: Sequence[DismountCase], title: str | None = None) -> Figur
         ax.grid(True, lw=0.4, alpha=0.5)
     axes[-1].set_xlabel("time since the dismount's start [s]")
     handles = [Line2D([], [], color=LIMIT_COLOR, lw=1.6,
-                      label="maximum front hip height of guard (13)")]
+                      label="maximum front hip height of guard (12)")]
     handles += backend_handles(backends, sim_color=SIM_COLOR_FIG8, robot_color=FIG8_COLORS[0])
     if any(tr.outcome is not Outcome.SUCCESS for dc in cases for tr in dc.traces):
         handles.append(Line2D([], [], color="black", lw=0.9, alpha=0.35,
