@@ -151,3 +151,37 @@ def test_sagittal_state_inlines_the_leg_kinematics_exactly() -> None:
         assert s.r[li] == pytest.approx(K.extension(qm), abs=1e-12)
         assert s.dr[li] == pytest.approx(K.extension_rate(qm), abs=1e-12)
         assert (s.r[li], s.theta[li]) == pytest.approx(K.leg_polar(o.q[2 * li], o.q[2 * li + 1], C.LEG_SIDE[li]))
+
+
+def test_truth_com_equals_pybullets_mass_weighted_links() -> None:
+    """The backend's true COM (base state + motor encoders through the sampled chain model)
+    against every link's COM and velocity straight from pybullet, mass-weighted, while the legs
+    swing and bend at the knees: equal to pybullet's own numerical precision (1e-7 m, 1e-6 m/s;
+    measured ~1e-9)."""
+    from robots.backend import Scene
+    from robots.minitaur.pybullet_backend import PybulletBackend
+
+    b = PybulletBackend()
+    try:
+        b.reset(Scene(start_extension_m=0.15))
+        pb, rob = b.client(), b.robot_id()
+        n = pb.getNumJoints(rob)
+        masses = [pb.getDynamicsInfo(rob, i)[0] for i in range(-1, n)]
+        total = sum(masses)
+        err = np.zeros(6)
+        for i in range(300):
+            b.read()
+            t = b.truth()
+            links = pb.getLinkStates(rob, list(range(n)), computeLinkVelocity=1, computeForwardKinematics=1)
+            p0, _ = pb.getBasePositionAndOrientation(rob)
+            v0, _ = pb.getBaseVelocity(rob)
+            p = (masses[0] * np.array(p0) + sum(m * np.array(ls[0]) for m, ls in zip(masses[1:], links))) / total
+            v = (masses[0] * np.array(v0) + sum(m * np.array(ls[6]) for m, ls in zip(masses[1:], links))) / total
+            got = np.array([t.com_x, t.com_y, t.com_z, t.com_xd, t.com_yd, t.com_zd])
+            err = np.maximum(err, np.abs(got - np.concatenate([p, v])))
+            b.apply([2.0 * math.sin(0.02 * i + k) for k in range(8)])
+            b.step()
+    finally:
+        b.close()
+    assert err[:3].max() < 1e-7, err
+    assert err[3:].max() < 1e-6, err

@@ -94,6 +94,7 @@ class PybulletBackend(Backend):
         self._t = 0.0
         self.placed: list[Any] = []
         self._obj_main: Any = None
+        self._chain_model: Any = None  # see _sample_chains
         self._build_world()
 
     def _bind_hot_calls(self) -> None:
@@ -149,37 +150,102 @@ class PybulletBackend(Backend):
         )
 
     def _mass_properties(self, links: dict[str, int]) -> None:
-        """Masses of the 16 leg links and of the body-fixed rest (base, chassis, motors) with
-        the rest's COM offset in the base frame, for the whole-robot COM (truth)."""
+        """Mass model of the whole-robot COM (truth): the links that never move in the base frame
+        (base, chassis) as one sum, and per motor the links it swings (the motor's rotor, its
+        upper leg and, hinged at the knee, the lower leg).
+
+        A lower leg's COM lies on its knee axis (its inertial frame is its joint frame), so
+        where it is depends on its motor's angle only, never on the knee's. Each motor's chain
+        then puts its mass-weighted COM sum, in the base frame, at ``K + A cos q + B sin q`` of
+        its raw joint angle q: an exact identity of a rigid chain on one revolute joint. K, A, B
+        are sampled from pybullet's own forward kinematics once per backend and checked at
+        other motor and knee angles; the per-tick COM is then base state and encoders only,
+        with no link-state reads (16 of them cost ~12 us a tick)."""
         pb, rob = self._pb, self._robot
+        self._toe_links = list(self._toe_link)  # per leg, the lower link whose tip is the toe
+        if self._chain_model is None:  # the URDF is the same every build: sample it once
+            self._chain_model = self._sample_chains(links)
+        chains, k_chain, owned = self._chain_model
+        self._chains = chains
         pos, orn = pb.getBasePositionAndOrientation(rob)
         inv_pos, inv_orn = pb.invertTransform(pos, orn)
-        self._leg_links: list[int] = []
-        self._leg_mass: list[float] = []
-        self._toe_slot: list[int] = []  # per leg link: its leg's index if its tip is the toe, else -1
-        toe_of = {idx: li for li, idx in enumerate(self._toe_link)}
-        fixed_m = pb.getDynamicsInfo(rob, -1)[0]
+        total = fixed_m = pb.getDynamicsInfo(rob, -1)[0]
         acc = [0.0, 0.0, 0.0]  # base COM at the base frame's origin (its inertial origin)
-        for name, idx in sorted(links.items(), key=lambda kv: kv[1]):
+        for idx in sorted(links.values()):
             m = pb.getDynamicsInfo(rob, idx)[0]
-            if "_leg_" in name:
-                self._leg_links.append(idx)
-                self._leg_mass.append(m)
-                self._toe_slot.append(toe_of.get(idx, -1))
+            total += m
+            if idx in owned:
                 continue
             com = pb.getLinkState(rob, idx, computeForwardKinematics=1)[0]
             local, _ = pb.multiplyTransforms(inv_pos, inv_orn, com, [0, 0, 0, 1])
             fixed_m += m
             for k in range(3):
                 acc[k] += m * local[k]
-        if len(set(self._leg_mass)) != 1:
-            raise BackendError("pedictl expects Minitaur's 16 leg links to weigh the same")
-        self._leg_link_mass = self._leg_mass[0]
-        # Per leg: the index, among the 16 leg links, of the lower link whose tip is the toe.
-        self._toe_slot_of_leg = [self._toe_slot.index(li) for li in range(4)]
-        self._fixed_mass = fixed_m
-        self._fixed_offset = tuple(a / fixed_m for a in acc) if fixed_m > 0 else (0.0, 0.0, 0.0)
-        self._total_mass = fixed_m + sum(self._leg_mass)
+        self._total_mass = total
+        # Everything that does not turn with a motor, as one mass-weighted sum [kg*m].
+        self._com_const = (acc[0] + k_chain[0], acc[1] + k_chain[1], acc[2] + k_chain[2])
+
+    def _sample_chains(self, links: dict[str, int]) -> tuple[list[tuple[float, ...]], tuple[float, float, float], set[int]]:
+        """Per motor (MOTOR_NAMES order) the (A_x, A_y, A_z, B_x, B_y, B_z) [kg*m] of its chain's
+        COM sum ``K + A cos q + B sin q`` in the base frame; the sum of the K's [kg*m]; the links
+        the chains own. Sampled at q = 0, pi/2, pi and checked at two other motor angles with the
+        knees bent (BackendError if a chain is not rigid on its motor's joint, e.g. a lower-leg
+        COM off its knee axis). The joints are put back at rest, as loaded (``reset`` sets them
+        for the trial anyway)."""
+        pb, rob = self._pb, self._robot
+        parent = {i: pb.getJointInfo(rob, i)[16] for i in links.values()}
+        mass = {i: pb.getDynamicsInfo(rob, i)[0] for i in links.values()}
+        knees = [k for pair in self._knee_ids for k in pair]
+        pos, orn = pb.getBasePositionAndOrientation(rob)
+        inv_pos, inv_orn = pb.invertTransform(pos, orn)
+
+        def chain_sum(chain: list[int]) -> list[float]:
+            out = [0.0, 0.0, 0.0]
+            for ls, idx in zip(pb.getLinkStates(rob, chain, computeForwardKinematics=1), chain):
+                local, _ = pb.multiplyTransforms(inv_pos, inv_orn, ls[0], [0, 0, 0, 1])
+                for k in range(3):
+                    out[k] += mass[idx] * local[k]
+            return out
+
+        chains: list[tuple[float, ...]] = []
+        k_sum = [0.0, 0.0, 0.0]
+        owned: set[int] = set()
+        for j in self._motor_ids:
+            chain = []
+            for idx in links.values():
+                a = idx
+                while a >= 0 and a != j:
+                    a = parent[a]
+                if a == j:
+                    chain.append(idx)
+            owned.update(chain)
+            samples = []
+            for q in (0.0, 0.5 * math.pi, math.pi):
+                pb.resetJointState(rob, j, q, 0.0)
+                samples.append(chain_sum(chain))
+            s0, s90, s180 = samples
+            kc = [0.5 * (s0[k] + s180[k]) for k in range(3)]
+            a_ = [0.5 * (s0[k] - s180[k]) for k in range(3)]
+            b_ = [s90[k] - kc[k] for k in range(3)]
+            for q_check, knee in ((0.7, 0.4), (-2.3, -1.1)):
+                pb.resetJointState(rob, j, q_check, 0.0)
+                for kn in knees:
+                    pb.resetJointState(rob, kn, knee, 0.0)
+                got = chain_sum(chain)
+                c, s = math.cos(q_check), math.sin(q_check)
+                if max(abs(kc[k] + a_[k] * c + b_[k] * s - got[k]) for k in range(3)) > 1e-7:
+                    raise BackendError("pedictl expects each leg's links to turn rigidly with their motor "
+                                       "(the lower legs' COMs on their knee axes)")
+            for kn in knees:
+                pb.resetJointState(rob, kn, 0.0, 0.0)
+            pb.resetJointState(rob, j, 0.0, 0.0)
+            chains.append((a_[0], a_[1], a_[2], b_[0], b_[1], b_[2]))
+            for k in range(3):
+                k_sum[k] += kc[k]
+        leg_links = {idx for name, idx in links.items() if "_leg_" in name}
+        if not leg_links <= owned:
+            raise BackendError("pedictl expects every leg link to hang from one of the 8 motors")
+        return chains, (k_sum[0], k_sum[1], k_sum[2]), owned
 
     def set_ground_friction(self, mu: float) -> None:
         """Lateral friction of the plane. Bullet multiplies the two bodies' coefficients and
@@ -238,8 +304,9 @@ class PybulletBackend(Backend):
         """Query the world once for this tick; fill the truth and the observation in place.
 
         Toe positions need a forward-kinematics pass: without it pybullet returns the link
-        frames from before the last step (~4 mm stale). The 16 leg links are read in one call,
-        with their velocities, for the toes and the whole-robot COM alike."""
+        frames from before the last step (~4 mm stale); only the four toe links are read. The
+        whole-robot COM and its velocity follow exactly from the base state and the motor
+        encoders (see :meth:`_mass_properties`)."""
         rob, tr = self._robot, self._truth
         tr.t_s = self._t
         pos, orn = self._get_base_pose(rob)
@@ -259,50 +326,48 @@ class PybulletBackend(Backend):
             s = states[k]
             o.q[k] = dirs[k] * s[0]
             o.qd[k] = dirs[k] * s[1]
-        # Whole-robot COM: the body-fixed links (base, chassis, motors) as one mass at a fixed
-        # offset in the base frame, plus the 16 leg links at their own COMs.
+        # Whole-robot COM: sum of mass * position over every link, in the base frame: the
+        # constant part, plus each motor's chain at K + A cos q + B sin q (see _mass_properties);
+        # its rate in the base frame from the motor rates.
+        lx, ly, lz = self._com_const
+        dlx = dly = dlz = 0.0
+        cos, sin = math.cos, math.sin
+        for k, (ax, ay, az, bx, by, bz) in enumerate(self._chains):
+            s = states[k]
+            q, w = s[0], s[1]
+            c, sq = cos(q), sin(q)
+            lx += ax * c + bx * sq
+            ly += ay * c + by * sq
+            lz += az * c + bz * sq
+            c *= w
+            sq *= w
+            dlx += bx * c - ax * sq
+            dly += by * c - ay * sq
+            dlz += bz * c - az * sq
+        # Into the world (quaternion rotation, expanded): r = R l and r_dot = R l_dot.
         qx, qy, qz, qw = orn
-        ox, oy, oz = self._fixed_offset
-        # Rotate the body-fixed offset into the world (quaternion rotation, expanded).
-        wx = (1 - 2 * (qy * qy + qz * qz)) * ox + 2 * (qx * qy - qz * qw) * oy + 2 * (qx * qz + qy * qw) * oz
-        wy = 2 * (qx * qy + qz * qw) * ox + (1 - 2 * (qx * qx + qz * qz)) * oy + 2 * (qy * qz - qx * qw) * oz
-        wz = 2 * (qx * qz - qy * qw) * ox + 2 * (qy * qz + qx * qw) * oy + (1 - 2 * (qx * qx + qy * qy)) * oz
-        mf = self._fixed_mass
-        cx, cy, cz = mf * (pos[0] + wx), mf * (pos[1] + wy), mf * (pos[2] + wz)
-        # Velocity of the fixed part's COM: v + omega x offset.
-        cvx = mf * (lin[0] + ang[1] * wz - ang[2] * wy)
-        cvy = mf * (lin[1] + ang[2] * wx - ang[0] * wz)
-        cvz = mf * (lin[2] + ang[0] * wy - ang[1] * wx)
-        states = self._get_link_states(rob, self._leg_links, computeLinkVelocity=1, computeForwardKinematics=1)
-        # The 16 leg links weigh the same (checked at load): sum, then weigh once.
-        sx = sy = sz = svx = svy = svz = 0.0
-        for ls in states:
-            p, v = ls[0], ls[6]
-            sx += p[0]
-            sy += p[1]
-            sz += p[2]
-            svx += v[0]
-            svy += v[1]
-            svz += v[2]
-        m = self._leg_link_mass
-        cx += m * sx
-        cy += m * sy
-        cz += m * sz
-        cvx += m * svx
-        cvy += m * svy
-        cvz += m * svz
+        r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)
+        r10, r11, r12 = 2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)
+        r20, r21, r22 = 2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)
+        inv = 1.0 / self._total_mass
+        wx = (r00 * lx + r01 * ly + r02 * lz) * inv
+        wy = (r10 * lx + r11 * ly + r12 * lz) * inv
+        wz = (r20 * lx + r21 * ly + r22 * lz) * inv
+        tr.com_x, tr.com_y, tr.com_z = pos[0] + wx, pos[1] + wy, pos[2] + wz
+        # Velocity: v + omega x r + R l_dot.
+        tr.com_xd = lin[0] + ang[1] * wz - ang[2] * wy + (r00 * dlx + r01 * dly + r02 * dlz) * inv
+        tr.com_yd = lin[1] + ang[2] * wx - ang[0] * wz + (r10 * dlx + r11 * dly + r12 * dlz) * inv
+        tr.com_zd = lin[2] + ang[0] * wy - ang[1] * wx + (r20 * dlx + r21 * dly + r22 * dlz) * inv
+        # The toe tips: the four lower links whose distal end is the toe, frames only.
         tip = C.TOE_IN_LOWER_LEG[2]
-        for li, j in enumerate(self._toe_slot_of_leg):
-            (px, py, pz), (lx, ly, lz, lw) = states[j][4], states[j][5]
+        for li, ls in enumerate(self._get_link_states(rob, self._toe_links, computeForwardKinematics=1)):
+            (px, py, pz), (lx, ly, lz, lw) = ls[4], ls[5]
             tp = tr.toe_pos[li]
             # Link z axis (third column of the rotation matrix) times the tip offset.
             tp[0] = px + tip * 2.0 * (lx * lz + lw * ly)
             # +7.5 mm in y: midway between the leg's two lower links (its R and L tips).
             tp[1] = py + tip * 2.0 * (ly * lz - lw * lx) + 0.0075
             tp[2] = pz + tip * (1.0 - 2.0 * (lx * lx + ly * ly))
-        inv = 1.0 / self._total_mass
-        tr.com_x, tr.com_y, tr.com_z = cx * inv, cy * inv, cz * inv
-        tr.com_xd, tr.com_yd, tr.com_zd = cvx * inv, cvy * inv, cvz * inv
         self._read_contacts()
         if self._obj_main is not None:
             st = self._obj_main.state()
