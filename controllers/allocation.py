@@ -176,30 +176,55 @@ class AllocatorSettings:
             raise ValueError("max_iter must be >= 1")
 
 
-@dataclasses.dataclass(slots=True)
 class AllocationResult:
     """Outcome of one allocation tick.
 
-    f: (4,) (f_fx, f_fz, f_rx, f_rz) [N], always finite.
+    f: (4,) (f_fx, f_fz, f_rx, f_rz) [N], always finite; ``forces``: the same as a tuple of
+        Python floats (what the driver reads every tick).
     status: see ``AllocationStatus``.
     iterations: piqp iterations (0 on the fast path and in flight, -1 if unknown).
     solve_time_s: wall time of the whole ``Allocator.solve`` call [s].
     wrench_residual: (3,) A f - w* [N, N, N*m] (zeros if it cannot be computed: FAILED on a
-        malformed or non-finite problem).
+        malformed or non-finite problem); ``residual``: the same as a tuple.
     clipped: the wrench was not met within ``clip_tol`` beyond the unconstrained optimum.
+
+    The numpy arrays are made on first use: two small arrays cost ~1 us, every tick, and the
+    control loop reads only the tuples.
     """
 
-    f: np.ndarray
-    status: AllocationStatus
-    iterations: int
-    solve_time_s: float
-    wrench_residual: np.ndarray
-    clipped: bool
+    __slots__ = ("forces", "status", "iterations", "solve_time_s", "residual", "clipped", "_f", "_r")
+
+    def __init__(self, f: Sequence[float], status: AllocationStatus, iterations: int, solve_time_s: float,
+                 wrench_residual: Sequence[float], clipped: bool) -> None:
+        self.forces = tuple(f)
+        self.status = status
+        self.iterations = iterations
+        self.solve_time_s = solve_time_s
+        self.residual = tuple(wrench_residual)
+        self.clipped = clipped
+        self._f: np.ndarray | None = None
+        self._r: np.ndarray | None = None
+
+    @property
+    def f(self) -> np.ndarray:
+        if self._f is None:
+            self._f = np.array(self.forces, dtype=float)
+        return self._f
+
+    @property
+    def wrench_residual(self) -> np.ndarray:
+        if self._r is None:
+            self._r = np.array(self.residual, dtype=float)
+        return self._r
 
     @property
     def ok(self) -> bool:
         """True when f is a solver-certified (or exact) optimum, not a fallback."""
         return self.status in _GOOD
+
+    def __repr__(self) -> str:
+        return (f"AllocationResult(f={self.forces}, status={self.status}, iterations={self.iterations}, "
+                f"solve_time_s={self.solve_time_s}, wrench_residual={self.residual}, clipped={self.clipped})")
 
 
 class AllocationFailed(RuntimeError):
@@ -647,21 +672,19 @@ class Allocator:
             status = AllocationStatus.CLIPPED
         if status in _GOOD:
             self._last_f = f
-        return AllocationResult(np.array(f), status, iters, time.perf_counter() - t0,
-                                np.array(r), clipped)
+        return AllocationResult(f, status, iters, time.perf_counter() - t0, r, clipped)
 
     def _solve(self, problem: AllocationProblem, t0: float) -> AllocationResult:
         s = _Scalars(problem)
         if not (s.cf or s.cr):
             z = (0.0, 0.0, 0.0, 0.0)
-            return AllocationResult(np.zeros(4), AllocationStatus.FLIGHT, 0,
-                                    time.perf_counter() - t0, np.array(_residual(s, *z)), False)
+            return AllocationResult(z, AllocationStatus.FLIGHT, 0, time.perf_counter() - t0, _residual(s, *z), False)
         ls = _least_squares(s)
         if self.settings.fast_path and _max_violation(s, *ls) <= 1e-9:
             # Feasible unconstrained minimiser of the same strictly convex cost = QP optimum.
             self._last_f = ls
-            return AllocationResult(np.array(ls), AllocationStatus.UNCONSTRAINED, 0,
-                                    time.perf_counter() - t0, np.array(_residual(s, *ls)), False)
+            return AllocationResult(ls, AllocationStatus.UNCONSTRAINED, 0, time.perf_counter() - t0,
+                                    _residual(s, *ls), False)
         r_ls = _wnorm(s, _residual(s, *ls))
         if r_ls != r_ls:  # NaN input (wrench, positions or weights)
             r_ls = 0.0
@@ -760,8 +783,8 @@ class Allocator:
                 r = (0.0, 0.0, 0.0)
         except Exception:
             pass
-        return AllocationResult(np.array(f, dtype=float), AllocationStatus.FAILED, -1,
-                                time.perf_counter() - t0, np.array(r, dtype=float), True)
+        return AllocationResult([float(v) for v in f], AllocationStatus.FAILED, -1, time.perf_counter() - t0,
+                                [float(v) for v in r], True)
 
 
 # piqp's Status -> ours; anything else (PIQP_NUMERICS, PIQP_UNSOLVED, PIQP_INVALID_SETTINGS)

@@ -166,8 +166,7 @@ class LegDriver:
         self.last = res
         self.wrench = wrench
         self.contact = (contact_front, contact_rear)
-        f = res.f
-        f0, f1, f2, f3 = float(f[0]), float(f[1]), float(f[2]), float(f[3])
+        f0, f1, f2, f3 = res.forces
         self.f = [f0, f1, f2, f3]
         # Lateral correction: shift force between the left and right leg of each pair.
         lat = self.lateral

@@ -2,11 +2,13 @@
 
 Channels come in three groups: the backend's ground truth and the controller's observation,
 the controller's outputs (QP forces and status, commanded and applied torques, the mode), and
-behavior extras. The row is built from plain Python lists and written into one float64
+behavior extras. The row is packed from plain Python values straight into one float64
 buffer; each channel gets its own dtype when the trajectory is assembled.
 """
 
 from __future__ import annotations
+
+import struct
 
 import numpy as np
 
@@ -66,6 +68,11 @@ class Recorder:
         self.channels = base + [(n, u, "f8") for n, u in (extra or [])]
         self.buf = np.zeros((max_ticks, len(self.channels)), dtype=np.float64)
         self.n = 0
+        self._max = max_ticks
+        # The buffer's bytes, row-major: row i starts at byte i * _row_bytes.
+        self._mem = memoryview(self.buf).cast("B")
+        self._row = struct.Struct(f"={len(self.channels)}d")
+        self._row_bytes = self._row.size
 
     def append(self, o: Observation, tr: Truth, wrench: tuple[float, float, float] | list[float], f: list[float],
                qp_contact: tuple[bool, bool], qp_status: str | None, qp_iter: int, qp_time_s: float,
@@ -73,31 +80,35 @@ class Recorder:
         """One row: the observation ``o``, the truth ``tr``, the commanded body wrench (F_x, F_z,
         M) and what the QP made of it, the torques, the mode."""
         tp = tr.toe_pos
-        row = [tr.t_s, tr.x, tr.y, tr.z, tr.phi, tr.roll, tr.yaw, tr.xd, tr.yd, tr.zd, tr.phid, tr.roll_rate,
-               tr.yaw_rate, tr.com_x, tr.com_z, tr.com_xd, tr.com_zd, o.x, o.z, o.phi, o.xd, o.zd, o.phid]
-        row += o.q
-        row += o.qd
-        row += tp[0]
-        row += tp[1]
-        row += tp[2]
-        row += tp[3]
-        row += o.toe_contact
-        row += tr.tip_ground
-        row += tr.tip_ground_fn
-        row += tr.tip_object
-        row += tr.tip_object_fn
-        row += (tr.obj_x, tr.obj_y, tr.obj_z, tr.obj_yaw, tr.obj_xd, tr.obj_yd, tr.obj_yaw_rate,
-                tr.object_links, tr.ground_links)
-        row += wrench
-        row += f
-        row += qp_contact
-        row += (QP_STATUS_CODES.get(qp_status, 7), qp_iter, qp_time_s)
-        row += tau_cmd
-        row += tau
-        row += (mode, tick_s)
-        row += extra
-        self.buf[self.n] = row
-        self.n += 1
+        t0, t1, t2, t3 = tp
+        n = self.n
+        if n >= self._max:
+            raise IndexError(f"recorder full ({self._max} ticks)")
+        try:
+            # One struct.pack_into of the whole row into the buffer's bytes (~1 us for 130
+            # doubles) instead of a list handed to numpy (~2.5-4 us: numpy inspects every element).
+            self._row.pack_into(
+                self._mem, n * self._row_bytes,
+                tr.t_s, tr.x, tr.y, tr.z, tr.phi, tr.roll, tr.yaw, tr.xd, tr.yd, tr.zd, tr.phid, tr.roll_rate,
+                tr.yaw_rate, tr.com_x, tr.com_z, tr.com_xd, tr.com_zd, o.x, o.z, o.phi, o.xd, o.zd, o.phid,
+                *o.q, *o.qd, *t0, *t1, *t2, *t3, *o.toe_contact, *tr.tip_ground, *tr.tip_ground_fn,
+                *tr.tip_object, *tr.tip_object_fn,
+                tr.obj_x, tr.obj_y, tr.obj_z, tr.obj_yaw, tr.obj_xd, tr.obj_yd, tr.obj_yaw_rate,
+                tr.object_links, tr.ground_links, *wrench, *f, *qp_contact,
+                QP_STATUS_CODES.get(qp_status, 7), qp_iter, qp_time_s, *tau_cmd, *tau, mode, tick_s, *extra,
+            )
+        except (TypeError, struct.error):
+            # Something struct cannot pack (a None, a wrong count): numpy's own conversion
+            # (None -> NaN) and its error for a wrong row length, as before.
+            row = [tr.t_s, tr.x, tr.y, tr.z, tr.phi, tr.roll, tr.yaw, tr.xd, tr.yd, tr.zd, tr.phid, tr.roll_rate,
+                   tr.yaw_rate, tr.com_x, tr.com_z, tr.com_xd, tr.com_zd, o.x, o.z, o.phi, o.xd, o.zd, o.phid,
+                   *o.q, *o.qd, *t0, *t1, *t2, *t3, *o.toe_contact, *tr.tip_ground, *tr.tip_ground_fn,
+                   *tr.tip_object, *tr.tip_object_fn,
+                   tr.obj_x, tr.obj_y, tr.obj_z, tr.obj_yaw, tr.obj_xd, tr.obj_yd, tr.obj_yaw_rate,
+                   tr.object_links, tr.ground_links, *wrench, *f, *qp_contact,
+                   QP_STATUS_CODES.get(qp_status, 7), qp_iter, qp_time_s, *tau_cmd, *tau, mode, tick_s, *extra]
+            self.buf[n] = row
+        self.n = n + 1
 
     def set_last_tick_time(self, tick_s: float) -> None:
         """Overwrite the last row's compute time (known only after the row was written)."""
