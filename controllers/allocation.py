@@ -263,9 +263,15 @@ class QPMatrices:
 # Scalar unpacking and filling (shared by build_qp and the hot path, so they cannot diverge)
 
 
-def _flat(x: Any) -> list[float]:
+def _flat(x: Any) -> Sequence[float]:
     """Flatten a vector or nested list/tuple/array to Python floats (fast for the usual cases:
-    an ndarray, or a list/tuple of numbers or of lists of numbers)."""
+    an ndarray, or a list/tuple of numbers or of lists of numbers).
+
+    A flat list or tuple of Python floats (what the driver passes every tick) is returned as
+    it is, not copied: the allocation only reads it."""
+    t = type(x)
+    if (t is list or t is tuple) and x and type(x[0]) is float:
+        return x
     if isinstance(x, np.ndarray):
         return x.ravel().tolist()
     try:  # elements used as they are: ints and numpy scalars compute like floats
@@ -456,9 +462,14 @@ def _leg_rows(s: _Scalars, leg: int) -> list[tuple[float, float, float, float]]:
 
 
 def _leg_violation(s: _Scalars, leg: int, fx: float, fz: float) -> float:
-    """Largest violation of one contact leg's rows [N or N*m]; may be <= 0; NaN if f is NaN."""
-    mu = s.muf if leg == 0 else s.mur
-    v = (s.fminf if leg == 0 else s.fminr) - fz
+    """Largest violation of one contact leg's rows [N or N*m]; may be <= 0; NaN if f is NaN.
+
+    The four motor rows are written out (it runs on every stance tick's fast path); the rows
+    are compared in the same order as :func:`_leg_rows` lists them."""
+    if leg == 0:
+        mu, v = s.muf, s.fminf - fz
+    else:
+        mu, v = s.mur, s.fminr - fz
     t = -fx - mu * fz
     if t > v:
         v = t
@@ -466,14 +477,27 @@ def _leg_violation(s: _Scalars, leg: int, fx: float, fz: float) -> float:
     if t > v:
         v = t
     J, lo, hi = s.J, s.lo, s.hi
-    j = 8 * leg
-    for i in range(4 * leg, 4 * leg + 4):
-        t = J[j] * fx + J[j + 1] * fz
-        j += 2
-        if lo[i] - t > v:
-            v = lo[i] - t
-        if t - hi[i] > v:
-            v = t - hi[i]
+    j, i = 8 * leg, 4 * leg
+    t = J[j] * fx + J[j + 1] * fz
+    if lo[i] - t > v:
+        v = lo[i] - t
+    if t - hi[i] > v:
+        v = t - hi[i]
+    t = J[j + 2] * fx + J[j + 3] * fz
+    if lo[i + 1] - t > v:
+        v = lo[i + 1] - t
+    if t - hi[i + 1] > v:
+        v = t - hi[i + 1]
+    t = J[j + 4] * fx + J[j + 5] * fz
+    if lo[i + 2] - t > v:
+        v = lo[i + 2] - t
+    if t - hi[i + 2] > v:
+        v = t - hi[i + 2]
+    t = J[j + 6] * fx + J[j + 7] * fz
+    if lo[i + 3] - t > v:
+        v = lo[i + 3] - t
+    if t - hi[i + 3] > v:
+        v = t - hi[i + 3]
     return v
 
 

@@ -54,3 +54,21 @@ def test_pwm_for_torque_inverts_the_model_inside_the_envelope() -> None:
         assert M.torque_from_pwm(M.pwm_for_torque(tau, w), w) == pytest.approx(tau, abs=1e-9)
     # Outside the envelope the motor gives its limit, never more.
     assert M.torque_from_pwm(M.pwm_for_torque(9.0, 0.0), 0.0) == pytest.approx(3.5)
+
+
+def test_drive_is_pwm_for_torque_then_torque_from_pwm_exactly() -> None:
+    """The per-tick loop gives bit for bit what the two functions give, saturation included."""
+    import numpy as np
+
+    from robots.minitaur import motor as M
+
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        tau = [float(v) for v in rng.normal(0.0, 2.5, 8)] + [0.0, 3.5, -3.5, 9.0]
+        omega = [float(v) for v in rng.normal(0.0, 60.0, 8)] + [0.0, 170.0, -170.0, 5.0]
+        pwm, out = [0.0] * 12, [0.0] * 12
+        M.drive(tau, omega, pwm, out)
+        for k in range(12):
+            p = M.pwm_for_torque(tau[k], omega[k])
+            assert pwm[k] == p
+            assert out[k] == M.torque_from_pwm(p, omega[k])

@@ -138,7 +138,12 @@ class PGCApproach:
     """The PGC template's approach: each of ``legs`` (toes not yet landed) is driven by the
     leg-space P-D over the rim and down onto the cage point at height ``z_cage(k)``.
 
-    With ``rate_ff`` the P-D tracks the rates that hold the toe still in the world."""
+    With ``rate_ff`` the P-D tracks the rates that hold the toe still in the world.
+
+    The geometry is read once on entry to the mode (:meth:`reset`) and held for the mode: the
+    sensed placement it derives from is fixed by then, and a geometry built on demand (as the
+    mount's, known only at the trial's reset) would otherwise be rebuilt on each of the nine
+    reads per leg and tick. Without a reset (a template used on its own) it is read per tick."""
 
     name = "PGC"
 
@@ -146,12 +151,20 @@ class PGCApproach:
                  legs: tuple[int, ...] = (0, 2), rate_ff: bool = False, until_landed: bool = True) -> None:
         self.geo, self.z_cage, self.gains, self.legs, self.rate_ff = geometry, z_cage, gains, legs, rate_ff
         self.until_landed = until_landed  # in flight the toes may still skim the floor: keep going
+        self._held: CageGeometry | None = None
+
+    def reset(self, k) -> None:
+        g = self.geo
+        self._held = CageGeometry(x_outer=g.x_outer, inner_face=g.inner_face, z_over=g.z_over, inset=g.inset,
+                                  over_margin=g.over_margin, lead=g.lead, r_min=g.r_min, r_max=g.r_max,
+                                  outer_margin=g.outer_margin)
 
     def command(self, k):
 
         if self.until_landed and k.landed[0]:
             return Command()
-        o, s, g = k.o, k.s, self.geo
+        o, s = k.o, k.s
+        g = self._held if self._held is not None else self.geo
         hx, hz = s.hip(True)
         hxd, hzd = s.hip_velocity(True)
         z_cage = self.z_cage(k)

@@ -10,6 +10,7 @@ actually gives, so saturation and back-EMF are never bypassed.
 from __future__ import annotations
 
 import bisect
+from typing import Sequence
 
 from robots.minitaur.constants import (
     MOTOR_CURRENT_TABLE_A as _I,
@@ -81,3 +82,40 @@ def torque_bounds(omega: float) -> tuple[float, float]:
     hi = _torque_of_current(i_hi) if i_hi >= 0.0 else -_torque_of_current(-i_hi)
     lo = _torque_of_current(i_lo) if i_lo >= 0.0 else -_torque_of_current(-i_lo)
     return lo, hi
+
+
+def drive(tau_cmd: Sequence[float], omega: Sequence[float], pwm_out: list[float], tau_out: list[float]) -> None:
+    """For each motor k: the duty cycle that asks for ``tau_cmd[k]`` [N*m] at shaft speed
+    ``omega[k]`` [rad/s] (:func:`pwm_for_torque`) into ``pwm_out[k]``, and the torque the motor
+    then gives (:func:`torque_from_pwm`) into ``tau_out[k]``.
+
+    The same arithmetic as those two functions, in the same order, written out in one loop:
+    it runs for 8 motors every control tick, where 16 calls cost ~2 us."""
+    bisect_right = bisect.bisect_right
+    T, I, slope = _T, _I, _SLOPE
+    for k in range(len(tau_cmd)):
+        tau, w = tau_cmd[k], omega[k]
+        # pwm_for_torque
+        t_abs = tau if tau >= 0.0 else -tau
+        if t_abs >= _T_MAX:
+            i = _I_MAX
+        else:
+            j = bisect_right(T, t_abs) - 1
+            i = I[j] + (t_abs - T[j]) / slope[j]
+        if tau < 0.0:
+            i = -i
+        pwm = (i * _R + _KT * w) / _V
+        pwm = -1.0 if pwm < -1.0 else (1.0 if pwm > 1.0 else pwm)
+        pwm_out[k] = pwm
+        # torque_from_pwm
+        pwm = -1.0 if pwm < -1.0 else (1.0 if pwm > 1.0 else pwm)
+        v = pwm * _V - _KT * w
+        v = -_VCLIP if v < -_VCLIP else (_VCLIP if v > _VCLIP else v)
+        i = v / _R
+        i_abs = i if i >= 0.0 else -i
+        if i_abs >= _I_MAX:
+            t = _T_MAX
+        else:
+            j = int(i_abs / _DI)
+            t = T[j] + slope[j] * (i_abs - I[j])
+        tau_out[k] = t if i >= 0.0 else -t

@@ -322,19 +322,19 @@ class PybulletBackend(Backend):
         o.t_s = self._t
         states = self._get_joint_states(rob, self._motor_ids)
         dirs = C.MOTOR_DIRECTIONS
-        for k in range(8):
-            s = states[k]
-            o.q[k] = dirs[k] * s[0]
-            o.qd[k] = dirs[k] * s[1]
-        # Whole-robot COM: sum of mass * position over every link, in the base frame: the
-        # constant part, plus each motor's chain at K + A cos q + B sin q (see _mass_properties);
-        # its rate in the base frame from the motor rates.
+        oq, oqd = o.q, o.qd
+        # The encoders, and the whole-robot COM: sum of mass * position over every link, in the
+        # base frame: the constant part, plus each motor's chain at K + A cos q + B sin q (see
+        # _mass_properties); its rate in the base frame from the motor rates.
         lx, ly, lz = self._com_const
         dlx = dly = dlz = 0.0
         cos, sin = math.cos, math.sin
         for k, (ax, ay, az, bx, by, bz) in enumerate(self._chains):
             s = states[k]
             q, w = s[0], s[1]
+            d = dirs[k]
+            oq[k] = d * q
+            oqd[k] = d * w
             c, sq = cos(q), sin(q)
             lx += ax * c + bx * sq
             ly += ay * c + by * sq
@@ -452,11 +452,7 @@ class PybulletBackend(Backend):
     def apply(self, tau_cmd: Sequence[float]) -> Sequence[float]:
         # The driver turns each request into a duty cycle and holds it for the control
         # period; what the motor gives follows from the model at the shaft's speed.
-        qd = self._obs.qd
-        for k in range(8):
-            pwm = M.pwm_for_torque(tau_cmd[k], qd[k])
-            self._pwm[k] = pwm
-            self._tau[k] = M.torque_from_pwm(pwm, qd[k])
+        M.drive(tau_cmd, self._obs.qd, self._pwm, self._tau)
         return self._tau
 
     def step(self) -> None:
