@@ -25,6 +25,7 @@ pybullet quirks handled here (measured on pybullet 3.2.7):
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any
 
 import pybullet
@@ -81,8 +82,9 @@ class PlacedObject:
         #: The spec's cage region (object frame), computed once.
         self.cage = spec.cage_region()
         cid = getattr(client, "client_id", getattr(client, "_client", 0))
-        self._pose = lambda: pybullet.getBasePositionAndOrientation(body_id, physicsClientId=cid)
-        self._vel = lambda: pybullet.getBaseVelocity(body_id, physicsClientId=cid)
+        # Bound once (read every control tick): a partial costs less per call than a lambda.
+        self._pose = functools.partial(pybullet.getBasePositionAndOrientation, body_id, physicsClientId=cid)
+        self._vel = functools.partial(pybullet.getBaseVelocity, body_id, physicsClientId=cid)
         self.n_links = client.getNumJoints(body_id)
         self.links = list(range(-1, self.n_links))
         # The base's inertial frame in its link frame, inverted: link = com * inv(inertial).

@@ -9,6 +9,7 @@ buffer; each channel gets its own dtype when the trajectory is assembled.
 from __future__ import annotations
 
 import struct
+from typing import Sequence
 
 import numpy as np
 
@@ -76,9 +77,10 @@ class Recorder:
 
     def append(self, o: Observation, tr: Truth, wrench: tuple[float, float, float] | list[float], f: list[float],
                qp_contact: tuple[bool, bool], qp_status: str | None, qp_iter: int, qp_time_s: float,
-               tau_cmd: list[float], tau: list[float], mode: int, tick_s: float, extra: list[float]) -> None:
+               tau_cmd: Sequence[float], tau: Sequence[float], mode: int, tick_s: float, extra: Sequence[float]) -> None:
         """One row: the observation ``o``, the truth ``tr``, the commanded body wrench (F_x, F_z,
-        M) and what the QP made of it, the torques, the mode."""
+        M) and what the QP made of it, the torques, the mode. Every value is copied into the
+        row at once (the caller may reuse its lists next tick)."""
         tp = tr.toe_pos
         t0, t1, t2, t3 = tp
         n = self.n

@@ -96,7 +96,7 @@ def run_trial(
                 res.status.value if res is not None else None,
                 res.iterations if res is not None else 0,
                 res.solve_time_s if res is not None else 0.0,
-                list(tau_cmd), list(tau), system.mode_index, 0.0, behavior.extra_row(),
+                tau_cmd, tau, system.mode_index, 0.0, behavior.extra_row(),  # copied into the row now
             )
             rec.set_last_tick_time(perf() - t0)
             if behavior.done:

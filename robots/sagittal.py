@@ -19,6 +19,13 @@ from robots.minitaur import constants as C
 LEG_MASS_KG = 0.2
 LEG_COM_K = 0.76
 
+_L1 = C.UPPER_LEG_M
+_L1SQ = C.UPPER_LEG_M * C.UPPER_LEG_M
+_L2SQ = C.LOWER_LEG_M * C.LOWER_LEG_M
+_KL = LEG_COM_K * C.UPPER_LEG_M
+#: (leg, side * 0.5, left motor index, right motor index) per leg, for SagittalState.update.
+_LEGS = tuple((li, C.LEG_SIDE[li] * 0.5, 2 * li, 2 * li + 1) for li in range(4))
+
 FRONT_LEGS = (0, 2)  # FL, FR in observation leg order
 REAR_LEGS = (1, 3)  # RL, RR
 
@@ -61,25 +68,28 @@ class SagittalState:
         self.xd, self.zd, self.phid = o.xd, o.zd, o.phid
         q, qd = o.q, o.qd
         phi, phid = o.phi, o.phid
-        l1, l2 = C.UPPER_LEG_M, C.LOWER_LEG_M
-        kl = LEG_COM_K * l1
+        l1 = _L1
+        kl = _KL
+        sin, cos, sqrt = math.sin, math.cos, math.sqrt
         sx = sz = svx = svz = 0.0
         r, dr, theta = self.r, self.dr, self.theta
-        for li in range(4):
-            a, b = q[2 * li], q[2 * li + 1]
+        # Per leg: (index, side * 0.5, its motors' indices); the arithmetic is the formulas'
+        # own, in their order, with the constants and functions bound locally (1 kHz path).
+        for li, hs, ka, kb in _LEGS:
+            a, b = q[ka], q[kb]
             qm = 0.5 * (a + b)
-            sq, cq = math.sin(qm), math.cos(qm)
-            root = math.sqrt(l2 * l2 - l1 * l1 * sq * sq)
+            sq, cq = sin(qm), cos(qm)
+            root = sqrt(_L2SQ - _L1SQ * sq * sq)
             r[li] = -l1 * cq + root  # robots.minitaur.kinematics.extension, inlined
-            dr[li] = l1 * sq - l1 * l1 * sq * cq / root  # .extension_rate
-            side = C.LEG_SIDE[li]
-            th = side * 0.5 * (a - b)
+            dr[li] = l1 * sq - _L1SQ * sq * cq / root  # .extension_rate
+            th = hs * (a - b)
             theta[li] = th
             th_a = th + phi
-            th_ad = side * 0.5 * (qd[2 * li] - qd[2 * li + 1]) + phid
+            qda, qdb = qd[ka], qd[kb]
+            th_ad = hs * (qda - qdb) + phid
             c = -kl * cq
-            cd = kl * sq * 0.5 * (qd[2 * li] + qd[2 * li + 1])
-            st, ct = math.sin(th_a), math.cos(th_a)
+            cd = kl * sq * 0.5 * (qda + qdb)
+            st, ct = sin(th_a), cos(th_a)
             sx += c * st
             sz -= c * ct
             svx += cd * st + c * ct * th_ad

@@ -202,13 +202,18 @@ class CageHold:
             return Command()
         dt = k.t - self._t if self._t is not None else 0.0
         out = {}
+        x0, prev, toes = self._x0, self._prev, k.o.toe_pos
+        kp, kd, cap = self.kp, self.kd, self.max_n
         for li in self.legs:
-            x = k.o.toe_pos[li][0]
-            if li not in self._x0:
-                self._x0[li] = self._prev[li] = x
-            v = (x - self._prev[li]) / dt if dt > 0 else 0.0
-            self._prev[li] = x
-            f_obj = max(-self.max_n, min(self.max_n, -self.kp * (x - self._x0[li]) - self.kd * v))
+            x = toes[li][0]
+            if li not in x0:
+                x0[li] = prev[li] = x
+            v = (x - prev[li]) / dt if dt > 0 else 0.0
+            prev[li] = x
+            # max(-cap, min(cap, f)), written out (the same picks, NaN included).
+            f = -kp * (x - x0[li]) - kd * v
+            f = f if f < cap else cap
+            f_obj = f if f > -cap else -cap
             out[li] = -f_obj  # the force on the robot at the toe pushes the object back
         self._t = k.t
         return Command(toe_fx=out)
