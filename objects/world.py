@@ -119,6 +119,17 @@ class PlacedObject:
             zd=vz + wx * ry - wy * rx, roll=roll, pitch=pitch,
         )
 
+    def planar_state(self) -> tuple[float, float, float, float, float, float, float]:
+        """(x, y, z, yaw, xd, yd, yaw_rate) of :meth:`state`, the same arithmetic without the
+        record object (read every control tick) [m, rad, m/s, rad/s]."""
+        com, orn = self._pose()
+        (vx, vy, vz), (wx, wy, wz) = self._vel()
+        off = _qrot(orn, self._inv_pos)
+        ox, oy, oz = com[0] + off[0], com[1] + off[1], com[2] + off[2]
+        rx, ry, rz = ox - com[0], oy - com[1], oz - com[2]
+        yaw = pybullet.getEulerFromQuaternion(_qmul(orn, self._inv_orn))[2]
+        return ox, oy, oz, yaw, vx + wy * rz - wz * ry, vy + wz * rx - wx * rz, wz
+
     def world_to_object(self, x: float, y: float, z: float) -> tuple[float, float, float]:
         """A world point [m] in the object frame."""
         origin, (qx, qy, qz, qw), _ = self._frame()

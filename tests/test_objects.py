@@ -319,3 +319,15 @@ def test_ranges_table() -> None:
         assert f"`{key}`" in md
     assert "| `base.rim_height_m` | 0.005–0.06 | m |" in md
     assert md.count("\n") == len(PARAMETERS["stool"]) + 2
+
+
+
+@pytest.mark.parametrize("name", O.BUILTIN_OBJECTS)
+def test_planar_state_is_state_exactly(world, name: str) -> None:
+    """The per-tick tuple read gives the same numbers as the full ObjectState, moving or not."""
+    obj = O.place_object(world, O.load_object(name), 0.4, 0.01, 0.05)
+    world.resetBaseVelocity(obj.body_id, [0.3, -0.1, 0.0], [0.0, 0.0, 0.7])
+    for _ in range(50):
+        st = obj.state()
+        assert obj.planar_state() == (st.x, st.y, st.z, st.yaw, st.xd, st.yd, st.yaw_rate)
+        world.stepSimulation()

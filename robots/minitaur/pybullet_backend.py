@@ -28,6 +28,10 @@ from robots.minitaur import motor as M
 from robots.minitaur.urdf import STOCK_URDF, untilted_urdf_path
 
 
+_NO_LEGS = (False, False, False, False)
+_ZERO_LEGS = (0.0, 0.0, 0.0, 0.0)
+
+
 class Engine:
     """One pybullet physics client: ``engine.f(...)`` calls ``pybullet.f(..., physicsClientId=id)``.
 
@@ -370,9 +374,8 @@ class PybulletBackend(Backend):
             tp[2] = pz + tip * (1.0 - 2.0 * (lx * lx + ly * ly))
         self._read_contacts()
         if self._obj_main is not None:
-            st = self._obj_main.state()
-            tr.obj_x, tr.obj_y, tr.obj_z, tr.obj_yaw = st.x, st.y, st.z, st.yaw
-            tr.obj_xd, tr.obj_yd, tr.obj_yaw_rate = st.xd, st.yd, st.yaw_rate
+            (tr.obj_x, tr.obj_y, tr.obj_z, tr.obj_yaw, tr.obj_xd, tr.obj_yd,
+             tr.obj_yaw_rate) = self._obj_main.planar_state()
         self._estimate()
         return o
 
@@ -381,35 +384,40 @@ class PybulletBackend(Backend):
         leg's distal end) on the ground or an object, or another link (bitmask). The sensed
         toe contact is any contact on the lower leg, as a robot's leg-force estimate gives."""
         tr, o = self._truth, self._obs
-        for li in range(4):
-            tr.tip_ground[li] = tr.tip_object[li] = False
-            tr.tip_ground_fn[li] = tr.tip_object_fn[li] = 0.0
-            o.toe_contact[li] = False
+        tip_ground, tip_ground_fn, tip_object, tip_object_fn = tr.tip_ground, tr.tip_ground_fn, tr.tip_object, tr.tip_object_fn
+        sensed, toes = o.toe_contact, tr.toe_pos
+        # Cleared in place (the recorder and the controller hold these lists).
+        tip_ground[:] = tip_object[:] = sensed[:] = _NO_LEGS
+        tip_ground_fn[:] = tip_object_fn[:] = _ZERO_LEGS
         omask = gmask = 0
         leg_of, plane, rob = self._lower_leg_of, self._plane, self._robot
         r2 = TOE_TIP_RADIUS_M * TOE_TIP_RADIUS_M
         for c in self._get_contacts(bodyA=rob):
-            link, body, fn = c[3], c[2], c[9]
+            body = c[2]
+            if body == rob:
+                continue
+            fn = c[9]
             # Bullet also reports points a few mm apart (within its contact margin) with no
             # force: only touching points (penetrating, or carrying a force) are contacts.
-            if body == rob or (c[8] > 0.0 and fn <= 0.0):
+            if c[8] > 0.0 and fn <= 0.0:
                 continue
+            link = c[3]
             li = leg_of.get(link)
             at_tip = False
             if li is not None:
-                o.toe_contact[li] = True
-                pa, tp = c[5], tr.toe_pos[li]
+                sensed[li] = True
+                pa, tp = c[5], toes[li]
                 dx, dy, dz = pa[0] - tp[0], pa[1] - tp[1], pa[2] - tp[2]
                 at_tip = dx * dx + dy * dy + dz * dz <= r2
             if body == plane:
                 if at_tip:
-                    tr.tip_ground[li] = True
-                    tr.tip_ground_fn[li] += fn
+                    tip_ground[li] = True
+                    tip_ground_fn[li] += fn
                 else:
                     gmask |= 1 << (link if link >= 0 else 31)
             elif at_tip:
-                tr.tip_object[li] = True
-                tr.tip_object_fn[li] += fn
+                tip_object[li] = True
+                tip_object_fn[li] += fn
             else:
                 omask |= 1 << (link if link >= 0 else 31)
         tr.ground_links = gmask
