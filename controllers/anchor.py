@@ -26,6 +26,8 @@ from robots.minitaur import motor as M
 
 # Allocation leg order (FL, FR, RL, RR) -> observation leg index (FL=0, RL=1, FR=2, RR=3).
 _ALLOC_TO_OBS = (0, 2, 1, 3)
+#: Per allocation leg k: (k, observation leg, its side, its two motors' indices).
+_STANCE_LEGS = tuple((k, li, C.LEG_SIDE[li], 2 * li, 2 * li + 1) for k, li in enumerate(_ALLOC_TO_OBS))
 #: Posture (r [m], world angle [rad]) of a leg lifted during stance when none is given.
 DEFAULT_SWING = (0.20, 0.0)
 
@@ -147,16 +149,31 @@ class LegDriver:
         q, qd = o.q, o.qd
         tm, jt, lo, hi = self._tm, self._jt, self._lo, self._hi
         bounds = M.torque_bounds
-        for k in range(4):
-            li = _ALLOC_TO_OBS[k]
+        w_flat, t_max = M.FLAT_TORQUE_SPEED_RADPS, M.MAX_TORQUE_NM
+        sin, cos = math.sin, math.cos
+        for k, li, side, ka, kb in _STANCE_LEGS:
             if legs is not None:
-                t = tm[li] = K.torque_matrix_polar(legs.r[li], legs.dr[li], legs.theta[li] + phi, C.LEG_SIDE[li])
+                # kinematics.torque_matrix_polar, written out (the same arithmetic).
+                r, dr, th_a = legs.r[li], legs.dr[li], legs.theta[li] + phi
+                st, ct = sin(th_a), cos(th_a)
+                ax, az = 0.5 * dr * st, -0.5 * dr * ct
+                bx, bz = 0.5 * side * r * ct, 0.5 * side * r * st
+                t = tm[li] = (-(ax + bx), -(az + bz), -(ax - bx), -(az - bz))
             else:
-                t = tm[li] = K.torque_matrix(q[2 * li], q[2 * li + 1], C.LEG_SIDE[li], phi)
-            # Flat, in the allocation's order: leg k's 2x2 row-major at 4k, bounds at 2k.
+                t = tm[li] = K.torque_matrix(q[ka], q[kb], side, phi)
+            # Flat, in the allocation's order: leg k's 2x2 row-major at 4k, bounds at 2k. Below
+            # the flat-top speed the bounds are the torque cap (motor.torque_bounds' first case).
             jt[4 * k], jt[4 * k + 1], jt[4 * k + 2], jt[4 * k + 3] = t
-            lo[2 * k], hi[2 * k] = bounds(qd[2 * li])
-            lo[2 * k + 1], hi[2 * k + 1] = bounds(qd[2 * li + 1])
+            w = qd[ka]
+            if -w_flat < w < w_flat:
+                lo[2 * k], hi[2 * k] = -t_max, t_max
+            else:
+                lo[2 * k], hi[2 * k] = bounds(w)
+            w = qd[kb]
+            if -w_flat < w < w_flat:
+                lo[2 * k + 1], hi[2 * k + 1] = -t_max, t_max
+            else:
+                lo[2 * k + 1], hi[2 * k + 1] = bounds(w)
         prob = AllocationProblem(
             wrench=wrench, p_front=pf, p_rear=pr, contact=(contact_front, contact_rear),
             jt=self._jt, tau_lo=self._lo, tau_hi=self._hi,

@@ -29,6 +29,10 @@ _I_MAX = _I[-1]
 _T_MAX = _T[-1]
 # Below this speed full duty cycle drives >= 60 A either way, so the torque is the cap.
 _W_FULL = (_V - _I_MAX * _R) / _KT
+#: The torque cap [N*m], and the shaft speed [rad/s] below which both directions reach it
+#: (torque_bounds is then (-MAX_TORQUE_NM, MAX_TORQUE_NM)).
+MAX_TORQUE_NM = _T_MAX
+FLAT_TORQUE_SPEED_RADPS = _W_FULL
 
 
 def _torque_of_current(i_abs: float) -> float:
