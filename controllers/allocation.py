@@ -299,9 +299,14 @@ class _Scalars:
     )
 
     def __init__(self, p: AllocationProblem, check: bool = True) -> None:
-        self.Fx, self.Fz, self.M = _flat(p.wrench)
-        self.pxf, self.pzf = _flat(p.p_front)
-        self.pxr, self.pzr = _flat(p.p_rear)
+        # _flat's first case (a flat tuple or list of floats, the driver's every tick) tested
+        # here, without the call.
+        x = p.wrench
+        self.Fx, self.Fz, self.M = x if (type(x) is tuple or type(x) is list) and type(x[0]) is float else _flat(x)
+        x = p.p_front
+        self.pxf, self.pzf = x if (type(x) is tuple or type(x) is list) and type(x[0]) is float else _flat(x)
+        x = p.p_rear
+        self.pxr, self.pzr = x if (type(x) is tuple or type(x) is list) and type(x[0]) is float else _flat(x)
         self.cf = bool(p.contact[0])
         self.cr = bool(p.contact[1])
         mu = p.mu
@@ -317,9 +322,12 @@ class _Scalars:
         w = p.weights
         self.wx, self.wz, self.wm = float(w[0]), float(w[1]), float(w[2])
         self.lam = float(p.regularisation) * 0.5 * (self.wx + self.wz)
-        self.J = [0.5 * v for v in _flat(p.jt)]
-        self.lo = _flat(p.tau_lo)
-        self.hi = _flat(p.tau_hi)
+        x = p.jt
+        self.J = [0.5 * v for v in (x if type(x) is list and type(x[0]) is float else _flat(x))]
+        x = p.tau_lo
+        self.lo = x if type(x) is list and type(x[0]) is float else _flat(x)
+        x = p.tau_hi
+        self.hi = x if type(x) is list and type(x[0]) is float else _flat(x)
         if len(self.J) != 16 or len(self.lo) != 8 or len(self.hi) != 8:
             raise ValueError("jt must be (4, 2, 2), tau_lo and tau_hi (4, 2)")
         # One sum catches any NaN/inf (they propagate), ~0.3 us instead of 40 isfinite calls.
