@@ -100,21 +100,25 @@ def merge(commands: list[Command]) -> Command:
     a leg that a stance pair covers is a conflict too (the QP owns those legs)."""
     if len(commands) == 1:
         return commands[0]
-    out = Command()
+    stance: Stance | None = None
+    legs: dict[int, LegCommand] = {}
+    toe_fx: dict[int, float] = {}
     for c in commands:
         if c.stance is not None:
-            if out.stance is not None:
+            if stance is not None:
                 raise CommandConflict("two templates of one mode asked for a stance wrench")
-            out.stance = c.stance
-        for li, lc in c.legs.items():
-            if li in out.legs:
-                raise CommandConflict(f"leg {li} commanded twice in one mode")
-            out.legs[li] = lc
-        for li, fx in c.toe_fx.items():
-            out.toe_fx[li] = out.toe_fx.get(li, 0.0) + fx
-    if out.stance is not None:
-        front, rear = out.stance.pairs()
-        for li in out.legs:
+            stance = c.stance
+        if c.legs:  # most templates command none: skip the empty loops (1 kHz path)
+            for li, lc in c.legs.items():
+                if li in legs:
+                    raise CommandConflict(f"leg {li} commanded twice in one mode")
+                legs[li] = lc
+        if c.toe_fx:
+            for li, fx in c.toe_fx.items():
+                toe_fx[li] = toe_fx.get(li, 0.0) + fx
+    if stance is not None:
+        front, rear = stance.pairs()
+        for li in legs:
             if (li in FRONT_LEGS and front) or (li in REAR_LEGS and rear):
                 raise CommandConflict(f"leg {li} is in stance and also has a leg command")
-    return out
+    return Command(stance, legs, toe_fx)

@@ -29,6 +29,10 @@ from robots.minitaur.urdf import STOCK_URDF, untilted_urdf_path
 
 
 _NO_LEGS = (False, False, False, False)
+_base_pose = pybullet.getBasePositionAndOrientation
+_base_velocity = pybullet.getBaseVelocity
+_joint_states = pybullet.getJointStates
+_link_states = pybullet.getLinkStates
 _ZERO_LEGS = (0.0, 0.0, 0.0, 0.0)
 
 
@@ -311,10 +315,11 @@ class PybulletBackend(Backend):
         frames from before the last step (~4 mm stale); only the four toe links are read. The
         whole-robot COM and its velocity follow exactly from the base state and the motor
         encoders (see :meth:`_mass_properties`)."""
-        rob, tr = self._robot, self._truth
+        rob, tr, cid = self._robot, self._truth, self._pb.client_id
         tr.t_s = self._t
-        pos, orn = self._get_base_pose(rob)
-        lin, ang = self._get_base_vel(rob)
+        # The client id passed positionally: pybullet parses keywords slower (~0.1 us a call).
+        pos, orn = _base_pose(rob, cid)
+        lin, ang = _base_velocity(rob, cid)
         roll, pitch, yaw = pybullet.getEulerFromQuaternion(orn)
         tr.x, tr.y, tr.z = pos
         tr.phi = -pitch  # pybullet's rotation about +y is nose-down
@@ -324,7 +329,7 @@ class PybulletBackend(Backend):
         tr.roll_rate, tr.yaw_rate = ang[0], ang[2]
         o = self._obs
         o.t_s = self._t
-        states = self._get_joint_states(rob, self._motor_ids)
+        states = _joint_states(rob, self._motor_ids, cid)
         dirs = C.MOTOR_DIRECTIONS
         oq, oqd = o.q, o.qd
         # The encoders, and the whole-robot COM: sum of mass * position over every link, in the
@@ -364,13 +369,16 @@ class PybulletBackend(Backend):
         tr.com_zd = lin[2] + ang[0] * wy - ang[1] * wx + (r20 * dlx + r21 * dly + r22 * dlz) * inv
         # The toe tips: the four lower links whose distal end is the toe, frames only.
         tip = C.TOE_IN_LOWER_LEG[2]
-        for li, ls in enumerate(self._get_link_states(rob, self._toe_links, computeForwardKinematics=1)):
+        tip2 = tip * 2.0  # the products below group as (tip * 2.0) * (...)
+        toes = tr.toe_pos
+        # getLinkStates(body, links, computeLinkVelocity=0, computeForwardKinematics=1, client).
+        for li, ls in enumerate(_link_states(rob, self._toe_links, 0, 1, cid)):
             (px, py, pz), (lx, ly, lz, lw) = ls[4], ls[5]
-            tp = tr.toe_pos[li]
+            tp = toes[li]
             # Link z axis (third column of the rotation matrix) times the tip offset.
-            tp[0] = px + tip * 2.0 * (lx * lz + lw * ly)
+            tp[0] = px + tip2 * (lx * lz + lw * ly)
             # +7.5 mm in y: midway between the leg's two lower links (its R and L tips).
-            tp[1] = py + tip * 2.0 * (ly * lz - lw * lx) + 0.0075
+            tp[1] = py + tip2 * (ly * lz - lw * lx) + 0.0075
             tp[2] = pz + tip * (1.0 - 2.0 * (lx * lx + ly * ly))
         self._read_contacts()
         if self._obj_main is not None:
