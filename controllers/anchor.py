@@ -76,6 +76,7 @@ class LegDriver:
         self._lo = [0.0] * 8  # motor torque bounds [N*m], allocation order
         self._hi = [0.0] * 8
         self._tm: list[tuple[float, float, float, float]] = [(0.0, 0.0, 0.0, 0.0)] * 4  # per obs leg
+        self._qm_of_r: dict[float, float] = {}  # mean motor angle [rad] of a held extension [m]
 
     def reset(self, obs: Observation) -> None:
         self.allocator.reset()
@@ -141,7 +142,7 @@ class LegDriver:
         """Fill ``self.tau`` of the stance legs so they produce ``wrench`` (F_x, F_z, M nose-up).
 
         ``legs`` (a robots.sagittal.SagittalState refreshed from ``o``) lends its per-leg r,
-        dr/dq and theta so they are not computed twice."""
+        dr/dq and the sin and cos of theta + phi so they are not computed twice."""
         phi = o.phi
         tp = o.toe_pos
         pf = (0.5 * (tp[0][0] + tp[2][0]) - o.x, 0.5 * (tp[0][2] + tp[2][2]) - o.z)
@@ -150,12 +151,12 @@ class LegDriver:
         tm, jt, lo, hi = self._tm, self._jt, self._lo, self._hi
         bounds = M.torque_bounds
         w_flat, t_max = M.FLAT_TORQUE_SPEED_RADPS, M.MAX_TORQUE_NM
-        sin, cos = math.sin, math.cos
         for k, li, side, ka, kb in _STANCE_LEGS:
             if legs is not None:
-                # kinematics.torque_matrix_polar, written out (the same arithmetic).
-                r, dr, th_a = legs.r[li], legs.dr[li], legs.theta[li] + phi
-                st, ct = sin(th_a), cos(th_a)
+                # kinematics.torque_matrix_polar, written out (the same arithmetic), with the sin
+                # and cos of the world angle theta + phi the sagittal state already took.
+                r, dr = legs.r[li], legs.dr[li]
+                st, ct = legs.sin_a[li], legs.cos_a[li]
                 ax, az = 0.5 * dr * st, -0.5 * dr * ct
                 bx, bz = 0.5 * side * r * ct, 0.5 * side * r * st
                 t = tm[li] = (-(ax + bx), -(az + bz), -(ax - bx), -(az - bz))
@@ -216,7 +217,15 @@ class LegDriver:
     # -- joint-space posture ----------------------------------------------------------
     def hold_leg(self, o: Observation, li: int, r: float, theta: float) -> None:
         """PD the leg ``li`` to extension r [m] and body-frame angle theta [rad]."""
-        ql, qr = K.motor_angles(r, theta, C.LEG_SIDE[li])
+        # kinematics.motor_angles with its mean angle (an acos) looked up: held postures use a
+        # few fixed extensions, every tick of a flight.
+        qm = self._qm_of_r.get(r)
+        if qm is None:
+            qm = K.mean_angle(r)
+            if len(self._qm_of_r) < 16:
+                self._qm_of_r[r] = qm
+        half = C.LEG_SIDE[li] * theta
+        ql, qr = qm + half, qm - half
         g = self.posture
         k = 2 * li
         self.tau[k] = g.kp * (ql - o.q[k]) - g.kd * o.qd[k]

@@ -48,6 +48,9 @@ class SagittalState:
     r: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)
     theta: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)
     dr: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)  # dr/dq_mean [m/rad]
+    # sin and cos of each leg's world angle theta + phi (the driver's torque maps reuse them).
+    sin_a: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)
+    cos_a: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 4)
     # The whole robot's COM and its velocity, estimated from the body state, the encoders and
     # the link masses [m, m/s] (the templates' state: the paper's x, z are the COM's).
     com_x: float = 0.0
@@ -72,7 +75,7 @@ class SagittalState:
         kl = _KL
         sin, cos, sqrt = math.sin, math.cos, math.sqrt
         sx = sz = svx = svz = 0.0
-        r, dr, theta = self.r, self.dr, self.theta
+        r, dr, theta, sin_a, cos_a = self.r, self.dr, self.theta, self.sin_a, self.cos_a
         # Per leg: (index, side * 0.5, its motors' indices); the arithmetic is the formulas'
         # own, in their order, with the constants and functions bound locally (1 kHz path).
         for li, hs, ka, kb in _LEGS:
@@ -90,6 +93,7 @@ class SagittalState:
             c = -kl * cq
             cd = kl * sq * 0.5 * (qda + qdb)
             st, ct = sin(th_a), cos(th_a)
+            sin_a[li], cos_a[li] = st, ct
             sx += c * st
             sz -= c * ct
             svx += cd * st + c * ct * th_ad
