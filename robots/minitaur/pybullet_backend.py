@@ -437,9 +437,8 @@ class PybulletBackend(Backend):
         o.x, o.y, o.z, o.phi, o.roll, o.yaw = tr.x, tr.y, tr.z, tr.phi, tr.roll, tr.yaw
         o.xd, o.yd, o.zd = tr.xd, tr.yd, tr.zd
         o.phid, o.roll_rate, o.yaw_rate = tr.phid, tr.roll_rate, tr.yaw_rate
-        for li in range(4):
-            t, e = tr.toe_pos[li], o.toe_pos[li]
-            e[0], e[1], e[2] = t[0], t[1], t[2]
+        for t, e in zip(tr.toe_pos, o.toe_pos):
+            e[:] = t  # in place: the controller holds these lists
         if self._noise is None:
             return
         sp, sv, sa, sr = self.estimate_noise
@@ -482,8 +481,7 @@ class PybulletBackend(Backend):
                     js = self._get_joint_states(rob, ids)
                     for k in range(8):
                         self._tau[k] = M.torque_from_pwm(self._pwm[k], dirs[k] * js[k][1])
-                for k in range(8):
-                    raw[k] = dirs[k] * self._tau[k]
+                raw[:] = [d * t for d, t in zip(dirs, self._tau)]
                 set_motors(rob, ids, ctrl, forces=raw)
                 step_sim()
         except pybullet.error as exc:  # the engine went away
