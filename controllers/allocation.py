@@ -176,30 +176,55 @@ class AllocatorSettings:
             raise ValueError("max_iter must be >= 1")
 
 
-@dataclasses.dataclass(slots=True)
 class AllocationResult:
     """Outcome of one allocation tick.
 
-    f: (4,) (f_fx, f_fz, f_rx, f_rz) [N], always finite.
+    f: (4,) (f_fx, f_fz, f_rx, f_rz) [N], always finite; ``forces``: the same as a tuple of
+        Python floats (what the driver reads every tick).
     status: see ``AllocationStatus``.
     iterations: piqp iterations (0 on the fast path and in flight, -1 if unknown).
     solve_time_s: wall time of the whole ``Allocator.solve`` call [s].
     wrench_residual: (3,) A f - w* [N, N, N*m] (zeros if it cannot be computed: FAILED on a
-        malformed or non-finite problem).
+        malformed or non-finite problem); ``residual``: the same as a tuple.
     clipped: the wrench was not met within ``clip_tol`` beyond the unconstrained optimum.
+
+    The numpy arrays are made on first use: two small arrays cost ~1 us, every tick, and the
+    control loop reads only the tuples.
     """
 
-    f: np.ndarray
-    status: AllocationStatus
-    iterations: int
-    solve_time_s: float
-    wrench_residual: np.ndarray
-    clipped: bool
+    __slots__ = ("forces", "status", "iterations", "solve_time_s", "residual", "clipped", "_f", "_r")
+
+    def __init__(self, f: Sequence[float], status: AllocationStatus, iterations: int, solve_time_s: float,
+                 wrench_residual: Sequence[float], clipped: bool) -> None:
+        self.forces = tuple(f)
+        self.status = status
+        self.iterations = iterations
+        self.solve_time_s = solve_time_s
+        self.residual = tuple(wrench_residual)
+        self.clipped = clipped
+        self._f: np.ndarray | None = None
+        self._r: np.ndarray | None = None
+
+    @property
+    def f(self) -> np.ndarray:
+        if self._f is None:
+            self._f = np.array(self.forces, dtype=float)
+        return self._f
+
+    @property
+    def wrench_residual(self) -> np.ndarray:
+        if self._r is None:
+            self._r = np.array(self.residual, dtype=float)
+        return self._r
 
     @property
     def ok(self) -> bool:
         """True when f is a solver-certified (or exact) optimum, not a fallback."""
         return self.status in _GOOD
+
+    def __repr__(self) -> str:
+        return (f"AllocationResult(f={self.forces}, status={self.status}, iterations={self.iterations}, "
+                f"solve_time_s={self.solve_time_s}, wrench_residual={self.residual}, clipped={self.clipped})")
 
 
 class AllocationFailed(RuntimeError):
@@ -238,9 +263,15 @@ class QPMatrices:
 # Scalar unpacking and filling (shared by build_qp and the hot path, so they cannot diverge)
 
 
-def _flat(x: Any) -> list[float]:
+def _flat(x: Any) -> Sequence[float]:
     """Flatten a vector or nested list/tuple/array to Python floats (fast for the usual cases:
-    an ndarray, or a list/tuple of numbers or of lists of numbers)."""
+    an ndarray, or a list/tuple of numbers or of lists of numbers).
+
+    A flat list or tuple of Python floats (what the driver passes every tick) is returned as
+    it is, not copied: the allocation only reads it."""
+    t = type(x)
+    if (t is list or t is tuple) and x and type(x[0]) is float:
+        return x
     if isinstance(x, np.ndarray):
         return x.ravel().tolist()
     try:  # elements used as they are: ints and numpy scalars compute like floats
@@ -268,9 +299,14 @@ class _Scalars:
     )
 
     def __init__(self, p: AllocationProblem, check: bool = True) -> None:
-        self.Fx, self.Fz, self.M = _flat(p.wrench)
-        self.pxf, self.pzf = _flat(p.p_front)
-        self.pxr, self.pzr = _flat(p.p_rear)
+        # _flat's first case (a flat tuple or list of floats, the driver's every tick) tested
+        # here, without the call.
+        x = p.wrench
+        self.Fx, self.Fz, self.M = x if (type(x) is tuple or type(x) is list) and type(x[0]) is float else _flat(x)
+        x = p.p_front
+        self.pxf, self.pzf = x if (type(x) is tuple or type(x) is list) and type(x[0]) is float else _flat(x)
+        x = p.p_rear
+        self.pxr, self.pzr = x if (type(x) is tuple or type(x) is list) and type(x[0]) is float else _flat(x)
         self.cf = bool(p.contact[0])
         self.cr = bool(p.contact[1])
         mu = p.mu
@@ -286,9 +322,12 @@ class _Scalars:
         w = p.weights
         self.wx, self.wz, self.wm = float(w[0]), float(w[1]), float(w[2])
         self.lam = float(p.regularisation) * 0.5 * (self.wx + self.wz)
-        self.J = [0.5 * v for v in _flat(p.jt)]
-        self.lo = _flat(p.tau_lo)
-        self.hi = _flat(p.tau_hi)
+        x = p.jt
+        self.J = [0.5 * v for v in (x if type(x) is list and type(x[0]) is float else _flat(x))]
+        x = p.tau_lo
+        self.lo = x if type(x) is list and type(x[0]) is float else _flat(x)
+        x = p.tau_hi
+        self.hi = x if type(x) is list and type(x[0]) is float else _flat(x)
         if len(self.J) != 16 or len(self.lo) != 8 or len(self.hi) != 8:
             raise ValueError("jt must be (4, 2, 2), tau_lo and tau_hi (4, 2)")
         # One sum catches any NaN/inf (they propagate), ~0.3 us instead of 40 isfinite calls.
@@ -431,9 +470,14 @@ def _leg_rows(s: _Scalars, leg: int) -> list[tuple[float, float, float, float]]:
 
 
 def _leg_violation(s: _Scalars, leg: int, fx: float, fz: float) -> float:
-    """Largest violation of one contact leg's rows [N or N*m]; may be <= 0; NaN if f is NaN."""
-    mu = s.muf if leg == 0 else s.mur
-    v = (s.fminf if leg == 0 else s.fminr) - fz
+    """Largest violation of one contact leg's rows [N or N*m]; may be <= 0; NaN if f is NaN.
+
+    The four motor rows are written out (it runs on every stance tick's fast path); the rows
+    are compared in the same order as :func:`_leg_rows` lists them."""
+    if leg == 0:
+        mu, v = s.muf, s.fminf - fz
+    else:
+        mu, v = s.mur, s.fminr - fz
     t = -fx - mu * fz
     if t > v:
         v = t
@@ -441,14 +485,27 @@ def _leg_violation(s: _Scalars, leg: int, fx: float, fz: float) -> float:
     if t > v:
         v = t
     J, lo, hi = s.J, s.lo, s.hi
-    j = 8 * leg
-    for i in range(4 * leg, 4 * leg + 4):
-        t = J[j] * fx + J[j + 1] * fz
-        j += 2
-        if lo[i] - t > v:
-            v = lo[i] - t
-        if t - hi[i] > v:
-            v = t - hi[i]
+    j, i = 8 * leg, 4 * leg
+    t = J[j] * fx + J[j + 1] * fz
+    if lo[i] - t > v:
+        v = lo[i] - t
+    if t - hi[i] > v:
+        v = t - hi[i]
+    t = J[j + 2] * fx + J[j + 3] * fz
+    if lo[i + 1] - t > v:
+        v = lo[i + 1] - t
+    if t - hi[i + 1] > v:
+        v = t - hi[i + 1]
+    t = J[j + 4] * fx + J[j + 5] * fz
+    if lo[i + 2] - t > v:
+        v = lo[i + 2] - t
+    if t - hi[i + 2] > v:
+        v = t - hi[i + 2]
+    t = J[j + 6] * fx + J[j + 7] * fz
+    if lo[i + 3] - t > v:
+        v = lo[i + 3] - t
+    if t - hi[i + 3] > v:
+        v = t - hi[i + 3]
     return v
 
 
@@ -647,21 +704,19 @@ class Allocator:
             status = AllocationStatus.CLIPPED
         if status in _GOOD:
             self._last_f = f
-        return AllocationResult(np.array(f), status, iters, time.perf_counter() - t0,
-                                np.array(r), clipped)
+        return AllocationResult(f, status, iters, time.perf_counter() - t0, r, clipped)
 
     def _solve(self, problem: AllocationProblem, t0: float) -> AllocationResult:
         s = _Scalars(problem)
         if not (s.cf or s.cr):
             z = (0.0, 0.0, 0.0, 0.0)
-            return AllocationResult(np.zeros(4), AllocationStatus.FLIGHT, 0,
-                                    time.perf_counter() - t0, np.array(_residual(s, *z)), False)
+            return AllocationResult(z, AllocationStatus.FLIGHT, 0, time.perf_counter() - t0, _residual(s, *z), False)
         ls = _least_squares(s)
         if self.settings.fast_path and _max_violation(s, *ls) <= 1e-9:
             # Feasible unconstrained minimiser of the same strictly convex cost = QP optimum.
             self._last_f = ls
-            return AllocationResult(np.array(ls), AllocationStatus.UNCONSTRAINED, 0,
-                                    time.perf_counter() - t0, np.array(_residual(s, *ls)), False)
+            return AllocationResult(ls, AllocationStatus.UNCONSTRAINED, 0, time.perf_counter() - t0,
+                                    _residual(s, *ls), False)
         r_ls = _wnorm(s, _residual(s, *ls))
         if r_ls != r_ls:  # NaN input (wrench, positions or weights)
             r_ls = 0.0
@@ -760,8 +815,8 @@ class Allocator:
                 r = (0.0, 0.0, 0.0)
         except Exception:
             pass
-        return AllocationResult(np.array(f, dtype=float), AllocationStatus.FAILED, -1,
-                                time.perf_counter() - t0, np.array(r, dtype=float), True)
+        return AllocationResult([float(v) for v in f], AllocationStatus.FAILED, -1, time.perf_counter() - t0,
+                                [float(v) for v in r], True)
 
 
 # piqp's Status -> ours; anything else (PIQP_NUMERICS, PIQP_UNSOLVED, PIQP_INVALID_SETTINGS)

@@ -26,6 +26,8 @@ from robots.minitaur import motor as M
 
 # Allocation leg order (FL, FR, RL, RR) -> observation leg index (FL=0, RL=1, FR=2, RR=3).
 _ALLOC_TO_OBS = (0, 2, 1, 3)
+#: Per allocation leg k: (k, observation leg, its side, its two motors' indices).
+_STANCE_LEGS = tuple((k, li, C.LEG_SIDE[li], 2 * li, 2 * li + 1) for k, li in enumerate(_ALLOC_TO_OBS))
 #: Posture (r [m], world angle [rad]) of a leg lifted during stance when none is given.
 DEFAULT_SWING = (0.20, 0.0)
 
@@ -74,6 +76,7 @@ class LegDriver:
         self._lo = [0.0] * 8  # motor torque bounds [N*m], allocation order
         self._hi = [0.0] * 8
         self._tm: list[tuple[float, float, float, float]] = [(0.0, 0.0, 0.0, 0.0)] * 4  # per obs leg
+        self._qm_of_r: dict[float, float] = {}  # mean motor angle [rad] of a held extension [m]
 
     def reset(self, obs: Observation) -> None:
         self.allocator.reset()
@@ -139,7 +142,7 @@ class LegDriver:
         """Fill ``self.tau`` of the stance legs so they produce ``wrench`` (F_x, F_z, M nose-up).
 
         ``legs`` (a robots.sagittal.SagittalState refreshed from ``o``) lends its per-leg r,
-        dr/dq and theta so they are not computed twice."""
+        dr/dq and the sin and cos of theta + phi so they are not computed twice."""
         phi = o.phi
         tp = o.toe_pos
         pf = (0.5 * (tp[0][0] + tp[2][0]) - o.x, 0.5 * (tp[0][2] + tp[2][2]) - o.z)
@@ -147,16 +150,31 @@ class LegDriver:
         q, qd = o.q, o.qd
         tm, jt, lo, hi = self._tm, self._jt, self._lo, self._hi
         bounds = M.torque_bounds
-        for k in range(4):
-            li = _ALLOC_TO_OBS[k]
+        w_flat, t_max = M.FLAT_TORQUE_SPEED_RADPS, M.MAX_TORQUE_NM
+        for k, li, side, ka, kb in _STANCE_LEGS:
             if legs is not None:
-                t = tm[li] = K.torque_matrix_polar(legs.r[li], legs.dr[li], legs.theta[li] + phi, C.LEG_SIDE[li])
+                # kinematics.torque_matrix_polar, written out (the same arithmetic), with the sin
+                # and cos of the world angle theta + phi the sagittal state already took.
+                r, dr = legs.r[li], legs.dr[li]
+                st, ct = legs.sin_a[li], legs.cos_a[li]
+                ax, az = 0.5 * dr * st, -0.5 * dr * ct
+                bx, bz = 0.5 * side * r * ct, 0.5 * side * r * st
+                t = tm[li] = (-(ax + bx), -(az + bz), -(ax - bx), -(az - bz))
             else:
-                t = tm[li] = K.torque_matrix(q[2 * li], q[2 * li + 1], C.LEG_SIDE[li], phi)
-            # Flat, in the allocation's order: leg k's 2x2 row-major at 4k, bounds at 2k.
+                t = tm[li] = K.torque_matrix(q[ka], q[kb], side, phi)
+            # Flat, in the allocation's order: leg k's 2x2 row-major at 4k, bounds at 2k. Below
+            # the flat-top speed the bounds are the torque cap (motor.torque_bounds' first case).
             jt[4 * k], jt[4 * k + 1], jt[4 * k + 2], jt[4 * k + 3] = t
-            lo[2 * k], hi[2 * k] = bounds(qd[2 * li])
-            lo[2 * k + 1], hi[2 * k + 1] = bounds(qd[2 * li + 1])
+            w = qd[ka]
+            if -w_flat < w < w_flat:
+                lo[2 * k], hi[2 * k] = -t_max, t_max
+            else:
+                lo[2 * k], hi[2 * k] = bounds(w)
+            w = qd[kb]
+            if -w_flat < w < w_flat:
+                lo[2 * k + 1], hi[2 * k + 1] = -t_max, t_max
+            else:
+                lo[2 * k + 1], hi[2 * k + 1] = bounds(w)
         prob = AllocationProblem(
             wrench=wrench, p_front=pf, p_rear=pr, contact=(contact_front, contact_rear),
             jt=self._jt, tau_lo=self._lo, tau_hi=self._hi,
@@ -166,8 +184,7 @@ class LegDriver:
         self.last = res
         self.wrench = wrench
         self.contact = (contact_front, contact_rear)
-        f = res.f
-        f0, f1, f2, f3 = float(f[0]), float(f[1]), float(f[2]), float(f[3])
+        f0, f1, f2, f3 = res.forces
         self.f = [f0, f1, f2, f3]
         # Lateral correction: shift force between the left and right leg of each pair.
         lat = self.lateral
@@ -200,7 +217,15 @@ class LegDriver:
     # -- joint-space posture ----------------------------------------------------------
     def hold_leg(self, o: Observation, li: int, r: float, theta: float) -> None:
         """PD the leg ``li`` to extension r [m] and body-frame angle theta [rad]."""
-        ql, qr = K.motor_angles(r, theta, C.LEG_SIDE[li])
+        # kinematics.motor_angles with its mean angle (an acos) looked up: held postures use a
+        # few fixed extensions, every tick of a flight.
+        qm = self._qm_of_r.get(r)
+        if qm is None:
+            qm = K.mean_angle(r)
+            if len(self._qm_of_r) < 16:
+                self._qm_of_r[r] = qm
+        half = C.LEG_SIDE[li] * theta
+        ql, qr = qm + half, qm - half
         g = self.posture
         k = 2 * li
         self.tau[k] = g.kp * (ql - o.q[k]) - g.kd * o.qd[k]

@@ -25,6 +25,7 @@ pybullet quirks handled here (measured on pybullet 3.2.7):
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any
 
 import pybullet
@@ -81,8 +82,9 @@ class PlacedObject:
         #: The spec's cage region (object frame), computed once.
         self.cage = spec.cage_region()
         cid = getattr(client, "client_id", getattr(client, "_client", 0))
-        self._pose = lambda: pybullet.getBasePositionAndOrientation(body_id, physicsClientId=cid)
-        self._vel = lambda: pybullet.getBaseVelocity(body_id, physicsClientId=cid)
+        # Bound once (read every control tick): a partial costs less per call than a lambda.
+        self._pose = functools.partial(pybullet.getBasePositionAndOrientation, body_id, physicsClientId=cid)
+        self._vel = functools.partial(pybullet.getBaseVelocity, body_id, physicsClientId=cid)
         self.n_links = client.getNumJoints(body_id)
         self.links = list(range(-1, self.n_links))
         # The base's inertial frame in its link frame, inverted: link = com * inv(inertial).
@@ -116,6 +118,17 @@ class PlacedObject:
             xd=vx + wy * rz - wz * ry, yd=vy + wz * rx - wx * rz, yaw_rate=wz,
             zd=vz + wx * ry - wy * rx, roll=roll, pitch=pitch,
         )
+
+    def planar_state(self) -> tuple[float, float, float, float, float, float, float]:
+        """(x, y, z, yaw, xd, yd, yaw_rate) of :meth:`state`, the same arithmetic without the
+        record object (read every control tick) [m, rad, m/s, rad/s]."""
+        com, orn = self._pose()
+        (vx, vy, vz), (wx, wy, wz) = self._vel()
+        off = _qrot(orn, self._inv_pos)
+        ox, oy, oz = com[0] + off[0], com[1] + off[1], com[2] + off[2]
+        rx, ry, rz = ox - com[0], oy - com[1], oz - com[2]
+        yaw = pybullet.getEulerFromQuaternion(_qmul(orn, self._inv_orn))[2]
+        return ox, oy, oz, yaw, vx + wy * rz - wz * ry, vy + wz * rx - wx * rz, wz
 
     def world_to_object(self, x: float, y: float, z: float) -> tuple[float, float, float]:
         """A world point [m] in the object frame."""
