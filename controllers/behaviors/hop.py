@@ -68,7 +68,7 @@ class Hop(DeclaredBehavior):
         # Brake and bring the COM back over the support: the toes stay where they landed, so a
         # body left coasting stretches the legs toward their singularity.
         land = [StancePD(land_gains, z=lambda k: p.stand_height_m, phi=lambda k: 0.0,
-                         x=lambda k: 0.25 * sum(t[0] for t in k.o.toe_pos), pairs="landed"),
+                         x=_mean_toe_x, pairs="landed"),
                 HoldPosture(FRONT_LEGS, r, thf, unless_landed=True),
                 HoldPosture(REAR_LEGS, r, thr, unless_landed=True)]
         td = Touchdown("any", name="touchdown")
@@ -103,3 +103,9 @@ class Hop(DeclaredBehavior):
 
 
 __all__ = ["CRITERION_KEYS", "Hop", "HopParams", "Trajectory"]
+
+
+def _mean_toe_x(k: Any) -> float:
+    """The four toes' mean x [m] (the landing's x target), written out: a 1 kHz path."""
+    tp = k.o.toe_pos
+    return 0.25 * (tp[0][0] + tp[1][0] + tp[2][0] + tp[3][0])
