@@ -847,6 +847,18 @@ def _identify(conn: sa.Connection, known: frozenset[str]) -> _Identity:
     return _Identity("foreign", detail=f"alembic revision {rev!r} is not a pedictl revision")
 
 
+def _create_at_head(conn: sa.Connection) -> None:
+    """Create the schema of the models on an empty database and stamp it at the head revision,
+    as ``alembic upgrade head`` would leave it (Alembic's own version table, same DDL)."""
+    Base.metadata.create_all(conn)
+    if "alembic_version" not in sa.inspect(conn).get_table_names():
+        version = sa.Table("alembic_version", sa.MetaData(), sa.Column("version_num", sa.String(32), nullable=False),
+                           sa.PrimaryKeyConstraint("version_num", name="alembic_version_pkc"))
+        version.create(conn)  # the table Alembic itself makes
+    conn.execute(sa.text("INSERT INTO alembic_version (version_num) VALUES (:v)"),
+                 {"v": known_revisions()[0]})
+
+
 def check_location(url_or_path: str | os.PathLike[str]) -> None:
     """Check, without creating or connecting to anything, that a writer could open
     ``url_or_path``: the URL parses, its driver is installed, a SQLite file's directory
@@ -962,9 +974,12 @@ class Store:
         The transaction takes the write lock first (``BEGIN IMMEDIATE`` on SQLite), so two
         processes creating the same new database wait on the busy timeout instead of failing
         at once; the second then finds the first one's schema and has nothing to do.
-        """
-        from alembic import command
 
+        A new (empty) database gets the models' schema directly, stamped at the head revision
+        (:func:`_create_at_head`): the same DDL the migrations end in (a test checks both ways
+        against ``schema.sql``), without importing Alembic. An older schema is upgraded by the
+        migrations.
+        """
         with (_translate_errors(shown), schema_dir() as d,
               engine.execution_options(pedictl_write=True).begin() as conn):
             identity = _identify(conn, known)  # again, under the lock
@@ -976,7 +991,13 @@ class Store:
             if conn.dialect.name == "postgresql":
                 # Serialise concurrent creators of one PostgreSQL database, like SQLite's lock.
                 conn.exec_driver_sql("SELECT pg_advisory_xact_lock(7220112911)")
-            command.upgrade(_alembic_config(d, conn), "head")
+                identity = _identify(conn, known)  # a creator before us may have finished
+            if identity.kind == "empty":
+                _create_at_head(conn)
+            elif identity.revision != known_revisions()[0]:
+                from alembic import command  # ~0.15 s to import: only an older schema needs it
+
+                command.upgrade(_alembic_config(d, conn), "head")
 
     def close(self) -> None:
         """Close every pooled connection."""

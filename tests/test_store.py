@@ -280,20 +280,48 @@ def test_schema_snapshot_is_generated_from_the_models() -> None:
         "trials.db-schema/schema.sql is stale: regenerate it (see its header)")
 
 
-def test_schema_snapshot_matches_the_migrated_database(store: Store, db_path: Path) -> None:
-    con = sqlite3.connect(db_path)
-    migrated = [sql for (name, sql) in con.execute(
-        "SELECT name, sql FROM sqlite_master WHERE sql IS NOT NULL") if name != "alembic_version"]
-    con.close()
-    assert _statements(";".join(migrated)) == _statements(SCHEMA_SQL.read_text())
+def _migrated_by_alembic(path: Path) -> None:
+    """A database built by the migrations alone (``alembic upgrade head`` from nothing)."""
+    from alembic import command
+
+    with store_mod.schema_dir() as d:
+        eng = sa.create_engine(f"sqlite:///{path}")
+        with eng.begin() as conn:
+            command.upgrade(store_mod._alembic_config(d, conn), "head")
+        eng.dispose()
 
 
-def test_models_match_the_migrations(store: Store) -> None:
+def _ddl_of(path: Path) -> list[str]:
+    con = sqlite3.connect(path)
+    try:
+        return _statements(";".join(sql for (name, sql) in con.execute(
+            "SELECT name, sql FROM sqlite_master WHERE sql IS NOT NULL")))
+    finally:
+        con.close()
+
+
+def test_schema_snapshot_matches_both_a_new_and_a_migrated_database(store: Store, db_path: Path,
+                                                                     tmp_path: Path) -> None:
+    """A new database gets the models' schema stamped at head (no Alembic); the migrations from
+    nothing end in the same DDL, version table included; both are schema.sql plus that table."""
+    _migrated_by_alembic(tmp_path / "migrated.db")
+    new, migrated = _ddl_of(db_path), _ddl_of(tmp_path / "migrated.db")
+    assert new == migrated
+    version_table = [st for st in new if "alembic_version" in st]
+    assert len(version_table) == 1
+    assert [st for st in new if st not in version_table] == _statements(SCHEMA_SQL.read_text())
+    assert _revision(db_path) == _revision(tmp_path / "migrated.db") == store_mod.known_revisions()[0]
+
+
+def test_models_match_the_migrations(tmp_path: Path) -> None:
     from alembic.autogenerate import compare_metadata
     from alembic.migration import MigrationContext
 
-    with store.engine.connect() as conn:
+    _migrated_by_alembic(tmp_path / "migrated.db")
+    eng = sa.create_engine(f"sqlite:///{tmp_path / 'migrated.db'}")
+    with eng.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn), store_mod.Base.metadata)
+    eng.dispose()
     assert diff == []
 
 
