@@ -277,9 +277,8 @@ def test_the_paper_campaign_names_only_existing_cases() -> None:
     assert {c.case for c in spec.cells} <= set(catalog.CASES)
     assert {"hop-level", "mount-stool-level", "mount-stool-pitch", "mount-cart"} <= {c.case for c in spec.cells}
     assert all(c.n_trials == 5 for c in spec.cells)
-    text = (REPO / "campaigns" / "paper.toml").read_text()
-    assert {"dismount-stool", "dismount-low-cart", "dismount-high-cart"} <= {c.case for c in spec.cells}
-    assert "# cases = [\"leap-" in text
+    assert {"dismount-stool", "dismount-low-cart", "dismount-high-cart", "leap-low-box",
+            "leap-high-box"} <= {c.case for c in spec.cells}  # the paper's 3 + 3 + 3 + 2 cases
 
 
 # --------------------------------------------------------------------------- process pool
