@@ -91,7 +91,7 @@ class LegDriver:
         ``wrench`` (commanded), ``f`` (allocated), ``contact`` (the QP's pairs), ``last``."""
         st = cmd.stance
         if st is not None:
-            self._stance(o, st.wrench, st.front, st.rear, st.mu, st.f_min, st.yaw_pairs, legs)
+            self._stance(o, st.wrench, st.front, st.rear, st.mu, st.f_min, st.yaw_pairs, legs, st.lifted)
             front, rear = st.front, st.rear
         else:
             self.wrench = (0.0, 0.0, 0.0)
@@ -99,9 +99,10 @@ class LegDriver:
             self.last = None
             self.contact = (False, False)
             front = rear = False
+        lifted = st.lifted if st is not None else ()
         phi = o.phi
         for li in range(4):
-            if (front and C.LEG_IS_FRONT[li]) or (rear and not C.LEG_IS_FRONT[li]):
+            if ((front and C.LEG_IS_FRONT[li]) or (rear and not C.LEG_IS_FRONT[li])) and li not in lifted:
                 continue
             lc = cmd.legs.get(li)
             if lc is None:
@@ -135,6 +136,7 @@ class LegDriver:
         f_min: float | tuple[float, float] | None,
         yaw_pairs: tuple[bool, bool],
         legs: Any,
+        lifted: tuple[int, ...] = (),
     ) -> AllocationResult:
         """Fill ``self.tau`` of the stance legs so they produce ``wrench`` (F_x, F_z, M nose-up).
 
@@ -144,6 +146,17 @@ class LegDriver:
         tp = o.toe_pos
         pf = (0.5 * (tp[0][0] + tp[2][0]) - o.x, 0.5 * (tp[0][2] + tp[2][2]) - o.z)
         pr = (0.5 * (tp[1][0] + tp[3][0]) - o.x, 0.5 * (tp[1][2] + tp[3][2]) - o.z)
+        # A stepping leg's pair acts at its partner's toe (one lifted leg per pair at most).
+        single = [None, None]  # per pair (front, rear): the partner carrying it alone
+        for li in lifted:
+            pi = 0 if C.LEG_IS_FRONT[li] else 1
+            partner = next(lj for lj in range(4) if lj != li and C.LEG_IS_FRONT[lj] == C.LEG_IS_FRONT[li])
+            single[pi] = partner
+            pp = (tp[partner][0] - o.x, tp[partner][2] - o.z)
+            if pi == 0:
+                pf = pp
+            else:
+                pr = pp
         q, qd = o.q, o.qd
         tm, jt, lo, hi = self._tm, self._jt, self._lo, self._hi
         bounds = M.torque_bounds
@@ -181,13 +194,29 @@ class LegDriver:
             dx = -m_yaw / (2.0 * C.HIP_Y_M * n_yaw) if n_yaw else 0.0
         else:
             dz = dx = 0.0
+        # A pair on one toe (side s, load F) rolls the body as a shift s F / 2 would; the other
+        # pair shifts against it, as far as its own load allows.
+        dz_pair = [dz, dz]
+        for pi in (0, 1):
+            lj = single[pi]
+            if lj is None:
+                continue
+            other = 1 - pi
+            f_other = f1 if other == 0 else f3
+            extra = -C.LEG_SIDE[lj] * 0.5 * (f1 if pi == 0 else f3)
+            cap = max(0.0, 0.5 * f_other)
+            dz_pair[other] = max(-cap, min(cap, dz_pair[other] + extra))
         for li in range(4):
             front = C.LEG_IS_FRONT[li]
-            if (front and not contact_front) or (not front and not contact_rear):
+            if (front and not contact_front) or (not front and not contact_rear) or li in lifted:
                 continue
             side = C.LEG_SIDE[li]
-            fx = 0.5 * (f0 if front else f2) + (side * dx if yaw_pairs[0 if front else 1] else 0.0)
-            fz = 0.5 * (f1 if front else f3) + side * dz
+            pi = 0 if front else 1
+            if single[pi] == li:  # the partner of a stepping leg: the pair's whole force
+                fx, fz = (f0, f1) if front else (f2, f3)
+            else:
+                fx = 0.5 * (f0 if front else f2) + (side * dx if yaw_pairs[pi] else 0.0)
+                fz = 0.5 * (f1 if front else f3) + side * dz_pair[pi]
             t00, t01, t10, t11 = tm[li]  # the QP's own map: tau = T f (= -J_w^T f)
             self.tau[2 * li] = t00 * fx + t01 * fz
             self.tau[2 * li + 1] = t10 * fx + t11 * fz

@@ -31,7 +31,10 @@ class Stance:
 
     mu and f_min: the QP's friction bound and minimum normal force [N], one value or
     (front, rear); None takes the driver's. yaw_pairs: which pairs may carry the left/right
-    fore-aft shift that holds yaw (not toes on a rolling object: the shift would turn it)."""
+    fore-aft shift that holds yaw (not toes on a rolling object: the shift would turn it).
+    lifted: legs of a pair in stance that are stepping (they follow their leg command): the
+    pair's whole force goes to the partner toe, and the other pair shifts its load left/right
+    against the roll that makes (a three-leg stance)."""
 
     wrench: tuple[float, float, float]
     front: bool = True
@@ -39,6 +42,7 @@ class Stance:
     mu: float | tuple[float, float] | None = None
     f_min: float | tuple[float, float] | None = None
     yaw_pairs: tuple[bool, bool] = (True, True)
+    lifted: tuple[int, ...] = ()
 
     def pairs(self) -> tuple[bool, bool]:
         return self.front, self.rear
