@@ -151,6 +151,13 @@ class DismountParams:
     pre_drop_m: float = param(0.04, "settings", "body lowered this much [m]")
     pre_hip_ahead_m: float = param(-0.02, "settings", "front hip this far ahead of the front toes (< 0: behind) [m]")
     pre_rear_ahead_max_m: float = param(0.10, "settings", "rear toes at most this far ahead of the rear hip [m]")
+    pre_rear_toe_ahead_m: float = param(0.078, "settings", "rear step: each rear toe placed this far ahead of the "
+                                        "rear hip at the crouch [m]")
+    pre_step_tol_m: float = param(0.015, "settings", "a rear toe further than this from its place steps there; < 0: no rear step [m]")
+    pre_step_t0_s: float = param(0.05, "settings", "the first step starts this long into PRE [s]")
+    pre_step_lift_s: float = param(0.06, "settings", "a stepping toe is held up this long, then put down [s]")
+    pre_step_max_s: float = param(0.16, "settings", "a step ends at touchdown after the lift, or after this [s]")
+    pre_step_up_m: float = param(0.035, "settings", "the stepping leg is this much shorter while up [m]")
     pre_kx: float = param(60.0, "gains", "[1/s^2]")
     pre_dx: float = param(15.0, "gains", "[1/s]")
     # DSS: the four-leg push, front GRF vertical (eq. 8).
@@ -171,6 +178,8 @@ class DismountParams:
     front_rise_m: float = param(0.03, "settings", "front toes rise this far above the rim/lip top first [m]")
     front_fold_r_m: float = param(0.13, "settings", "then fold back at this extension [m]")
     # A: flight postures.
+    front_over_back_m: float = param(0.04, "settings", "A: front toes first led back over the rim/lip top (leg "
+                                     "space) to this far behind the outer face; < 0: not [m]")
     front_back_r_m: float = param(0.22, "settings")
     front_back_angle_rad: float = param(-1.3, "settings", "front legs behind the hips (world) [rad]")
     front_land_r_m: float = param(0.20, "settings")
@@ -213,12 +222,18 @@ class _Plan:
 
 class _PrePD:
     """PRE: both pairs in stance, the body's (x, z) ramped to the push's crouch, pitch held;
-    front toes straight down (friction bound 0, no yaw shift on them)."""
+    front toes straight down (friction bound 0, no yaw shift on them). A rear toe that the mount
+    left further than ``pre_step_tol_m`` from its place (``pre_rear_toe_ahead_m`` ahead of the
+    rear hip at the crouch) steps there, one leg at a time, the farther first, on a three-leg
+    stance (the partner carries the pair's force)."""
 
     name = "pre_crouch"
 
     def __init__(self, b: "Dismount") -> None:
         self.b = b
+        self.steps: list[int] = []
+        self.step_t0 = 0.0
+        self.x_toe = 0.0
 
     def reset(self, k: Tick) -> None:
         p, pl = self.b.p, self.b.plan
@@ -232,6 +247,32 @@ class _PrePD:
         dc = C.HIP_X_M * math.cos(k.s.phi)
         pl.x_pre = max(xf + p.pre_hip_ahead_m - dc, xr - p.pre_rear_ahead_max_m + dc)
         pl.z_pre = k.s.z - p.pre_drop_m
+        # The rear step: each rear toe's place at the crouch (pitch held, so the hip's offset is dc).
+        self.x_toe = pl.x_pre - dc + p.pre_rear_toe_ahead_m
+        errs = [(abs(tp[li][0] - self.x_toe), li) for li in REAR_LEGS]
+        self.steps = [li for e, li in sorted(errs, reverse=True) if e > p.pre_step_tol_m] if p.pre_step_tol_m >= 0 else []
+        self.step_t0 = k.t + p.pre_step_t0_s
+        self.step_touch = False
+
+    def _step(self, k: Tick) -> tuple[tuple[int, ...], dict]:
+        """The stepping leg (if any) and its posture command; advances the step sequence."""
+        p = self.b.p
+        while self.steps:
+            li = self.steps[0]
+            ts = k.t - self.step_t0
+            if ts < 0.0:
+                return (), {}
+            down = ts >= p.pre_step_lift_s
+            if (down and ts >= p.pre_step_lift_s + 0.005 and k.o.toe_contact[li]) or ts >= p.pre_step_max_s:
+                self.steps.pop(0)
+                self.step_t0 = k.t + 0.03  # the next one after a short settle
+                continue
+            hx, hz = k.s.hip(False)
+            dx, dz = self.x_toe - hx, hz - 0.0
+            r, th = math.hypot(dx, dz), math.atan2(dx, dz)
+            r_cmd = r + 0.02 if down else r - p.pre_step_up_m
+            return (li,), {li: Posture(r_cmd, th)}
+        return (), {}
 
     def command(self, k: Tick) -> Command:
         p, pl = self.b.p, self.b.plan
@@ -240,6 +281,10 @@ class _PrePD:
         z_t = pl.z0 + a * (pl.z_pre - pl.z0)
         gains = StanceGains(kz=200.0, dz=30.0, kx=p.pre_kx, dx=p.pre_dx, kphi=400.0, dphi=40.0)
         w = stance_wrench(k.s, gains, z_t, pl.phi0, x_t)
+        lifted, legs = self._step(k)
+        if lifted:
+            return Command(stance=Stance(w, True, True, mu=(0.0, p.mu), yaw_pairs=(False, False), lifted=lifted),
+                           legs=legs)
         return Command(stance=Stance(w, True, True, mu=(0.0, p.mu), yaw_pairs=(False, True)))
 
 
@@ -400,6 +445,15 @@ class Dismount(DeclaredBehavior):
     def _front_a(self, k: Tick):
         p = self.p
         s = k.s
+        if p.front_over_back_m >= 0.0 and self.plan.front_phase < 2:
+            # Toes still over the object: leg-space P-D to a point above the rim/lip top and
+            # behind its outer face, so the leg keeps its height while it swings back.
+            tp = k.o.toe_pos
+            face = self.outer_face_x()
+            if max(tp[0][0], tp[2][0]) > face - p.front_over_back_m + 0.01:
+                return ("point", face - p.front_over_back_m, self.spec.clear_height_m + p.front_rise_m + 0.02,
+                        0.10, 0.22)
+            self.plan.front_phase = 2
         hx, _ = s.hip(True)
         hxd, _ = s.hip_velocity(True)
         hx_ahead = max(hx, hx + hxd * p.front_lookahead_s)
