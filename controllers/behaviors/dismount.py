@@ -193,6 +193,8 @@ class DismountParams:
     # LAND / STAND.
     land_hold_s: float = param(0.05, "settings", "an airborne leg of a landed pair holds its posture this long [s]")
     land_lost_s: float = param(0.02, "settings", "a landed pair with no toe touching this long holds its posture [s]")
+    land_leg_lost_s: float = param(0.02, "settings", "a leg of a landed pair not touching this long holds its "
+                                   "posture, its partner carrying the pair; < 0: not [s]")
     land_height_m: float = param(0.18, "targets")
     land_kz: float = param(150.0, "gains", "[1/s^2]")
     land_dz: float = param(25.0, "gains", "[1/s]")
@@ -354,12 +356,14 @@ class _Landing:
         self.last = [-math.inf, -math.inf]
         self.touched = [False] * 4
         self.x_freeze: float | None = None
+        self.leg_last = [-math.inf] * 4
 
     def reset(self, k: Tick) -> None:
         self.first = [math.inf, math.inf]
         self.x_freeze = None
         self.touched = [False] * 4
         self.last = [-math.inf, -math.inf]
+        self.leg_last = [-math.inf] * 4
 
     def command(self, k: Tick) -> Command:
         p = self.b.p
@@ -381,8 +385,23 @@ class _Landing:
             if not in_stance[pi]:
                 for li in legs:
                     legs_cmd[li] = post
+        for li in range(4):
+            if c[li]:
+                self.leg_last[li] = k.t
         if not (in_stance[0] or in_stance[1]):
             return Command(legs=legs_cmd)
+        # Per-leg stance: a leg of a pair in stance that has not touched for land_leg_lost_s holds
+        # its flight posture while its partner carries the pair (at most one per pair).
+        lifted = []
+        if p.land_leg_lost_s >= 0.0:
+            for pi, legs, post in ((0, FRONT_LEGS, Posture(p.front_land_r_m, p.front_land_angle_rad)),
+                                   (1, REAR_LEGS, Posture(p.rear_land_r_m, p.rear_land_angle_rad))):
+                if not in_stance[pi]:
+                    continue
+                off = [li for li in legs if k.t - self.leg_last[li] > p.land_leg_lost_s]
+                if len(off) == 1:
+                    lifted.append(off[0])
+                    legs_cmd[off[0]] = post
         if self.x_freeze is None and in_stance[0] and in_stance[1] and all(self.touched):
             self.x_freeze = k.s.x
         frozen = self.x_freeze is not None
@@ -390,7 +409,7 @@ class _Landing:
         gains = StanceGains(kz=p.land_kz, dz=p.land_dz, kx=p.land_kx if frozen else 0.0,
                             dx=p.land_kd_x if frozen else 0.0, kphi=400.0, dphi=40.0)
         w = stance_wrench(k.s, gains, p.land_height_m, 0.0, self.x_freeze)
-        return Command(stance=Stance(w, in_stance[0], in_stance[1], mu=p.mu), legs=legs_cmd)
+        return Command(stance=Stance(w, in_stance[0], in_stance[1], mu=p.mu, lifted=tuple(lifted)), legs=legs_cmd)
 
 
 # -- the behavior -------------------------------------------------------------------------------------
