@@ -12,8 +12,9 @@ from robots.minitaur.pybullet_backend import PybulletBackend
 
 DISMOUNT_CASES = ["dismount-stool", "dismount-low-cart", "dismount-high-cart"]
 #: Successes (both segments) reached with --randomize, 20 trials, seed 0 (docs/behaviors.md,
-#: Dismount): asserted as found, not as the goal (18/20).
-RANDOMIZED_REACHED = {"dismount-stool": 15, "dismount-low-cart": 16, "dismount-high-cart": 16}
+#: Dismount): asserted as found (the goal was 18/20; the rear step, the front toes led back over
+#: the lip and per-leg stance in LAND took it from 15/16/16).
+RANDOMIZED_REACHED = {"dismount-stool": 18, "dismount-low-cart": 18, "dismount-high-cart": 18}
 
 
 @pytest.fixture(scope="module")
@@ -63,3 +64,6 @@ def test_randomized_twenty(backend, case) -> None:
     recs = [_trial(backend, case, i, randomize=True) for i in range(20)]
     n_ok = sum(r.outcome is Outcome.SUCCESS for r in recs)
     assert n_ok >= RANDOMIZED_REACHED[case], [r.reason for r in recs if r.outcome is not Outcome.SUCCESS]
+    # The front hip stays under its limit in every trial that reached the dismount.
+    margins = [r.metrics["dismount.front_hip_margin_m"] for r in recs if "dismount.front_hip_margin_m" in r.metrics]
+    assert margins and min(margins) > 0, margins
