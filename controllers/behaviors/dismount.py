@@ -11,7 +11,9 @@ object's upper shelf / seat, without dragging the object.
   lower and with the front hip ``pre_hip_ahead_m`` ahead of the front toes (the rear toes at most
   ``pre_rear_ahead_max_m`` ahead of the rear hip: that wins when the mount landed them far
   forward, a posture the mount does not choose for the dismount). The front toes push
-  straight down (friction bound 0): the object feels no horizontal force.
+  straight down (friction bound 0): the object feels no horizontal force. A rear toe further than
+  ``pre_step_tol_m`` from its place (``pre_rear_toe_ahead_m`` ahead of the rear hip at the crouch)
+  steps there, one leg at a time, on a three-leg stance (``Stance.lifted``).
 * DSS: the four-leg push. The front toes' ground reaction force is kept vertical -- eq. 8,
   u_theta,f = -(u_r,f / r_f) tan(theta_a,f), is the leg-space statement of "f_x = 0 at the front
   toe" and is realised here by the allocation QP's front friction bound 0 (see
@@ -32,14 +34,16 @@ object's upper shelf / seat, without dragging the object.
   hip; and our reading, the rear toe at x_hip,r0 + r_r sin theta_a,r + xd0 t with t eq. 7's fall
   time from the rear hip's height z_r0 rising at zd0 (the COM's). The rear legs hold
   (``rear_land_r_m``, ``rear_land_angle_rad``) in the world (shortened to ``rear_swing_r_m``
-  while swinging there); the front legs are swung back behind the hips (r ``front_back_r_m`` at
-  world angle ``front_back_angle_rad``) and brought forward to their landing posture only as far as
+  while swinging there); the front legs are first led back over the rim/lip top in leg space
+  (to ``front_over_back_m`` behind its outer face) while a toe is over the object, then swung
+  behind the hips (r ``front_back_r_m`` at world angle ``front_back_angle_rad``) and brought forward to their landing posture only as far as
   a clearance check allows (the leg's reach stays ``front_clear_m`` behind the rim/lip's outer
   face, now and ``front_lookahead_s`` ahead).
 * LAND (DSG (1,1)): each pair is in stance once both its toes have touched (or ``land_hold_s``
   after the first did: until then it holds its flight posture, so an airborne leg cannot swing
-  into the object under force control); the stance P-D brakes the height from the first
-  touchdown but not x until all four toes are down, then damps x toward where they were
+  into the object under force control); a leg of a pair in stance that has not touched for
+  ``land_leg_lost_s`` holds its posture while its partner carries the pair; the stance P-D brakes
+  the height from the first touchdown but not x until all four toes are down, then damps x toward where they were
   (target frozen there). STAND after the body is still.
 
 The controller plans with the object's *sensed* placement handed over by the mount
@@ -591,6 +595,10 @@ DEPARTURES = {
     "SSG_pitch_rate_guard": "SSG also leaves on phid <= -ssg_pitch_rate_radps, before guard (13)",
     "front_legs_back": "front legs swung behind the hips in flight until clear of the object",
     "LAND_hold": "airborne leg of a landed pair holds its posture; x target frozen once four toes are down",
+    "PRE_rear_step": "a rear toe far from its place (7.8 cm ahead of the rear hip at the crouch) steps there "
+                     "on a three-leg stance before the push",
+    "front_over_lip": "in flight the front toes are first led back over the rim/lip top in leg space",
+    "LAND_per_leg": "a leg of a landed pair not touching for 20 ms holds its posture, its partner carrying the pair",
     "eq12_reading": "zd_f <= sqrt(2 a (limit - z_f)); a = hip_decel_mps2 (10 m/s^2), not eq. 11's -zdd_f "
                     "(with eq. 11's value the stool's hip peaked at the limit)",
     "friction": "QP friction bound 0.38 and eq. 9's mu 0.4: randomized ground friction goes down to 0.4",
