@@ -11,7 +11,9 @@ object's upper shelf / seat, without dragging the object.
   lower and with the front hip ``pre_hip_ahead_m`` ahead of the front toes (the rear toes at most
   ``pre_rear_ahead_max_m`` ahead of the rear hip: that wins when the mount landed them far
   forward, a posture the mount does not choose for the dismount). The front toes push
-  straight down (friction bound 0): the object feels no horizontal force.
+  straight down (friction bound 0): the object feels no horizontal force. A rear toe further than
+  ``pre_step_tol_m`` from its place (``pre_rear_toe_ahead_m`` ahead of the rear hip at the crouch)
+  steps there, one leg at a time, on a three-leg stance (``Stance.lifted``).
 * DSS: the four-leg push. The front toes' ground reaction force is kept vertical -- eq. 8,
   u_theta,f = -(u_r,f / r_f) tan(theta_a,f), is the leg-space statement of "f_x = 0 at the front
   toe" and is realised here by the allocation QP's front friction bound 0 (see
@@ -32,14 +34,16 @@ object's upper shelf / seat, without dragging the object.
   hip; and our reading, the rear toe at x_hip,r0 + r_r sin theta_a,r + xd0 t with t eq. 7's fall
   time from the rear hip's height z_r0 rising at zd0 (the COM's). The rear legs hold
   (``rear_land_r_m``, ``rear_land_angle_rad``) in the world (shortened to ``rear_swing_r_m``
-  while swinging there); the front legs are swung back behind the hips (r ``front_back_r_m`` at
-  world angle ``front_back_angle_rad``) and brought forward to their landing posture only as far as
+  while swinging there); the front legs are first led back over the rim/lip top in leg space
+  (to ``front_over_back_m`` behind its outer face) while a toe is over the object, then swung
+  behind the hips (r ``front_back_r_m`` at world angle ``front_back_angle_rad``) and brought forward to their landing posture only as far as
   a clearance check allows (the leg's reach stays ``front_clear_m`` behind the rim/lip's outer
   face, now and ``front_lookahead_s`` ahead).
 * LAND (DSG (1,1)): each pair is in stance once both its toes have touched (or ``land_hold_s``
   after the first did: until then it holds its flight posture, so an airborne leg cannot swing
-  into the object under force control); the stance P-D brakes the height from the first
-  touchdown but not x until all four toes are down, then damps x toward where they were
+  into the object under force control); a leg of a pair in stance that has not touched for
+  ``land_leg_lost_s`` holds its posture while its partner carries the pair; the stance P-D brakes
+  the height from the first touchdown but not x until all four toes are down, then damps x toward where they were
   (target frozen there). STAND after the body is still.
 
 The controller plans with the object's *sensed* placement handed over by the mount
@@ -151,6 +155,13 @@ class DismountParams:
     pre_drop_m: float = param(0.04, "settings", "body lowered this much [m]")
     pre_hip_ahead_m: float = param(-0.02, "settings", "front hip this far ahead of the front toes (< 0: behind) [m]")
     pre_rear_ahead_max_m: float = param(0.10, "settings", "rear toes at most this far ahead of the rear hip [m]")
+    pre_rear_toe_ahead_m: float = param(0.078, "settings", "rear step: each rear toe placed this far ahead of the "
+                                        "rear hip at the crouch [m]")
+    pre_step_tol_m: float = param(0.015, "settings", "a rear toe further than this from its place steps there; < 0: no rear step [m]")
+    pre_step_t0_s: float = param(0.05, "settings", "the first step starts this long into PRE [s]")
+    pre_step_lift_s: float = param(0.06, "settings", "a stepping toe is held up this long, then put down [s]")
+    pre_step_max_s: float = param(0.16, "settings", "a step ends at touchdown after the lift, or after this [s]")
+    pre_step_up_m: float = param(0.035, "settings", "the stepping leg is this much shorter while up [m]")
     pre_kx: float = param(60.0, "gains", "[1/s^2]")
     pre_dx: float = param(15.0, "gains", "[1/s]")
     # DSS: the four-leg push, front GRF vertical (eq. 8).
@@ -171,6 +182,8 @@ class DismountParams:
     front_rise_m: float = param(0.03, "settings", "front toes rise this far above the rim/lip top first [m]")
     front_fold_r_m: float = param(0.13, "settings", "then fold back at this extension [m]")
     # A: flight postures.
+    front_over_back_m: float = param(0.04, "settings", "A: front toes first led back over the rim/lip top (leg "
+                                     "space) to this far behind the outer face; < 0: not [m]")
     front_back_r_m: float = param(0.22, "settings")
     front_back_angle_rad: float = param(-1.3, "settings", "front legs behind the hips (world) [rad]")
     front_land_r_m: float = param(0.20, "settings")
@@ -184,6 +197,8 @@ class DismountParams:
     # LAND / STAND.
     land_hold_s: float = param(0.05, "settings", "an airborne leg of a landed pair holds its posture this long [s]")
     land_lost_s: float = param(0.02, "settings", "a landed pair with no toe touching this long holds its posture [s]")
+    land_leg_lost_s: float = param(0.02, "settings", "a leg of a landed pair not touching this long holds its "
+                                   "posture, its partner carrying the pair; < 0: not [s]")
     land_height_m: float = param(0.18, "targets")
     land_kz: float = param(150.0, "gains", "[1/s^2]")
     land_dz: float = param(25.0, "gains", "[1/s]")
@@ -213,12 +228,18 @@ class _Plan:
 
 class _PrePD:
     """PRE: both pairs in stance, the body's (x, z) ramped to the push's crouch, pitch held;
-    front toes straight down (friction bound 0, no yaw shift on them)."""
+    front toes straight down (friction bound 0, no yaw shift on them). A rear toe that the mount
+    left further than ``pre_step_tol_m`` from its place (``pre_rear_toe_ahead_m`` ahead of the
+    rear hip at the crouch) steps there, one leg at a time, the farther first, on a three-leg
+    stance (the partner carries the pair's force)."""
 
     name = "pre_crouch"
 
     def __init__(self, b: "Dismount") -> None:
         self.b = b
+        self.steps: list[int] = []
+        self.step_t0 = 0.0
+        self.x_toe = 0.0
 
     def reset(self, k: Tick) -> None:
         p, pl = self.b.p, self.b.plan
@@ -232,6 +253,32 @@ class _PrePD:
         dc = C.HIP_X_M * math.cos(k.s.phi)
         pl.x_pre = max(xf + p.pre_hip_ahead_m - dc, xr - p.pre_rear_ahead_max_m + dc)
         pl.z_pre = k.s.z - p.pre_drop_m
+        # The rear step: each rear toe's place at the crouch (pitch held, so the hip's offset is dc).
+        self.x_toe = pl.x_pre - dc + p.pre_rear_toe_ahead_m
+        errs = [(abs(tp[li][0] - self.x_toe), li) for li in REAR_LEGS]
+        self.steps = [li for e, li in sorted(errs, reverse=True) if e > p.pre_step_tol_m] if p.pre_step_tol_m >= 0 else []
+        self.step_t0 = k.t + p.pre_step_t0_s
+        self.step_touch = False
+
+    def _step(self, k: Tick) -> tuple[tuple[int, ...], dict]:
+        """The stepping leg (if any) and its posture command; advances the step sequence."""
+        p = self.b.p
+        while self.steps:
+            li = self.steps[0]
+            ts = k.t - self.step_t0
+            if ts < 0.0:
+                return (), {}
+            down = ts >= p.pre_step_lift_s
+            if (down and ts >= p.pre_step_lift_s + 0.005 and k.o.toe_contact[li]) or ts >= p.pre_step_max_s:
+                self.steps.pop(0)
+                self.step_t0 = k.t + 0.03  # the next one after a short settle
+                continue
+            hx, hz = k.s.hip(False)
+            dx, dz = self.x_toe - hx, hz - 0.0
+            r, th = math.hypot(dx, dz), math.atan2(dx, dz)
+            r_cmd = r + 0.02 if down else r - p.pre_step_up_m
+            return (li,), {li: Posture(r_cmd, th)}
+        return (), {}
 
     def command(self, k: Tick) -> Command:
         p, pl = self.b.p, self.b.plan
@@ -240,6 +287,10 @@ class _PrePD:
         z_t = pl.z0 + a * (pl.z_pre - pl.z0)
         gains = StanceGains(kz=200.0, dz=30.0, kx=p.pre_kx, dx=p.pre_dx, kphi=400.0, dphi=40.0)
         w = stance_wrench(k.s, gains, z_t, pl.phi0, x_t)
+        lifted, legs = self._step(k)
+        if lifted:
+            return Command(stance=Stance(w, True, True, mu=(0.0, p.mu), yaw_pairs=(False, False), lifted=lifted),
+                           legs=legs)
         return Command(stance=Stance(w, True, True, mu=(0.0, p.mu), yaw_pairs=(False, True)))
 
 
@@ -309,12 +360,14 @@ class _Landing:
         self.last = [-math.inf, -math.inf]
         self.touched = [False] * 4
         self.x_freeze: float | None = None
+        self.leg_last = [-math.inf] * 4
 
     def reset(self, k: Tick) -> None:
         self.first = [math.inf, math.inf]
         self.x_freeze = None
         self.touched = [False] * 4
         self.last = [-math.inf, -math.inf]
+        self.leg_last = [-math.inf] * 4
 
     def command(self, k: Tick) -> Command:
         p = self.b.p
@@ -336,8 +389,23 @@ class _Landing:
             if not in_stance[pi]:
                 for li in legs:
                     legs_cmd[li] = post
+        for li in range(4):
+            if c[li]:
+                self.leg_last[li] = k.t
         if not (in_stance[0] or in_stance[1]):
             return Command(legs=legs_cmd)
+        # Per-leg stance: a leg of a pair in stance that has not touched for land_leg_lost_s holds
+        # its flight posture while its partner carries the pair (at most one per pair).
+        lifted = []
+        if p.land_leg_lost_s >= 0.0:
+            for pi, legs, post in ((0, FRONT_LEGS, Posture(p.front_land_r_m, p.front_land_angle_rad)),
+                                   (1, REAR_LEGS, Posture(p.rear_land_r_m, p.rear_land_angle_rad))):
+                if not in_stance[pi]:
+                    continue
+                off = [li for li in legs if k.t - self.leg_last[li] > p.land_leg_lost_s]
+                if len(off) == 1:
+                    lifted.append(off[0])
+                    legs_cmd[off[0]] = post
         if self.x_freeze is None and in_stance[0] and in_stance[1] and all(self.touched):
             self.x_freeze = k.s.x
         frozen = self.x_freeze is not None
@@ -345,7 +413,7 @@ class _Landing:
         gains = StanceGains(kz=p.land_kz, dz=p.land_dz, kx=p.land_kx if frozen else 0.0,
                             dx=p.land_kd_x if frozen else 0.0, kphi=400.0, dphi=40.0)
         w = stance_wrench(k.s, gains, p.land_height_m, 0.0, self.x_freeze)
-        return Command(stance=Stance(w, in_stance[0], in_stance[1], mu=p.mu), legs=legs_cmd)
+        return Command(stance=Stance(w, in_stance[0], in_stance[1], mu=p.mu, lifted=tuple(lifted)), legs=legs_cmd)
 
 
 # -- the behavior -------------------------------------------------------------------------------------
@@ -400,6 +468,15 @@ class Dismount(DeclaredBehavior):
     def _front_a(self, k: Tick):
         p = self.p
         s = k.s
+        if p.front_over_back_m >= 0.0 and self.plan.front_phase < 2:
+            # Toes still over the object: leg-space P-D to a point above the rim/lip top and
+            # behind its outer face, so the leg keeps its height while it swings back.
+            tp = k.o.toe_pos
+            face = self.outer_face_x()
+            if max(tp[0][0], tp[2][0]) > face - p.front_over_back_m + 0.01:
+                return ("point", face - p.front_over_back_m, self.spec.clear_height_m + p.front_rise_m + 0.02,
+                        0.10, 0.22)
+            self.plan.front_phase = 2
         hx, _ = s.hip(True)
         hxd, _ = s.hip_velocity(True)
         hx_ahead = max(hx, hx + hxd * p.front_lookahead_s)
@@ -518,6 +595,10 @@ DEPARTURES = {
     "SSG_pitch_rate_guard": "SSG also leaves on phid <= -ssg_pitch_rate_radps, before guard (13)",
     "front_legs_back": "front legs swung behind the hips in flight until clear of the object",
     "LAND_hold": "airborne leg of a landed pair holds its posture; x target frozen once four toes are down",
+    "PRE_rear_step": "a rear toe far from its place (7.8 cm ahead of the rear hip at the crouch) steps there "
+                     "on a three-leg stance before the push",
+    "front_over_lip": "in flight the front toes are first led back over the rim/lip top in leg space",
+    "LAND_per_leg": "a leg of a landed pair not touching for 20 ms holds its posture, its partner carrying the pair",
     "eq12_reading": "zd_f <= sqrt(2 a (limit - z_f)); a = hip_decel_mps2 (10 m/s^2), not eq. 11's -zdd_f "
                     "(with eq. 11's value the stool's hip peaked at the limit)",
     "friction": "QP friction bound 0.38 and eq. 9's mu 0.4: randomized ground friction goes down to 0.4",
