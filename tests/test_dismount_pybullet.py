@@ -5,29 +5,16 @@ from __future__ import annotations
 
 import pytest
 
-from pedictl.catalog import get_case
 from pedictl.records import Outcome
-from pedictl.runner import run_trial, trial_seed
-from robots.minitaur.pybullet_backend import PybulletBackend
+
+from pybullet_helpers import backend  # noqa: F401  (the module's world: a fixture)
+from pybullet_helpers import case_trial as _trial
 
 DISMOUNT_CASES = ["dismount-stool", "dismount-low-cart", "dismount-high-cart"]
 #: Successes (both segments) reached with --randomize, 20 trials, seed 0 (docs/behaviors.md,
 #: Dismount): asserted as found (the goal was 18/20; the rear step, the front toes led back over
 #: the lip and per-leg stance in LAND took it from 15/16/16).
 RANDOMIZED_REACHED = {"dismount-stool": 18, "dismount-low-cart": 18, "dismount-high-cart": 18}
-
-
-@pytest.fixture(scope="module")
-def backend():
-    b = PybulletBackend()
-    yield b
-    b.close()
-
-
-def _trial(backend, case: str, i: int = 0, seed: int = 0, **overrides):
-    c = get_case(case)
-    return run_trial(backend, c.make(c.resolve({k: str(v) for k, v in overrides.items()})), case, i,
-                     trial_seed(seed, i))
 
 
 def test_low_cart_dismount_from_the_mounts_grasp(backend) -> None:

@@ -6,25 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from pedictl.catalog import get_case
 from pedictl.records import Outcome
-from pedictl.runner import run_trial, trial_seed
-from robots.minitaur.pybullet_backend import PybulletBackend
+
+from pybullet_helpers import backend  # noqa: F401  (the module's world: a fixture)
+from pybullet_helpers import case_trial as _trial
 
 MID_BOX = str(Path(__file__).resolve().parent.parent / "examples" / "objects" / "mid_box.toml")
-
-
-@pytest.fixture(scope="module")
-def backend():
-    b = PybulletBackend()
-    yield b
-    b.close()
-
-
-def _trial(backend, case: str, i: int = 0, seed: int = 0, **overrides):
-    c = get_case(case)
-    res = c.resolve({k: str(v) for k, v in overrides.items()})
-    return run_trial(backend, c.make({k: res[k] for k in overrides}), case, i, trial_seed(seed, i))
 
 
 def test_low_box_leap_lands_on_the_ledge_through_the_papers_modes(backend) -> None:

@@ -11,22 +11,14 @@ from controllers.behaviors.mount import cage_flags
 from objects import load_object
 from pedictl.catalog import get_case
 from pedictl.records import Outcome
-from pedictl.runner import run_trial, trial_seed
+from pedictl.runner import trial_seed
 from robots.minitaur.pybullet_backend import PybulletBackend
+
+from pybullet_helpers import backend  # noqa: F401  (the module's world: a fixture)
+from pybullet_helpers import case_trial as _trial
 
 MOUNT_CASES = ["mount-stool-level", "mount-stool-pitch", "mount-cart"]
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "objects"
-
-
-@pytest.fixture(scope="module")
-def backend():
-    b = PybulletBackend()
-    yield b
-    b.close()
-
-
-def _trial(backend, case: str, i: int = 0, seed: int = 0, **overrides):
-    return run_trial(backend, get_case(case).make(overrides), case, i, trial_seed(seed, i))
 
 
 def test_stool_mount_succeeds_and_records_the_object(backend) -> None:
