@@ -72,7 +72,7 @@ def report_rows(store: "Store", case: str | None = None, backend: str | None = N
                 run_id: int | None = None, by: Sequence[str] = DEFAULT_BY) -> list[ReportRow]:
     """The report's rows, sorted by their group keys."""
     from pedictl.records import Outcome
-    from pedictl.report import wilson_interval
+    from pedictl.report import group_stats
 
     bad = [k for k in by if k not in GROUP_KEYS]
     if bad or not by:
@@ -109,9 +109,8 @@ def report_rows(store: "Store", case: str | None = None, backend: str | None = N
             groups.setdefault(tuple(values[k] for k in by), []).append((outcome, m))
     rows = []
     for key, ts in sorted(groups.items()):
-        count = {o: sum(oc == o.value for oc, _ in ts) for o in Outcome}
-        k, n = count[Outcome.SUCCESS], count[Outcome.SUCCESS] + count[Outcome.FAILURE] + count[Outcome.TRUNCATED]
-        lo, hi = wilson_interval(k, n)
+        # The counting rule (errors out of n) and the interval are report.group_stats's.
+        g = group_stats("", "", {o: sum(oc == o.value for oc, _ in ts) for o in Outcome})
         med: dict[str, float] = {}
         names = list(KEY_METRICS) + sorted({m for _, ms in ts for m in ms if "saturation" in m})
         for name in names:
@@ -127,9 +126,8 @@ def report_rows(store: "Store", case: str | None = None, backend: str | None = N
                 vals.sort()
                 mid = len(vals) // 2
                 med[name] = vals[mid] if len(vals) % 2 else 0.5 * (vals[mid - 1] + vals[mid])
-        rows.append(ReportRow(dict(zip(by, key)), n, k, count[Outcome.FAILURE],
-                              count[Outcome.TRUNCATED], count[Outcome.ERROR],
-                              k / n if n else None, lo, hi, med))
+        rows.append(ReportRow(dict(zip(by, key)), g.n, g.successes, g.failures, g.truncated, g.errors,
+                              g.rate, g.lower, g.upper, med))
     return rows
 
 
