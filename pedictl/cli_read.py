@@ -34,7 +34,7 @@ from pedictl.validate import MAX_SEED as MAX_ID  # ids and seeds: signed 64-bit 
 
 if TYPE_CHECKING:  # the store (SQLAlchemy) and numpy are imported when a command runs
     from pedictl import report as report_lib
-    from pedictl.store import RunSummary, Store, StoreError, TrialDetail
+    from pedictl.store_read import ReadQueries, RunSummary, StoreError, TrialDetail
 
 # Outcome values, spelled here so that building the CLI imports no numpy (pedictl.records
 # does); a test keeps them equal to pedictl.records.Outcome.
@@ -75,7 +75,7 @@ class BadInput(click.ClickException):
 def to_click_error(exc: StoreError) -> click.ClickException:
     """Map a store error to its CLI exception: a missing trial/run or a malformed --db is
     the user's bad input (exit 2); everything else is the database's or harness's (exit 3)."""
-    from pedictl.store import BadDatabaseURL, NoTrajectory, RunNotFound, TrialNotFound
+    from pedictl.store_read import BadDatabaseURL, NoTrajectory, RunNotFound, TrialNotFound
 
     if isinstance(exc, (TrialNotFound, RunNotFound, NoTrajectory, BadDatabaseURL)):
         return BadReference(str(exc))
@@ -144,7 +144,7 @@ def store_errors() -> Iterator[None]:
         yield
     except Exception as exc:
         # A StoreError can only come from an imported store: this import is then free.
-        from pedictl.store import StoreError
+        from pedictl.store_read import StoreError
 
         if isinstance(exc, StoreError):
             raise to_click_error(exc) from exc
@@ -152,12 +152,13 @@ def store_errors() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def open_readonly(db: str) -> Iterator[Store]:
-    """The store at ``db`` (path or URL), opened without creating or writing anything."""
-    from pedictl.store import Store
+def open_readonly(db: str) -> Iterator[ReadQueries]:
+    """The store at ``db`` (path or URL), opened without creating or writing anything (a file
+    path through the standard library's sqlite3: no SQLAlchemy import, see pedictl.store_read)."""
+    from pedictl.store_read import open_reader
 
     with store_errors():
-        store = Store.open(db, create=False)
+        store = open_reader(db)
         try:
             yield store
         finally:
@@ -503,7 +504,7 @@ def export_command(trial_ids: tuple[int, ...], fmt: str, out: str, run_id: int |
     """Export trials: CSV (one trial: one column per channel, "name [unit]", one row per tick)
     or MCAP (one or several trials: one file each into a directory, or --single-file)."""
     from pedictl import export as export_lib
-    from pedictl.store import database_files
+    from pedictl.store_read import database_files
 
     if fmt == "mcap":  # binary: pedictl/mcap_export.py (the CLI glue is in cli_compare.py)
         from pedictl.cli_compare import export_mcap_cli

@@ -19,7 +19,7 @@ from typing import TextIO
 import numpy as np
 
 from pedictl.records import Trajectory
-from pedictl.store import Store
+from pedictl.store_read import ReadQueries
 
 
 def column_header(name: str, unit: str) -> str:
@@ -50,7 +50,7 @@ def write_csv(traj: Trajectory, out: TextIO) -> int:
     return len(traj)
 
 
-def export_csv(store: Store, trial_id: int, out: TextIO) -> int:
+def export_csv(store: ReadQueries, trial_id: int, out: TextIO) -> int:
     """Write trial ``trial_id``'s trajectory as CSV to ``out``; returns the number of rows.
 
     The trajectory is read before anything is written, so a bad id (TrialNotFound) or a

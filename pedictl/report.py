@@ -44,7 +44,7 @@ from pathlib import PurePath
 from typing import Any, Iterable
 
 from pedictl.records import Outcome
-from pedictl.store import Store
+from pedictl.store_read import ReadQueries
 
 Z_95 = 1.959964  # two-sided 95 % standard normal quantile
 
@@ -144,7 +144,7 @@ def variant_labels(runs: Iterable[Any]) -> dict[str, str]:
 
 
 def success_table(
-    store: Store, case: str | None = None, backend: str | None = None, run_id: int | None = None
+    store: ReadQueries, case: str | None = None, backend: str | None = None, run_id: int | None = None
 ) -> list[GroupStats]:
     """Success statistics per (case, segment, backend, configuration) over the trials matching
     the filters, each trial key counted once (module docstring). Two configurations that read

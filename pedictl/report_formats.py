@@ -34,7 +34,7 @@ import click
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # imported when a report is made: building the CLI imports no SQLAlchemy, numpy
-    from pedictl.store import Store
+    from pedictl.store_read import ReadQueries
 
 FORMATS = ("table", "json", "csv", "md")
 GROUP_KEYS = ("case", "segment", "backend", "overrides", "run")
@@ -68,7 +68,7 @@ class ReportRow:
         return dataclasses.asdict(self)
 
 
-def report_rows(store: "Store", case: str | None = None, backend: str | None = None,
+def report_rows(store: "ReadQueries", case: str | None = None, backend: str | None = None,
                 run_id: int | None = None, by: Sequence[str] = DEFAULT_BY) -> list[ReportRow]:
     """The report's rows, sorted by their group keys."""
     from pedictl.records import Outcome
@@ -78,7 +78,7 @@ def report_rows(store: "Store", case: str | None = None, backend: str | None = N
     if bad or not by:
         raise ValueError(f"--by takes {', '.join(GROUP_KEYS)}; got {', '.join(bad) or 'nothing'}")
     from pedictl.report import variant_labels
-    from pedictl.store import trial_groups
+    from pedictl.store_read import trial_groups
 
     runs = store.list_runs()
     labels = variant_labels(runs)

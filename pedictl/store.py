@@ -20,20 +20,18 @@ package ``pedictl._schema``); a database is recognised as pedictl's by its ``ale
 table holding one of our revision ids (all prefixed ``pedictl_``).
 
 Everything here works from Python without the CLI; failures are the small named exceptions
-below (all subclasses of :class:`StoreError`), each with a one-line message.
+of :mod:`pedictl.store_read` (all subclasses of :class:`StoreError`), each with a one-line
+message. The reads themselves are written once there, as plain SQL (:class:`ReadQueries`):
+:class:`Store` runs them through SQLAlchemy, the read commands through ``sqlite3`` for a file.
 """
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import enum
-import functools
-import importlib.resources
 import json
 import math
 import os
-import re
 import socket
 import time
 from collections.abc import Iterator, Sequence
@@ -47,83 +45,62 @@ from sqlalchemy.orm import (
     DeclarativeBase,
     Mapped,
     Session,
-    defer,
     mapped_column,
     relationship,
     sessionmaker,
 )
 from sqlalchemy.pool import NullPool, StaticPool
 
-from pedictl.records import (
-    Outcome,
-    PredictionRecord,
-    RunInfo,
-    RunStatus,
-    SegmentRecord,
-    Trajectory,
-    TransitionRecord,
-    TrialRecord,
+from pedictl.records import Outcome, RunInfo, RunStatus, SegmentRecord, TrialRecord
+
+# The read side (queries, their results, the errors, the SQLite file checks) lives in
+# pedictl.store_read, which imports no SQLAlchemy; re-exported here as the store's own API.
+from pedictl.store_read import (  # noqa: F401  (re-exports)
+    HEARTBEAT_STALE_S,
+    MAX_ID,
+    PG_CONNECT_TIMEOUT_S,
+    REVISION_PREFIX,
+    SQLITE_BUSY_TIMEOUT_MS,
+    SQLITE_HEADER,
+    TASK_SEGMENT,
+    BadDatabaseURL,
+    CorruptValue,
+    DatabaseError,
+    DatabaseNotFound,
+    DatabaseUnwritable,
+    NoTrajectory,
+    NotAPedictlDatabase,
+    OutcomeCount,
+    ReadQueries,
+    RunNotFound,
+    RunSummary,
+    SchemaOutdated,
+    SchemaTooNew,
+    SqliteReader,
+    StoreError,
+    TrialDetail,
+    TrialNotFound,
+    TrialNotSaved,
+    TrialSummary,
+    UniqueCounts,
+    _check_id,
+    _Identity,
+    _json_loads,
+    _null_to_nan,
+    _one_line,
+    _pid_alive,
+    _precheck_sqlite_file,
+    _READONLY_HINTS,
+    _readonly_creator,
+    _writable_sqlite_file,
+    check_readable,
+    identify,
+    known_revisions,
+    run_state,
+    schema_dir,
+    sqlite_files,
+    trial_groups,
 )
-
-SQLITE_BUSY_TIMEOUT_MS = 30_000  # a reader waits this long for the single writer [ms]
-SQLITE_HEADER = b"SQLite format 3\x00"  # first 16 bytes of every SQLite 3 database file
-REVISION_PREFIX = "pedictl_"  # every Alembic revision id of ours starts with this
-MAX_ID = 2**63 - 1  # ids and seeds are signed 64-bit integers in every database we support
-PG_CONNECT_TIMEOUT_S = 10  # a PostgreSQL server that does not answer in this long is unreachable [s]
-HEARTBEAT_STALE_S = 120.0  # a running run whose writer has been silent this long is abandoned [s]
-
-
-# --------------------------------------------------------------------------- errors
-
-
-class StoreError(Exception):
-    """Base of every error raised by the store. ``str(e)`` is a one-line message."""
-
-
-class DatabaseNotFound(StoreError):
-    """A read-only open (``create=False``) of a database file that does not exist."""
-
-
-class NotAPedictlDatabase(StoreError):
-    """The file or database exists but is not a pedictl trial database; it was not modified."""
-
-
-class SchemaTooNew(StoreError):
-    """The database's schema revision is unknown to this pedictl (written by a newer one)."""
-
-
-class SchemaOutdated(StoreError):
-    """A read-only open found an older schema revision; a writable open would upgrade it."""
-
-
-class DatabaseUnwritable(StoreError):
-    """The database (or the directory that would hold it) cannot be created or written."""
-
-
-class DatabaseError(StoreError):
-    """Any other failure of the database engine (locked past the busy timeout, I/O, a
-    missing driver, an unreachable server, a corrupt stored value, ...)."""
-
-
-class BadDatabaseURL(StoreError):
-    """The ``--db`` text is not a usable location: a malformed URL, an unknown kind of
-    database, or an in-memory database where the data must outlive the process."""
-
-
-class TrialNotSaved(StoreError):
-    """save_trial failed; nothing of that trial was written (the transaction rolled back)."""
-
-
-class TrialNotFound(StoreError, LookupError):
-    """No trial with that id."""
-
-
-class RunNotFound(StoreError, LookupError):
-    """No run with that id."""
-
-
-class NoTrajectory(StoreError, LookupError):
-    """The trial exists but was saved without a trajectory."""
 
 
 # --------------------------------------------------------------------------- models
@@ -166,16 +143,6 @@ def _json_dumps(obj: Any) -> str:
     plain = json.loads(json.dumps(obj, default=_json_default, allow_nan=True))
     return json.dumps(_strict(plain), allow_nan=False)
 
-
-class CorruptValue(ValueError):
-    """A stored JSON value that does not parse (hand-edited or damaged database)."""
-
-
-def _json_loads(text: str) -> Any:
-    try:
-        return json.loads(text)
-    except (TypeError, ValueError) as exc:
-        raise CorruptValue(f"a stored JSON value is corrupt ({_one_line(exc)})") from None
 
 
 def _enum_values(e: type[enum.Enum]) -> list[str]:
@@ -358,196 +325,9 @@ class TrajectoryRow(Base):
     data: Mapped[bytes] = mapped_column(sa.LargeBinary)
 
 
-# --------------------------------------------------------------------------- read results
-
-
-def _finite_or_none(v: float | None) -> float | None:
-    """For JSON output: NaN and ±inf have no JSON spelling."""
-    return None if v is None or not math.isfinite(v) else v
-
-
-@dataclasses.dataclass
-class RunSummary:
-    """A run as read back (times in unix seconds)."""
-
-    id: int
-    command: str
-    case: str
-    backend: str
-    seed: int
-    n_trials: int  # planned
-    config: dict[str, Any]
-    config_hash: str
-    versions: dict[str, str]
-    git_commit: str | None
-    host: str
-    started_at: float
-    ended_at: float | None
-    status: RunStatus
-    n_saved: int  # trials actually in the database
-    pid: int | None = None  # the writer's process id on ``host`` (None before revision 0002)
-    heartbeat_at: float | None = None  # last sign of life of the writer [unix s]
-    shown_status: str = ""  # status, or "abandoned" for a running run whose writer is gone
-
-    def __post_init__(self) -> None:
-        if not self.shown_status:
-            self.shown_status = run_state(self.status, self.host, self.pid,
-                                          self.heartbeat_at, self.started_at)
-
-    @property
-    def abandoned(self) -> bool:
-        """Left ``running`` by a writer that is gone (killed, crashed, lost its machine)."""
-        return self.shown_status == "abandoned"
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["status"] = self.status.value
-        return d
-
-
-def _pid_alive(pid: int) -> bool:
-    """Whether a process with this id exists on this machine."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OverflowError, ValueError):
-        return pid > 0  # PermissionError: it exists, owned by someone else
-    except OSError:
-        return True
-    return True
-
-
-def run_state(status: RunStatus | str, host: str, pid: int | None, heartbeat_at: float | None,
-              started_at: float, now: float | None = None) -> str:
-    """The status to show for a run: its stored status, except that a ``running`` run whose
-    writer is gone is ``abandoned``.
-
-    Gone means: on this host, its pid no longer exists; anywhere, no heartbeat for
-    :data:`HEARTBEAT_STALE_S` (writers beat every few tens of seconds, so a live writer on
-    another machine, or a reused pid here, is told apart by its silence).
-    """
-    status = RunStatus(status)
-    if status is not RunStatus.RUNNING:
-        return status.value
-    now = time.time() if now is None else now
-    if pid is not None and host == socket.gethostname() and not _pid_alive(pid):
-        return "abandoned"
-    last = heartbeat_at if heartbeat_at is not None else started_at
-    if now - last > HEARTBEAT_STALE_S:
-        return "abandoned"
-    return status.value
-
-
-@dataclasses.dataclass
-class TrialSummary:
-    """One row of :meth:`Store.list_trials`. ``metrics`` holds only the names asked for."""
-
-    id: int
-    run_id: int
-    case: str
-    backend: str
-    idx: int
-    seed: int
-    outcome: Outcome
-    reason: str
-    started_at: float  # unix time [s]
-    duration_s: float  # wall time [s]
-    sim_time_s: float  # simulated time [s]
-    n_ticks: int
-    metrics: dict[str, float] = dataclasses.field(default_factory=dict)
-    cell: int = 0  # campaign cell (0 for a one-case run)
-    config_hash: str | None = None  # with case, seed and idx: the trial's identity
-
-    @property
-    def key(self) -> tuple[str, str | None, int, int]:
-        """The trial's identity: (case, config hash, seed, index). Two trials with the same
-        key are the same experiment run twice (bit-identical on the pybullet backend)."""
-        return (self.case, self.config_hash, self.seed, self.idx)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["outcome"] = self.outcome.value
-        d["metrics"] = {k: _finite_or_none(v) for k, v in self.metrics.items()}
-        return d
-
-
-@dataclasses.dataclass
-class TrialDetail(TrialSummary):
-    """Everything about one trial but its trajectory (see :meth:`Store.get_trajectory`):
-    its summary (``metrics`` all of them, NaN where a NaN was saved) and the rest."""
-
-    params: dict[str, Any] = dataclasses.field(default_factory=dict)
-    transitions: list[TransitionRecord] = dataclasses.field(default_factory=list)
-    predictions: list[PredictionRecord] = dataclasses.field(default_factory=list)
-    channels: list[dict[str, str]] = dataclasses.field(default_factory=list)  # [{name, unit, dtype}]
-    run: RunSummary | None = None
-    # Behavior segments, each with its own transitions and predictions and, for a task, its own
-    # metrics (the trial's ``NAME.*`` metrics without the prefix); one for a single behavior.
-    segments: list[SegmentRecord] = dataclasses.field(default_factory=list)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON view; predictions gain ``error`` = actual - predicted (None if unknown)."""
-        preds = []
-        for p in self.predictions:
-            err = None if p.actual is None else p.actual - p.predicted
-            preds.append(
-                {**dataclasses.asdict(p), "predicted": _finite_or_none(p.predicted),
-                 "actual": _finite_or_none(p.actual), "error": _finite_or_none(err)}
-            )
-        d = super().to_dict()
-        d.update(predictions=preds, run=self.run.to_dict() if self.run else None,
-                 segments=[{**sg.to_dict(), "t0_s": _finite_or_none(sg.t0_s), "t1_s": _finite_or_none(sg.t1_s),
-                            "metrics": {k: _finite_or_none(v) for k, v in sg.metrics.items()},
-                            "transitions": len(sg.transitions), "predictions": len(sg.predictions)}
-                           for sg in self.segments])
-        return d
-
-
-@dataclasses.dataclass
-class OutcomeCount:
-    """Number of trials of one (case, backend) that ended with ``outcome``."""
-
-    case: str
-    backend: str
-    outcome: Outcome
-    count: int
-
-
-@dataclasses.dataclass
-class UniqueCounts:
-    """Outcome counts of one group -- (case, segment, backend, configuration) -- with each
-    trial key counted once.
-
-    segment: the behavior segment (a single behavior's name, or for a task ``TASK_SEGMENT``,
-    the whole task, and each of its behaviors); config_hash: the trials' configuration (what
-    determines a trial but its seed and index: parameters, object content, backend, settings),
-    so that different experiments are never pooled. counts: outcome -> distinct trials (the
-    first saved of each key); not_reached: a task's behavior not run (an earlier one failed);
-    duplicates: trials ignored because an earlier one had the same key; unfinished_runs: ids
-    of the runs that contributed trials but did not complete."""
-
-    case: str
-    backend: str
-    counts: dict[Outcome, int]
-    duplicates: int
-    unfinished_runs: list[int]
-    segment: str = ""
-    config_hash: str | None = None
-    not_reached: int = 0
-
-
-TASK_SEGMENT = "task"  # the group of a task trial judged as a whole (its behaviors have their own)
-
-
 # --------------------------------------------------------------------------- schema files
 
 
-@contextlib.contextmanager
-def schema_dir() -> Iterator[Path]:
-    """Filesystem path of the Alembic script directory (package ``pedictl._schema``)."""
-    with importlib.resources.as_file(importlib.resources.files("pedictl._schema")) as p:
-        yield Path(p)
 
 
 def _alembic_config(script_location: Path, connection: sa.Connection | None = None) -> Any:
@@ -560,29 +340,6 @@ def _alembic_config(script_location: Path, connection: sa.Connection | None = No
     return cfg
 
 
-_REV_RE = re.compile(r"""^revision(?:\s*:[^=]+)?\s*=\s*["']([^"']+)["']""", re.M)
-_DOWN_RE = re.compile(r"""^down_revision(?:\s*:[^=]+)?\s*=\s*(?:None|["']([^"']+)["'])""", re.M)
-
-
-@functools.lru_cache(maxsize=1)
-def known_revisions() -> tuple[str, frozenset[str]]:
-    """(head revision id, every revision id) of the migrations shipped with this pedictl.
-
-    Read from the revision files' ``revision`` / ``down_revision`` lines, not through
-    Alembic: importing Alembic costs ~0.1 s, and a read command never migrates."""
-    with schema_dir() as d:
-        revs: dict[str, str | None] = {}
-        for f in sorted((d / "versions").glob("*.py")):
-            text = f.read_text(encoding="utf-8")
-            m = _REV_RE.search(text)
-            if m is None:
-                continue
-            down = _DOWN_RE.search(text)
-            revs[m.group(1)] = down.group(1) if down else None
-    assert revs, "no Alembic revisions in pedictl._schema/versions"
-    heads = set(revs) - {r for r in revs.values() if r}
-    assert len(heads) == 1, f"the shipped migrations have {len(heads)} heads: {sorted(heads)}"
-    return heads.pop(), frozenset(revs)
 
 
 def schema_sql() -> str:
@@ -644,9 +401,7 @@ def database_files(url_or_path: str | os.PathLike[str]) -> list[Path]:
     """The files of a file-backed SQLite database (the file, its -wal and -shm), for refusing
     to overwrite them; [] for any other kind of database."""
     path = _sqlite_file(_to_url(url_or_path))
-    if path is None:
-        return []
-    return [path, Path(f"{path}-wal"), Path(f"{path}-shm"), Path(f"{path}-journal")]
+    return [] if path is None else sqlite_files(path)
 
 
 def _sqlite_file(url: URL) -> Path | None:
@@ -667,47 +422,6 @@ def _is_sqlite_memory(url: URL) -> bool:
             or (db.startswith("file:") and ("mode=memory" in db or db.startswith("file::memory:"))))
 
 
-def _precheck_sqlite_file(path: Path, shown: str, create: bool) -> bool:
-    """Refuse, before SQLite touches anything, files that cannot be our database.
-
-    Returns True if the file exists and is non-empty (an existing database to identify).
-    """
-    try:
-        st = path.stat()
-    except FileNotFoundError:
-        if not create:
-            raise DatabaseNotFound(f"{shown}: no such database file") from None
-        parent = path.parent if str(path.parent) else Path(".")
-        if not parent.is_dir():
-            raise DatabaseUnwritable(
-                f"cannot create database {shown}: directory {parent} does not exist"
-            ) from None
-        if not os.access(parent, os.W_OK | os.X_OK):
-            raise DatabaseUnwritable(
-                f"cannot create database {shown}: directory {parent} is not writable"
-            ) from None
-        return False
-    except OSError as exc:
-        raise DatabaseUnwritable(f"cannot access database {shown}: {exc.strerror}") from None
-    if path.is_dir():
-        raise NotAPedictlDatabase(f"{shown} is not a pedictl database (it is a directory)")
-    if st.st_size == 0:
-        if not create:
-            raise NotAPedictlDatabase(f"{shown} is not a pedictl database (empty file)")
-        return False
-    try:
-        with open(path, "rb") as f:
-            header = f.read(16)
-    except OSError as exc:
-        raise DatabaseUnwritable(f"cannot read database {shown}: {exc.strerror}") from None
-    if header != SQLITE_HEADER:
-        raise NotAPedictlDatabase(f"{shown} is not a pedictl database (not an SQLite file)")
-    if create:
-        # SQLite needs the file and, for WAL's -wal/-shm files, its directory writable.
-        parent = path.parent if str(path.parent) else Path(".")
-        if not os.access(path, os.W_OK) or not os.access(parent, os.W_OK | os.X_OK):
-            raise DatabaseUnwritable(f"database {shown} is not writable (file or its directory)")
-    return True
 
 
 def _install_sqlite_pragmas(engine: Engine, *, wal: bool, query_only: bool) -> None:
@@ -787,64 +501,14 @@ def _make_engine(url: URL, *, wal: bool, query_only: bool, probe: bool = False,
     return engine
 
 
-def _writable_sqlite_file(path: Path) -> bool:
-    parent = path.parent if str(path.parent) else Path(".")
-    return os.access(path, os.W_OK) and os.access(parent, os.W_OK | os.X_OK)
 
 
-def _readonly_creator(path: Path, shown: str) -> Any:
-    """A DBAPI connect function opening ``path`` read-only.
-
-    ``mode=ro`` reads a WAL database while its -shm file exists or can be made; in a
-    read-only directory with no -shm, only ``immutable=1`` opens it, which is safe when no
-    -wal file exists (nothing uncheckpointed, and no writer can start without making one)."""
-    import sqlite3
-    import urllib.parse
-
-    base = "file:" + urllib.parse.quote(os.path.abspath(path)) + "?mode=ro"
-    wal = Path(f"{path}-wal")
-
-    def creator() -> Any:
-        con = sqlite3.connect(base, uri=True, check_same_thread=False)
-        try:
-            con.execute("SELECT count(*) FROM sqlite_master").fetchone()
-        except sqlite3.OperationalError:
-            con.close()
-            if wal.exists():
-                raise DatabaseError(
-                    f"cannot read {shown}: its directory is read-only and its write-ahead log "
-                    f"{wal.name} holds data not yet in the file") from None
-            con = sqlite3.connect(base + "&immutable=1", uri=True, check_same_thread=False)
-        return con
-
-    return creator
-
-
-@dataclasses.dataclass
-class _Identity:
-    kind: str  # "empty" | "pedictl" | "foreign"
-    revision: str | None = None
-    detail: str = ""
 
 
 def _identify(conn: sa.Connection, known: frozenset[str]) -> _Identity:
-    """Classify a database from its table list and alembic_version, reading only."""
-    tables = set(sa.inspect(conn).get_table_names())
-    if not tables:
-        return _Identity("empty")
-    if "alembic_version" not in tables:
-        return _Identity("foreign", detail="no alembic_version table")
-    revs = [r for (r,) in conn.execute(sa.text("SELECT version_num FROM alembic_version"))]
-    if not revs and tables == {"alembic_version"}:
-        return _Identity("empty")  # an Alembic database at base (e.g. downgraded): nothing to lose
-    if len(revs) != 1:
-        return _Identity("foreign", detail=f"alembic_version holds {len(revs)} revisions")
-    rev = revs[0]
-    if rev in known:
-        return _Identity("pedictl", revision=rev)
-    if rev.startswith(REVISION_PREFIX) or {"runs", "trials"} <= tables:
-        return _Identity("pedictl", revision=rev)  # ours, but from a newer pedictl
-    return _Identity("foreign", detail=f"alembic revision {rev!r} is not a pedictl revision")
+    """Classify the database on ``conn`` (:func:`pedictl.store_read.identify`), reading only."""
+    return identify(set(sa.inspect(conn).get_table_names()),
+                    lambda: [r for (r,) in conn.execute(sa.text("SELECT version_num FROM alembic_version"))], known)
 
 
 def _create_at_head(conn: sa.Connection) -> None:
@@ -881,7 +545,7 @@ def check_location(url_or_path: str | os.PathLike[str]) -> None:
 # --------------------------------------------------------------------------- the store
 
 
-class Store:
+class Store(ReadQueries):
     """The trial database. Open with :meth:`Store.open`; use as a context manager or close().
 
     Writes (the runner, the single writer): :meth:`begin_run`, :meth:`save_trial` (one
@@ -939,6 +603,12 @@ class Store:
                     identity = _identify(conn, known)
             finally:
                 probe.dispose()
+        if not create:
+            check_readable(identity, shown, known)
+            engine = _make_engine(url, wal=False, query_only=True, shown=shown,
+                                  readonly_file=ro_file)
+            return cls(engine, shown, readonly=True, revision=head)
+
         if identity.kind == "foreign":
             raise NotAPedictlDatabase(f"{shown} is not a pedictl database ({identity.detail})")
         if identity.kind == "pedictl" and identity.revision not in known:
@@ -946,18 +616,6 @@ class Store:
                 f"{shown} has schema revision {identity.revision!r}, unknown to this pedictl "
                 f"(newest known {head!r}); upgrade pedictl to read it"
             )
-        if not create:
-            if identity.kind == "empty":
-                raise NotAPedictlDatabase(f"{shown} is not a pedictl database (no pedictl tables)")
-            if identity.revision != head:
-                raise SchemaOutdated(
-                    f"{shown} has schema revision {identity.revision!r}, this pedictl needs "
-                    f"{head!r}; open it once for writing (e.g. pedictl run) to upgrade it"
-                )
-            engine = _make_engine(url, wal=False, query_only=True, shown=shown,
-                                  readonly_file=ro_file)
-            return cls(engine, shown, readonly=True, revision=head)
-
         engine = _make_engine(url, wal=True, query_only=False, shown=shown)
         try:
             if identity.revision != head:
@@ -1161,255 +819,16 @@ class Store:
             run.ended_at = ended_at
             run.heartbeat_at = ended_at
 
-    # ---- reads
+    # ---- reads (the queries: pedictl.store_read.ReadQueries)
 
-    def list_runs(self) -> list[RunSummary]:
-        """Every run, oldest first, with its number of saved trials."""
-        n_saved = (
-            sa.select(sa.func.count(TrialRow.id)).where(TrialRow.run_id == RunRow.id)
-            .correlate(RunRow).scalar_subquery()
-        )
-        with self._tx() as s:
-            return [_run_summary(r, n) for r, n in s.execute(
-                sa.select(RunRow, n_saved).order_by(RunRow.id))]
-
-    def get_run(self, run_id: int) -> RunSummary:
-        """One run (:class:`RunNotFound` if absent)."""
-        with self._tx() as s:
-            run = self._run_row(s, run_id)
-            n = s.scalar(sa.select(sa.func.count(TrialRow.id)).where(TrialRow.run_id == run_id))
-            return _run_summary(run, n or 0)
-
-    def saved_indexes(self, run_id: int) -> set[int]:
-        """Indexes of the trials of ``run_id`` already in the database (for ``--resume``)."""
-        with self._tx() as s:
-            self._run_row(s, run_id)
-            return set(s.scalars(sa.select(TrialRow.idx).where(TrialRow.run_id == run_id)))
-
-    def count_unique(
-        self, case: str | None = None, backend: str | None = None, run_id: int | None = None
-    ) -> list[UniqueCounts]:
-        """Outcome counts per (case, segment, backend, configuration hash) with each trial key
-        (case, config hash, seed, index) counted once: the first saved trial of a key stands
-        for it, later copies are counted in ``duplicates``. A task trial counts in its
-        ``TASK_SEGMENT`` group and in each of its behaviors' groups. Sorted by case, backend,
-        configuration (first seen first), then segment order."""
-        q = (sa.select(TrialRow.id, TrialRow.case, TrialRow.backend, TrialRow.config_hash,
-                       TrialRow.seed, TrialRow.idx, TrialRow.outcome, TrialRow.run_id,
-                       RunRow.status, RunRow.host, RunRow.pid, RunRow.heartbeat_at,
-                       RunRow.started_at)
-             .join(RunRow, RunRow.id == TrialRow.run_id).order_by(TrialRow.id))
-        q = self._filter(q, case, backend, run_id)
-        groups: dict[tuple[Any, ...], UniqueCounts] = {}
-        order: dict[tuple[Any, ...], tuple[Any, ...]] = {}
-        seen: set[tuple[Any, ...]] = set()
-        run_states: dict[int, str] = {}
-        with self._tx() as s:
-            segs = self._segment_outcomes(s, q)
-            # One pass in Python over narrow rows: ~10k trials in a few tens of ms, and the
-            # same code on every database (no dialect-specific DISTINCT ON / window functions).
-            for (tid, c, b, h, seed, idx, outcome, rid, status, host, pid, hb,
-                 started) in s.execute(q):
-                key = (c, b, h, seed, idx)
-                dup = key in seen
-                seen.add(key)
-                if rid not in run_states:
-                    run_states[rid] = run_state(status, host, pid, hb, started)
-                for pos, (seg, o) in enumerate(trial_groups(c, Outcome(outcome).value, segs.get(tid, []))):
-                    gk = (c, b, h, seg)
-                    g = groups.get(gk)
-                    if g is None:
-                        g = groups[gk] = UniqueCounts(c, b, {}, 0, [], seg, h)
-                        order[gk] = (c, b, len(order), pos)
-                    if dup:  # counted once per trial: in its first group
-                        g.duplicates += pos == 0
-                        continue
-                    if o == "not_reached":
-                        g.not_reached += 1
-                    else:
-                        g.counts[Outcome(o)] = g.counts.get(Outcome(o), 0) + 1
-                    if run_states[rid] != RunStatus.COMPLETED.value and rid not in g.unfinished_runs:
-                        g.unfinished_runs.append(rid)
-        first = {}
-        for gk, (c, b, n, pos) in order.items():  # a configuration's groups stay together
-            first.setdefault((c, b, gk[2]), n)
-        return [groups[k] for k in sorted(groups, key=lambda k: (k[0], k[1], first[(k[0], k[1], k[2])], order[k][3]))]
-
-    def _filter(self, q: Any, case: str | None, backend: str | None, run_id: int | None) -> Any:
-        """``q`` restricted to the trials of ``case``, ``backend`` and ``run_id`` (those given)."""
-        if run_id is not None:
-            _check_id(run_id, RunNotFound, "run", self.name)
-            q = q.where(TrialRow.run_id == run_id)
-        if case is not None:
-            q = q.where(TrialRow.case == case)
-        if backend is not None:
-            q = q.where(TrialRow.backend == backend)
-        return q
-
-    @staticmethod
-    def _segment_outcomes(s: Session, trials: Any) -> dict[int, list[tuple[str, str]]]:
-        """(name, outcome) of each segment, in order, of the trials ``trials`` selects."""
-        listed = trials.with_only_columns(TrialRow.id).order_by(None).subquery()
-        out: dict[int, list[tuple[str, str]]] = {}
-        for tid, name, outcome in s.execute(
-                sa.select(SegmentRow.trial_id, SegmentRow.name, SegmentRow.outcome)
-                .where(SegmentRow.trial_id.in_(sa.select(listed.c.id)))
-                .order_by(SegmentRow.trial_id, SegmentRow.seq)):
-            out.setdefault(tid, []).append((name, outcome))
-        return out
-
-    def segment_outcomes(self, case: str | None = None, backend: str | None = None,
-                         run_id: int | None = None) -> dict[int, list[tuple[str, str]]]:
-        """Trial id -> [(segment name, outcome), ...] in order, for the trials matching."""
-        q = self._filter(sa.select(TrialRow.id), case, backend, run_id)
-        with self._tx() as s:
-            return self._segment_outcomes(s, q)
-
-    def list_trials(
-        self,
-        case: str | None = None,
-        outcome: Outcome | str | None = None,
-        run_id: int | None = None,
-        backend: str | None = None,
-        limit: int | None = None,
-        metrics: Sequence[str] = (),
-    ) -> list[TrialSummary]:
-        """Trials matching every given filter, oldest first.
-
-        ``limit``: keep only the newest ``limit`` matches (still listed oldest first).
-        ``metrics``: metric names to include in each row's ``metrics`` (absent ones omitted).
-        """
-        q = sa.select(TrialRow)
-        if run_id is not None:
-            _check_id(run_id, RunNotFound, "run", self.name)
-        if case is not None:
-            q = q.where(TrialRow.case == case)
-        if outcome is not None:
-            q = q.where(TrialRow.outcome == Outcome(outcome))
-        if run_id is not None:
-            q = q.where(TrialRow.run_id == run_id)
-        if backend is not None:
-            q = q.where(TrialRow.backend == backend)
-        if limit is not None:
-            q = q.order_by(TrialRow.id.desc()).limit(limit)
-        else:
-            q = q.order_by(TrialRow.id)
-        with self._tx() as s:
-            rows = list(s.scalars(q))
-            if limit is not None:
-                rows.reverse()
-            out = [_trial_summary(r) for r in rows]
-            if metrics and out:
-                by_id = {t.id: t for t in out}
-                # Select the trials again as a subquery rather than binding every id: a long
-                # list would exceed SQLite's limit on bound parameters.
-                listed = q.with_only_columns(TrialRow.id).subquery()
-                mq = sa.select(MetricRow).where(
-                    MetricRow.trial_id.in_(sa.select(listed.c.id)),
-                    MetricRow.name.in_(list(metrics)),
-                )
-                for m in s.scalars(mq):
-                    by_id[m.trial_id].metrics[m.name] = _null_to_nan(m.value)
-            return out
-
-    def get_trial(self, trial_id: int) -> TrialDetail:
-        """Everything about one trial except its trajectory, with its run's provenance."""
-        _check_id(trial_id, TrialNotFound, "trial", self.name)
-        with self._tx() as s:
-            t = s.get(TrialRow, trial_id)
-            if t is None:
-                raise TrialNotFound(f"no trial with id {trial_id} in {self.name}")
-            metrics = {
-                m.name: _null_to_nan(m.value)
-                for m in s.scalars(sa.select(MetricRow).where(MetricRow.trial_id == trial_id)
-                                   .order_by(MetricRow.name))
-            }
-            tr_rows = list(s.scalars(sa.select(TransitionRow).where(TransitionRow.trial_id == trial_id)
-                                     .order_by(TransitionRow.seq)))
-            pr_rows = list(s.scalars(sa.select(PredictionRow).where(PredictionRow.trial_id == trial_id)
-                                     .order_by(PredictionRow.seq)))
-            transitions = [TransitionRecord(t_s=r.t_s, src=r.src, dst=r.dst, guard=r.guard, state=r.state)
-                           for r in tr_rows]
-            predictions = [PredictionRecord(name=r.name, t_s=r.t_s, quantity=r.quantity, unit=r.unit,
-                                            predicted=_null_to_nan(r.predicted), actual=r.actual)
-                           for r in pr_rows]
-            seg_rows = list(s.scalars(sa.select(SegmentRow).where(SegmentRow.trial_id == trial_id)
-                                      .order_by(SegmentRow.seq)))
-            segments = []
-            for r in seg_rows:
-                prefix = f"{r.name}."
-                own = ({k[len(prefix):]: v for k, v in metrics.items() if k.startswith(prefix)}
-                       if len(seg_rows) > 1 else {})
-                segments.append(SegmentRecord(
-                    r.name, r.behavior, _null_to_nan(r.t0_s), _null_to_nan(r.t1_s), r.outcome, r.reason, own,
-                    [tr for tr, row in zip(transitions, tr_rows) if (row.segment or 0) == r.seq],
-                    [p for p, row in zip(predictions, pr_rows) if (row.segment or 0) == r.seq]))
-            channels = s.scalar(
-                sa.select(TrajectoryRow.channels).where(TrajectoryRow.trial_id == trial_id)
-            ) or []
-            n = s.scalar(sa.select(sa.func.count(TrialRow.id)).where(TrialRow.run_id == t.run_id))
-            base = _trial_summary(t)
-            common = {f.name: getattr(base, f.name) for f in dataclasses.fields(TrialSummary)}
-            return TrialDetail(
-                **{**common, "metrics": metrics}, params=t.params, transitions=transitions,
-                predictions=predictions, channels=list(channels), run=_run_summary(t.run, n or 0),
-                segments=segments,
-            )
-
-    def get_trajectory(self, trial_id: int) -> Trajectory:
-        """The trial's recorded channels, decoded (:class:`NoTrajectory` if none was saved)."""
-        _check_id(trial_id, TrialNotFound, "trial", self.name)
-        with self._tx() as s:
-            row = s.get(TrajectoryRow, trial_id)
-            if row is None:
-                if s.get(TrialRow, trial_id) is None:
-                    raise TrialNotFound(f"no trial with id {trial_id} in {self.name}")
-                raise NoTrajectory(f"trial {trial_id} was saved without a trajectory")
-            codec, meta, blob, n = row.codec, row.channels, row.data, row.n_ticks
-        from pedictl import trajectory_codec
-
-        try:
-            return trajectory_codec.decode(meta, blob, n, codec=codec)
-        except trajectory_codec.CodecError as exc:
-            raise DatabaseError(f"trial {trial_id} in {self.name}: {exc}") from exc
-
-    def count_outcomes(
-        self, case: str | None = None, backend: str | None = None, run_id: int | None = None
-    ) -> list[OutcomeCount]:
-        """Trials per (case, backend, outcome) matching the filters, sorted by case, backend."""
-        q = sa.select(TrialRow.case, TrialRow.backend, TrialRow.outcome, sa.func.count())
-        if run_id is not None:
-            _check_id(run_id, RunNotFound, "run", self.name)
-        if case is not None:
-            q = q.where(TrialRow.case == case)
-        if backend is not None:
-            q = q.where(TrialRow.backend == backend)
-        if run_id is not None:
-            q = q.where(TrialRow.run_id == run_id)
-        q = q.group_by(TrialRow.case, TrialRow.backend, TrialRow.outcome).order_by(
-            TrialRow.case, TrialRow.backend
-        )
-        with self._tx() as s:
-            return [OutcomeCount(c, b, Outcome(o), int(n)) for c, b, o, n in s.execute(q)]
+    @contextlib.contextmanager
+    def _read(self) -> Iterator[Any]:
+        """One read transaction; yields ``q(sql, params)`` -> the rows as tuples."""
+        with _translate_errors(self.name), self._engine.connect() as conn, conn.begin():
+            yield lambda sql, params=None: [tuple(r) for r in conn.execute(sa.text(sql), params or {})]
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def _check_id(n: int, missing: type[StoreError], what: str, name: str) -> int:
-    """``n`` if it can be a row id; ids beyond a signed 64-bit integer name nothing (and
-    would overflow the driver), so they raise ``missing`` like any absent id."""
-    if not isinstance(n, int) or not 0 <= n <= MAX_ID:
-        raise missing(f"no {what} with id {n} in {name}")
-    return n
-
-
-def trial_groups(case: str, outcome: str, segments: Sequence[tuple[str, str]]) -> list[tuple[str, str]]:
-    """The (segment, outcome) groups one trial counts in: a single behavior in its own (with the
-    trial's outcome); a task as a whole (``TASK_SEGMENT``) and in each of its behaviors."""
-    if len(segments) > 1:
-        return [(TASK_SEGMENT, outcome), *segments]
-    return [(segments[0][0] if segments else case, outcome)]
 
 
 def _segments_of(record: TrialRecord) -> tuple[list[SegmentRecord], list[int], list[int]]:
@@ -1462,33 +881,10 @@ def _nan_to_null(v: float | None) -> float | None:
     return None if math.isnan(v) else v
 
 
-def _null_to_nan(v: float | None) -> float:
-    return math.nan if v is None else v
 
 
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
 
 
-def _run_summary(r: RunRow, n_saved: int) -> RunSummary:
-    return RunSummary(
-        id=r.id, command=r.command, case=r.case, backend=r.backend, seed=r.seed,
-        n_trials=r.n_trials, config=r.config, config_hash=r.config_hash, versions=r.versions,
-        git_commit=r.git_commit, host=r.host, started_at=r.started_at, ended_at=r.ended_at,
-        status=r.status, n_saved=int(n_saved), pid=r.pid, heartbeat_at=r.heartbeat_at,
-    )
-
-
-def _trial_summary(t: TrialRow) -> TrialSummary:
-    return TrialSummary(
-        id=t.id, run_id=t.run_id, case=t.case, backend=t.backend, idx=t.idx, seed=t.seed,
-        outcome=t.outcome, reason=t.reason, started_at=t.started_at, duration_s=t.duration_s,
-        sim_time_s=t.sim_time_s, n_ticks=t.n_ticks, cell=t.cell, config_hash=t.config_hash,
-    )
-
-
-_READONLY_HINTS = ("readonly database", "read-only", "unable to open database file")
 
 
 @contextlib.contextmanager

@@ -1,6 +1,6 @@
 """What the CLI imports before a command runs: ``--help`` and the read commands must not pay
 for matplotlib, SQLAlchemy, numpy or the controllers (issue 11: 1.8 s for --help). Module
-sets, not wall times, are asserted; timings are in benchmarks/bench_startup.py."""
+sets, not wall times, are asserted; timings are in benchmarks/bench_report.py."""
 
 from __future__ import annotations
 
@@ -31,18 +31,24 @@ def test_help_imports_nothing_heavy() -> None:
     assert loaded == [], loaded
 
 
-def test_read_commands_do_not_import_matplotlib_or_alembic(tmp_path) -> None:
+def test_read_commands_on_a_file_import_no_sqlalchemy_matplotlib_or_alembic(tmp_path) -> None:
     from factories import fill_store
     from pedictl.store import Store
 
     db = tmp_path / "t.db"
     with Store.open(db) as s:
-        fill_store(s, n_ticks=20)
+        ids = fill_store(s, n_ticks=20)
+    tid = next(iter(ids["trial_ids"].values()))[0]
+    commands = [["report"], ["report", "--json"], ["runs"], ["trials", "--limit", "5"], ["show", str(tid)],
+                ["export", str(tid), "-o", str(tmp_path / "t.csv")]]
     mods = _modules_after(
         "from pedictl.cli import cli\n"
-        f"for args in (['report', '--db', {str(db)!r}], ['runs', '--db', {str(db)!r}]):\n"
+        f"for args in {[c + ['--db', str(db)] for c in commands]!r}:\n"
         "    try:\n        cli.main(args, standalone_mode=False)\n    except SystemExit:\n        pass\n")
-    assert not any(m.split(".")[0] in ("matplotlib", "alembic", "pybullet", "piqp") for m in mods)
+    assert (tmp_path / "t.csv").stat().st_size > 0  # the commands did run
+    # The stdlib's sqlite3 reads a file (pedictl.store_read); SQLAlchemy's import alone is ~0.2 s.
+    loaded = sorted(m for m in mods if m.split(".")[0] in ("sqlalchemy", "matplotlib", "alembic", "pybullet", "piqp"))
+    assert loaded == [], loaded
 
 
 def test_constants_spelled_twice_agree() -> None:

@@ -254,12 +254,13 @@ def test_paths_with_rich_markup_brackets(tmp_path: Path, fake_world) -> None:
 
 def test_ctrl_c_outside_the_trial_loop_exits_130(tmp_path: Path, monkeypatch) -> None:
     import pedictl.cli as cli_mod
-    import pedictl.store as store_mod
+    import pedictl.store_read as store_read
 
     def interrupted(*a, **kw):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(store_mod.Store, "open", classmethod(lambda cls, *a, **kw: interrupted()))
+    # A read command opens a file path through the sqlite3 reader.
+    monkeypatch.setattr(store_read.SqliteReader, "open", classmethod(lambda cls, *a, **kw: interrupted()))
     monkeypatch.setattr(sys, "argv", ["pedictl", "report", "--db", str(tmp_path / "x.db")])
     with pytest.raises(SystemExit) as exc:
         cli_mod.main()

@@ -352,8 +352,12 @@ def schema_with_v2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     def patched():
         yield copy
 
+    from pedictl import store_read
+
     store_mod.known_revisions.cache_clear()
+    # Both the writer (migrations) and the read side (known revisions) look the scripts up.
     monkeypatch.setattr(store_mod, "schema_dir", patched)
+    monkeypatch.setattr(store_read, "schema_dir", patched)
     yield
     monkeypatch.undo()
     store_mod.known_revisions.cache_clear()
