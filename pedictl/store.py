@@ -41,14 +41,6 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy import event
 from sqlalchemy.engine import URL, Engine, make_url
-from sqlalchemy.orm import (
-    DeclarativeBase,
-    Mapped,
-    Session,
-    mapped_column,
-    relationship,
-    sessionmaker,
-)
 from sqlalchemy.pool import NullPool, StaticPool
 
 from pedictl.records import Outcome, RunInfo, RunStatus, SegmentRecord, TrialRecord
@@ -160,169 +152,106 @@ _RunStatusType = sa.Enum(
 )
 
 
-class Base(DeclarativeBase):
-    """Declarative base of the trial database models (``Base.metadata`` is the schema)."""
-
-    metadata = sa.MetaData(
-        naming_convention={
-            "ix": "ix_%(table_name)s_%(column_0_N_name)s",
-            "uq": "uq_%(table_name)s_%(column_0_N_name)s",
-            "ck": "ck_%(table_name)s_%(constraint_name)s",
-            "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
-            "pk": "pk_%(table_name)s",
-        }
-    )
-
-
-class RunRow(Base):
-    """One campaign of trials started by one command."""
-
-    __tablename__ = "runs"
-
-    id: Mapped[int] = mapped_column(primary_key=True)
-    command: Mapped[str] = mapped_column(sa.Text)
-    case: Mapped[str] = mapped_column(sa.String(200))
-    backend: Mapped[str] = mapped_column(sa.String(50))
-    seed: Mapped[int] = mapped_column(sa.BigInteger)
-    n_trials: Mapped[int] = mapped_column(sa.Integer)
-    config: Mapped[dict[str, Any]] = mapped_column(sa.JSON)
-    config_hash: Mapped[str] = mapped_column(sa.String(64))
-    versions: Mapped[dict[str, str]] = mapped_column(sa.JSON)
-    git_commit: Mapped[str | None] = mapped_column(sa.String(64))
-    host: Mapped[str] = mapped_column(sa.String(255))
-    started_at: Mapped[float] = mapped_column(sa.Float)  # unix time [s]
-    ended_at: Mapped[float | None] = mapped_column(sa.Float)  # unix time [s]; NULL while running
-    status: Mapped[RunStatus] = mapped_column(_RunStatusType)
-    # Liveness of the writer (revision 0002): its pid on ``host`` and the last time [unix s]
-    # it showed it was alive; a ``running`` run whose writer is gone is shown as abandoned.
-    pid: Mapped[int | None] = mapped_column(sa.Integer)
-    heartbeat_at: Mapped[float | None] = mapped_column(sa.Float)
-
-    trials: Mapped[list[TrialRow]] = relationship(
-        back_populates="run", cascade="all, delete-orphan", passive_deletes=True
-    )
+#: The schema (``metadata`` is what Alembic compares migrations against). SQLAlchemy Core
+#: tables, not ORM classes: the writes are a few INSERT and UPDATE statements, and the ORM's
+#: import and mapping would cost every ``pedictl run`` ~0.1 s for nothing.
+metadata = sa.MetaData(
+    naming_convention={
+        "ix": "ix_%(table_name)s_%(column_0_N_name)s",
+        "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+        "ck": "ck_%(table_name)s_%(constraint_name)s",
+        "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+        "pk": "pk_%(table_name)s",
+    }
+)
 
 
-class TrialRow(Base):
-    """One trial: scalar columns only (metrics, transitions, ... live in child tables)."""
-
-    __tablename__ = "trials"
-    __table_args__ = (
-        sa.Index("ix_trials_case_backend_outcome", "case", "backend", "outcome"),
-        sa.Index("ix_trials_case_config_hash_seed_idx", "case", "config_hash", "seed", "idx"),
-        sa.UniqueConstraint("run_id", "idx"),  # a trial's index is its position in its run
-    )
-
-    id: Mapped[int] = mapped_column(primary_key=True)
-    run_id: Mapped[int] = mapped_column(sa.ForeignKey("runs.id", ondelete="CASCADE"))
-    case: Mapped[str] = mapped_column(sa.String(200))
-    backend: Mapped[str] = mapped_column(sa.String(50))
-    idx: Mapped[int] = mapped_column(sa.Integer)  # 0-based position in its run
-    seed: Mapped[int] = mapped_column(sa.BigInteger)
-    outcome: Mapped[Outcome] = mapped_column(_OutcomeType)
-    reason: Mapped[str] = mapped_column(sa.Text)
-    started_at: Mapped[float] = mapped_column(sa.Float)  # unix time [s]
-    duration_s: Mapped[float] = mapped_column(sa.Float)  # wall time [s]
-    sim_time_s: Mapped[float] = mapped_column(sa.Float)  # simulated / robot time [s]
-    # Deferred: listing trials never parses (or trips over) every trial's params.
-    params: Mapped[dict[str, Any]] = mapped_column(sa.JSON, deferred=True)
-    n_ticks: Mapped[int] = mapped_column(sa.Integer)  # samples per channel; 0 if no trajectory
-    # Revision 0002. cell: the campaign cell (case x overrides x backend), 0 for one case.
-    # config_hash: sha256 of what determines the trial but its seed and index; a trial's
-    # identity is (case, config_hash, seed, idx).
-    cell: Mapped[int] = mapped_column(sa.Integer, server_default=sa.text("0"))
-    config_hash: Mapped[str | None] = mapped_column(sa.String(64))
-
-    run: Mapped[RunRow] = relationship(back_populates="trials")
+def _col(name: str, type_: Any, nullable: bool = False, **kw: Any) -> sa.Column:
+    return sa.Column(name, type_, nullable=nullable, **kw)
 
 
-class MetricRow(Base):
-    """One scalar metric of one trial (NaN is stored as NULL: SQLite has no NaN)."""
-
-    __tablename__ = "metrics"
-    __table_args__ = (sa.Index("ix_metrics_name", "name"),)
-
-    trial_id: Mapped[int] = mapped_column(
-        sa.ForeignKey("trials.id", ondelete="CASCADE"), primary_key=True
-    )
-    name: Mapped[str] = mapped_column(sa.String(200), primary_key=True)
-    value: Mapped[float | None] = mapped_column(sa.Float)
+def _trial_fk() -> sa.Column:
+    return sa.Column("trial_id", sa.Integer, sa.ForeignKey("trials.id", ondelete="CASCADE"), primary_key=True)
 
 
-class TransitionRow(Base):
-    """One hybrid-mode switch ``src -> dst`` fired by ``guard`` at ``t_s`` [s]."""
+#: One campaign of trials started by one command. Times in unix seconds; ``ended_at`` NULL
+#: while running. Liveness of the writer (revision 0002): its ``pid`` on ``host`` and the last
+#: time it showed it was alive (``heartbeat_at``); a running run whose writer is gone is shown
+#: as abandoned.
+runs = sa.Table(
+    "runs", metadata,
+    sa.Column("id", sa.Integer, primary_key=True),
+    _col("command", sa.Text), _col("case", sa.String(200)), _col("backend", sa.String(50)),
+    _col("seed", sa.BigInteger), _col("n_trials", sa.Integer), _col("config", sa.JSON),
+    _col("config_hash", sa.String(64)), _col("versions", sa.JSON), _col("git_commit", sa.String(64), True),
+    _col("host", sa.String(255)), _col("started_at", sa.Float), _col("ended_at", sa.Float, True),
+    _col("status", _RunStatusType), _col("pid", sa.Integer, True), _col("heartbeat_at", sa.Float, True),
+)
 
-    __tablename__ = "transitions"
+#: One trial: scalar columns only (metrics, transitions, ... live in child tables). ``idx``: its
+#: 0-based position in its run; times [s] (started_at unix, duration wall, sim_time simulated);
+#: ``n_ticks``: samples per channel, 0 without a trajectory. Revision 0002: ``cell``, the
+#: campaign cell (case x overrides x backend), and ``config_hash``, sha256 of what determines
+#: the trial but its seed and index; a trial's identity is (case, config_hash, seed, idx).
+trials = sa.Table(
+    "trials", metadata,
+    sa.Column("id", sa.Integer, primary_key=True),
+    sa.Column("run_id", sa.Integer, sa.ForeignKey("runs.id", ondelete="CASCADE"), nullable=False),
+    _col("case", sa.String(200)), _col("backend", sa.String(50)), _col("idx", sa.Integer),
+    _col("seed", sa.BigInteger), _col("outcome", _OutcomeType), _col("reason", sa.Text),
+    _col("started_at", sa.Float), _col("duration_s", sa.Float), _col("sim_time_s", sa.Float),
+    _col("params", sa.JSON), _col("n_ticks", sa.Integer),
+    _col("cell", sa.Integer, server_default=sa.text("0")), _col("config_hash", sa.String(64), True),
+    sa.Index("ix_trials_case_backend_outcome", "case", "backend", "outcome"),
+    sa.Index("ix_trials_case_config_hash_seed_idx", "case", "config_hash", "seed", "idx"),
+    sa.UniqueConstraint("run_id", "idx"),  # a trial's index is its position in its run
+)
 
-    trial_id: Mapped[int] = mapped_column(
-        sa.ForeignKey("trials.id", ondelete="CASCADE"), primary_key=True
-    )
-    seq: Mapped[int] = mapped_column(sa.Integer, primary_key=True)  # order within the trial
-    t_s: Mapped[float] = mapped_column(sa.Float)
-    src: Mapped[str] = mapped_column(sa.String(100))
-    dst: Mapped[str] = mapped_column(sa.String(100))
-    guard: Mapped[str] = mapped_column(sa.String(100))
-    state: Mapped[dict[str, float]] = mapped_column(sa.JSON)
-    segment: Mapped[int | None] = mapped_column(sa.Integer)  # segments.seq (revision 0003)
+#: One scalar metric of one trial (NaN is stored as NULL: SQLite has no NaN).
+metrics = sa.Table(
+    "metrics", metadata,
+    _trial_fk(), sa.Column("name", sa.String(200), primary_key=True), _col("value", sa.Float, True),
+    sa.Index("ix_metrics_name", "name"),
+)
 
+#: One hybrid-mode switch ``src -> dst`` fired by ``guard`` at ``t_s`` [s]; ``seq``: its order
+#: in the trial; ``segment``: segments.seq (revision 0003).
+transitions = sa.Table(
+    "transitions", metadata,
+    _trial_fk(), sa.Column("seq", sa.Integer, primary_key=True), _col("t_s", sa.Float),
+    _col("src", sa.String(100)), _col("dst", sa.String(100)), _col("guard", sa.String(100)),
+    _col("state", sa.JSON), _col("segment", sa.Integer, True),
+)
 
-class PredictionRow(Base):
-    """A reset-map prediction and what the physics then did (``actual`` NULL if it never
-    happened). Values in SI units given by ``unit``."""
-
-    __tablename__ = "predictions"
-
-    trial_id: Mapped[int] = mapped_column(
-        sa.ForeignKey("trials.id", ondelete="CASCADE"), primary_key=True
-    )
-    seq: Mapped[int] = mapped_column(sa.Integer, primary_key=True)  # order within the trial
-    name: Mapped[str] = mapped_column(sa.String(200))
-    t_s: Mapped[float] = mapped_column(sa.Float)
-    quantity: Mapped[str] = mapped_column(sa.String(200))
-    unit: Mapped[str] = mapped_column(sa.String(50))
-    predicted: Mapped[float | None] = mapped_column(sa.Float)  # NULL only for a NaN prediction
-    actual: Mapped[float | None] = mapped_column(sa.Float)
-    segment: Mapped[int | None] = mapped_column(sa.Integer)  # segments.seq (revision 0003)
-
+#: A reset-map prediction and what the physics then did (``actual`` NULL if it never happened;
+#: ``predicted`` NULL only for a NaN prediction). Values in SI units given by ``unit``.
+predictions = sa.Table(
+    "predictions", metadata,
+    _trial_fk(), sa.Column("seq", sa.Integer, primary_key=True), _col("name", sa.String(200)),
+    _col("t_s", sa.Float), _col("quantity", sa.String(200)), _col("unit", sa.String(50)),
+    _col("predicted", sa.Float, True), _col("actual", sa.Float, True), _col("segment", sa.Integer, True),
+)
 
 SEGMENT_OUTCOMES = ("success", "failure", "truncated", "error", "not_reached")
 
+#: One behavior's span of a trial (revision 0003): a task chains behaviors in one world and
+#: judges each on its own segment; ``not_reached``: not run, an earlier one failed. ``t0_s`` /
+#: ``t1_s`` [s] are NULL for a segment not reached.
+segments = sa.Table(
+    "segments", metadata,
+    _trial_fk(), sa.Column("seq", sa.Integer, primary_key=True), _col("name", sa.String(100)),
+    _col("behavior", sa.String(100)), _col("t0_s", sa.Float, True), _col("t1_s", sa.Float, True),
+    _col("outcome", sa.String(16)), _col("reason", sa.Text),
+    sa.CheckConstraint("outcome IN ('success', 'failure', 'truncated', 'error', 'not_reached')",
+                       name="segment_outcome"),
+)
 
-class SegmentRow(Base):
-    """One behavior's span of a trial (revision 0003): a task chains behaviors in one world
-    and judges each on its own segment; ``not_reached``: not run, an earlier one failed.
-    ``t0_s`` / ``t1_s`` [s] are NULL for a segment not reached."""
-
-    __tablename__ = "segments"
-    __table_args__ = (
-        sa.CheckConstraint("outcome IN ('success', 'failure', 'truncated', 'error', 'not_reached')",
-                           name="segment_outcome"),
-    )
-
-    trial_id: Mapped[int] = mapped_column(
-        sa.ForeignKey("trials.id", ondelete="CASCADE"), primary_key=True
-    )
-    seq: Mapped[int] = mapped_column(sa.Integer, primary_key=True)  # order within the trial
-    name: Mapped[str] = mapped_column(sa.String(100))
-    behavior: Mapped[str] = mapped_column(sa.String(100))
-    t0_s: Mapped[float | None] = mapped_column(sa.Float)
-    t1_s: Mapped[float | None] = mapped_column(sa.Float)
-    outcome: Mapped[str] = mapped_column(sa.String(16))
-    reason: Mapped[str] = mapped_column(sa.Text)
-
-
-class TrajectoryRow(Base):
-    """A trial's recorded channels as one blob; ``channels`` = [{name, unit, dtype}, ...]."""
-
-    __tablename__ = "trajectories"
-
-    trial_id: Mapped[int] = mapped_column(
-        sa.ForeignKey("trials.id", ondelete="CASCADE"), primary_key=True
-    )
-    codec: Mapped[str] = mapped_column(sa.String(32))
-    n_ticks: Mapped[int] = mapped_column(sa.Integer)
-    channels: Mapped[list[dict[str, str]]] = mapped_column(sa.JSON)
-    data: Mapped[bytes] = mapped_column(sa.LargeBinary)
+#: A trial's recorded channels as one blob; ``channels`` = [{name, unit, dtype}, ...].
+trajectories = sa.Table(
+    "trajectories", metadata,
+    _trial_fk(), _col("codec", sa.String(32)), _col("n_ticks", sa.Integer), _col("channels", sa.JSON),
+    _col("data", sa.LargeBinary),
+)
 
 
 # --------------------------------------------------------------------------- schema files
@@ -361,7 +290,7 @@ def schema_sql() -> str:
         "-- A migrated database also holds Alembic's alembic_version table (one row: the revision\n"
         "-- id, prefixed pedictl_). Times are unix seconds [s]; enums are stored by value.\n"
     ]
-    for table in Base.metadata.sorted_tables:
+    for table in metadata.sorted_tables:
         out.append(ddl(CreateTable(table)))
         for index in sorted(table.indexes, key=lambda i: i.name or ""):
             out.append(ddl(CreateIndex(index)))
@@ -514,7 +443,7 @@ def _identify(conn: sa.Connection, known: frozenset[str]) -> _Identity:
 def _create_at_head(conn: sa.Connection) -> None:
     """Create the schema of the models on an empty database and stamp it at the head revision,
     as ``alembic upgrade head`` would leave it (Alembic's own version table, same DDL)."""
-    Base.metadata.create_all(conn)
+    metadata.create_all(conn)
     if "alembic_version" not in sa.inspect(conn).get_table_names():
         version = sa.Table("alembic_version", sa.MetaData(), sa.Column("version_num", sa.String(32), nullable=False),
                            sa.PrimaryKeyConstraint("version_num", name="alembic_version_pkc"))
@@ -549,15 +478,12 @@ class Store(ReadQueries):
     """The trial database. Open with :meth:`Store.open`; use as a context manager or close().
 
     Writes (the runner, the single writer): :meth:`begin_run`, :meth:`save_trial` (one
-    transaction per trial), :meth:`end_run`. Reads return plain dataclasses, never ORM objects.
+    transaction per trial), :meth:`end_run`, each a few SQLAlchemy Core statements. Reads return plain dataclasses.
     """
 
     def __init__(self, engine: Engine, name: str, *, readonly: bool, revision: str) -> None:
         self._engine = engine
-        self._session = sessionmaker(engine, expire_on_commit=False)
-        self._write_session = sessionmaker(
-            engine.execution_options(pedictl_write=True), expire_on_commit=False
-        )
+        self._write_engine = engine.execution_options(pedictl_write=True)  # BEGIN IMMEDIATE on SQLite
         self.name = name  # path as given, or URL without password (for messages)
         self.readonly = readonly
         self.revision = revision
@@ -673,13 +599,12 @@ class Store(ReadQueries):
         return self._engine
 
     @contextlib.contextmanager
-    def _tx(self, write: bool = False) -> Iterator[Session]:
-        """A session in one transaction: commit on success, roll back on any exception."""
+    def _tx(self, write: bool = False) -> Iterator[sa.Connection]:
+        """A connection in one transaction: commit on success, roll back on any exception."""
         if write and self.readonly:
             raise DatabaseUnwritable(f"database {self.name} was opened read-only")
-        maker = self._write_session if write else self._session
-        with _translate_errors(self.name), maker() as s, s.begin():
-            yield s
+        with _translate_errors(self.name), (self._write_engine if write else self._engine).begin() as c:
+            yield c
 
     # ---- writes
 
@@ -690,39 +615,29 @@ class Store(ReadQueries):
         first heartbeat so that a run its writer never ends can be told ``abandoned``."""
         if not 0 <= int(info.seed) <= MAX_ID:
             raise TrialNotSaved(f"run seed {info.seed} is outside 0..{MAX_ID}")
-        row = RunRow(
-            command=info.command, case=info.case, backend=info.backend, seed=info.seed,
-            n_trials=info.n_trials, config=info.config, config_hash=info.config_hash,
-            versions=info.versions, git_commit=info.git_commit, host=info.host,
-            started_at=info.started_at, ended_at=None, status=RunStatus.RUNNING,
-            pid=os.getpid() if pid is None else pid, heartbeat_at=time.time(),
-        )
-        with self._tx(write=True) as s:
-            s.add(row)
-            s.flush()
-            return row.id
+        with self._tx(write=True) as c:
+            return _insert_run(c, info, None, RunStatus.RUNNING, os.getpid() if pid is None else pid, time.time())
 
     def reopen_run(self, run_id: int, host: str | None = None, pid: int | None = None) -> None:
         """Mark an unfinished run ``running`` again, written by this process (``--resume``)."""
-        with self._tx(write=True) as s:
-            run = self._run_row(s, run_id)
-            run.status = RunStatus.RUNNING
-            run.ended_at = None
-            run.host = socket.gethostname() if host is None else host
-            run.pid = os.getpid() if pid is None else pid
-            run.heartbeat_at = time.time()
+        with self._tx(write=True) as c:
+            self._run_hash(c, run_id)
+            c.execute(runs.update().where(runs.c.id == run_id).values(
+                status=RunStatus.RUNNING, ended_at=None, host=socket.gethostname() if host is None else host,
+                pid=os.getpid() if pid is None else pid, heartbeat_at=time.time()))
 
     def heartbeat(self, run_id: int, at: float | None = None) -> None:
         """Record that the run's writer is alive at ``at`` [unix s] (default now)."""
-        with self._tx(write=True) as s:
-            s.execute(sa.update(RunRow).where(RunRow.id == run_id)
-                      .values(heartbeat_at=time.time() if at is None else at))
+        with self._tx(write=True) as c:
+            c.execute(runs.update().where(runs.c.id == run_id).values(heartbeat_at=time.time() if at is None else at))
 
-    def _run_row(self, s: Session, run_id: int) -> RunRow:
-        run = s.get(RunRow, _check_id(run_id, RunNotFound, "run", self.name))
-        if run is None:
+    def _run_hash(self, c: sa.Connection, run_id: int) -> str:
+        """The configuration hash of run ``run_id`` (:class:`RunNotFound` if there is none)."""
+        h = c.execute(sa.select(runs.c.config_hash).where(
+            runs.c.id == _check_id(run_id, RunNotFound, "run", self.name))).first()
+        if h is None:
             raise RunNotFound(f"no run with id {run_id} in {self.name}")
-        return run
+        return h[0]
 
     def save_trial(self, run_id: int, record: TrialRecord, *, cell: int = 0,
                    config_hash: str | None = None) -> int:
@@ -735,34 +650,12 @@ class Store(ReadQueries):
         Returns the new trial id. Raises :class:`RunNotFound` for a bad ``run_id`` and
         :class:`TrialNotSaved` if the record cannot be stored (bad data, duplicate index).
         """
-        # Encode first: CPU work outside the write transaction keeps the lock short.
-        from pedictl import trajectory_codec  # numpy: imported by writers only
-
-        encoded = None
-        if record.trajectory is not None:
-            try:
-                encoded = trajectory_codec.encode(record.trajectory)
-            except trajectory_codec.CodecError as exc:
-                raise TrialNotSaved(f"trial {record.case}#{record.index} not saved: {exc}") from exc
+        encoded = _encode(record)  # CPU work outside the write transaction keeps the lock short
         try:
-            with self._tx(write=True) as s:
-                run = self._run_row(s, run_id)
-                if not 0 <= int(record.seed) <= MAX_ID:
-                    raise ValueError(f"seed {record.seed} is outside 0..{MAX_ID}")
-                trial = TrialRow(
-                    run_id=run_id, case=record.case, backend=record.backend, idx=record.index,
-                    seed=record.seed, outcome=Outcome(record.outcome), reason=record.reason,
-                    started_at=record.started_at, duration_s=record.duration_s,
-                    sim_time_s=record.sim_time_s, params=record.params,
-                    n_ticks=len(record.trajectory) if record.trajectory is not None else 0,
-                    cell=cell, config_hash=config_hash or run.config_hash,
-                )
-                run.heartbeat_at = time.time()
-                s.add(trial)
-                s.flush()  # assigns trial.id for the child rows
-                tid = trial.id
-                s.add_all(_child_rows(tid, record, encoded))
-                s.flush()
+            with self._tx(write=True) as c:
+                run_hash = self._run_hash(c, run_id)
+                tid = _insert_trial(c, run_id, record, encoded, cell, config_hash or run_hash)
+                c.execute(runs.update().where(runs.c.id == run_id).values(heartbeat_at=time.time()))
                 return tid
         except (RunNotFound, DatabaseUnwritable):
             raise
@@ -776,36 +669,12 @@ class Store(ReadQueries):
         """Save a whole run -- its row, every trial with its children -- in ONE transaction
         (used by ``pedictl import``: a bad trial leaves nothing behind). Returns (run id,
         trial ids). Raises :class:`TrialNotSaved` if anything cannot be stored."""
-        from pedictl import trajectory_codec  # numpy: imported by writers only
-
-        encoded = []
-        for rec in records:  # encode first, outside the write transaction
-            try:
-                encoded.append(None if rec.trajectory is None else trajectory_codec.encode(rec.trajectory))
-            except trajectory_codec.CodecError as exc:
-                raise TrialNotSaved(f"trial {rec.case}#{rec.index} not saved: {exc}") from exc
+        encoded = [_encode(rec) for rec in records]  # outside the write transaction
         try:
-            with self._tx(write=True) as s:
-                run = RunRow(command=info.command, case=info.case, backend=info.backend, seed=info.seed,
-                             n_trials=info.n_trials, config=info.config, config_hash=info.config_hash,
-                             versions=info.versions, git_commit=info.git_commit, host=info.host,
-                             started_at=info.started_at, ended_at=ended_at, status=RunStatus(status))
-                s.add(run)
-                s.flush()
-                ids = []
-                for rec, enc in zip(records, encoded):
-                    n = len(rec.trajectory) if rec.trajectory is not None else 0
-                    trial = TrialRow(run_id=run.id, case=rec.case, backend=rec.backend, idx=rec.index,
-                                     seed=rec.seed, outcome=Outcome(rec.outcome), reason=rec.reason,
-                                     started_at=rec.started_at, duration_s=rec.duration_s,
-                                     sim_time_s=rec.sim_time_s, params=rec.params, n_ticks=n)
-                    s.add(trial)
-                    s.flush()
-                    tid = trial.id
-                    s.add_all(_child_rows(tid, rec, enc))
-                    ids.append(tid)
-                s.flush()
-                return run.id, ids
+            with self._tx(write=True) as c:
+                rid = _insert_run(c, info, ended_at, RunStatus(status), None, None)
+                ids = [_insert_trial(c, rid, rec, enc, 0, info.config_hash) for rec, enc in zip(records, encoded)]
+                return rid, ids
         except DatabaseUnwritable:
             raise
         except (DatabaseError, TypeError, ValueError) as exc:
@@ -813,11 +682,10 @@ class Store(ReadQueries):
 
     def end_run(self, run_id: int, status: RunStatus, ended_at: float) -> None:
         """Mark a run finished with ``status`` at ``ended_at`` [unix s]."""
-        with self._tx(write=True) as s:
-            run = self._run_row(s, run_id)
-            run.status = RunStatus(status)
-            run.ended_at = ended_at
-            run.heartbeat_at = ended_at
+        with self._tx(write=True) as c:
+            self._run_hash(c, run_id)
+            c.execute(runs.update().where(runs.c.id == run_id).values(
+                status=RunStatus(status), ended_at=ended_at, heartbeat_at=ended_at))
 
     # ---- reads (the queries: pedictl.store_read.ReadQueries)
 
@@ -852,25 +720,63 @@ def _segments_of(record: TrialRecord) -> tuple[list[SegmentRecord], list[int], l
             owners(record.predictions, [len(sg.predictions) for sg in segs]))
 
 
-def _child_rows(tid: int, record: TrialRecord, encoded: tuple[str, Any, bytes] | None) -> list[Base]:
-    """Everything of one trial but its row: metrics, segments, transitions, predictions, the
-    trajectory blob (``encoded`` by :mod:`pedictl.trajectory_codec`, or None)."""
+def _encode(record: TrialRecord) -> tuple[str, Any, bytes] | None:
+    """The record's trajectory encoded for its blob (None without one); TrialNotSaved if it
+    cannot be."""
+    if record.trajectory is None:
+        return None
+    from pedictl import trajectory_codec  # numpy: imported by writers only
+
+    try:
+        return trajectory_codec.encode(record.trajectory)
+    except trajectory_codec.CodecError as exc:
+        raise TrialNotSaved(f"trial {record.case}#{record.index} not saved: {exc}") from exc
+
+
+def _insert_run(c: sa.Connection, info: RunInfo, ended_at: float | None, status: RunStatus,
+                pid: int | None, heartbeat_at: float | None) -> int:
+    return c.execute(runs.insert().values(
+        command=info.command, case=info.case, backend=info.backend, seed=info.seed,
+        n_trials=info.n_trials, config=info.config, config_hash=info.config_hash,
+        versions=info.versions, git_commit=info.git_commit, host=info.host,
+        started_at=info.started_at, ended_at=ended_at, status=status, pid=pid, heartbeat_at=heartbeat_at,
+    )).inserted_primary_key[0]
+
+
+def _insert_trial(c: sa.Connection, run_id: int, record: TrialRecord, encoded: tuple[str, Any, bytes] | None,
+                  cell: int, config_hash: str | None) -> int:
+    """Insert one trial's row and everything of it (metrics, segments, transitions,
+    predictions, the trajectory blob ``encoded`` by :mod:`pedictl.trajectory_codec`, or None);
+    returns its id."""
+    if not 0 <= int(record.seed) <= MAX_ID:
+        raise ValueError(f"seed {record.seed} is outside 0..{MAX_ID}")
+    tid = c.execute(trials.insert().values(
+        run_id=run_id, case=record.case, backend=record.backend, idx=record.index,
+        seed=record.seed, outcome=Outcome(record.outcome), reason=record.reason,
+        started_at=record.started_at, duration_s=record.duration_s, sim_time_s=record.sim_time_s,
+        params=record.params, n_ticks=len(record.trajectory) if record.trajectory is not None else 0,
+        cell=cell, config_hash=config_hash,
+    )).inserted_primary_key[0]
     segs, tr_seg, pr_seg = _segments_of(record)
-    rows: list[Base] = [MetricRow(trial_id=tid, name=k, value=_nan_to_null(v))
-                        for k, v in record.metrics.items()]
-    rows += [SegmentRow(trial_id=tid, seq=k, name=sg.name, behavior=sg.behavior,
-                        t0_s=_nan_to_null(sg.t0_s), t1_s=_nan_to_null(sg.t1_s),
-                        outcome=str(sg.outcome), reason=sg.reason) for k, sg in enumerate(segs)]
-    rows += [TransitionRow(trial_id=tid, seq=i, t_s=tr.t_s, src=tr.src, dst=tr.dst, guard=tr.guard,
-                           state=tr.state, segment=tr_seg[i]) for i, tr in enumerate(record.transitions)]
-    rows += [PredictionRow(trial_id=tid, seq=i, name=p.name, t_s=p.t_s, quantity=p.quantity,
-                           unit=p.unit, predicted=_nan_to_null(p.predicted), actual=p.actual,
-                           segment=pr_seg[i]) for i, p in enumerate(record.predictions)]
+    children = [
+        (metrics, [{"trial_id": tid, "name": k, "value": _nan_to_null(v)} for k, v in record.metrics.items()]),
+        (segments, [{"trial_id": tid, "seq": k, "name": sg.name, "behavior": sg.behavior,
+                     "t0_s": _nan_to_null(sg.t0_s), "t1_s": _nan_to_null(sg.t1_s),
+                     "outcome": str(sg.outcome), "reason": sg.reason} for k, sg in enumerate(segs)]),
+        (transitions, [{"trial_id": tid, "seq": i, "t_s": tr.t_s, "src": tr.src, "dst": tr.dst, "guard": tr.guard,
+                        "state": tr.state, "segment": tr_seg[i]} for i, tr in enumerate(record.transitions)]),
+        (predictions, [{"trial_id": tid, "seq": i, "name": p.name, "t_s": p.t_s, "quantity": p.quantity,
+                        "unit": p.unit, "predicted": _nan_to_null(p.predicted), "actual": p.actual,
+                        "segment": pr_seg[i]} for i, p in enumerate(record.predictions)]),
+    ]
     if encoded is not None:
         codec, meta, blob = encoded
-        rows.append(TrajectoryRow(trial_id=tid, codec=codec, n_ticks=len(record.trajectory),
-                                  channels=list(meta), data=blob))
-    return rows
+        children.append((trajectories, [{"trial_id": tid, "codec": codec, "n_ticks": len(record.trajectory),
+                                         "channels": list(meta), "data": blob}]))
+    for table, rows in children:
+        if rows:
+            c.execute(table.insert(), rows)  # one executemany per table
+    return tid
 
 
 def _nan_to_null(v: float | None) -> float | None:

@@ -30,7 +30,6 @@ from pedictl.store import (
     RunNotFound,
     SchemaTooNew,
     Store,
-    TrajectoryRow,
     TrialNotFound,
     TrialNotSaved,
 )
@@ -176,17 +175,19 @@ def test_save_trial_is_all_or_nothing_on_a_late_failure(store: Store, db_path: P
     before = table_counts(db_path)
     reached: list[int] = []
 
-    def fail_on_trajectory(mapper, connection, target) -> None:
+    def fail_on_trajectory(conn, cursor, statement, parameters, context, executemany) -> None:
+        if not statement.startswith("INSERT INTO trajectories"):
+            return
         # By now the trial, metrics, transitions and predictions rows have been INSERTed.
-        reached.append(connection.execute(sa.text("SELECT count(*) FROM predictions")).scalar())
+        reached.append(cursor.connection.execute("SELECT count(*) FROM predictions").fetchone()[0])
         raise RuntimeError("disk on fire")
 
-    event.listen(TrajectoryRow, "before_insert", fail_on_trajectory)
+    event.listen(store.engine, "before_cursor_execute", fail_on_trajectory)
     try:
         with pytest.raises(RuntimeError, match="disk on fire"):
             store.save_trial(rid, make_trial_record(index=1))
     finally:
-        event.remove(TrajectoryRow, "before_insert", fail_on_trajectory)
+        event.remove(store.engine, "before_cursor_execute", fail_on_trajectory)
     assert reached == [before["predictions"] + 2]  # the failure really came mid-transaction
 
     assert table_counts(db_path) == before
@@ -320,7 +321,7 @@ def test_models_match_the_migrations(tmp_path: Path) -> None:
     _migrated_by_alembic(tmp_path / "migrated.db")
     eng = sa.create_engine(f"sqlite:///{tmp_path / 'migrated.db'}")
     with eng.connect() as conn:
-        diff = compare_metadata(MigrationContext.configure(conn), store_mod.Base.metadata)
+        diff = compare_metadata(MigrationContext.configure(conn), store_mod.metadata)
     eng.dispose()
     assert diff == []
 
@@ -534,6 +535,25 @@ def test_codec_round_trip_is_bit_exact() -> None:
         assert b.data.dtype == a.data.dtype.newbyteorder("=")  # native order on the way back
         assert b.data.flags.writeable
         assert a.data.astype(b.data.dtype).tobytes() == b.data.tobytes(), a.name
+
+
+def test_codec_v1_blobs_still_decode_and_v2_is_smaller() -> None:
+    import zlib
+
+    n = 2000
+    t = np.arange(n) * 1e-3
+    traj = Trajectory([Channel("t", "s", t), Channel("z", "m", 0.2 + 0.05 * np.sin(8 * t)),
+                       Channel("mode", "", (t > 0.5).astype(np.int8)), Channel("f", "N", np.float32(9.81) * t.astype(np.float32))])
+    # A blob as the v1 codec wrote it (the arrays as they are, zlib level 6).
+    v1 = zlib.compress(b"".join(c.data.astype(c.data.dtype.newbyteorder("<")).tobytes() for c in traj.channels), 6)
+    meta = [{"name": c.name, "unit": c.unit, "dtype": c.data.dtype.name} for c in traj.channels]
+    assert_same_trajectory(codec.decode(meta, v1, n, codec="zlib-le-v1"), traj)
+    name, meta2, v2 = codec.encode(traj)
+    assert name == "zlib-shuffle-le-v2" and meta2 == meta
+    assert_same_trajectory(codec.decode(meta2, v2, n, codec=name), traj)
+    assert len(v2) < len(v1)  # the byte shuffle is what smooth signals compress on
+    with pytest.raises(codec.CodecError, match="unknown trajectory codec"):
+        codec.decode(meta, v1, n, codec="lz4-v9")
 
 
 def test_codec_big_trajectory() -> None:
