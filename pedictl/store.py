@@ -85,6 +85,7 @@ from pedictl.store_read import (  # noqa: F401  (re-exports)
     _READONLY_HINTS,
     _readonly_creator,
     _writable_sqlite_file,
+    check_ours,
     check_readable,
     identify,
     known_revisions,
@@ -535,13 +536,7 @@ class Store(ReadQueries):
                                   readonly_file=ro_file)
             return cls(engine, shown, readonly=True, revision=head)
 
-        if identity.kind == "foreign":
-            raise NotAPedictlDatabase(f"{shown} is not a pedictl database ({identity.detail})")
-        if identity.kind == "pedictl" and identity.revision not in known:
-            raise SchemaTooNew(
-                f"{shown} has schema revision {identity.revision!r}, unknown to this pedictl "
-                f"(newest known {head!r}); upgrade pedictl to read it"
-            )
+        check_ours(identity, shown, known)
         engine = _make_engine(url, wal=True, query_only=False, shown=shown)
         try:
             if identity.revision != head:
@@ -586,12 +581,6 @@ class Store(ReadQueries):
     def close(self) -> None:
         """Close every pooled connection."""
         self._engine.dispose()
-
-    def __enter__(self) -> Store:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     @property
     def engine(self) -> Engine:

@@ -463,17 +463,23 @@ def identify(tables: set[str], versions: Callable[[], list[str]], known: frozens
     return _Identity("foreign", detail=f"alembic revision {rev!r} is not a pedictl revision")
 
 
-def check_readable(identity: _Identity, shown: str, known: frozenset[str]) -> None:
-    """Raise what a read-only open of a database so identified must raise (nothing is written
-    either way): not ours, an empty one, a newer or an older schema revision."""
-    head = known_revisions()[0]
+def check_ours(identity: _Identity, shown: str, known: frozenset[str]) -> None:
+    """Raise for a database so identified that no open may touch: not pedictl's, or written
+    by a newer pedictl (checked before anything is written)."""
     if identity.kind == "foreign":
         raise NotAPedictlDatabase(f"{shown} is not a pedictl database ({identity.detail})")
     if identity.kind == "pedictl" and identity.revision not in known:
         raise SchemaTooNew(
             f"{shown} has schema revision {identity.revision!r}, unknown to this pedictl "
-            f"(newest known {head!r}); upgrade pedictl to read it"
+            f"(newest known {known_revisions()[0]!r}); upgrade pedictl to read it"
         )
+
+
+def check_readable(identity: _Identity, shown: str, known: frozenset[str]) -> None:
+    """Raise what a read-only open of a database so identified must raise (nothing is written
+    either way): not ours, an empty one, a newer or an older schema revision."""
+    head = known_revisions()[0]
+    check_ours(identity, shown, known)
     if identity.kind == "empty":
         raise NotAPedictlDatabase(f"{shown} is not a pedictl database (no pedictl tables)")
     if identity.revision != head:
@@ -572,6 +578,15 @@ class ReadQueries:
 
     def _read(self) -> contextlib.AbstractContextManager[Query]:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def close(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __enter__(self) -> Any:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def _filters(self, case: str | None, backend: str | None, run_id: int | None,
                  alias: str = "t") -> tuple[list[str], dict[str, Any]]:
@@ -851,12 +866,6 @@ class SqliteReader(ReadQueries):
 
     def close(self) -> None:
         self._con.close()
-
-    def __enter__(self) -> SqliteReader:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def _is_file_path(db: str | os.PathLike[str]) -> bool:
