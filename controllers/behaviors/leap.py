@@ -125,6 +125,7 @@ class LeapParams(TakeoffParams):
                                   "and the height at which they are dss0_r_m long (else: dss0_z_m, pitch held)")
     dss0_r_m: float = param(0.13, "settings", "both pairs' extension at the end of DSS0 [m]")
     dss0_phi_max_rad: float = param(1.0, "settings", "DSS0's pitch target at most this [rad]")
+    dss0_kx: float = param(10.0, "gains", "DSS0's fore-aft velocity gain toward dss0_xd_mps [1/s]")
     # DSS (second leap).
     dss_phi_offset_rad: float = param(-0.2, "targets", "phi* = phi at DSS onset + this (paper -0.2) [rad]")
     dss_pitch_rate_radps: float = param(0.0, "targets", "phi* moves at this rate through DSS (< 0: nose-down, "
@@ -323,7 +324,7 @@ class Leap(DeclaredBehavior):
         rear_a1 = AimToes(REAR_LEGS, self._rear_a1, unless_landed=False)
         rear_td = AimToes(REAR_LEGS, self._rear_a1)
         dss0 = StanceVelPD(z=lambda k: pl.dss0_z, xd=lambda k: p.dss0_xd_mps, phi=lambda k: pl.hold_phi,
-                           mu=on_ledge, on_reset=hold_reset)
+                           kx=p.dss0_kx, mu=on_ledge, on_reset=hold_reset)
         dss = FloatingTorso(self._dss_ft_targets, p.ft_gains(),
                             mu=on_ledge, use_com=p.takeoff_on_com)
         dss.reset = dss_reset  # phi* chosen at DSS onset
