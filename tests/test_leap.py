@@ -293,7 +293,7 @@ def test_leap_friction_bound_never_exceeds_the_worlds_least_friction() -> None:
     assert nominal.friction_bounds() == (pytest.approx(case.params["mu"]), pytest.approx(case.params["mu"]))
     high = get_case("leap-high-box")
     assert high.make({"randomize": True}).friction_bounds() == (pytest.approx(0.4), pytest.approx(0.4))
-    assert high.make({"ground_friction": 0.45}).friction_bounds() == (pytest.approx(0.45), pytest.approx(0.6))
+    assert high.make({"ground_friction": 0.35}).friction_bounds() == (pytest.approx(0.35), pytest.approx(0.4))
     for name in ("leap-low-box", "leap-high-box"):
         c = get_case(name)
         assert max(c.make({"randomize": True}).friction_bounds()) <= c.params["rand_friction_lo"]

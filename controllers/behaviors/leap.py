@@ -125,9 +125,8 @@ class LeapParams(TakeoffParams):
                                   "and the height at which they are dss0_r_m long (else: dss0_z_m, pitch held)")
     dss0_r_m: float = param(0.13, "settings", "both pairs' extension at the end of DSS0 [m]")
     dss0_phi_max_rad: float = param(1.0, "settings", "DSS0's pitch target at most this [rad]")
-    dss0_mu: float = param(-1.0, "gains", "DSS0's friction bound at most this (< 0: the case's bound)")
-    dss_mu: float = param(-1.0, "gains", "DSS's friction bound at most this (< 0: the case's bound)")
-    dss0_kx: float = param(10.0, "gains", "DSS0's fore-aft velocity gain toward dss0_xd_mps [1/s]")
+    dss0_mu: float = param(-1.0, "gains", "DSS0's friction bound at most this, both pairs (< 0: the case's bound): "
+                           "with the bound 0.4, 6 of 11 randomized high-box failures had ground friction 0.42-0.49")
     # DSS (second leap).
     dss_phi_offset_rad: float = param(-0.2, "targets", "phi* = phi at DSS onset + this (paper -0.2) [rad]")
     dss_pitch_rate_radps: float = param(0.0, "targets", "phi* moves at this rate through DSS (< 0: nose-down, "
@@ -317,9 +316,7 @@ class Leap(DeclaredBehavior):
 
         mu_g, mu_l = self.friction_bounds()
         on_ledge = (mu_l, mu_g)  # (front, rear): front toes on the top, rear on the floor
-
-        def capped(cap: float) -> tuple[float, float]:
-            return on_ledge if cap < 0.0 else (min(mu_l, cap), min(mu_g, cap))
+        dss0_mu = on_ledge if p.dss0_mu < 0.0 else (min(mu_l, p.dss0_mu), min(mu_g, p.dss0_mu))
         crouch = StancePD(CROUCH_GAINS, z=lambda k: z0["z"], phi=lambda k: 0.0, on_reset=crouch_reset)
         dsg = FloatingTorso(self._dsg_targets, p.ft_gains(), mu=mu_g, use_com=p.takeoff_on_com)
         ssg = RearPush(p.ssg_ux_mps2, mu_g)
@@ -329,9 +326,9 @@ class Leap(DeclaredBehavior):
         rear_a1 = AimToes(REAR_LEGS, self._rear_a1, unless_landed=False)
         rear_td = AimToes(REAR_LEGS, self._rear_a1)
         dss0 = StanceVelPD(z=lambda k: pl.dss0_z, xd=lambda k: p.dss0_xd_mps, phi=lambda k: pl.hold_phi,
-                           kx=p.dss0_kx, mu=capped(p.dss0_mu), on_reset=hold_reset)
+                           mu=dss0_mu, on_reset=hold_reset)
         dss = FloatingTorso(self._dss_ft_targets, p.ft_gains(),
-                            mu=capped(p.dss_mu), use_com=p.takeoff_on_com)
+                            mu=on_ledge, use_com=p.takeoff_on_com)
         dss.reset = dss_reset  # phi* chosen at DSS onset
         front_a2 = HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad)
         rear_a2 = AimToes(REAR_LEGS, self._rear_a2, unless_landed=False)
