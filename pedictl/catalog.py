@@ -193,7 +193,8 @@ CASES: dict[str, Case] = {
         # face (0.32: 3/10), the first pair down carrying 0.8 mg (0.5: 8/10), the DSS0 friction bound 0.3
         # (0.4: randomized 9/20, the failures on ground friction 0.42-0.49), stroke to r 0.29 m
         # (R_USABLE_MAX_M), zdd* 20. phi* ramps at -1 rad/s through DSS so that A2 lands below 0.5 rad
-        # (held: 9/10 landed tilted). QP bound 0.4 as the low box (at 0.6 the same setting fails every
+        # (held: 9/10 landed tilted); the A2 rear legs land at +0.3 rad (toes forward; at 0.1 a lift-off
+        # from farther back put a rear toe on the edge, seed 1 trial 1). QP bound 0.4 as the low box (at 0.6 the same setting fails every
         # nominal trial). Corner clearance: the front lower links pass the corner 0.4-2.0 cm away in
         # DSS0, below the 2 cm target; a higher crouch clears it and runs out of stroke short of guard (5).
         _leap("leap-high-box", "two sequential leaps onto the high box (L1 0.32 m): DSG 1.0 m/s, DSS (1.1, 2.0) m/s",
@@ -203,7 +204,7 @@ CASES: dict[str, Case] = {
               rear_foothold_m=0.26, carry_share=0.8,
               dss0_equal_legs=True, dss0_r_m=0.14, dss0_phi_max_rad=1.0, dss0_xd_mps=0.8, dss0_mu=0.3,
               dss_phi_offset_rad=0.0, dss_pitch_rate_radps=-1.0, dss_xd_target_mps=1.1, dss_zd_target_mps=2.0,
-              dss_zdd_target_mps2=20.0, dss_stroke_m=0.29),
+              dss_zdd_target_mps2=20.0, dss_stroke_m=0.29, a2_rear_land_angle_rad=0.3),
         # Dismount (section 4.2, Fig. 8): the task mount -> dismount from the mount's held grasp. The
         # front-hip limits are the paper's (L2 - 0.1 m shank rise, less a margin of 2 / 1 / 7 cm).
         _dismount("dismount-stool", "mount the stool, then release it and leap back (front hip under 0.35 m)",
