@@ -185,18 +185,17 @@ CASES: dict[str, Case] = {
               dss0_equal_legs=False, dss0_z_m=0.24, dss0_phi_max_rad=0.72,
               dss_phi_offset_rad=-0.1, dss_pitch_rate_radps=-1.0,
               dss_xd_target_mps=0.9, dss_zd_target_mps=1.8, dss_zdd_target_mps2=18.0, a2_front_r_m=0.24),
-        # High box: the paper's DSS targets (1.1, 2.0) m/s, reached on guard (5). DSS runs its rear motors
-        # at the cap (3.5 N*m) and needs ~21.3 J from its onset; what makes that available (docs/behaviors.md,
-        # "Leap", high box; each knob's ablation measured there): a deep DSS0 crouch at the pitch where both
-        # pairs are 0.14 m long (~0.87 rad), entered keeping the first leap's forward speed (dss0_xd 0.8:
-        # DSS starts at 0.56-0.68 m/s; at 0.3 guard (5) never fired), the rear foothold 0.26 m behind the
-        # face (0.32: 3/10), the first pair down carrying 0.8 mg (0.5: 8/10), the DSS0 friction bound 0.3
-        # (0.4: randomized 9/20, the failures on ground friction 0.42-0.49), stroke to r 0.29 m
-        # (R_USABLE_MAX_M), zdd* 20. phi* ramps at -1 rad/s through DSS so that A2 lands below 0.5 rad
-        # (held: 9/10 landed tilted); the A2 rear legs land at +0.3 rad (toes forward; at 0.1 a lift-off
-        # from farther back put a rear toe on the edge, seed 1 trial 1). QP bound 0.4 as the low box (at 0.6 the same setting fails every
-        # nominal trial). Corner clearance: the front lower links pass the corner 0.4-2.0 cm away in
-        # DSS0, below the 2 cm target; a higher crouch clears it and runs out of stroke short of guard (5).
+        # High box: the paper's DSS targets (1.1, 2.0) m/s, reached on guard (5). DSS runs a motor at the
+        # cap (3.5 N*m) every tick and needs ~21.3 J from its onset; what makes it available (docs/behaviors.md,
+        # "Leap", each knob's ablation measured there): a deep DSS0 crouch at the pitch where both pairs are
+        # 0.14 m long (~0.87 rad), entered keeping the first leap's forward speed (dss0_xd 0.8: DSS starts at
+        # 0.56-0.68 m/s; at 0.3 guard (5) never fired), the rear foothold 0.26 m behind the face (0.32: 3/10),
+        # the first pair down carrying 0.8 mg (0.5: randomized 14/20), the DSS0 friction bound 0.3 (0.4:
+        # randomized 9/20, failures on ground friction 0.42-0.49), the stroke to r 0.29 m (R_USABLE_MAX_M),
+        # zdd* 20. phi* ramps at -1 rad/s so A2 lands below 0.5 rad (held: 9/10 landed tilted); the A2 rear
+        # legs land at +0.3 rad (at 0.1 a lift-off from farther back put a rear toe on the edge). QP bound
+        # 0.4 as the low box (0.6 fails every nominal trial). Not met: randomized 16/20, 18/20, 10/20 (seeds
+        # 0, 1, 2) and the 2 cm corner clearance (front lower links 0.4-2.0 cm in DSS0).
         _leap("leap-high-box", "two sequential leaps onto the high box (L1 0.32 m): DSG 1.0 m/s, DSS (1.1, 2.0) m/s",
               "high_box", xd_target_mps=1.0, zd_target_mps=2.6, phi_target_rad=0.2, zdd_target_mps2=26.0, mu=0.4,
               standoff_m=0.68, crouch_extension_m=0.10, dsg_pitch_ramp_start_s=0.07, dsg_pitch_ramp_radps=5.0,

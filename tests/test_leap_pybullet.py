@@ -61,8 +61,22 @@ def test_a_users_box_between_the_two_heights(backend) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="high box 0/5 (docs/behaviors.md, Leap): DSS saturates its motors and ends on "
-                          "its stroke short of zd*, and the chassis meets the corner", strict=False)
 def test_high_box_campaign_five_of_five(backend) -> None:
+    """Measured: 5/5 with run seeds 0 and 1 (nominal world), every take-off on guard (5) inside the
+    basin at the paper's (1.1, 2.0) m/s. The front lower links pass the corner 0.4-1.5 cm away in
+    DSS0 (chassis 3.9-5.5 cm): below the 2 cm robustness target, so only "no contact" is asserted
+    (docs/behaviors.md, Leap)."""
     recs = [_trial(backend, "leap-high-box", i) for i in range(5)]
-    assert [r.outcome for r in recs].count(Outcome.SUCCESS) == 5
+    assert [r.outcome for r in recs].count(Outcome.SUCCESS) == 5, [r.reason for r in recs]
+    assert all(r.metrics["liftoff_in_basin"] == 1.0 for r in recs)
+    assert min(r.metrics["corner_clearance_base_m"] for r in recs) >= 0.02
+    assert min(r.metrics["corner_clearance_m"] for r in recs) > 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="high box randomized 16/20, 18/20, 10/20 (seeds 0, 1, 2), the target is 18/20; the front "
+                          "lower links pass the corner < 2 cm away (docs/behaviors.md, Leap)", strict=False)
+def test_high_box_randomized_campaign(backend) -> None:
+    recs = [_trial(backend, "leap-high-box", i, seed=0, randomize=True) for i in range(20)]
+    assert [r.outcome for r in recs].count(Outcome.SUCCESS) >= 18
+    assert min(r.metrics["corner_clearance_m"] for r in recs if r.outcome is Outcome.SUCCESS) >= 0.02

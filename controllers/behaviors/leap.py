@@ -23,8 +23,8 @@ sequential leaps — the front toes first, then a pitch-stable double-stance lea
   and gives DSS its stroke.
 * DSS: the FT template; phi* = phi at DSS onset + ``dss_phi_offset_rad``, then moving at
   ``dss_pitch_rate_radps`` (low box: -0.1 rad and -1 rad/s, about the paper's -0.2 at lift-off;
-  high box: held), the COM velocity servoed to (xd*, zd*); guard (5) on the COM at the target's
-  centre and phi* as it stands at that tick.
+  high box: no step, -1 rad/s), the COM velocity servoed to (xd*, zd*); guard (5) on the COM at
+  the target's centre and phi* as it stands at that tick.
 * A2: rear legs tucked until past the edge, then reaching for the top; eq. 17's touchdown
   times are recorded at the crossing beside what the physics did.
 * LAND: both-way height servo to L1 + 0.18 m, fore-aft damping.
@@ -37,7 +37,7 @@ reason; ``pedictl show`` prints them and each mode's description says so):
 * SSG is kept as a contact mode without the push: it ends on ``rear_liftoff`` after 5-8 ms, never
   on guard (16); A1 is a real flight that recirculates the rear legs;
 * TD1 and DSS0 are added modes (pairs landing apart; the crouch that gives DSS its stroke);
-* the DSG pitch target ramps (both pairs land together); the high box holds the DSS pitch;
+* the DSG pitch target ramps (both pairs land together); the DSS pitch target ramps nose-down;
 * the QP's friction bound never exceeds the world's least friction (:meth:`Leap.friction_bounds`).
 
 Every trial records the corner clearance (:mod:`controllers.behaviors.leap_geometry`): how far
@@ -471,7 +471,7 @@ def record_eq17(v: TrialView) -> None:
 #: trial as ``params.departures``, shown by ``pedictl show``), each with its reason. See the
 #: module docstring and docs/behaviors.md, "Leap".
 DEPARTURES = [
-    "start 0.55/0.70 m rear toe to face (paper 0.45 m): the crouched front knee stands 7-12 cm ahead "
+    "start 0.55/0.68 m rear toe to face (paper 0.45 m): the crouched front knee stands 7-12 cm ahead "
     "of the hip and strikes the face from 0.45 m",
     "guard (15) kept but not the way out of DSG: DSG also hands over on the front legs' stroke end, which "
     "always fires first (15 needs 5.7 J/kg on the low box; DSG has gained ~2.3 J/kg when the front stroke ends)",
@@ -481,18 +481,21 @@ DEPARTURES = [
     "A1 is a real ~0.25-0.36 s flight with the rear legs recirculated toward a foothold behind the face "
     "(the paper integrates a short A1 into R_SSG,DSS)",
     "TD1 added: the first pair down carries half the weight until the other lands",
-    "DSG pitch target ramps at 5 rad/s from 0.07 s (high box 0.09 s; dsg_pitch_ramp_*) so that both pairs "
+    "DSG pitch target ramps at 5 rad/s from 0.07 s (dsg_pitch_ramp_*) so that both pairs "
     "land together after A1",
     "DSS0 added, a crouch between the A1 landing and DSS (not in Fig. 5): it absorbs the ~-0.9 m/s "
-    "touchdown and gives DSS its stroke; pitch held (capped at dss0_phi_max_rad) to keep the chassis off the corner",
+    "touchdown and gives DSS its stroke; pitch held (capped at dss0_phi_max_rad) to keep the chassis off the corner "
+    "(high box: the pitch at which both pairs are dss0_r_m long)",
     "DSS also leaves on its stroke end or an early lift-off (guard (5) is what a success must reach)",
     "the QP's friction bound is mu capped by the world's least friction: rand_friction_lo (0.4) with "
     "--randomize, else the nominal ground and box friction; the low box runs at 0.4 always (hop and mount 0.5)",
     "leap-low-box: DSS phi* steps -0.1 rad and ramps at -1 rad/s (about the paper's -0.2 at lift-off): with "
     "the step alone the rear pair lands first and the body pivots nose-down over it; front legs 0.24 m in A2; "
     "DSS zdd* 18 m/s^2 (16 ran one seed in five out of rear stroke)",
-    "leap-high-box: DSS pitch held at its onset value (dss_phi_offset_rad 0, paper -0.2: from rest in the "
-    "DSS pose the -0.2 version failed every trial of the prototype study) and DSG zdd* 26 m/s^2",
+    "leap-high-box: DSS phi* ramps at -1 rad/s from the onset pitch, no step (the paper's -0.2 step failed every "
+    "trial of the prototype study; held, 9/10 landed tilted past 0.5 rad); DSG zdd* 26 m/s^2; DSS0 crouches both "
+    "pairs to 0.14 m at the equal-leg pitch (~0.87 rad) keeping 0.8 m/s forward, with the first pair down carrying "
+    "0.8 mg and DSS0's friction bound 0.3; DSS zdd* 20 m/s^2 and stroke to r 0.29 m; A2 rear legs land at +0.3 rad",
 ]
 
 __all__ = ["DEPARTURES", "Leap", "LeapParams", "REQUIRED_SEQUENCE", "record_eq17"]
