@@ -194,8 +194,9 @@ CASES: dict[str, Case] = {
         # randomized 9/20, failures on ground friction 0.42-0.49), the stroke to r 0.29 m (R_USABLE_MAX_M),
         # zdd* 20. phi* ramps at -1 rad/s so A2 lands below 0.5 rad (held: 9/10 landed tilted); the A2 rear
         # legs land at +0.3 rad (at 0.1 a lift-off from farther back put a rear toe on the edge). QP bound
-        # 0.4 as the low box (0.6 fails every nominal trial). Not met: randomized 16/20, 18/20, 10/20 (seeds
-        # 0, 1, 2) and the 2 cm corner clearance (front lower links 0.4-2.0 cm in DSS0).
+        # 0.4 as the low box (at 0.6 the first leap lands too far forward: 0/10). Not met: randomized
+        # 16/20, 18/20, 10/20 (seeds 0, 1, 2) and the 2 cm corner clearance (front lower links 0.4-2.0 cm
+        # in DSS0).
         _leap("leap-high-box", "two sequential leaps onto the high box (L1 0.32 m): DSG 1.0 m/s, DSS (1.1, 2.0) m/s",
               "high_box", xd_target_mps=1.0, zd_target_mps=2.6, phi_target_rad=0.2, zdd_target_mps2=26.0, mu=0.4,
               standoff_m=0.68, crouch_extension_m=0.10, dsg_pitch_ramp_start_s=0.07, dsg_pitch_ramp_radps=5.0,
