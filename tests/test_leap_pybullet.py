@@ -63,8 +63,8 @@ def test_a_users_box_between_the_two_heights(backend) -> None:
 @pytest.mark.slow
 def test_high_box_campaign_five_of_five(backend) -> None:
     """Measured: 5/5 with run seeds 0 and 1 (nominal world), every take-off on guard (5) inside the
-    basin at the paper's (1.1, 2.0) m/s. The front lower links pass the corner 0.4-0.8 cm away in
-    DSS0 (chassis 3.9-5.5 cm): below the 2 cm robustness target, so only "no contact" is asserted
+    basin at the paper's (1.1, 2.0) m/s. The front lower links pass the corner 0.4-2.0 cm away in
+    DSS0 (median 0.6 cm; chassis 3.9-6.9 cm): below the 2 cm robustness target, so only "no contact" is asserted
     (docs/behaviors.md, Leap)."""
     recs = [_trial(backend, "leap-high-box", i) for i in range(5)]
     assert [r.outcome for r in recs].count(Outcome.SUCCESS) == 5, [r.reason for r in recs]
