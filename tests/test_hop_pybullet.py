@@ -143,12 +143,12 @@ def test_catalog_targets_are_the_papers() -> None:
          for n, c in CASES.items() if n not in tasks}
     assert t["hop-level"] == (0.65, 1.5, 0.0) and t["hop-pitch"] == (0.65, 1.5, 0.2)
     assert t["hop-steep"] == (0.65, 1.6, 0.2) and t["hop-high"] == (1.1, 2.0, 0.0)
-    # Hop and mount share the QP's friction bound 0.5 (a task's mount as mount.mu); the low-box
-    # leap runs at 0.4 (the least friction --randomize draws), the high box at 0.6 capped to 0.4
-    # when randomized (docs/behaviors.md, Leap).
+    # Hop and mount share the QP's friction bound 0.5 (a task's mount as mount.mu); both leaps
+    # run at 0.4, the least friction --randomize draws (at 0.6 the high box's first leap lands
+    # too far forward in every trial: docs/behaviors.md, Leap).
     assert all(c.params["mu"] == 0.5 for n, c in CASES.items() if not n.startswith("leap-") and n not in tasks)
     assert all(c.params["mount.mu"] == 0.5 for n, c in CASES.items() if n in tasks)
-    assert CASES["leap-low-box"].params["mu"] == 0.4 and CASES["leap-high-box"].params["mu"] == 0.6
+    assert CASES["leap-low-box"].params["mu"] == 0.4 and CASES["leap-high-box"].params["mu"] == 0.4
 
 
 def test_two_kilohertz_physics_under_one_kilohertz_control() -> None:
