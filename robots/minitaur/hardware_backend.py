@@ -471,6 +471,13 @@ class HardwareBackend(Backend):
         self._take_mocap()
         silent = time.monotonic() - self._state_time
         if silent > self.timeout_s:
+            # The host itself may have stalled (paused, swapped out) with the robot's packets
+            # queued in its socket: judge the link on the newest of them, not on the stall.
+            self._drain()
+            if self._take_state():
+                self._take_mocap()
+            silent = time.monotonic() - self._state_time
+        if silent > self.timeout_s:
             self._max_gap_s = max(self._max_gap_s, silent)
             self._latch(f"link timeout: no valid state packet for {silent * 1e3:.0f} ms "
                         f"(limit {self.timeout_s * 1e3:.0f} ms)")
