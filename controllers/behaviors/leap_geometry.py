@@ -86,6 +86,26 @@ def corner_clearance_parts(x: np.ndarray, z: np.ndarray, phi: np.ndarray, q: np.
     return out
 
 
+def lower_link_clearance(hx, hz, tx: float, tz: float, corner_x: float, corner_z: float) -> np.ndarray:
+    """Distance [m] from the corner to a leg's two lower links, less their half width, for a
+    hip at (hx, hz) (arrays: candidate poses) whose toe stands at (tx, tz): the five-bar's
+    knees from the law of cosines (the same outline as :func:`corner_clearance_parts`). What a
+    controller can evaluate from its own estimate (the toe from forward kinematics, the corner
+    from the sensed ledge) for a pose it is about to command."""
+    hx, hz = np.asarray(hx, float), np.asarray(hz, float)
+    r = np.clip(np.hypot(tx - hx, tz - hz), C.R_MIN_M + 1e-6, C.R_MAX_M - 1e-6)
+    theta_a = np.arctan2(tx - hx, -(tz - hz))
+    cos_h = np.clip((C.UPPER_LEG_M ** 2 + r * r - C.LOWER_LEG_M ** 2) / (2.0 * C.UPPER_LEG_M * r), -1.0, 1.0)
+    half_opening = np.arccos(cos_h)
+    tx_a, tz_a = np.full_like(hx, tx), np.full_like(hz, tz)
+    out = []
+    for sign in (1.0, -1.0):
+        a = theta_a + sign * half_opening
+        kx, kz = hx + C.UPPER_LEG_M * np.sin(a), hz - C.UPPER_LEG_M * np.cos(a)
+        out.append(_segment_distance(corner_x, corner_z, kx, kz, tx_a, tz_a))
+    return np.minimum(*out) - LINK_HALF_WIDTH_M
+
+
 def corner_clearance(v, corner_x: np.ndarray, corner_z: float, start: int, legs_until: int | None
                      ) -> dict[str, float]:
     """The trial's corner clearances [m] from tick ``start`` on: ``corner_clearance_base_m``
@@ -112,4 +132,4 @@ def corner_clearance(v, corner_x: np.ndarray, corner_z: float, start: int, legs_
             "corner_clearance_t_s": float(v.t[start + k])}
 
 
-__all__ = ["MOTOR_CHANNELS", "chassis_distance", "corner_clearance", "corner_clearance_parts"]
+__all__ = ["MOTOR_CHANNELS", "chassis_distance", "corner_clearance", "corner_clearance_parts", "lower_link_clearance"]
