@@ -297,3 +297,26 @@ def test_leap_friction_bound_never_exceeds_the_worlds_least_friction() -> None:
     for name in ("leap-low-box", "leap-high-box"):
         c = get_case(name)
         assert max(c.make({"randomize": True}).friction_bounds()) <= c.params["rand_friction_lo"]
+
+
+def test_lower_link_clearance_matches_the_recorded_outline() -> None:
+    """The controller-side clearance (hip and toe from the estimate, knees by the law of
+    cosines) agrees with the outline the trial metric uses (encoders)."""
+    import math
+
+    import numpy as np
+
+    from controllers.behaviors.leap_geometry import corner_clearance_parts, lower_link_clearance
+    from robots.minitaur import constants as C
+
+    x, z, phi, qm, th = 0.0, 0.3, 0.9, 2.0, 0.5
+    q = np.zeros((8, 1))
+    for leg in range(4):
+        d = (th - phi) / C.LEG_SIDE[leg]
+        q[2 * leg], q[2 * leg + 1] = qm + d, qm - d
+    parts = corner_clearance_parts(np.array([x]), np.array([z]), np.array([phi]), q, 0.15, 0.32)
+    hx, hz = x + C.HIP_X_M * math.cos(phi), z + C.HIP_X_M * math.sin(phi)
+    r = -C.UPPER_LEG_M * math.cos(qm) + math.sqrt(C.LOWER_LEG_M ** 2 - (C.UPPER_LEG_M * math.sin(qm)) ** 2)
+    tx, tz = hx + r * math.sin(th), hz - r * math.cos(th)
+    got = lower_link_clearance(np.array([hx]), np.array([hz]), tx, tz, 0.15, 0.32)
+    assert got[0] == pytest.approx(parts["lower.FL"][0], abs=1e-9)

@@ -138,6 +138,9 @@ class LeapParams(TakeoffParams):
     dss0_mu: float = param(-1.0, "gains", "DSS0's friction bound at most this, both pairs (< 0: the case's bound): "
                            "with the bound 0.4, 6 of 11 randomized high-box failures had ground friction 0.42-0.49")
     dsg_mu: float = param(-1.0, "gains", "DSG's (and SSG's) friction bound at most this (< 0: the case's bound) [-]")
+    dss_mu_rear: float = param(-1.0, "gains", "DSS's friction bound for the rear toes (on the floor) at most this "
+                               "(< 0: the case's bound) [-]")
+    land_mu: float = param(-1.0, "gains", "LAND's friction bound at most this (< 0: the case's bound) [-]")
     td1_mu: float = param(-1.0, "gains", "TD1's friction bound at most this, both pairs (< 0: the case's bound) [-]")
     # DSS (second leap).
     dss_phi_offset_rad: float = param(-0.2, "targets", "phi* = phi at DSS onset + this (paper -0.2) [rad]")
@@ -373,14 +376,15 @@ class Leap(DeclaredBehavior):
         rear_td = AimToes(REAR_LEGS, self._rear_a1)
         dss0 = StanceVelPD(z=self._dss0_z, xd=self._dss0_xd, phi=lambda k: pl.hold_phi,
                            mu=dss0_mu, on_reset=hold_reset)
+        dss_mu = on_ledge if p.dss_mu_rear < 0.0 else (mu_l, min(mu_g, p.dss_mu_rear))
         dss = FloatingTorso(self._dss_ft_targets, p.ft_gains(),
-                            mu=on_ledge, use_com=p.takeoff_on_com)
+                            mu=dss_mu, use_com=p.takeoff_on_com)
         dss.reset = dss_reset  # phi* chosen at DSS onset
         front_a2 = HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad)
         rear_a2 = AimToes(REAR_LEGS, self._rear_a2, unless_landed=False)
         land_gains = StanceGains(kz=100.0, dz=16.0, kx=0.0, dx=p.land_kd_x, kphi=p.land_kphi, dphi=p.land_dphi)
         land_pd = StancePD(land_gains, z=lambda k: pl.l1 + p.land_height_m, phi=lambda k: 0.0, pairs="landed",
-                           mu=mu_l, f_min=p.land_f_min_n)
+                           mu=mu_l if p.land_mu < 0.0 else min(mu_l, p.land_mu), f_min=p.land_f_min_n)
         land = [land_pd,
                 HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad, unless_landed=True),
                 AimToes(REAR_LEGS, self._rear_a2)]
