@@ -129,6 +129,9 @@ class LeapParams(TakeoffParams):
     dss0_corner_raise_max_m: float = param(0.06, "settings", "DSS0's height target raised by at most this [m]")
     dss0_x_guard: bool = param(False, "settings", "with dss0_back_m > 0, DSS0 also waits until the body is at most "
                                "dss0_back_m behind the sensed edge (dss0_timeout_s still ends it)")
+    dss0_fwd_dz_per_m: float = param(0.0, "settings", "with dss0_back_m > 0: DSS0's height target lowered by this "
+                                     "times how far the body is past dss0_back_m (a deeper crouch for bodies that "
+                                     "arrive forward) [m/m]")
     dss0_kx_pos: float = param(4.0, "gains", "DSS0's position gain toward dss0_back_m [1/s]")
     dss0_xd_max_mps: float = param(1.2, "settings", "DSS0's forward speed target at most this [m/s]")
     dss0_equal_legs: bool = param(True, "settings", "DSS0 targets the pitch at which both pairs are equally long "
@@ -297,6 +300,9 @@ class Leap(DeclaredBehavior):
         ``dss0_corner_min_m`` away with the body at its current x and the crouch's pitch — from
         the observation only (estimated pose, toes by forward kinematics, the sensed edge)."""
         p, pl = self.p, self.plan
+        if p.dss0_back_m > 0.0 and p.dss0_fwd_dz_per_m > 0.0:
+            fwd = max(0.0, k.s.x - (pl.edge_x - p.dss0_back_m))
+            return pl.dss0_z - min(p.dss0_fwd_dz_per_m * fwd, 0.03)
         if p.dss0_corner_min_m <= 0.0:
             return pl.dss0_z
         zs = pl.dss0_z + np.arange(0.0, p.dss0_corner_raise_max_m + 1e-9, 0.005)
