@@ -78,7 +78,6 @@ from pedictl.store_read import (  # noqa: F401  (re-exports)
     _check_id,
     _Identity,
     _json_loads,
-    _null_to_nan,
     _one_line,
     _pid_alive,
     _precheck_sqlite_file,
