@@ -188,20 +188,26 @@ CASES: dict[str, Case] = {
         # High box: the paper's DSS targets (1.1, 2.0) m/s, reached on guard (5). DSS runs a motor at the
         # cap (3.5 N*m) every tick and needs ~21.3 J from its onset; what makes it available (docs/behaviors.md,
         # "Leap", each knob's ablation measured there): a deep DSS0 crouch at the pitch where both pairs are
-        # 0.14 m long (~0.87 rad), entered keeping the first leap's forward speed (dss0_xd 0.8: DSS starts at
-        # 0.56-0.68 m/s; at 0.3 guard (5) never fired), the rear foothold 0.26 m behind the face (0.32: 3/10),
-        # the first pair down carrying 0.8 mg (0.5: randomized 14/20), the DSS0 friction bound 0.3 (0.4:
-        # randomized 9/20, failures on ground friction 0.42-0.49), the stroke to r 0.29 m (R_USABLE_MAX_M),
-        # zdd* 20. phi* ramps at -1 rad/s so A2 lands below 0.5 rad (held: 9/10 landed tilted); the A2 rear
-        # legs land at +0.3 rad (at 0.1 a lift-off from farther back put a rear toe on the edge). QP bound
-        # 0.4 as the low box (at 0.6 the first leap lands too far forward: 0/10). Not met: randomized
-        # 16/20, 18/20, 10/20 (seeds 0, 1, 2) and the 2 cm corner clearance (front lower links 0.4-2.0 cm
-        # in DSS0).
+        # 0.14 m long (~0.87 rad), entered keeping the first leap's forward speed (dss0_xd 0.8: at 0.3 guard
+        # (5) never fired), the rear foothold 0.26 m behind the face when the body lands 0.24 m behind it and
+        # moving with the body (rear_foothold_follow 1: a body landing forward kept a long rear leg and ran
+        # DSS out of stroke; 0.5: the same), the first pair down carrying 0.6 mg, the DSS0 friction bound
+        # 0.3, the stroke to r 0.29 m (R_USABLE_MAX_M), zdd* 20, guard (5) firing once zd* - 0.05 is reached
+        # (inside the basin; at zd* 9 of 13 randomized failures ran out of stroke within 0.05 m/s of it).
+        # phi* ramps at -1 rad/s so A2 lands below 0.5 rad (held: 9/10 landed tilted); the A2 rear legs land
+        # at +0.3 rad. QP bound 0.4 (capped by the world's least friction), DSG's 0.37 and its front toes'
+        # 0.35: DSG asks for more forward force than friction allows, so its toes run at the bound, and at
+        # 0.4 on ground of 0.41-0.50 the front toes slid back 5-17 cm and the first leap lost its pitch rate.
+        # Start 0.67 m. Measured: nominal 39/40 (seeds 0-7), randomized 191/200 (seeds 0-9, each >= 18/20).
+        # Not met: the 2 cm corner clearance for the front lower links (0.1-0.8 cm in the DSS0 crouch;
+        # the chassis and motors clear 2 cm in 225 of 230 successes): docs/behaviors.md, "Fourth attempt".
         _leap("leap-high-box", "two sequential leaps onto the high box (L1 0.32 m): DSG 1.0 m/s, DSS (1.1, 2.0) m/s",
               "high_box", xd_target_mps=1.0, zd_target_mps=2.6, phi_target_rad=0.2, zdd_target_mps2=26.0, mu=0.4,
-              standoff_m=0.68, crouch_extension_m=0.10, dsg_pitch_ramp_start_s=0.07, dsg_pitch_ramp_radps=5.0,
-              ssg_push=False, front_land_dx_m=0.12, front_hover_until_rear=True, rear_reach_r_m=0.26,
-              rear_foothold_m=0.26, carry_share=0.8,
+              standoff_m=0.67, crouch_extension_m=0.10, dsg_pitch_ramp_start_s=0.07, dsg_pitch_ramp_radps=5.0,
+              dsg_mu=0.37, dsg_mu_front=0.35, ssg_push=False, front_land_dx_m=0.12, front_hover_until_rear=True,
+              rear_reach_r_m=0.26, rear_foothold_m=0.26, rear_foothold_follow=1.0, rear_foothold_body_m=0.24,
+              carry_share=0.6,
+              handover_aim_zd_mps=-0.05,
               dss0_equal_legs=True, dss0_r_m=0.14, dss0_phi_max_rad=1.0, dss0_xd_mps=0.8, dss0_mu=0.3,
               dss_phi_offset_rad=0.0, dss_pitch_rate_radps=-1.0, dss_xd_target_mps=1.1, dss_zd_target_mps=2.0,
               dss_zdd_target_mps2=20.0, dss_stroke_m=0.29, a2_rear_land_angle_rad=0.3),

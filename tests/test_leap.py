@@ -320,3 +320,56 @@ def test_lower_link_clearance_matches_the_recorded_outline() -> None:
     tx, tz = hx + r * math.sin(th), hz - r * math.cos(th)
     got = lower_link_clearance(np.array([hx]), np.array([hz]), tx, tz, 0.15, 0.32)
     assert got[0] == pytest.approx(parts["lower.FL"][0], abs=1e-9)
+
+
+def test_toe_damping_pulls_a_sliding_toe_back_and_leaves_a_standing_one() -> None:
+    """LAND's toe damping: f_x = d * xd_toe on the toes of landed pairs only, nothing on the first
+    tick of the mode (no previous position) nor for a toe that stands still, capped at f_max."""
+    from controllers.templates.leap import ToeDamping
+
+    damp = ToeDamping(10.0, f_max_n=20.0)
+    k = tick()
+    k.landed = [True, False]  # front pair down, rear pair in the air
+    k.t = 1.0
+    damp.reset(k)
+    assert damp.command(k).toe_fx == {}
+    k.t += 0.001
+    k.o.toe_pos[0][0] += 0.001  # FL slides forward at 1 m/s
+    k.o.toe_pos[1][0] += 0.001  # RL moves too, but its pair has not landed
+    cmd = damp.command(k)
+    assert cmd.toe_fx[0] == pytest.approx(10.0) and cmd.toe_fx[2] == pytest.approx(0.0)
+    assert 1 not in cmd.toe_fx and 3 not in cmd.toe_fx
+    k.t += 0.001
+    k.o.toe_pos[2][0] -= 0.005  # FR slides back at 5 m/s: capped
+    assert damp.command(k).toe_fx[2] == pytest.approx(-20.0)
+    damp.reset(k)
+    assert damp.command(k).toe_fx == {}
+
+
+def test_rear_foothold_follows_the_body_when_asked() -> None:
+    """A1's rear foothold: fixed rear_foothold_m behind the sensed edge, or (rear_foothold_follow
+    1) that far behind the edge when the body is rear_foothold_body_m behind it, moving with it."""
+    case = get_case("leap-high-box")
+    for follow, body_x, want in ((0.0, -0.30, -0.26), (1.0, -0.24, -0.26), (1.0, -0.20, -0.22), (0.5, -0.30, -0.29)):
+        leap = case.make({"rear_foothold_follow": follow, "rear_foothold_m": 0.26, "rear_foothold_body_m": 0.24})
+        leap.plan.edge_x = 0.0
+        k = tick(x=body_x, z=0.5, phi=0.3, com_zd=-0.5)
+        hx, hz = k.s.hip(False)
+        _, r, ang = leap._rear_a1(k)
+        # Falling, the leg points at the foothold (want, 0) and reaches for it.
+        expect = world_angle_to(hx, hz, want, 0.0)
+        assert leap.p.rear_angle_min_rad < expect < leap.p.rear_angle_max_rad
+        assert ang == pytest.approx(expect), (follow, body_x)
+        assert r == pytest.approx(min(max(math.hypot(want - hx, hz), leap.p.rear_tuck_r_m), leap.p.rear_reach_r_m))
+
+
+def test_high_box_dsg_runs_below_the_worlds_least_friction_front_toes_lowest() -> None:
+    """The high box's DSG (and SSG) bound: 0.37, the front toes 0.35, under the case's 0.4 — DSG
+    asks for more forward force than friction allows, so its toes run at the bound."""
+    leap = get_case("leap-high-box").make({"randomize": True})
+    modes, _, _ = leap.graph()
+    by_name = {m.name: m for m in modes}
+    dsg_ft = by_name["DSG"].templates[0]
+    assert dsg_ft.mu == (pytest.approx(0.35), pytest.approx(0.37))
+    low = get_case("leap-low-box").make({"randomize": True})
+    assert {m.name: m for m in low.graph()[0]}["DSG"].templates[0].mu == pytest.approx(0.4)

@@ -17,17 +17,20 @@ sequential leaps — the front toes first, then a pitch-stable double-stance lea
   accelerating the front hip toward the ledge until guard (16) (front hip past the edge), or
   until the rear toes leave (the pitch-up lifts them: recorded as ``rear_liftoff``).
 * A1: front toes tucked, then aimed over the edge and down onto the top; rear toes
-  recirculated toward a foothold ``rear_foothold_m`` behind the face (eq. 6's form).
+  recirculated toward a foothold ``rear_foothold_m`` behind the face (eq. 6's form), or moving
+  with the body (``rear_foothold_follow``: the high box).
 * TD1: the first pair down carries half the weight, no braking, until the other is down.
 * DSS0 (a departure from the paper, declared): a 0.1 s crouch that absorbs the A1 touchdown
   and gives DSS its stroke.
 * DSS: the FT template; phi* = phi at DSS onset + ``dss_phi_offset_rad``, then moving at
   ``dss_pitch_rate_radps`` (low box: -0.1 rad and -1 rad/s, about the paper's -0.2 at lift-off;
   high box: no step, -1 rad/s), the COM velocity servoed to (xd*, zd*); guard (5) on the COM at
-  the target's centre and phi* as it stands at that tick.
+  the target's centre (high box: 0.05 m/s short of zd*, inside the basin) and phi* as it stands
+  at that tick.
 * A2: rear legs tucked until past the edge, then reaching for the top; eq. 17's touchdown
   times are recorded at the crossing beside what the physics did.
-* LAND: both-way height servo to L1 + 0.18 m, fore-aft damping.
+* LAND: both-way height servo to L1 + 0.18 m, fore-aft damping of the body and of each landed
+  toe (a lightly loaded toe under force control otherwise slides along the top).
 
 Departures from the paper's graph (each recorded per trial in :data:`DEPARTURES`, with its
 reason; ``pedictl show`` prints them and each mode's description says so):
@@ -66,7 +69,7 @@ from controllers.guards import (
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.predictions import TouchdownEq17
 from controllers.templates.floating_torso import FloatingTorso
-from controllers.templates.leap import AimToes, Carry, RearPush, StanceVelPD, clamp, world_angle_to
+from controllers.templates.leap import AimToes, Carry, RearPush, StanceVelPD, ToeDamping, clamp, world_angle_to
 from controllers.templates.stance import HoldPosture, StanceGains, StancePD
 from robots.backend import Scene
 from robots.minitaur import constants as C
@@ -108,6 +111,10 @@ class LeapParams(TakeoffParams):
     front_hover_m: float = param(-0.03, "settings", "aim this far above L1 while descending (until the rear is down if hover_until_rear) [m]")
     front_hover_until_rear: bool = param(False, "settings")
     rear_foothold_m: float = param(0.27, "settings", "rear toes aim this far behind the face [m]")
+    rear_foothold_follow: float = param(0.0, "settings", "the rear foothold moves this fraction of how far the body "
+                                        "is ahead of rear_foothold_body_m behind the sensed edge (0: fixed to the edge) [-]")
+    rear_foothold_body_m: float = param(0.24, "settings", "the body's x behind the sensed edge at which the rear "
+                                        "foothold is rear_foothold_m behind it [m]")
     rear_angle_min_rad: float = param(-0.3, "settings")
     rear_angle_max_rad: float = param(0.6, "settings")
     rear_tuck_r_m: float = param(0.12, "settings")
@@ -141,6 +148,7 @@ class LeapParams(TakeoffParams):
     dss0_mu: float = param(-1.0, "gains", "DSS0's friction bound at most this, both pairs (< 0: the case's bound): "
                            "with the bound 0.4, 6 of 11 randomized high-box failures had ground friction 0.42-0.49")
     dsg_mu: float = param(-1.0, "gains", "DSG's (and SSG's) friction bound at most this (< 0: the case's bound) [-]")
+    dsg_mu_front: float = param(-1.0, "gains", "DSG's friction bound for the front toes at most this (< 0: dsg_mu's) [-]")
     dss_mu_rear: float = param(-1.0, "gains", "DSS's friction bound for the rear toes (on the floor) at most this "
                                "(< 0: the case's bound) [-]")
     land_mu: float = param(-1.0, "gains", "LAND's friction bound at most this (< 0: the case's bound) [-]")
@@ -168,6 +176,12 @@ class LeapParams(TakeoffParams):
     land_kd_x: float = param(25.0, "gains", "[1/s]")
     land_f_min_n: float = param(2.0, "gains", "LAND: least normal force of each landed pair [N] (grip while the "
                                 "pitch servo unloads a pair)")
+    # Toe damping: a lightly loaded toe (the pitch servo unloads a pair) under force control slid
+    # 20-30 cm along the top, off its far edge or ahead of the body (6 of 16 randomized high-box
+    # failures; the low box's one). 5-40 N*s/m gave the same campaigns.
+    land_toe_damping_nspm: float = param(10.0, "gains", "LAND: fore-aft damping of each landed toe's own "
+                                         "velocity, added after the QP (0: off; templates.leap.ToeDamping) [N*s/m]")
+    land_toe_fmax_n: float = param(20.0, "gains", "LAND: the toe damping's force at most this [N]")
     land_kphi: float = param(400.0, "gains", "LAND: pitch stiffness [N*m/rad]")
     land_dphi: float = param(40.0, "gains", "LAND: pitch damping [N*m*s/rad]")
     landing_timeout_s: float = param(2.5, "settings")
@@ -275,6 +289,8 @@ class Leap(DeclaredBehavior):
         p, pl = self.p, self.plan
         hx, hz = k.s.hip(False)
         fx = pl.edge_x - p.rear_foothold_m
+        if p.rear_foothold_follow != 0.0:
+            fx += p.rear_foothold_follow * (k.s.x - (pl.edge_x - p.rear_foothold_body_m))
         ang = clamp(world_angle_to(hx, hz, fx, 0.0), p.rear_angle_min_rad, p.rear_angle_max_rad)
         r = p.rear_tuck_r_m
         if k.s.com_zd < 0.0:
@@ -373,7 +389,8 @@ class Leap(DeclaredBehavior):
         mu_dsg = mu_g if p.dsg_mu < 0.0 else min(mu_g, p.dsg_mu)
         td1_mu = on_ledge if p.td1_mu < 0.0 else (min(mu_l, p.td1_mu), min(mu_g, p.td1_mu))
         crouch = StancePD(CROUCH_GAINS, z=lambda k: z0["z"], phi=lambda k: 0.0, on_reset=crouch_reset)
-        dsg = FloatingTorso(self._dsg_targets, p.ft_gains(), mu=mu_dsg, use_com=p.takeoff_on_com)
+        dsg_pair_mu = mu_dsg if p.dsg_mu_front < 0.0 else (min(mu_dsg, p.dsg_mu_front), mu_dsg)
+        dsg = FloatingTorso(self._dsg_targets, p.ft_gains(), mu=dsg_pair_mu, use_com=p.takeoff_on_com)
         ssg = RearPush(p.ssg_ux_mps2, mu_dsg)
         front_tuck = HoldPosture(FRONT_LEGS, p.front_tuck_r_m, p.front_tuck_angle_rad)
         front_a1 = AimToes(FRONT_LEGS, self._front_a1, on_reset=a1_reset, unless_landed=False)
@@ -394,6 +411,8 @@ class Leap(DeclaredBehavior):
         land = [land_pd,
                 HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad, unless_landed=True),
                 AimToes(REAR_LEGS, self._rear_a2)]
+        if p.land_toe_damping_nspm > 0.0:
+            land.append(ToeDamping(p.land_toe_damping_nspm, p.land_toe_fmax_n))
         energy = Energy(self.plan.l1, self.l0_m(), p.ssg_ux_mps2, p.energy_zdd_f_mps2)
         # The front toes leave the ledge last and may brush it again just after lift-off: a touchdown
         # counts only after a_min_flight_s in A2 (the flight lasts ~0.25 s).
@@ -544,7 +563,7 @@ def record_eq17(v: TrialView) -> None:
 #: trial as ``params.departures``, shown by ``pedictl show``), each with its reason. See the
 #: module docstring and docs/behaviors.md, "Leap".
 DEPARTURES = [
-    "start 0.55/0.68 m rear toe to face (paper 0.45 m): the crouched front knee stands 7-12 cm ahead "
+    "start 0.55/0.67 m rear toe to face (paper 0.45 m): the crouched front knee stands 7-12 cm ahead "
     "of the hip and strikes the face from 0.45 m",
     "guard (15) kept but not the way out of DSG: DSG also hands over on the front legs' stroke end, which "
     "always fires first (15 needs 5.7 J/kg on the low box; DSG has gained ~2.3 J/kg when the front stroke ends)",
@@ -568,7 +587,17 @@ DEPARTURES = [
     "leap-high-box: DSS phi* ramps at -1 rad/s from the onset pitch, no step (the paper's -0.2 step failed every "
     "trial of the prototype study; held, 9/10 landed tilted past 0.5 rad); DSG zdd* 26 m/s^2; DSS0 crouches both "
     "pairs to 0.14 m at the equal-leg pitch (~0.87 rad) keeping 0.8 m/s forward, with the first pair down carrying "
-    "0.8 mg and DSS0's friction bound 0.3; DSS zdd* 20 m/s^2 and stroke to r 0.29 m; A2 rear legs land at +0.3 rad",
+    "0.6 mg and DSS0's friction bound 0.3; DSS zdd* 20 m/s^2 and stroke to r 0.29 m; A2 rear legs land at +0.3 rad",
+    "leap-high-box: guard (5) fires once zd reaches zd* - 0.05 m/s, inside the basin (the lexicon's hand-over "
+    "aims at the centre): at the centre 9 of 13 randomized failures ran DSS out of stroke within 0.05 m/s of zd*",
+    "leap-high-box: A1's rear foothold moves with the body (0.26 m behind the face when the body is 0.24 m behind "
+    "it): with the foothold fixed to the edge a first leap that landed forward left a long rear leg and DSS ran out "
+    "of stroke (every DSS onset forward of 12 cm behind the edge failed)",
+    "leap-high-box: DSG's friction bound 0.37 (front toes 0.35), below the world's least (0.4): DSG asks for "
+    "more forward force than friction allows, so its toes run at the bound; at 0.4 on ground friction 0.41-0.50 "
+    "the front toes slid back 5-17 cm and the first leap lost its pitch rate",
+    "LAND damps each landed toe's own fore-aft velocity (10 N*s/m, after the QP): a lightly loaded toe under force "
+    "control slid 20-30 cm along the top, off its far edge or ahead of the body",
 ]
 
 __all__ = ["DEPARTURES", "Leap", "LeapParams", "REQUIRED_SEQUENCE", "record_eq17"]

@@ -13,8 +13,10 @@ Shapes (pybullet's ``minitaur.urdf`` collision geometry, projected on the x-z pl
   tip, 0.2 m), 1 cm thick.
 
 Checked against pybullet's ``getClosestPoints`` between the base link and the box: the same
-minimum to 0.1 mm; the leg outline here is 0-5 mm conservative (it runs the upper link from
-the hip axis itself).
+minimum to 0.1 mm; and against a 1 mm probe cylinder on the corner, with the robot posed where
+the high box's trials pass closest (``tests/test_leap_pybullet.py``): the lower links, motors
+and chassis the same to 0.1 mm, the upper links 0-5 mm conservative (the outline runs them
+from the hip axis itself).
 """
 
 from __future__ import annotations

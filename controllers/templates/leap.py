@@ -8,6 +8,8 @@ carry, and a stance P-D on velocity (the DSS0 crouch).
 * :class:`Carry`: a pair that has touched down carries a share of the weight, no braking
   (the first pair down in the landing after A1).
 * :class:`StanceVelPD`: height and pitch P-D, fore-aft *velocity* P toward a target.
+* :class:`ToeDamping`: the toes of the pairs in stance resist sliding fore-aft (a lightly
+  loaded toe under force control otherwise slides freely along the top).
 """
 
 from __future__ import annotations
@@ -108,6 +110,37 @@ class StanceVelPD:
         fx = C.MASS_KG * self.kx * (self.xd(k) - s.com_xd)
         m = C.PITCH_INERTIA_KGM2 * (self.kphi * (self.phi(k) - s.phi) - self.dphi * s.phid)
         return Command(stance=Stance((fx, max(fz, 0.0), m), True, True, self.mu))
+
+
+class ToeDamping:
+    """Each toe of a pair that has landed since the mode began gets a fore-aft force
+    f_x = d * xd_toe [N] added after the QP (:attr:`Command.toe_fx`, force on the robot), at most
+    ``f_max_n``: a toe sliding forward is pulled back toward the body, one that stands still gets
+    nothing. xd_toe [m/s] is the backward difference of the observed toe position (forward
+    kinematics of the estimate and the encoders), reset on mode entry."""
+
+    name = "toe_damping"
+
+    def __init__(self, d_nspm: float, f_max_n: float = 20.0, legs: tuple[int, ...] = (0, 1, 2, 3)) -> None:
+        self.d, self.f_max, self.legs = d_nspm, f_max_n, legs
+        self._x = [0.0, 0.0, 0.0, 0.0]
+        self._t = -1.0
+
+    def reset(self, k: Tick) -> None:
+        self._t = -1.0
+
+    def command(self, k: Tick) -> Command:
+        tp = k.o.toe_pos
+        dt = k.t - self._t
+        out = {}
+        if self._t >= 0.0 and dt > 0.0:
+            for li in self.legs:
+                if k.landed[0 if C.LEG_IS_FRONT[li] else 1]:
+                    out[li] = clamp(self.d * (tp[li][0] - self._x[li]) / dt, -self.f_max, self.f_max)
+        for li in range(4):
+            self._x[li] = tp[li][0]
+        self._t = k.t
+        return Command(toe_fx=out) if out else Command()
 
 
 def clamp(v: float, lo: float, hi: float) -> float:

@@ -269,17 +269,8 @@ class PybulletBackend(Backend):
         r0, th0 = scene.start_extension_m, scene.start_leg_angle_rad
         phi0 = scene.start_pitch_rad
         for li in range(4):
-            side = C.LEG_SIDE[li]
             # Keep the legs vertical in the world whatever the start pitch.
-            ql, qr = K.motor_angles(r0, th0 - phi0, side)
-            qm = 0.5 * (ql + qr)
-            knee = K.knee_angle(qm)
-            for k, q in ((2 * li, ql), (2 * li + 1, qr)):
-                d = C.MOTOR_DIRECTIONS[k]
-                pb.resetJointState(rob, self._motor_ids[k], d * q, 0.0)
-            kl, kr = self._knee_ids[li]
-            pb.resetJointState(rob, kl, C.MOTOR_DIRECTIONS[2 * li] * knee, 0.0)
-            pb.resetJointState(rob, kr, C.MOTOR_DIRECTIONS[2 * li + 1] * knee, 0.0)
+            self.set_leg_polar(li, r0, th0 - phi0)
         # Start with the toes a hair (0.5 mm) above the plane; the behavior's first mode settles.
         z0 = r0 * math.cos(th0) + C.HIP_X_M * abs(math.sin(phi0)) + 0.0005
         quat = pb.getQuaternionFromEuler([0.0, -phi0, scene.start_yaw_rad])
@@ -295,6 +286,20 @@ class PybulletBackend(Backend):
         # observation already reports the toes' contacts.
         pb.performCollisionDetection()
         return self.read()
+
+    def set_leg_polar(self, leg: int, r: float, theta: float) -> tuple[float, float]:
+        """Put leg ``leg`` (``C.LEG_ABBREV`` order) at extension r [m] and body-frame angle theta
+        [rad], at rest, its knees closing the five-bar; returns its motor angles (q_L, q_R)
+        [rad] as recorded (raw angle times direction). For ``reset`` and for posing the robot
+        in tests (never for controllers)."""
+        pb, rob = self._pb, self._robot
+        ql, qr = K.motor_angles(r, theta, C.LEG_SIDE[leg])
+        knee = K.knee_angle(0.5 * (ql + qr))
+        for k, q, kn in ((2 * leg, ql, self._knee_ids[leg][0]), (2 * leg + 1, qr, self._knee_ids[leg][1])):
+            d = C.MOTOR_DIRECTIONS[k]
+            pb.resetJointState(rob, self._motor_ids[k], d * q, 0.0)
+            pb.resetJointState(rob, kn, d * knee, 0.0)
+        return ql, qr
 
     def _place_objects(self, scene: Scene) -> None:
         self.placed = []
