@@ -70,17 +70,16 @@ class Basin(Guard):
     name = "G_basin"
 
     def __init__(self, targets: Callable[[Tick], tuple[float, float, float]], eps_phi: float, eps_x: float,
-                 eps_z: float, aim_zd_mps: float | None = None, use_com: bool = True, debounce: int = 1) -> None:
+                 eps_z: float, aim_zd_mps: float | None = None, debounce: int = 1) -> None:
         super().__init__(debounce)
         self.targets = targets
         self.eps = (eps_phi, eps_x, eps_z)
         self.aim_zd_mps = aim_zd_mps
-        self.use_com = use_com
 
     def margin(self, k: Tick) -> float:
         s = k.s
         phi_t, xd_t, zd_t = self.targets(k)
-        xd, zd = (s.com_xd, s.com_zd) if self.use_com else (s.xd, s.zd)
+        xd, zd = s.com_xd, s.com_zd
         m = basin_margin(s.phi, xd, zd, phi_t, xd_t, zd_t, *self.eps)
         if self.aim_zd_mps is not None:
             m = min(m, zd - (zd_t + self.aim_zd_mps))

@@ -59,9 +59,10 @@ class Case:
                                   "criteria are fixed per behavior version and cannot be set")
             if key not in out:
                 raise BadOverride(f"{self.name} has no parameter {key!r}; parameters: {', '.join(sorted(out))}")
-            kind = type(out[key])
+            # An optional parameter (default None: "derived" or "the case's") is a float when set.
+            kind = float if out[key] is None else type(out[key])
             try:
-                out[key] = _parse(kind, text)
+                out[key] = None if out[key] is None and str(text).strip().lower() == "none" else _parse(kind, text)
             except ValueError:
                 raise BadOverride(f"{key}={text!r} is not a valid {kind.__name__}") from None
         return out

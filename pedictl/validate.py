@@ -79,7 +79,6 @@ BOUNDS: dict[str, Bound] = {
     "perturb_pitch_rad": Bound(0.0, 0.3, "rad"),
     "perturb_yaw_rad": Bound(0.0, 0.5, "rad"),
     "perturb_extension_m": Bound(0.0, 0.02, "m"),
-    "sync_descent": Bound(0.0, 1.0),
     "rand_mass_frac": Bound(0.0, 0.9),
     "grasp_contact_frac": Bound(0.0, 1.0),
     "sense_error_m": Bound(0.0, 0.05, "m"),

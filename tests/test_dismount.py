@@ -86,7 +86,7 @@ def test_hip_limits_follow_the_paper() -> None:
         assert task.behaviors[1].front_hip_limit_m == pytest.approx(limit)
         assert task.params()["dismount"]["front_hip_limit_m"] == pytest.approx(limit)
     # An object file's limit without a case value: derived with the margin.
-    d = Dismount(DismountParams(front_hip_limit_m=0.0, hip_limit_margin_m=0.02), load_object("low_cart"))
+    d = Dismount(DismountParams(front_hip_limit_m=None, hip_limit_margin_m=0.02), load_object("low_cart"))
     assert d.front_hip_limit_m == pytest.approx(0.42)
 
 

@@ -38,8 +38,6 @@ def test_basin_is_eq5_on_the_com_and_waits_for_the_aim() -> None:
     assert g.margin(tick(phi=0.0, com_xd=0.65, com_zd=1.5, xd=0.0, zd=0.0)) > 0  # reads the COM, not the base
     centre = Basin(lambda k: (0.0, 0.65, 1.5), 0.05, 0.1, 0.1, aim_zd_mps=0.0)
     assert centre.margin(tick(com_xd=0.65, com_zd=1.45)) < 0 < centre.margin(tick(com_xd=0.65, com_zd=1.51))
-    base = Basin(lambda k: (0.0, 0.65, 1.5), 0.05, 0.1, 0.1, use_com=False)
-    assert base.margin(tick(xd=0.65, zd=1.5, com_xd=0.0, com_zd=0.0)) > 0
 
 
 def test_debounce_counts_consecutive_ticks_and_resets_on_entry() -> None:

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from controllers.templates.pregrasp_cage import (
-    PGCGains, approach_point, leg_pd_torques, leg_target_for_point, leg_target_rates, to_object_frame, toe_in_cage,
+    PGCGains, approach_point, leg_pd_torques, leg_target_for_point, to_object_frame, toe_in_cage,
 )
 from objects import load_object
 from robots.minitaur import kinematics as K
@@ -43,14 +43,6 @@ def test_leg_pd_is_zero_at_its_target_and_restoring_away_from_it() -> None:
     assert tl > 0 and tr > 0  # extending the leg means raising the mean motor angle
     tl, tr = leg_pd_torques(ql, qr, 0.0, 0.0, 1, 0.18, 0.3, g)
     assert tl > 0 > tr  # swinging forward on a left leg: q_L up, q_R down
-
-
-def test_rates_keep_a_moving_hip_pointed_at_a_fixed_toe_point() -> None:
-    hx, hz, vx, vz, tx, tz, dt = 0.3, 0.25, 0.6, -0.4, 0.4, 0.06, 1e-6
-    rd, thd = leg_target_rates(hx, hz, vx, vz, 0.0, tx, tz)
-    r0, th0 = leg_target_for_point(hx, hz, 0.0, tx, tz, 0.0, 1.0)
-    r1, th1 = leg_target_for_point(hx + vx * dt, hz + vz * dt, 0.0, tx, tz, 0.0, 1.0)
-    assert rd == pytest.approx((r1 - r0) / dt, rel=1e-4) and thd == pytest.approx((th1 - th0) / dt, rel=1e-4)
 
 
 def test_approach_rises_then_crosses_then_descends() -> None:

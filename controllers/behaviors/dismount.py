@@ -145,7 +145,7 @@ def hip_limit(max_height_m: float, margin_m: float) -> float:
 class DismountParams:
     """Targets, gains and settings of one dismount (SI units)."""
 
-    front_hip_limit_m: float = param(0.0, "targets", "guard (12)'s limit; <= 0: L2 - 0.10 - hip_limit_margin_m [m]")
+    front_hip_limit_m: float | None = param(None, "targets", "guard (12)'s limit (None: L2 - 0.10 - hip_limit_margin_m) [m]")
     hip_limit_margin_m: float = param(0.02, "targets", "margin below L2 - 0.10 when the limit is derived [m]")
     mu: float = param(0.38, "gains", "the QP's friction bound at the toes on the ground "
                       "(randomized ground friction goes down to 0.4)")
@@ -157,7 +157,7 @@ class DismountParams:
     pre_rear_ahead_max_m: float = param(0.10, "settings", "rear toes at most this far ahead of the rear hip [m]")
     pre_rear_toe_ahead_m: float = param(0.078, "settings", "rear step: each rear toe placed this far ahead of the "
                                         "rear hip at the crouch [m]")
-    pre_step_tol_m: float = param(0.015, "settings", "a rear toe further than this from its place steps there; < 0: no rear step [m]")
+    pre_step_tol_m: float = param(0.015, "settings", "a rear toe further than this from its place steps there [m]")
     pre_step_t0_s: float = param(0.05, "settings", "the first step starts this long into PRE [s]")
     pre_step_lift_s: float = param(0.06, "settings", "a stepping toe is held up this long, then put down [s]")
     pre_step_max_s: float = param(0.16, "settings", "a step ends at touchdown after the lift, or after this [s]")
@@ -178,12 +178,12 @@ class DismountParams:
     ssg_mu: float = param(0.40, "targets", "eq. 9's conservative friction: u_z = u_x / mu")
     ssg_pitch_rate_radps: float = param(3.0, "settings", "leave SSG when phid <= -this [rad/s] (departure)")
     ssg_timeout_s: float = param(0.15, "settings")
-    hip_decel_mps2: float = param(10.0, "gains", "guard (12)'s deceleration a; <= 0: -zdd_f of eq. 11 [m/s^2]")
+    hip_decel_mps2: float = param(10.0, "gains", "guard (12)'s deceleration a (eq. 11's -zdd_f is ~g: docs/behaviors.md) [m/s^2]")
     front_rise_m: float = param(0.03, "settings", "front toes rise this far above the rim/lip top first [m]")
     front_fold_r_m: float = param(0.13, "settings", "then fold back at this extension [m]")
     # A: flight postures.
     front_over_back_m: float = param(0.04, "settings", "A: front toes first led back over the rim/lip top (leg "
-                                     "space) to this far behind the outer face; < 0: not [m]")
+                                     "space) to this far behind the outer face [m]")
     front_back_r_m: float = param(0.22, "settings")
     front_back_angle_rad: float = param(-1.3, "settings", "front legs behind the hips (world) [rad]")
     front_land_r_m: float = param(0.20, "settings")
@@ -198,11 +198,10 @@ class DismountParams:
     land_hold_s: float = param(0.05, "settings", "an airborne leg of a landed pair holds its posture this long [s]")
     land_lost_s: float = param(0.02, "settings", "a landed pair with no toe touching this long holds its posture [s]")
     land_leg_lost_s: float = param(0.02, "settings", "a leg of a landed pair not touching this long holds its "
-                                   "posture, its partner carrying the pair; < 0: not [s]")
+                                   "posture, its partner carrying the pair [s]")
     land_height_m: float = param(0.18, "targets")
     land_kz: float = param(150.0, "gains", "[1/s^2]")
     land_dz: float = param(25.0, "gains", "[1/s]")
-    land_kx: float = param(0.0, "gains", "[1/s^2] toward the x where all four toes were down (0: damping only)")
     land_kd_x: float = param(20.0, "gains", "[1/s]")
     still_mps: float = param(0.05, "settings")
     still_s: float = param(0.1, "settings")
@@ -256,7 +255,7 @@ class _PrePD:
         # The rear step: each rear toe's place at the crouch (pitch held, so the hip's offset is dc).
         self.x_toe = pl.x_pre - dc + p.pre_rear_toe_ahead_m
         errs = [(abs(tp[li][0] - self.x_toe), li) for li in REAR_LEGS]
-        self.steps = [li for e, li in sorted(errs, reverse=True) if e > p.pre_step_tol_m] if p.pre_step_tol_m >= 0 else []
+        self.steps = [li for e, li in sorted(errs, reverse=True) if e > p.pre_step_tol_m]
         self.step_t0 = k.t + p.pre_step_t0_s
         self.step_touch = False
 
@@ -397,20 +396,19 @@ class _Landing:
         # Per-leg stance: a leg of a pair in stance that has not touched for land_leg_lost_s holds
         # its flight posture while its partner carries the pair (at most one per pair).
         lifted = []
-        if p.land_leg_lost_s >= 0.0:
-            for pi, legs, post in ((0, FRONT_LEGS, Posture(p.front_land_r_m, p.front_land_angle_rad)),
-                                   (1, REAR_LEGS, Posture(p.rear_land_r_m, p.rear_land_angle_rad))):
-                if not in_stance[pi]:
-                    continue
-                off = [li for li in legs if k.t - self.leg_last[li] > p.land_leg_lost_s]
-                if len(off) == 1:
-                    lifted.append(off[0])
-                    legs_cmd[off[0]] = post
+        for pi, legs, post in ((0, FRONT_LEGS, Posture(p.front_land_r_m, p.front_land_angle_rad)),
+                               (1, REAR_LEGS, Posture(p.rear_land_r_m, p.rear_land_angle_rad))):
+            if not in_stance[pi]:
+                continue
+            off = [li for li in legs if k.t - self.leg_last[li] > p.land_leg_lost_s]
+            if len(off) == 1:
+                lifted.append(off[0])
+                legs_cmd[off[0]] = post
         if self.x_freeze is None and in_stance[0] and in_stance[1] and all(self.touched):
             self.x_freeze = k.s.x
         frozen = self.x_freeze is not None
         # Height braked from the first touchdown; no fore-aft braking until all four toes are down.
-        gains = StanceGains(kz=p.land_kz, dz=p.land_dz, kx=p.land_kx if frozen else 0.0,
+        gains = StanceGains(kz=p.land_kz, dz=p.land_dz, kx=0.0,
                             dx=p.land_kd_x if frozen else 0.0, kphi=400.0, dphi=40.0)
         w = stance_wrench(k.s, gains, p.land_height_m, 0.0, self.x_freeze)
         return Command(stance=Stance(w, in_stance[0], in_stance[1], mu=p.mu, lifted=tuple(lifted)), legs=legs_cmd)
@@ -434,7 +432,7 @@ class Dismount(DeclaredBehavior):
     def front_hip_limit_m(self) -> float:
         """Guard (12)'s front hip limit [m] (the case's, or L2 - 0.10 - margin)."""
         p = self.p
-        if p.front_hip_limit_m > 0.0:
+        if p.front_hip_limit_m is not None:
             return p.front_hip_limit_m
         return hip_limit(self.spec.max_height_m, p.hip_limit_margin_m)
 
@@ -443,12 +441,9 @@ class Dismount(DeclaredBehavior):
         return self.plan.obj_x + self.spec.near_outer_x_m
 
     def hip_decel(self) -> float:
-        """Guard (12)'s a [m/s^2]: the parameter, or -zdd_f of eq. 11 (kappa = mu, the rear leg
-        at its landing angle) floored at g."""
-        p = self.p
-        if p.hip_decel_mps2 > 0.0:
-            return p.hip_decel_mps2
-        return max(G, -eq11_front_hip_accel(p.ssg_ux_n, p.ssg_mu, p.ssg_mu, abs(p.rear_land_angle_rad)))
+        """Guard (12)'s a [m/s^2] (a departure: eq. 11's -zdd_f, kappa = mu and the rear leg at
+        its landing angle, is about g, which lets the hip climb to the limit: docs/behaviors.md)."""
+        return self.p.hip_decel_mps2
 
     def rear_posture(self, k: Tick) -> tuple[float, float]:
         """Eq. 14's rear leg in flight: (r_r [m], theta_a,r [rad])."""
@@ -468,7 +463,7 @@ class Dismount(DeclaredBehavior):
     def _front_a(self, k: Tick):
         p = self.p
         s = k.s
-        if p.front_over_back_m >= 0.0 and self.plan.front_phase < 2:
+        if self.plan.front_phase < 2:
             # Toes still over the object: leg-space P-D to a point above the rim/lip top and
             # behind its outer face, so the leg keeps its height while it swings back.
             tp = k.o.toe_pos

@@ -62,9 +62,9 @@ from controllers.criteria import (
     Criterion, LedgeLandsUpright, LedgeStillWithin, ModeSequence, NoOverrun, OnlyToeTipsTouch, TakeoffInBasin,
     ToesOnLedgeAtEnd, TrialView, first, ledge_touchdown_tick, saturation_by_mode,
 )
-from controllers.behaviors.leap_geometry import corner_clearance, lower_link_clearance
+from controllers.behaviors.leap_geometry import corner_clearance
 from controllers.guards import (
-    Guard, All, Basin, Energy, HeldStill, Liftoff, PairsLanded, PairsTouching, PastX, StrokeEnd, Timeout, Touchdown,
+    All, Basin, Energy, HeldStill, Liftoff, PairsLanded, PairsTouching, PastX, StrokeEnd, Timeout, Touchdown,
 )
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.predictions import TouchdownEq17
@@ -128,31 +128,17 @@ class LeapParams(TakeoffParams):
     dss0_timeout_s: float = param(0.3, "settings")
     dss0_z_m: float = param(0.22, "settings", "body height target of the DSS0 crouch [m]")
     dss0_xd_mps: float = param(0.3, "settings")
-    dss0_back_m: float = param(0.0, "settings", "> 0: DSS0 also servoes the body toward this far behind the sensed edge "
-                               "(xd* = dss0_xd_mps + dss0_kx_pos (x_goal - x), in [0, dss0_xd_max_mps]) [m]")
-    dss0_corner_min_m: float = param(0.0, "settings", "> 0: DSS0 raises its height target, per tick, to the least "
-                                     "height at which the front lower links would pass the sensed corner this far "
-                                     "away (the controller's own estimate: body pose, front toes, sensed ledge) [m]")
-    dss0_corner_raise_max_m: float = param(0.06, "settings", "DSS0's height target raised by at most this [m]")
-    dss0_x_guard: bool = param(False, "settings", "with dss0_back_m > 0, DSS0 also waits until the body is at most "
-                               "dss0_back_m behind the sensed edge (dss0_timeout_s still ends it)")
-    dss0_fwd_dz_per_m: float = param(0.0, "settings", "with dss0_back_m > 0: DSS0's height target lowered by this "
-                                     "times how far the body is past dss0_back_m (a deeper crouch for bodies that "
-                                     "arrive forward) [m/m]")
-    dss0_kx_pos: float = param(4.0, "gains", "DSS0's position gain toward dss0_back_m [1/s]")
-    dss0_xd_max_mps: float = param(1.2, "settings", "DSS0's forward speed target at most this [m/s]")
     dss0_equal_legs: bool = param(True, "settings", "DSS0 targets the pitch at which both pairs are equally long "
                                   "and the height at which they are dss0_r_m long (else: dss0_z_m, pitch held)")
     dss0_r_m: float = param(0.13, "settings", "both pairs' extension at the end of DSS0 [m]")
     dss0_phi_max_rad: float = param(1.0, "settings", "DSS0's pitch target at most this [rad]")
-    dss0_mu: float = param(-1.0, "gains", "DSS0's friction bound at most this, both pairs (< 0: the case's bound): "
-                           "with the bound 0.4, 6 of 11 randomized high-box failures had ground friction 0.42-0.49")
-    dsg_mu: float = param(-1.0, "gains", "DSG's (and SSG's) friction bound at most this (< 0: the case's bound) [-]")
-    dsg_mu_front: float = param(-1.0, "gains", "DSG's friction bound for the front toes at most this (< 0: dsg_mu's) [-]")
-    dss_mu_rear: float = param(-1.0, "gains", "DSS's friction bound for the rear toes (on the floor) at most this "
-                               "(< 0: the case's bound) [-]")
-    land_mu: float = param(-1.0, "gains", "LAND's friction bound at most this (< 0: the case's bound) [-]")
-    td1_mu: float = param(-1.0, "gains", "TD1's friction bound at most this, both pairs (< 0: the case's bound) [-]")
+    # Friction bounds per mode, below the case's QP bound where a mode's toes run at the cone (None:
+    # the case's bound): with the bound 0.4, 6 of 11 randomized high-box failures had ground friction
+    # 0.42-0.49 in DSS0; DSG asks for more forward force than friction allows (docs/behaviors.md, Leap).
+    dss0_mu: float | None = param(None, "gains", "DSS0's friction bound at most this, both pairs (None: the case's) [-]")
+    dsg_mu: float | None = param(None, "gains", "DSG's (and SSG's) friction bound at most this (None: the case's) [-]")
+    dsg_mu_front: float | None = param(None, "gains", "DSG's friction bound for the front toes at most this "
+                                       "(None: dsg_mu's) [-]")
     # DSS (second leap).
     dss_phi_offset_rad: float = param(-0.2, "targets", "phi* = phi at DSS onset + this (paper -0.2) [rad]")
     dss_pitch_rate_radps: float = param(0.0, "targets", "phi* moves at this rate through DSS (< 0: nose-down, "
@@ -204,7 +190,6 @@ class _Plan:
         self.dss_phi_now = 0.0
         self.hold_phi = 0.0
         self.dss0_z = 0.0
-        self.dss0_z_raise = 0.0
         self.front_phase = 0
 
 
@@ -310,39 +295,6 @@ class Leap(DeclaredBehavior):
         p = self.p
         return p.a2_front_r_m, p.a2_front_angle_rad, p.a2_rear_land_r_m, p.a2_rear_land_angle_rad
 
-    def _dss0_z(self, k: Tick) -> float:
-        """DSS0's height target [m]: the crouch's, raised (``dss0_corner_min_m`` > 0) to the least
-        height, in 5 mm steps, at which both front legs' lower links would pass the sensed corner
-        ``dss0_corner_min_m`` away with the body at its current x and the crouch's pitch — from
-        the observation only (estimated pose, toes by forward kinematics, the sensed edge)."""
-        p, pl = self.p, self.plan
-        if p.dss0_back_m > 0.0 and p.dss0_fwd_dz_per_m > 0.0:
-            fwd = max(0.0, k.s.x - (pl.edge_x - p.dss0_back_m))
-            return pl.dss0_z - min(p.dss0_fwd_dz_per_m * fwd, 0.03)
-        if p.dss0_corner_min_m <= 0.0:
-            return pl.dss0_z
-        zs = pl.dss0_z + np.arange(0.0, p.dss0_corner_raise_max_m + 1e-9, 0.005)
-        c, s_ = math.cos(pl.hold_phi), math.sin(pl.hold_phi)
-        hx = np.full_like(zs, k.s.x + C.HIP_X_M * c)
-        hz = zs + C.HIP_X_M * s_
-        tp = k.o.toe_pos
-        clr = np.minimum(lower_link_clearance(hx, hz, tp[0][0], tp[0][2], pl.edge_x, pl.l1),
-                         lower_link_clearance(hx, hz, tp[2][0], tp[2][2], pl.edge_x, pl.l1))
-        ok = np.nonzero(clr >= p.dss0_corner_min_m)[0]
-        z = float(zs[ok[0]] if len(ok) else zs[-1])
-        pl.dss0_z_raise = max(pl.dss0_z_raise, z - pl.dss0_z)
-        return z
-
-    def _dss0_xd(self, k: Tick) -> float:
-        """DSS0's forward speed target [m/s]: ``dss0_xd_mps``, and with ``dss0_back_m`` > 0 a
-        P term on the body's x toward ``dss0_back_m`` behind the sensed edge (the first leap's
-        landing spread is the DSS onset's spread otherwise)."""
-        p = self.p
-        if p.dss0_back_m <= 0.0:
-            return p.dss0_xd_mps
-        x_goal = self.plan.edge_x - p.dss0_back_m
-        return clamp(p.dss0_xd_mps + p.dss0_kx_pos * (x_goal - k.s.x), 0.0, p.dss0_xd_max_mps)
-
     def _dss_ft_targets(self, k: Tick) -> tuple[float, float, float]:
         """DSS's FT targets this tick (phi* [rad], xd* [m/s], zdd* [m/s^2]): phi* from its onset
         value at ``dss_pitch_rate_radps``; the value is kept for guard (5) and the criteria."""
@@ -378,36 +330,32 @@ class Leap(DeclaredBehavior):
                 pl.hold_phi = math.asin(clamp((zf - zr) / (2.0 * C.HIP_X_M), -0.9, 0.9))
                 pl.dss0_z = 0.5 * (zf + zr) + p.dss0_r_m
             pl.hold_phi = min(pl.hold_phi, p.dss0_phi_max_rad)
-            pl.dss0_z_raise = 0.0
 
         def dss_reset(k: Tick) -> None:
             pl.dss_phi = pl.dss_phi_now = k.s.phi + p.dss_phi_offset_rad
 
         mu_g, mu_l = self.friction_bounds()
         on_ledge = (mu_l, mu_g)  # (front, rear): front toes on the top, rear on the floor
-        dss0_mu = on_ledge if p.dss0_mu < 0.0 else (min(mu_l, p.dss0_mu), min(mu_g, p.dss0_mu))
-        mu_dsg = mu_g if p.dsg_mu < 0.0 else min(mu_g, p.dsg_mu)
-        td1_mu = on_ledge if p.td1_mu < 0.0 else (min(mu_l, p.td1_mu), min(mu_g, p.td1_mu))
+        dss0_mu = on_ledge if p.dss0_mu is None else (min(mu_l, p.dss0_mu), min(mu_g, p.dss0_mu))
+        mu_dsg = mu_g if p.dsg_mu is None else min(mu_g, p.dsg_mu)
         crouch = StancePD(CROUCH_GAINS, z=lambda k: z0["z"], phi=lambda k: 0.0, on_reset=crouch_reset)
-        dsg_pair_mu = mu_dsg if p.dsg_mu_front < 0.0 else (min(mu_dsg, p.dsg_mu_front), mu_dsg)
-        dsg = FloatingTorso(self._dsg_targets, p.ft_gains(), mu=dsg_pair_mu, use_com=p.takeoff_on_com)
+        dsg_pair_mu = mu_dsg if p.dsg_mu_front is None else (min(mu_dsg, p.dsg_mu_front), mu_dsg)
+        dsg = FloatingTorso(self._dsg_targets, p.ft_gains(), mu=dsg_pair_mu)
         ssg = RearPush(p.ssg_ux_mps2, mu_dsg)
         front_tuck = HoldPosture(FRONT_LEGS, p.front_tuck_r_m, p.front_tuck_angle_rad)
         front_a1 = AimToes(FRONT_LEGS, self._front_a1, on_reset=a1_reset, unless_landed=False)
         front_td = AimToes(FRONT_LEGS, self._front_a1)
         rear_a1 = AimToes(REAR_LEGS, self._rear_a1, unless_landed=False)
         rear_td = AimToes(REAR_LEGS, self._rear_a1)
-        dss0 = StanceVelPD(z=self._dss0_z, xd=self._dss0_xd, phi=lambda k: pl.hold_phi,
+        dss0 = StanceVelPD(z=lambda k: pl.dss0_z, xd=lambda k: p.dss0_xd_mps, phi=lambda k: pl.hold_phi,
                            mu=dss0_mu, on_reset=hold_reset)
-        dss_mu = on_ledge if p.dss_mu_rear < 0.0 else (mu_l, min(mu_g, p.dss_mu_rear))
-        dss = FloatingTorso(self._dss_ft_targets, p.ft_gains(),
-                            mu=dss_mu, use_com=p.takeoff_on_com)
+        dss = FloatingTorso(self._dss_ft_targets, p.ft_gains(), mu=on_ledge)
         dss.reset = dss_reset  # phi* chosen at DSS onset
         front_a2 = HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad)
         rear_a2 = AimToes(REAR_LEGS, self._rear_a2, unless_landed=False)
         land_gains = StanceGains(kz=100.0, dz=16.0, kx=0.0, dx=p.land_kd_x, kphi=p.land_kphi, dphi=p.land_dphi)
         land_pd = StancePD(land_gains, z=lambda k: pl.l1 + p.land_height_m, phi=lambda k: 0.0, pairs="landed",
-                           mu=mu_l if p.land_mu < 0.0 else min(mu_l, p.land_mu), f_min=p.land_f_min_n)
+                           mu=mu_l, f_min=p.land_f_min_n)
         land = [land_pd,
                 HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad, unless_landed=True),
                 AimToes(REAR_LEGS, self._rear_a2)]
@@ -426,7 +374,7 @@ class Leap(DeclaredBehavior):
                  else "departure: rear stance without the push, the rear legs already recirculating; "
                       "ends when the rear toes leave (guard (16) not reached)"),
             Mode("A1", "(0,0)", [front_a1, rear_a1], description="first flight: front toes over the edge, rear recirculated"),
-            Mode("TD1", "(1,2)", [Carry(p.carry_share, td1_mu), front_td, rear_td],
+            Mode("TD1", "(1,2)", [Carry(p.carry_share, on_ledge), front_td, rear_td],
                  description="departure (added): first pair down carries half the weight until the other lands"),
             Mode("DSS0", "(1,2)", [dss0], description="departure (added): 0.1 s crouch before DSS"),
             Mode("DSS", "(1,2)", [dss], description="pitch-stable double-stance leap, FT; phi* from the onset pitch "
@@ -453,12 +401,10 @@ class Leap(DeclaredBehavior):
             # DSS starts after the crouch with both pairs touching (a bounced pair would be pushed
             # with as if it stood); dss0_timeout_s starts it anyway.
             Transition("DSS0", "DSS", All(Timeout(p.dss0_s), PairsTouching(debounce=p.dss0_touch_ticks, all_toes=True),
-                                          *([BodyPastX(lambda k: pl.edge_x - p.dss0_back_m)]
-                                            if p.dss0_x_guard and p.dss0_back_m > 0.0 else []),
                                           name="dss0_done")),
             Transition("DSS0", "DSS", Timeout(p.dss0_timeout_s, "dss0_timeout")),
             Transition("DSS", "A2", Basin(lambda k: self.dss_targets(), *p.basin_eps(),
-                                          aim_zd_mps=p.handover_aim_zd_mps, use_com=p.takeoff_on_com).named("G_DSS_A2"),
+                                          aim_zd_mps=p.handover_aim_zd_mps).named("G_DSS_A2"),
                        TouchdownEq17(self.postures_a2, self.plan.l1)),
             Transition("DSS", "A2", _named(StrokeEnd(p.dss_stroke_m), "dss_stroke_end"),
                        TouchdownEq17(self.postures_a2, self.plan.l1)),
@@ -492,7 +438,6 @@ class Leap(DeclaredBehavior):
         m["energy_required_jpkg"] = float(Energy(self.plan.l1, self.l0_m(), self.p.ssg_ux_mps2,
                                                  self.p.energy_zdd_f_mps2).required)
         record_eq17(v)
-        m["dss0_z_raise_m"] = float(self.plan.dss0_z_raise)
         # Where the rear toes end, behind (< 0) or past the ledge's near edge [m].
         edge = v.get("obj_x") + self.spec.near_edge_x_m
         rear_toes = np.minimum(v.get("toe_x.RL"), v.get("toe_x.RR"))
@@ -520,19 +465,6 @@ class Leap(DeclaredBehavior):
                 "object_x_nominal_m": self.object_x_nominal(), "takeoff_mode": "DSS", "basin_guard": "G_DSS_A2",
                 "basin_keys": LEAP_BASIN_KEYS,
                 "departures": DEPARTURES}
-
-
-class BodyPastX(Guard):
-    """The body (base origin, estimated) is at or past x = ``x_goal(k)`` [m]; margin x - x_goal."""
-
-    name = "body_past_x"
-
-    def __init__(self, x_goal) -> None:
-        super().__init__()
-        self.x_goal = x_goal
-
-    def margin(self, k: Tick) -> float:
-        return k.s.x - self.x_goal(k)
 
 
 def _named(g, name: str):

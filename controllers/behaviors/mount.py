@@ -82,12 +82,9 @@ class MountParams(TakeoffParams):
     cage_depth_below_m: float = param(0.01, "settings", "aim below the landing surface so the leg reaches it")
     approach_lead_m: float = param(0.05, "settings", "how far ahead of its hip the toe may be while rising")
     approach_outer_margin_m: float = param(0.02, "settings", "while rising, how far short of the rim's outer face")
-    sync_descent: float = param(1.0, "settings", "1: front toes descend in step with the rear toes; 0: at once")
-    pgc_rate_ff: bool = param(False, "gains", "track the target's rates: the toe arrives still in the world")
     # The ballistic trajectory is chosen from the sensed object (the paper's "sensed L_i"): xd*
     # grows by the sensed placement's offset from nominal over the flight time 2 zd*/g, so that
     # the toes meet the rim and the cage where they would for the nominal placement.
-    adapt_xd_to_placement: bool = param(True, "gains")
     # The cage hold: toes on the object stick to it, so their world motion is the object's; a
     # small fore-aft P-D on it, per front toe, stops the object (0 disables it).
     hold_kp: float = param(300.0, "gains", "[N/m]")
@@ -193,13 +190,12 @@ class Mount(DeclaredBehavior):
         above the floor (so both pairs land together: a pair landing alone pivots the body)."""
         tp = k.o.toe_pos
         rear_height = 0.0 if k.landed[1] else max(0.0, min(tp[1][2], tp[3][2]))
-        return self.spec.landing_height_m - self.p.cage_depth_below_m + self.p.sync_descent * rear_height
+        return self.spec.landing_height_m - self.p.cage_depth_below_m + rear_height
 
     def xd_target(self) -> float:
-        """The take-off's xd* for this trial [m/s] (see ``adapt_xd_to_placement``)."""
+        """The take-off's xd* for this trial [m/s]: the case's, plus the sensed placement's offset
+        from nominal over the flight time 2 zd*/g."""
         p = self.p
-        if not p.adapt_xd_to_placement:
-            return p.xd_target_mps
         return p.xd_target_mps + (self.obj_x - self.object_x_nominal()) / (2.0 * p.zd_target_mps / G)
 
     def postures(self, k: Tick) -> tuple[float, float, float, float]:
@@ -217,9 +213,9 @@ class Mount(DeclaredBehavior):
         p = self.p
         modes, edges = takeoff_fragment(p, "LIFTOFF", _LazyPrediction(self), xd_target=self.xd_target)
         rear_hold = HoldPosture(REAR_LEGS, p.rear_flight_extension_m, p.rear_flight_angle_rad, unless_landed=True)
-        approach = PGCApproach(_LazyGeometry(self), self._z_cage, self.pgc, FRONT_LEGS, rate_ff=p.pgc_rate_ff)
+        approach = PGCApproach(_LazyGeometry(self), self._z_cage, self.pgc, FRONT_LEGS)
         flight_approach = PGCApproach(_LazyGeometry(self), self._z_cage, self.pgc, FRONT_LEGS,
-                                      rate_ff=p.pgc_rate_ff, until_landed=False)
+                                      until_landed=False)
         land_gains = StanceGains(kz=p.land_kz, dz=p.land_dz, kx=0.0, dx=p.land_kd_x, kphi=p.land_kp_phi, dphi=p.land_kd_phi)
         dss_gains = dataclasses.replace(land_gains, kx=p.dss_kp_x, dx=p.dss_kd_x)
         # Toes on the object push straight down (friction bound 0) and carry no yaw shift.

@@ -40,10 +40,8 @@ class TakeoffParams:
     eps_x_mps: float = param(0.1, "targets")
     eps_z_mps: float = param(0.1, "targets")
     # The hand-over: guard (5) also waits for zd >= zd* + aim (aim = -eps_z: eq. 5 alone, which
-    # fires at the basin's edge). Judged on the COM (the templates' state) or, with takeoff_on_com off,
-    # on the base link as before.
+    # fires at the basin's edge), judged on the whole robot's COM (the templates' state).
     handover_aim_zd_mps: float = param(0.0, "gains")
-    takeoff_on_com: bool = param(True, "gains")
     kp_phi: float = param(4900.0, "gains", "eq. 4 pitch P [1/s^2]")
     kd_phi: float = param(140.0, "gains", "eq. 4 pitch D [1/s]")
     kp_x: float = param(60.0, "gains", "eq. 4 horizontal-velocity P [1/s]")
@@ -128,15 +126,15 @@ def takeoff_fragment(p: TakeoffParams, next_mode: str, prediction: Any = None,
     z0 = _EntryHeight()
     crouch = StancePD(CROUCH_GAINS, z=lambda k: z0.z, phi=lambda k: 0.0, on_reset=z0.reset)
     xd = xd_target or (lambda: p.xd_target_mps)
-    ft = FloatingTorso(lambda k: (p.phi_target_rad, xd(), p.zdd_target_mps2), p.ft_gains(), use_com=p.takeoff_on_com)
+    ft = FloatingTorso(lambda k: (p.phi_target_rad, xd(), p.zdd_target_mps2), p.ft_gains())
     modes = [
         Mode("CROUCH", "(1,1)", [crouch], description="settle on the ground, crouched"),
         Mode("DSG", "(1,1)", [ft], description="double-stance leap, eq. 4 (FT)"),
     ]
     edges = [
         Transition("CROUCH", "DSG", Timeout(p.settle_s, "settled")),
-        Transition("DSG", next_mode, Basin(lambda k: (p.phi_target_rad, xd(), p.zd_target_mps), *p.basin_eps(), aim_zd_mps=p.handover_aim_zd_mps,
-                                           use_com=p.takeoff_on_com).named("G_DSG_A"), prediction),
+        Transition("DSG", next_mode, Basin(lambda k: (p.phi_target_rad, xd(), p.zd_target_mps), *p.basin_eps(),
+                                           aim_zd_mps=p.handover_aim_zd_mps).named("G_DSG_A"), prediction),
         Transition("DSG", next_mode, StrokeEnd()),
         Transition("DSG", next_mode, Liftoff(after_s=0.02, name="early_liftoff")),
     ]

@@ -68,13 +68,13 @@ class FloatingTorso:
     name = "FT"
 
     def __init__(self, targets, gains: FTGains, front: bool = True, rear: bool = True, mu=None,
-                 f_min=None, use_com: bool = True) -> None:
-        self.targets, self.gains, self.use_com = targets, gains, use_com
+                 f_min=None) -> None:
+        self.targets, self.gains = targets, gains
         self.front, self.rear, self.mu, self.f_min = front, rear, mu, f_min
 
     def command(self, k):
 
         s = k.s
         phi_t, xd_t, zdd_t = self.targets(k)
-        w = ft_wrench(s.phi, s.phid, s.com_xd if self.use_com else s.xd, phi_t, xd_t, zdd_t, self.gains)
+        w = ft_wrench(s.phi, s.phid, s.com_xd, phi_t, xd_t, zdd_t, self.gains)
         return Command(stance=Stance(w, self.front, self.rear, self.mu, self.f_min))

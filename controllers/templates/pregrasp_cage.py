@@ -60,19 +60,6 @@ def leg_target_for_point(hip_x: float, hip_z: float, phi: float, tx: float, tz: 
     return min(max(r, r_min), r_max), theta_a - phi
 
 
-def leg_target_rates(hip_x: float, hip_z: float, hip_xd: float, hip_zd: float, phid: float,
-                     tx: float, tz: float) -> tuple[float, float]:
-    """(r_dot*, theta_dot*) [m/s, rad/s] that keep the toe on a fixed world point (tx, tz)
-    while the hip moves: the P-D tracks them so the toe arrives with no velocity of its own
-    in the world (it would otherwise shove a rolling object on touchdown)."""
-    dx, dz = tx - hip_x, tz - hip_z
-    r2 = dx * dx + dz * dz
-    if r2 < 1e-8:
-        return 0.0, 0.0
-    r = math.sqrt(r2)
-    return -(dx * hip_xd + dz * hip_zd) / r, (dz * hip_xd - dx * hip_zd) / r2 - phid
-
-
 def leg_pd_torques(q_l: float, q_r: float, qd_l: float, qd_r: float, side: int, r_t: float,
                    theta_t: float, g: PGCGains, rd_t: float = 0.0, thetad_t: float = 0.0) -> tuple[float, float]:
     """Motor torques [N*m] of the leg-space P-D toward (r_t, theta_t) at rates (rd_t, thetad_t).
@@ -138,8 +125,6 @@ class PGCApproach:
     """The PGC template's approach: each of ``legs`` (toes not yet landed) is driven by the
     leg-space P-D over the rim and down onto the cage point at height ``z_cage(k)``.
 
-    With ``rate_ff`` the P-D tracks the rates that hold the toe still in the world.
-
     The geometry is read once on entry to the mode (:meth:`reset`) and held for the mode: the
     sensed placement it derives from is fixed by then, and a geometry built on demand (as the
     mount's, known only at the trial's reset) would otherwise be rebuilt on each of the nine
@@ -148,8 +133,8 @@ class PGCApproach:
     name = "PGC"
 
     def __init__(self, geometry: CageGeometry, z_cage: Callable, gains: PGCGains,
-                 legs: tuple[int, ...] = (0, 2), rate_ff: bool = False, until_landed: bool = True) -> None:
-        self.geo, self.z_cage, self.gains, self.legs, self.rate_ff = geometry, z_cage, gains, legs, rate_ff
+                 legs: tuple[int, ...] = (0, 2), until_landed: bool = True) -> None:
+        self.geo, self.z_cage, self.gains, self.legs = geometry, z_cage, gains, legs
         self.until_landed = until_landed  # in flight the toes may still skim the floor: keep going
         self._held: CageGeometry | None = None
 
@@ -166,7 +151,6 @@ class PGCApproach:
         o, s = k.o, k.s
         g = self._held if self._held is not None else self.geo
         hx, hz = s.hip(True)
-        hxd, hzd = s.hip_velocity(True)
         z_cage = self.z_cage(k)
         out = {}
         for li in self.legs:
@@ -175,8 +159,7 @@ class PGCApproach:
             tx, tz = approach_point(toe[0], toe[2], hx, g.x_outer, x_in + g.over_margin, g.z_over,
                                     x_in + g.inset, z_cage, g.lead, g.outer_margin)
             r_t, th_t = leg_target_for_point(hx, hz, s.phi, tx, tz, g.r_min, g.r_max)
-            rd_t, thd_t = leg_target_rates(hx, hz, hxd, hzd, s.phid, tx, tz) if self.rate_ff else (0.0, 0.0)
-            out[li] = LegPD(r_t, th_t, self.gains, rd_t, thd_t)
+            out[li] = LegPD(r_t, th_t, self.gains)
         return Command(legs=out)
 
 
@@ -220,4 +203,4 @@ class CageHold:
 
 
 __all__ = ["CageGeometry", "CageHold", "PGCApproach", "PGCGains", "approach_point", "leg_pd_torques",
-           "leg_target_for_point", "leg_target_rates", "to_object_frame", "toe_in_cage", "LEG_SIDE"]
+           "leg_target_for_point", "to_object_frame", "toe_in_cage", "LEG_SIDE"]
