@@ -2,7 +2,7 @@
 
 Every dimension of an object lives in its TOML data file (``objects/data/<name>.toml`` or a
 user file); this module holds only what a file may contain: :data:`PARAMETERS`, the one table
-of allowed keys with their ranges, units and meanings (the README's table is generated from
+of allowed keys with their ranges, units and meanings (docs/objects.md's table is generated from
 it by :func:`ranges_markdown`), and the cross-checks between keys.
 
 Frames (SI units): the object frame has its origin on the floor under the object's centre

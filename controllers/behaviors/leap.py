@@ -88,7 +88,7 @@ class LeapParams(TakeoffParams):
     """Targets, gains and settings of one leap case (SI units). The DSG fields of
     :class:`TakeoffParams` are the first leap's."""
 
-    # Start: rear toe this far from the ledge's face (paper 0.45 m; see the README: from 0.45 m
+    # Start: rear toe this far from the ledge's face (paper 0.45 m; see docs/behaviors.md, Leap: from 0.45 m
     # the crouched front knee, 7-12 cm ahead of the hip, strikes the face during DSG).
     standoff_m: float = param(0.60, "settings", "rear toe (at the start) to the ledge's face [m]")
     start_leg_angle_rad: float = param(0.5, "settings", "all legs toe-forward at the start (world) [rad]")

@@ -8,7 +8,7 @@ graph fragment shared by every behavior that starts with one (hop, mount):
 CROUCH: the stance P-D holds the start height, levels the body. DSG: the floating-torso
 template (eq. 4) on the COM's velocity; guard (5) on the COM's velocity too, fired at the
 target's centre (``aim_zd_mps`` = 0) so that the state at real lift-off, a few ms later, is
-still inside the basin (see the README: lift-off fidelity).
+still inside the basin (see docs/architecture.md, the take-off hand-over, and docs/experiments/hop-mount-campaigns.md).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ nose-up by phi turns a leg of body angle theta to world angle theta_a = theta + 
 
 The toe relative to its hip, in body axes (x forward, z up): p = r (sin theta, -cos theta).
 Scalar math rather than small numpy arrays: this runs at 1 kHz for four legs, and numpy's
-per-call overhead on 2-vectors dominates otherwise (see the README's benchmark).
+per-call overhead on 2-vectors dominates otherwise (see docs/speed.md).
 """
 
 from __future__ import annotations

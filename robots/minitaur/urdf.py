@@ -1,6 +1,6 @@
 """The Minitaur URDF pedictl loads: pybullet_data's model with the side-chassis tilt removed.
 
-Model decision (documented in the README): the stock ``minitaur.urdf`` mounts both side
+Model decision (documented in docs/model-decisions.md): the stock ``minitaur.urdf`` mounts both side
 chassis at +-5 deg roll (``chassis_left_center`` / ``chassis_right_center``, rpy +-0.0873
 about x), so the legs splay. As a splayed leg extends, its toe must move sideways (~12 mm per
 side over the take-off stroke); friction resists, a left-right squeeze builds up (|F_y| up to
