@@ -21,6 +21,13 @@ REAR_LEGS = (1, 3)
 ALL_LEGS = (0, 1, 2, 3)
 
 
+def pair_mid(toe_pos, front: bool, axis: int = 0) -> float:
+    """The midpoint of a pair's two toes along ``axis`` (0: x, 2: z) [m]: the sagittal biped's
+    virtual toe of the front (``front``) or rear pair, from per-leg toe positions."""
+    a, b = FRONT_LEGS if front else REAR_LEGS
+    return 0.5 * (toe_pos[a][axis] + toe_pos[b][axis])
+
+
 class CommandConflict(ValueError):
     """Two templates of one mode asked for the same thing (two wrenches, or one leg twice)."""
 

@@ -163,18 +163,21 @@ class Touchdown(Guard):
 
 
 class Liftoff(Guard):
-    """No toe touches anything, at least ``after_s`` after entering the mode."""
+    """No toe of ``legs`` (default: all four) touches anything, at least ``after_s`` after
+    entering the mode, for ``debounce`` ticks in a row (e.g. the front toes leaving an object)."""
 
     name = "liftoff"
 
-    def __init__(self, after_s: float = 0.0, name: str = "liftoff") -> None:
-        super().__init__()
+    def __init__(self, after_s: float = 0.0, name: str = "liftoff", legs: tuple[int, ...] = (0, 1, 2, 3),
+                 debounce: int = 1) -> None:
+        super().__init__(debounce)
         self.after_s = after_s
         self.name = name
+        self.legs = legs
 
     def margin(self, k: Tick) -> float:
         c = k.o.toe_contact
-        if c[0] or c[1] or c[2] or c[3] or k.t_mode < self.after_s:
+        if any(c[li] for li in self.legs) or k.t_mode < self.after_s:
             return -1.0
         return 1.0
 

@@ -8,10 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from controllers.behaviors.dismount import (
-    Dismount, DismountParams, eq8_vertical_push, eq10_leg_inputs, eq11_front_hip_accel, hip_limit, leg_force_to_grf,
-    ssg_toe_force,
-)
+from controllers.behaviors.dismount import Dismount, DismountParams, hip_limit
+from controllers.templates.slot_hopper import eq10_leg_inputs, eq11_front_hip_accel, ssg_toe_force
+from controllers.templates.vertical_push import eq8_vertical_push, leg_force_to_grf
 from controllers.criteria import (
     DismountLandsUpright, DismountStillWithin, EndsBehindObject, FrontHipUnderLimit, NoObjectContactAfterRelease,
     ObjectStillOnRelease, OnlyToeTipsTouch, TrialView, dismount_landing_tick, front_release_tick, judge,

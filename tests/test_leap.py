@@ -18,7 +18,8 @@ from controllers.guards import Energy, PairsLanded, PastX, energy_required  # no
 from controllers.hybrid import Tick  # noqa: E402
 from controllers.predictions import TouchdownEq17, fall_time  # noqa: E402
 from controllers.records import Channel, Trajectory, TransitionRecord  # noqa: E402
-from controllers.templates.leap import RearPush, world_angle_to  # noqa: E402
+from controllers.templates.aim import world_angle_to  # noqa: E402
+from controllers.templates.slot_hopper import RearPush  # noqa: E402
 from factories import DT_S, make_run_info  # noqa: E402
 from pedictl.catalog import get_case  # noqa: E402
 from pedictl.plot import build_fig10  # noqa: E402
@@ -325,7 +326,7 @@ def test_lower_link_clearance_matches_the_recorded_outline() -> None:
 def test_toe_damping_pulls_a_sliding_toe_back_and_leaves_a_standing_one() -> None:
     """LAND's toe damping: f_x = d * xd_toe on the toes of landed pairs only, nothing on the first
     tick of the mode (no previous position) nor for a toe that stands still, capped at f_max."""
-    from controllers.templates.leap import ToeDamping
+    from controllers.templates.landing import ToeDamping
 
     damp = ToeDamping(10.0, f_max_n=20.0)
     k = tick()

@@ -9,10 +9,10 @@ import pytest
 from controllers.commands import Command, LegPD, Posture, Stance, ToeForce
 from controllers.hybrid import Tick
 from controllers.templates.floating_torso import FloatingTorso, FTGains
-from controllers.templates.pinned_hip import PinnedHip
 from controllers.templates.pregrasp_cage import CageGeometry, CageHold, PGCApproach, PGCGains
-from controllers.templates.slot_hopper import FrontHipTarget, SlotHopper
+from controllers.templates.slot_hopper import PinnedToePush
 from controllers.templates.stance import HoldPosture, ReleaseLegs, StanceGains, StancePD
+from controllers.templates.vertical_push import VerticalPush
 from robots.backend import Observation
 from robots.minitaur import constants as C
 from robots.sagittal import SagittalState
@@ -85,16 +85,25 @@ def test_cage_hold_pushes_back_against_the_objects_drift() -> None:
     assert 0 < fx <= 8.0  # the force on the object (-fx) pulls it back; clipped
 
 
-def test_slot_hopper_stands_on_the_rear_pair_only() -> None:
-    fsh = SlotHopper(lambda k: FrontHipTarget(x_f=0.3, z_f=0.3))
-    cmd = fsh.command(tick(x=0.0, z=0.25))
-    assert cmd.stance.pairs() == (False, True)
-    assert len(cmd.stance.wrench) == 3 and all(math.isfinite(v) for v in cmd.stance.wrench)
+def test_pinned_toe_push_is_eq9_on_each_rear_toe() -> None:
+    """The FSH template's open-loop push (the dismount's SSG): each rear toe carries half of eq. 9's
+    (-u_x, u_x / mu), the front toes nothing."""
+    cmd = PinnedToePush(34.0, 0.4).command(tick(phi=0.1))
+    assert set(cmd.legs) == {1, 3} and all(isinstance(c, ToeForce) for c in cmd.legs.values())
+    assert (cmd.legs[1].fx, cmd.legs[1].fz) == pytest.approx((-17.0, 42.5)) and cmd.stance is None
 
 
-def test_pinned_hip_pushes_with_the_front_toes() -> None:
-    ph = PinnedHip(lambda k: 5.0, direction="vertical")
-    cmd = ph.command(tick(phi=0.1))
-    assert set(cmd.legs) == {0, 2} and all(isinstance(c, ToeForce) for c in cmd.legs.values())
-    assert cmd.legs[0].fx == 0.0 and cmd.legs[0].fz > 0
-    assert ph.command(tick(phi=0.1)).stance is None and isinstance(Stance((0, 0, 0)), Stance)
+def test_vertical_push_keeps_the_front_toes_force_vertical_and_ramps_pitch() -> None:
+    """The dismount's DSS: front pair at friction bound 0 (eq. 8), the pitch target ramping from the
+    entry pitch toward its maximum, never below the entry pitch."""
+    push = VerticalPush(6.0, 3.0, 0.35, 2.0, 400.0, 40.0, mu=0.38)
+    k = tick(phi=0.1)
+    k.t = 1.0
+    push.reset(k)
+    cmd = push.command(k)
+    assert cmd.stance.mu == (0.0, 0.38) and cmd.stance.pairs() == (True, True)
+    assert cmd.stance.wrench[0] == pytest.approx(-C.MASS_KG * 6.0) and cmd.stance.wrench[1] == pytest.approx(C.MASS_KG * (G + 3.0))
+    k.t = 1.05
+    assert push.phi_target(k) == pytest.approx(0.2)
+    k.t = 2.0
+    assert push.phi_target(k) == pytest.approx(0.35)

@@ -17,13 +17,13 @@ object's upper shelf / seat, without dragging the object.
 * DSS: the four-leg push. The front toes' ground reaction force is kept vertical -- eq. 8,
   u_theta,f = -(u_r,f / r_f) tan(theta_a,f), is the leg-space statement of "f_x = 0 at the front
   toe" and is realised here by the allocation QP's front friction bound 0 (see
-  :func:`eq8_vertical_push`); the rear toes carry the horizontal force (friction bound ``mu``).
+  ``controllers.templates.vertical_push.eq8_vertical_push``); the rear toes carry the horizontal force (friction bound ``mu``).
   The body wrench: back ``dss_ax_mps2``, up ``dss_az_mps2``, pitch toward ``dss_phi_max_rad`` at
   ``dss_phi_rate_radps``. Leaves on guard (12) (:class:`controllers.guards.HipHeight`), read as
   zd_f <= sqrt(2 a (limit - z_f)) with a = -zdd_f of eq. 11 in SSG (eq. 12 as printed,
   sqrt(2 (L2 - z_f) zdd_f0^2), is not a velocity), or on the front stroke's end.
 * SSG: rear stance alone with the open-loop toe force of eqs. 9-10, (f_x, f_z) = (-u_x, u_x/mu)
-  (:func:`ssg_toe_force`, :func:`eq10_leg_inputs`): u_z = u_x / mu is the least normal force that
+  (``controllers.templates.slot_hopper``: ``PinnedToePush``): u_z = u_x / mu is the least normal force that
   keeps the toe pinned for a conservative friction mu. The front toes rise straight up over the
   rim/lip, then fold back. Leaves on guard (13) (the front hip's apex) or, a departure, on the
   pitch-rate guard phid <= -``ssg_pitch_rate_radps``: the rear-only push spins the body nose-down,
@@ -60,76 +60,26 @@ from typing import Any, Sequence
 import numpy as np
 
 from controllers.behaviors.base import DeclaredBehavior, param
-from controllers.commands import FRONT_LEGS, REAR_LEGS, Command, Posture, Stance, ToeForce
+from controllers.commands import FRONT_LEGS, REAR_LEGS, Posture, pair_mid
 from controllers.criteria import (
     Criterion, DismountLandsUpright, DismountStillWithin, EndsBehindObject, FrontHipUnderLimit,
     NoObjectContactAfterRelease, ObjectStillOnRelease, OnlyToeTipsTouch, TrialView, dismount_landing_tick,
 )
-from controllers.guards import Apex, Guard, HeldStill, HipHeight, Liftoff, PitchRate, StrokeEnd, Timeout, Touchdown
+from controllers.guards import Apex, HeldStill, HipHeight, Liftoff, PitchRate, StrokeEnd, Timeout, Touchdown
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.predictions import RearLandingEq14
-from controllers.templates.leap import AimToes, clamp
-from controllers.templates.stance import StanceGains, stance_wrench
+from controllers.templates.aim import AimToes, clamp
+from controllers.templates.crouch import RampedCrouch, RearStep
+from controllers.templates.landing import PairwiseLanding
+from controllers.templates.slot_hopper import PinnedToePush
+from controllers.templates.stance import StanceGains
+from controllers.templates.vertical_push import VerticalPush
 from robots.backend import Scene
 from robots.minitaur import constants as C
 
-G = C.GRAVITY_MPS2
 
 #: What the upper shanks rise above the hip (paper section 4.2) [m].
 SHANK_ABOVE_HIP_M = 0.10
-
-
-# -- the paper's formulas, pure -----------------------------------------------------------------
-
-
-def eq8_vertical_push(u_r: float, r: float, theta_a: float) -> float:
-    """Eq. 8: the tangential input u_theta [N] that keeps a leg's ground reaction force vertical
-    for a push u_r [N] along the leg of extension r [m] at world angle theta_a [rad].
-
-    Our reading: eq. 8 as printed, u_theta = -(u_r / r) tan theta_a, is a torque per metre; with
-    u_theta the tangential force at the toe (the leg torque over r, :func:`leg_force_to_grf`)
-    the GRF is vertical iff u_theta = -u_r tan theta_a (r drops out; the leg torque is r times
-    it). In the behavior the allocation QP's front friction bound 0 imposes the same condition."""
-    del r  # the tangential force does not depend on the extension; the torque would be r u_theta
-    return -u_r * math.tan(theta_a)
-
-
-def leg_force_to_grf(u_r: float, u_theta: float, theta_a: float) -> tuple[float, float]:
-    """World ground reaction force (f_x, f_z) [N] on the toe of a leg at world angle theta_a
-    [rad] (toe forward positive) from its inputs: u_r [N], the push along the leg, and u_theta
-    [N], the tangential force the leg puts on the ground (positive toward the toe's forward swing).
-    With e_r = (sin, -cos) theta_a the unit vector hip -> toe and e_t = (cos, sin) theta_a, the
-    ground pushes back: GRF = -u_r e_r - u_theta e_t."""
-    s, c = math.sin(theta_a), math.cos(theta_a)
-    return -u_r * s - u_theta * c, u_r * c - u_theta * s
-
-
-def ssg_toe_force(u_x_n: float, mu: float) -> tuple[float, float]:
-    """Eq. 9: the rear stance force on the robot (f_x, f_z) [N] = (-u_x, u_x / mu): u_x backward
-    [N], u_z = u_x / mu the least normal force that keeps the toe pinned for friction mu."""
-    if mu <= 0.0:
-        raise ValueError("mu must be > 0")
-    return -u_x_n, u_x_n / mu
-
-
-def eq10_leg_inputs(u_x_n: float, mu: float, theta_a: float) -> tuple[float, float]:
-    """Eq. 10: the rear leg's inputs (u_r, u_theta) [N] that produce eq. 9's force at a leg at
-    world angle theta_a [rad] (the inverse of :func:`leg_force_to_grf`):
-    u_r = u_x sin theta_a + (u_x/mu) cos theta_a, u_theta = u_x cos theta_a - (u_x/mu) sin theta_a.
-    As printed, eq. 10's first line reads u_x sin - u_x cos (the 1/mu dropped) and its second
-    carries a factor r (a torque); we read both as the tangential/axial forces here."""
-    fx, fz = ssg_toe_force(u_x_n, mu)
-    s, c = math.sin(theta_a), math.cos(theta_a)
-    u_r = -fx * s + fz * c
-    u_t = -fx * c - fz * s
-    return u_r, u_t
-
-
-def eq11_front_hip_accel(u_x_n: float, kappa: float, mu: float, theta_ar: float,
-                         m_b: float = C.MASS_KG) -> float:
-    """Eq. 11 as printed: the front hip's vertical acceleration in SSG [m/s^2],
-    zdd_f = -g + u_x (kappa - 1)(1 + theta_ar^2 - 2 theta_ar mu) / (m_b kappa mu)."""
-    return -G + u_x_n * (kappa - 1.0) * (1.0 + theta_ar * theta_ar - 2.0 * theta_ar * mu) / (m_b * kappa * mu)
 
 
 def hip_limit(max_height_m: float, margin_m: float) -> float:
@@ -208,210 +158,14 @@ class DismountParams:
     landing_timeout_s: float = param(2.5, "settings")
 
 
-# -- plan and templates ----------------------------------------------------------------------------
-
-
 class _Plan:
-    """What the controller plans with: the sensed object's near outer face, rim/lip top and
-    L2; the PRE targets (chosen on entry); the entry pitch of DSS; the front legs' phase."""
+    """What the controller plans with: the sensed object's placement (handed over by the
+    mount); where the front toes stood at SSG's entry; the front legs' phase."""
 
     def __init__(self) -> None:
         self.obj_x = 0.0
-        self.x0 = self.z0 = self.phi0 = 0.0
-        self.x_pre = self.z_pre = 0.0
-        self.t_pre = 0.0
-        self.dss_phi0 = self.dss_t0 = 0.0
         self.front_toe_x = 0.0
         self.front_phase = 0
-
-
-class _PrePD:
-    """PRE: both pairs in stance, the body's (x, z) ramped to the push's crouch, pitch held;
-    front toes straight down (friction bound 0, no yaw shift on them). A rear toe that the mount
-    left further than ``pre_step_tol_m`` from its place (``pre_rear_toe_ahead_m`` ahead of the
-    rear hip at the crouch) steps there, one leg at a time, the farther first, on a three-leg
-    stance (the partner carries the pair's force)."""
-
-    name = "pre_crouch"
-
-    def __init__(self, b: "Dismount") -> None:
-        self.b = b
-        self.steps: list[int] = []
-        self.step_t0 = 0.0
-        self.x_toe = 0.0
-
-    def reset(self, k: Tick) -> None:
-        p, pl = self.b.p, self.b.plan
-        tp = k.o.toe_pos
-        xf = 0.5 * (tp[0][0] + tp[2][0])
-        pl.x0, pl.z0, pl.phi0, pl.t_pre = k.s.x, k.s.z, k.s.phi, k.t
-        xr = 0.5 * (tp[1][0] + tp[3][0])
-        # The front hip pre_hip_ahead_m ahead of the front toes: x = xf + ahead - d cos(phi); but
-        # the rear toes no more than pre_rear_ahead_max_m ahead of the rear hip (a mount that
-        # landed its rear toes far forward would have them under the body, pushing it nose-up).
-        dc = C.HIP_X_M * math.cos(k.s.phi)
-        pl.x_pre = max(xf + p.pre_hip_ahead_m - dc, xr - p.pre_rear_ahead_max_m + dc)
-        pl.z_pre = k.s.z - p.pre_drop_m
-        # The rear step: each rear toe's place at the crouch (pitch held, so the hip's offset is dc).
-        self.x_toe = pl.x_pre - dc + p.pre_rear_toe_ahead_m
-        errs = [(abs(tp[li][0] - self.x_toe), li) for li in REAR_LEGS]
-        self.steps = [li for e, li in sorted(errs, reverse=True) if e > p.pre_step_tol_m]
-        self.step_t0 = k.t + p.pre_step_t0_s
-        self.step_touch = False
-
-    def _step(self, k: Tick) -> tuple[tuple[int, ...], dict]:
-        """The stepping leg (if any) and its posture command; advances the step sequence."""
-        p = self.b.p
-        while self.steps:
-            li = self.steps[0]
-            ts = k.t - self.step_t0
-            if ts < 0.0:
-                return (), {}
-            down = ts >= p.pre_step_lift_s
-            if (down and ts >= p.pre_step_lift_s + 0.005 and k.o.toe_contact[li]) or ts >= p.pre_step_max_s:
-                self.steps.pop(0)
-                self.step_t0 = k.t + 0.03  # the next one after a short settle
-                continue
-            hx, hz = k.s.hip(False)
-            dx, dz = self.x_toe - hx, hz - 0.0
-            r, th = math.hypot(dx, dz), math.atan2(dx, dz)
-            r_cmd = r + 0.02 if down else r - p.pre_step_up_m
-            return (li,), {li: Posture(r_cmd, th)}
-        return (), {}
-
-    def command(self, k: Tick) -> Command:
-        p, pl = self.b.p, self.b.plan
-        a = clamp((k.t - pl.t_pre) / p.pre_ramp_s, 0.0, 1.0) if p.pre_ramp_s > 0 else 1.0
-        x_t = pl.x0 + a * (pl.x_pre - pl.x0)
-        z_t = pl.z0 + a * (pl.z_pre - pl.z0)
-        gains = StanceGains(kz=200.0, dz=30.0, kx=p.pre_kx, dx=p.pre_dx, kphi=400.0, dphi=40.0)
-        w = stance_wrench(k.s, gains, z_t, pl.phi0, x_t)
-        lifted, legs = self._step(k)
-        if lifted:
-            return Command(stance=Stance(w, True, True, mu=(0.0, p.mu), yaw_pairs=(False, False), lifted=lifted),
-                           legs=legs)
-        return Command(stance=Stance(w, True, True, mu=(0.0, p.mu), yaw_pairs=(False, True)))
-
-
-class _DSSPush:
-    """DSS: the body wrench (F_x, F_z, M) = (-m a_x, m (g + a_z), I_yy (k (phi*(t) - phi) - d phid))
-    on both pairs, the front toes' force vertical (eq. 8, friction bound 0 in the QP)."""
-
-    name = "dss_vertical_push"
-
-    def __init__(self, b: "Dismount") -> None:
-        self.b = b
-
-    def reset(self, k: Tick) -> None:
-        self.b.plan.dss_phi0, self.b.plan.dss_t0 = k.s.phi, k.t
-
-    def phi_target(self, k: Tick) -> float:
-        p, pl = self.b.p, self.b.plan
-        return min(pl.dss_phi0 + p.dss_phi_rate_radps * (k.t - pl.dss_t0), max(p.dss_phi_max_rad, pl.dss_phi0))
-
-    def command(self, k: Tick) -> Command:
-        p, s = self.b.p, k.s
-        m = C.PITCH_INERTIA_KGM2 * (p.dss_kphi * (self.phi_target(k) - s.phi) - p.dss_dphi * s.phid)
-        w = (-C.MASS_KG * p.dss_ax_mps2, C.MASS_KG * (G + p.dss_az_mps2), m)
-        return Command(stance=Stance(w, True, True, mu=(0.0, p.mu), yaw_pairs=(False, True)))
-
-
-class _RearEq9:
-    """SSG: each rear toe pushes with half of eq. 9's force (-u_x, u_x / mu), open loop through
-    the leg's J^T (eq. 10's map)."""
-
-    name = "ssg_rear_eq9"
-
-    def __init__(self, u_x_n: float, mu: float) -> None:
-        self.fx, self.fz = ssg_toe_force(u_x_n, mu)
-
-    def command(self, k: Tick) -> Command:
-        f = ToeForce(0.5 * self.fx, 0.5 * self.fz)
-        return Command(legs={li: f for li in REAR_LEGS})
-
-
-class _FrontOff(Guard):
-    """The front toes have left the object: neither senses contact for ``ticks`` ticks, at least
-    ``after_s`` into the mode."""
-
-    name = "front_liftoff"
-
-    def __init__(self, after_s: float = 0.02, ticks: int = 3) -> None:
-        super().__init__(debounce=ticks)
-        self.after_s = after_s
-
-    def margin(self, k: Tick) -> float:
-        c = k.o.toe_contact
-        return -1.0 if (c[0] or c[2] or k.t_mode < self.after_s) else 1.0
-
-
-class _Landing:
-    """LAND: per pair, stance once both of its toes have touched (or ``hold_s`` after its first
-    toe did; until then the pair holds its flight posture, so an airborne leg cannot swing into
-    the object under force control). While one pair is down it carries half the weight, no
-    braking; once all four toes are down, the stance P-D to ``z`` [m], pitch 0, x frozen there."""
-
-    name = "dismount_landing"
-
-    def __init__(self, b: "Dismount") -> None:
-        self.b = b
-        self.first = [math.inf, math.inf]
-        self.last = [-math.inf, -math.inf]
-        self.touched = [False] * 4
-        self.x_freeze: float | None = None
-        self.leg_last = [-math.inf] * 4
-
-    def reset(self, k: Tick) -> None:
-        self.first = [math.inf, math.inf]
-        self.x_freeze = None
-        self.touched = [False] * 4
-        self.last = [-math.inf, -math.inf]
-        self.leg_last = [-math.inf] * 4
-
-    def command(self, k: Tick) -> Command:
-        p = self.b.p
-        c = k.o.toe_contact
-        for li in range(4):
-            self.touched[li] = self.touched[li] or c[li]
-        in_stance = [False, False]
-        for pi, legs in ((0, FRONT_LEGS), (1, REAR_LEGS)):
-            if any(c[li] for li in legs):
-                self.first[pi] = min(self.first[pi], k.t)
-                self.last[pi] = k.t
-            both = all(self.touched[li] for li in legs)
-            # A pair that has left the ground again (neither toe touching for land_lost_s) holds its
-            # posture rather than push into the air.
-            in_stance[pi] = (both or (k.t - self.first[pi] >= p.land_hold_s)) and k.t - self.last[pi] <= p.land_lost_s
-        legs_cmd = {}
-        for pi, legs, post in ((0, FRONT_LEGS, Posture(p.front_land_r_m, p.front_land_angle_rad)),
-                               (1, REAR_LEGS, Posture(p.rear_land_r_m, p.rear_land_angle_rad))):
-            if not in_stance[pi]:
-                for li in legs:
-                    legs_cmd[li] = post
-        for li in range(4):
-            if c[li]:
-                self.leg_last[li] = k.t
-        if not (in_stance[0] or in_stance[1]):
-            return Command(legs=legs_cmd)
-        # Per-leg stance: a leg of a pair in stance that has not touched for land_leg_lost_s holds
-        # its flight posture while its partner carries the pair (at most one per pair).
-        lifted = []
-        for pi, legs, post in ((0, FRONT_LEGS, Posture(p.front_land_r_m, p.front_land_angle_rad)),
-                               (1, REAR_LEGS, Posture(p.rear_land_r_m, p.rear_land_angle_rad))):
-            if not in_stance[pi]:
-                continue
-            off = [li for li in legs if k.t - self.leg_last[li] > p.land_leg_lost_s]
-            if len(off) == 1:
-                lifted.append(off[0])
-                legs_cmd[off[0]] = post
-        if self.x_freeze is None and in_stance[0] and in_stance[1] and all(self.touched):
-            self.x_freeze = k.s.x
-        frozen = self.x_freeze is not None
-        # Height braked from the first touchdown; no fore-aft braking until all four toes are down.
-        gains = StanceGains(kz=p.land_kz, dz=p.land_dz, kx=0.0,
-                            dx=p.land_kd_x if frozen else 0.0, kphi=400.0, dphi=40.0)
-        w = stance_wrench(k.s, gains, p.land_height_m, 0.0, self.x_freeze)
-        return Command(stance=Stance(w, in_stance[0], in_stance[1], mu=p.mu, lifted=tuple(lifted)), legs=legs_cmd)
 
 
 # -- the behavior -------------------------------------------------------------------------------------
@@ -448,6 +202,19 @@ class Dismount(DeclaredBehavior):
     def rear_posture(self, k: Tick) -> tuple[float, float]:
         """Eq. 14's rear leg in flight: (r_r [m], theta_a,r [rad])."""
         return self.p.rear_land_r_m, self.p.rear_land_angle_rad
+
+    def pre_targets(self, k: Tick) -> tuple[float, float, float]:
+        """PRE's crouch, chosen on entry: body (x*, z*) [m] and each rear toe's place x [m].
+        The front hip pre_hip_ahead_m ahead of the front toes: x = xf + ahead - d cos(phi); but
+        the rear toes no more than pre_rear_ahead_max_m ahead of the rear hip (a mount that
+        landed its rear toes far forward would have them under the body, pushing it nose-up).
+        A rear toe's place: pre_rear_toe_ahead_m ahead of the rear hip at the crouch (pitch
+        held, so the hip's offset is d cos(phi))."""
+        p, tp = self.p, k.o.toe_pos
+        xf, xr = pair_mid(tp, front=True), pair_mid(tp, front=False)
+        dc = C.HIP_X_M * math.cos(k.s.phi)
+        x_pre = max(xf + p.pre_hip_ahead_m - dc, xr - p.pre_rear_ahead_max_m + dc)
+        return x_pre, k.s.z - p.pre_drop_m, x_pre - dc + p.pre_rear_toe_ahead_m
 
     # -- leg targets -----------------------------------------------------------------------------
     def _front_ssg(self, k: Tick):
@@ -496,33 +263,43 @@ class Dismount(DeclaredBehavior):
 
         def ssg_reset(k: Tick) -> None:
             tp = k.o.toe_pos
-            pl.front_toe_x = 0.5 * (tp[0][0] + tp[2][0])
+            pl.front_toe_x = pair_mid(tp, front=True)
             pl.front_phase = 0
 
         eq14 = RearLandingEq14(self.rear_posture)
         front_ssg = AimToes(FRONT_LEGS, self._front_ssg, unless_landed=False, on_reset=ssg_reset)
+        pre = RampedCrouch(self.pre_targets, p.pre_ramp_s, StanceGains(kz=200.0, dz=30.0, kx=p.pre_kx, dx=p.pre_dx,
+                                                                       kphi=400.0, dphi=40.0), p.mu,
+                           RearStep(p.pre_step_tol_m, p.pre_step_t0_s, p.pre_step_lift_s, p.pre_step_max_s,
+                                    p.pre_step_up_m))
+        push = VerticalPush(p.dss_ax_mps2, p.dss_az_mps2, p.dss_phi_max_rad, p.dss_phi_rate_radps,
+                            p.dss_kphi, p.dss_dphi, p.mu)
+
+        def landing() -> PairwiseLanding:
+            return PairwiseLanding(Posture(p.front_land_r_m, p.front_land_angle_rad),
+                                   Posture(p.rear_land_r_m, p.rear_land_angle_rad), p.land_height_m,
+                                   StanceGains(kz=p.land_kz, dz=p.land_dz, dx=p.land_kd_x, kphi=400.0, dphi=40.0),
+                                   p.mu, p.land_hold_s, p.land_lost_s, p.land_leg_lost_s)
+
         modes = [
-            Mode("PRE", "(1,2)", [_PrePD(self)], description="departure: crouch to the push's start, front GRF vertical"),
-            Mode("DSS", "(1,2)", [_DSSPush(self)], description="four-leg push, front GRF vertical (eq. 8)"),
-            Mode("SSG", "(1,0)", [_RearEq9(p.ssg_ux_n, p.ssg_mu), front_ssg],
+            Mode("PRE", "(1,2)", [pre], description="departure: crouch to the push's start, front GRF vertical"),
+            Mode("DSS", "(1,2)", [push], description="four-leg push, front GRF vertical (eq. 8)"),
+            Mode("SSG", "(1,0)", [PinnedToePush(p.ssg_ux_n, p.ssg_mu), front_ssg],
                  description="rear stance, eqs. 9-10; front toes up over the rim/lip, then folded back"),
             Mode("A", "(0,0)", [AimToes(FRONT_LEGS, self._front_a, unless_landed=False),
                                 AimToes(REAR_LEGS, self._rear_a, unless_landed=False)],
                  description="flight: front legs behind the hips until clear of the object"),
-            Mode("LAND", "(1,1)", [_Landing(self)], description="DSG: land behind the object and damp"),
-            Mode("STAND", "(1,1)", [_Landing(self)], terminal=True, description="standing behind the object"),
+            Mode("LAND", "(1,1)", [landing()], description="DSG: land behind the object and damp"),
+            Mode("STAND", "(1,1)", [landing()], terminal=True, description="standing behind the object"),
             Mode("END", "(-)", [AimToes((0, 1, 2, 3), lambda k: ("posture", 0.18, 0.0), unless_landed=False)],
                  terminal=True, description="a timeout ended the behavior (judged by the criteria)"),
         ]
-        stroke = StrokeEnd(p.front_stroke_m, FRONT_LEGS)
-        stroke.name = "front_stroke_end"
-        pitch = PitchRate(p.ssg_pitch_rate_radps)
-        pitch.name = "G_pitch_rate"
+        pitch = PitchRate(p.ssg_pitch_rate_radps).named("G_pitch_rate")
         edges = [
             Transition("PRE", "DSS", Timeout(p.pre_ramp_s + p.pre_hold_s, "pre_done")),
             Transition("DSS", "SSG", HipHeight(self.front_hip_limit_m, self.hip_decel())),
-            Transition("DSS", "SSG", stroke),
-            Transition("DSS", "SSG", _FrontOff()),
+            Transition("DSS", "SSG", StrokeEnd(p.front_stroke_m, FRONT_LEGS).named("front_stroke_end")),
+            Transition("DSS", "SSG", Liftoff(after_s=0.02, name="front_liftoff", legs=FRONT_LEGS, debounce=3)),
             Transition("DSS", "SSG", Timeout(p.dss_timeout_s, "dss_timeout")),
             Transition("SSG", "A", Apex(), eq14),
             Transition("SSG", "A", pitch, eq14),
@@ -600,5 +377,4 @@ DEPARTURES = {
     "eq14_reading": "rear toe at x_hip + r sin(theta) + xd0 t, t from eq. 7 with zd0",
 }
 
-__all__ = ["DEPARTURES", "Dismount", "DismountParams", "eq8_vertical_push", "eq10_leg_inputs",
-           "eq11_front_hip_accel", "hip_limit", "leg_force_to_grf", "ssg_toe_force"]
+__all__ = ["DEPARTURES", "Dismount", "DismountParams", "hip_limit"]

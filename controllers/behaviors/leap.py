@@ -57,7 +57,7 @@ import numpy as np
 
 from controllers.behaviors.base import DeclaredBehavior, param
 from controllers.behaviors.takeoff import CROUCH_GAINS, TakeoffParams, object_scene
-from controllers.commands import FRONT_LEGS, REAR_LEGS
+from controllers.commands import FRONT_LEGS, REAR_LEGS, pair_mid
 from controllers.criteria import (
     Criterion, LedgeLandsUpright, LedgeStillWithin, ModeSequence, NoOverrun, OnlyToeTipsTouch, TakeoffInBasin,
     ToesOnLedgeAtEnd, TrialView, first, ledge_touchdown_tick, saturation_by_mode,
@@ -69,8 +69,10 @@ from controllers.guards import (
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.predictions import TouchdownEq17
 from controllers.templates.floating_torso import FloatingTorso
-from controllers.templates.leap import AimToes, Carry, RearPush, StanceVelPD, ToeDamping, clamp, world_angle_to
-from controllers.templates.stance import HoldPosture, StanceGains, StancePD
+from controllers.templates.aim import AimToes, clamp, world_angle_to
+from controllers.templates.landing import Carry, ToeDamping
+from controllers.templates.slot_hopper import RearPush
+from controllers.templates.stance import HoldPosture, StanceGains, StancePD, StanceVelPD
 from robots.backend import Scene
 from robots.minitaur import constants as C
 
@@ -166,7 +168,7 @@ class LeapParams(TakeoffParams):
     # 20-30 cm along the top, off its far edge or ahead of the body (6 of 16 randomized high-box
     # failures; the low box's one). 5-40 N*s/m gave the same campaigns.
     land_toe_damping_nspm: float = param(10.0, "gains", "LAND: fore-aft damping of each landed toe's own "
-                                         "velocity, added after the QP (0: off; templates.leap.ToeDamping) [N*s/m]")
+                                         "velocity, added after the QP (0: off; templates.landing.ToeDamping) [N*s/m]")
     land_toe_fmax_n: float = param(20.0, "gains", "LAND: the toe damping's force at most this [N]")
     land_kphi: float = param(400.0, "gains", "LAND: pitch stiffness [N*m/rad]")
     land_dphi: float = param(40.0, "gains", "LAND: pitch damping [N*m*s/rad]")
@@ -326,7 +328,7 @@ class Leap(DeclaredBehavior):
             if p.dss0_equal_legs:
                 # The crouch from which DSS has both pairs' stroke: both legs dss0_r_m long.
                 tp = k.o.toe_pos
-                zf, zr = 0.5 * (tp[0][2] + tp[2][2]), 0.5 * (tp[1][2] + tp[3][2])
+                zf, zr = pair_mid(tp, True, 2), pair_mid(tp, False, 2)
                 pl.hold_phi = math.asin(clamp((zf - zr) / (2.0 * C.HIP_X_M), -0.9, 0.9))
                 pl.dss0_z = 0.5 * (zf + zr) + p.dss0_r_m
             pl.hold_phi = min(pl.hold_phi, p.dss0_phi_max_rad)
@@ -388,7 +390,7 @@ class Leap(DeclaredBehavior):
         edges = [
             Transition("CROUCH", "DSG", Timeout(p.settle_s, "settled")),
             Transition("DSG", "SSG", energy),
-            Transition("DSG", "SSG", _named(StrokeEnd(p.front_stroke_m, FRONT_LEGS), "front_stroke_end")),
+            Transition("DSG", "SSG", StrokeEnd(p.front_stroke_m, FRONT_LEGS).named("front_stroke_end")),
             Transition("DSG", "A1", Liftoff(after_s=0.02, name="early_liftoff")),
             Transition("SSG", "A1", PastX(lambda k: pl.edge_x)),
             Transition("SSG", "A1", Liftoff(name="rear_liftoff")),
@@ -406,7 +408,7 @@ class Leap(DeclaredBehavior):
             Transition("DSS", "A2", Basin(lambda k: self.dss_targets(), *p.basin_eps(),
                                           aim_zd_mps=p.handover_aim_zd_mps).named("G_DSS_A2"),
                        TouchdownEq17(self.postures_a2, self.plan.l1)),
-            Transition("DSS", "A2", _named(StrokeEnd(p.dss_stroke_m), "dss_stroke_end"),
+            Transition("DSS", "A2", StrokeEnd(p.dss_stroke_m).named("dss_stroke_end"),
                        TouchdownEq17(self.postures_a2, self.plan.l1)),
             Transition("DSS", "A2", Liftoff(after_s=0.02, name="dss_early_liftoff"),
                        TouchdownEq17(self.postures_a2, self.plan.l1)),
@@ -465,11 +467,6 @@ class Leap(DeclaredBehavior):
                 "object_x_nominal_m": self.object_x_nominal(), "takeoff_mode": "DSS", "basin_guard": "G_DSS_A2",
                 "basin_keys": LEAP_BASIN_KEYS,
                 "departures": DEPARTURES}
-
-
-def _named(g, name: str):
-    g.name = name
-    return g
 
 
 def record_eq17(v: TrialView) -> None:

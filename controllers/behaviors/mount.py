@@ -35,7 +35,7 @@ import numpy as np
 
 from controllers.behaviors.base import DeclaredBehavior, param
 from controllers.behaviors.takeoff import BASIN_KEYS, TakeoffParams, object_scene, takeoff_fragment
-from controllers.commands import FRONT_LEGS, REAR_LEGS
+from controllers.commands import FRONT_LEGS, REAR_LEGS, pair_mid
 from controllers.criteria import (
     Criterion, ObjectUndisturbed, OnlyToeTipsTouch, RollUpright, TakeoffInBasin, TrialView, first, object_shift,
 )
@@ -129,8 +129,8 @@ class _DSSTargets:
 
     def reset(self, k: Tick) -> None:
         tp = k.o.toe_pos
-        zf, zr = 0.5 * (tp[0][2] + tp[2][2]), 0.5 * (tp[1][2] + tp[3][2])
-        xf, xr = 0.5 * (tp[0][0] + tp[2][0]), 0.5 * (tp[1][0] + tp[3][0])
+        zf, zr = pair_mid(tp, True, 2), pair_mid(tp, False, 2)
+        xf, xr = pair_mid(tp, True), pair_mid(tp, False)
         self.phi = math.atan2(zf - zr, xf - xr)
         self.z = max(k.s.z, 0.5 * (zf + zr) + 0.16)
         self.t0 = k.t
@@ -139,7 +139,7 @@ class _DSSTargets:
     def x_target(self, k: Tick) -> float:
         if k.t - self.t0 < self.p.dss_settle_s or self.x is None:
             tp = k.o.toe_pos
-            xf, xr = 0.5 * (tp[0][0] + tp[2][0]), 0.5 * (tp[1][0] + tp[3][0])
+            xf, xr = pair_mid(tp, True), pair_mid(tp, False)
             share = min(max(self.p.squeeze_n / (C.MASS_KG * G), 0.3), 0.7)
             self.x = xr + share * (xf - xr)
         return self.x

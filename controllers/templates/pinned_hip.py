@@ -15,6 +15,12 @@ with the body's own inertia by ``front_hip_force``.
 This module holds (a) the model, ``ph_dynamics``, and (b) ``PinnedHipController`` (a PD on phi,
 or a rate servo on phi_dot for energy injection, each with gravity compensation) returning
 u_phi [rad/s^2], and ``front_hip_force``, which turns u_phi into the force at the front hip.
+
+No behavior commands PH: where the paper injects energy with it before a transition (the
+dismount's push), :class:`controllers.templates.vertical_push.VerticalPush` does, on all four
+legs with the front ground reaction vertical (a departure, ``DSS_four_legs``, docs/behaviors.md);
+the take-offs inject energy with FT (eq. 4). The model and its controller stay as tested units
+of eq. 3.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from controllers.commands import Command, ToeForce
+
 from robots.minitaur.constants import GRAVITY_MPS2, HIP_X_M, MASS_KG, PITCH_INERTIA_KGM2
 
 __all__ = [
@@ -145,20 +151,3 @@ def front_hip_force(u_phi: float, phi: float, i_rear_hip: float | None = None,
             c = math.copysign(1e-3, c)
         return 0.0, tau / (2.0 * d * c)
     raise ValueError(f"direction must be 'normal' or 'vertical', not {direction!r}")
-
-
-class PinnedHip:
-    """The PH template as a command: ``u_phi(k)`` [rad/s^2] about the pinned rear hip, realised
-    as a force at the front hip (``front_hip_force``) that the front toes push with, half each,
-    as open-loop toe forces (``direction`` "vertical": eq. 8's vertical ground reaction)."""
-
-    name = "PH"
-
-    def __init__(self, u_phi, direction: str = "normal", legs: tuple[int, ...] = (0, 2)) -> None:
-        self.u_phi, self.direction, self.legs = u_phi, direction, legs
-
-    def command(self, k):
-
-        fx, fz = front_hip_force(self.u_phi(k), k.s.phi, direction=self.direction)
-        share = 1.0 / len(self.legs)
-        return Command(legs={li: ToeForce(fx * share, fz * share) for li in self.legs})

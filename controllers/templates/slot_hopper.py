@@ -10,7 +10,11 @@ This module holds
     simulating and testing the template itself, and
 (b) ``FrontHipServo``, a PD on the front hip position/velocity that returns (u_x, u_z), and
     ``fsh_wrench``, which turns (u_x, u_z) into the body wrench request (F_x, F_z, M) that the
-    force allocation consumes.
+    force allocation consumes, and
+(c) the template as the behaviors command it, open loop in single stance on the rear pair:
+    ``PinnedToePush`` (eqs. 9-10, the dismount's SSG, with eq. 11 its front-hip acceleration)
+    and ``RearPush`` (eq. 15's constant u_x, the leap's SSG). No behavior servoes the front hip
+    in closed loop (the servo's template command was removed for that reason).
 
 Conventions (DESIGN.md): x forward, z up, pitch phi positive nose-up; d is half the hip-to-hip
 length. The paper writes the hips as [x z] +- d [cos phi, sin phi] with the +- paired to r/f;
@@ -23,7 +27,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from controllers.commands import Command, Stance
+from controllers.commands import REAR_LEGS, Command, Stance, ToeForce, pair_mid
 from robots.minitaur.constants import GRAVITY_MPS2, HIP_X_M, MASS_KG, PITCH_INERTIA_KGM2
 
 __all__ = [
@@ -37,6 +41,11 @@ __all__ = [
     "FrontHipServo",
     "fsh_wrench",
     "front_hip_acceleration",
+    "ssg_toe_force",
+    "eq10_leg_inputs",
+    "eq11_front_hip_accel",
+    "PinnedToePush",
+    "RearPush",
 ]
 
 
@@ -242,23 +251,65 @@ def fsh_wrench(u_x: float, u_z: float, phi: float, phid: float, *,
     return F_x, F_z, px * F_z - pz * F_x
 
 
-class SlotHopper:
-    """The FSH template as a command: the front hip servoed toward ``target(k)`` (a
-    :class:`FrontHipTarget`) by the rear pair alone, in single stance; the wrench acts through
-    the rear toes (``fsh_wrench`` with ``p_stance``), with the QP's friction bound ``mu``."""
+def ssg_toe_force(u_x_n: float, mu: float) -> tuple[float, float]:
+    """Eq. 9: the rear stance force on the robot (f_x, f_z) [N] = (-u_x, u_x / mu): u_x backward
+    [N], u_z = u_x / mu the least normal force that keeps the toe pinned for friction mu."""
+    if mu <= 0.0:
+        raise ValueError("mu must be > 0")
+    return -u_x_n, u_x_n / mu
 
-    name = "FSH"
 
-    def __init__(self, target, servo: FrontHipServo | None = None, mu=None, f_min=None) -> None:
-        self.target, self.servo, self.mu, self.f_min = target, servo or FrontHipServo(), mu, f_min
+def eq10_leg_inputs(u_x_n: float, mu: float, theta_a: float) -> tuple[float, float]:
+    """Eq. 10: the rear leg's inputs (u_r, u_theta) [N] that produce eq. 9's force at a leg at
+    world angle theta_a [rad] (the inverse of :func:`leg_force_to_grf`):
+    u_r = u_x sin theta_a + (u_x/mu) cos theta_a, u_theta = u_x cos theta_a - (u_x/mu) sin theta_a.
+    As printed, eq. 10's first line reads u_x sin - u_x cos (the 1/mu dropped) and its second
+    carries a factor r (a torque); we read both as the tangential/axial forces here."""
+    fx, fz = ssg_toe_force(u_x_n, mu)
+    s, c = math.sin(theta_a), math.cos(theta_a)
+    u_r = -fx * s + fz * c
+    u_t = -fx * c - fz * s
+    return u_r, u_t
 
-    def command(self, k):
 
-        s, o = k.s, k.o
-        xf, zf = s.hip(True)
-        xdf, zdf = s.hip_velocity(True)
-        u_x, u_z = self.servo(xf, zf, xdf, zdf, self.target(k))
-        tp = o.toe_pos
-        p_rear = (0.5 * (tp[1][0] + tp[3][0]) - s.x, 0.5 * (tp[1][2] + tp[3][2]) - s.z)
-        w = fsh_wrench(u_x, u_z, s.phi, s.phid, p_stance=p_rear)
-        return Command(stance=Stance(w, front=False, rear=True, mu=self.mu, f_min=self.f_min))
+def eq11_front_hip_accel(u_x_n: float, kappa: float, mu: float, theta_ar: float,
+                         m_b: float = MASS_KG) -> float:
+    """Eq. 11 as printed: the front hip's vertical acceleration in SSG [m/s^2],
+    zdd_f = -g + u_x (kappa - 1)(1 + theta_ar^2 - 2 theta_ar mu) / (m_b kappa mu)."""
+    return -GRAVITY_MPS2 + u_x_n * (kappa - 1.0) * (1.0 + theta_ar * theta_ar - 2.0 * theta_ar * mu) / (m_b * kappa * mu)
+
+
+class PinnedToePush:
+    """The FSH template's open-loop affordance in single stance (the dismount's SSG, eqs. 9-10):
+    each toe of ``legs`` pushes with its share of eq. 9's force (-u_x, u_x / mu) [N] through
+    the leg's J^T (eq. 10's map), u_z = u_x / mu the least normal force that keeps it pinned."""
+
+    name = "ssg_rear_eq9"
+
+    def __init__(self, u_x_n: float, mu: float, legs: tuple[int, ...] = REAR_LEGS) -> None:
+        fx, fz = ssg_toe_force(u_x_n, mu)
+        self.legs = legs
+        self.force = ToeForce(fx / len(legs), fz / len(legs))
+
+    def command(self, k) -> Command:
+        return Command(legs={li: self.force for li in self.legs})
+
+
+class RearPush:
+    """The FSH template's constant-acceleration push in rear stance (the leap's SSG, eq. 15's
+    u_x): a force on the rear toes along the line from the toes to the COM, so it carries no
+    pitch moment, with horizontal component m u_x [N] (u_x [m/s^2]); by eq. 2 the aerial front
+    hip then accelerates at u_x toward the ledge."""
+
+    name = "rear_push"
+
+    def __init__(self, u_x_mps2: float, mu: float | tuple[float, float] | None = None) -> None:
+        self.u_x, self.mu = u_x_mps2, mu
+
+    def command(self, k) -> Command:
+        tp, s = k.o.toe_pos, k.s
+        dx = s.com_x - pair_mid(tp, front=False, axis=0)
+        dz = s.com_z - pair_mid(tp, front=False, axis=2)
+        fx = MASS_KG * self.u_x
+        fz = fx * dz / max(dx, 0.05)  # along the toe-COM line
+        return Command(stance=Stance((fx, fz, 0.0), False, True, self.mu))

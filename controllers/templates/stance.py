@@ -3,8 +3,9 @@
 :class:`StancePD` is the one P-D law on the body in stance (crouch, landing, standing, the
 squeeze): F_z = m (g + k_z (z* - z) - d_z zd), F_x = m (k_x (x* - x) - d_x xd) (or pure damping
 when there is no x target), M = I_yy (k_phi (phi* - phi) - d_phi phid), handed to the QP for
-the pairs in stance. :class:`HoldPosture` holds legs at (r, world angle); :class:`ReleaseLegs`
-commands no torque.
+the pairs in stance. :class:`StanceVelPD` servoes the fore-aft *velocity* instead (the leap's DSS0 crouch);
+:func:`pitch_moment` is the pitch law both share. :class:`HoldPosture` holds legs at (r, world
+angle); :class:`ReleaseLegs` commands no torque.
 """
 
 from __future__ import annotations
@@ -40,8 +41,13 @@ def stance_wrench(s, gains: StanceGains, z_t: float, phi_t: float, x_t: float | 
         fx = mass_kg * (-gains.dx * s.xd)
     else:
         fx = mass_kg * (gains.kx * (x_t - s.x) - gains.dx * s.xd)
-    m = inertia_kgm2 * (gains.kphi * (phi_t - s.phi) - gains.dphi * s.phid)
-    return fx, max(fz, 0.0), m
+    return fx, max(fz, 0.0), pitch_moment(s, gains.kphi, gains.dphi, phi_t, inertia_kgm2)
+
+
+def pitch_moment(s, kphi: float, dphi: float, phi_t: float, inertia_kgm2: float = C.PITCH_INERTIA_KGM2) -> float:
+    """The pitch P-D law every stance template uses: M = I_yy (k_phi (phi* - phi) - d_phi phid)
+    [N*m], gains in [1/s^2] and [1/s], on sagittal state ``s``."""
+    return inertia_kgm2 * (kphi * (phi_t - s.phi) - dphi * s.phid)
 
 
 class StancePD:
@@ -104,3 +110,30 @@ class ReleaseLegs:
 
     def command(self, k: Tick) -> Command:
         return Command(legs={li: RELEASE for li in self.legs})
+
+
+class StanceVelPD:
+    """Both pairs in stance: F_z = m (g + k_z (z* - z) - d_z zd), F_x = m k_x (xd* - xd),
+    M = I_yy (k_phi (phi* - phi) - d_phi phid); targets are callables of the tick (chosen on
+    entry by ``on_reset``) [m, m/s, rad]."""
+
+    name = "stance_vel_pd"
+
+    def __init__(self, z: Callable[[Tick], float], xd: Callable[[Tick], float], phi: Callable[[Tick], float],
+                 kz: float = 200.0, dz: float = 25.0, kx: float = 10.0, kphi: float = 900.0, dphi: float = 60.0,
+                 mu: float | tuple[float, float] | None = None,
+                 on_reset: Callable[[Tick], None] | None = None) -> None:
+        self.z, self.xd, self.phi = z, xd, phi
+        self.kz, self.dz, self.kx, self.kphi, self.dphi = kz, dz, kx, kphi, dphi
+        self.mu, self.on_reset = mu, on_reset
+
+    def reset(self, k: Tick) -> None:
+        if self.on_reset is not None:
+            self.on_reset(k)
+
+    def command(self, k: Tick) -> Command:
+        s = k.s
+        fz = C.MASS_KG * (G + self.kz * (self.z(k) - s.z) - self.dz * s.zd)
+        fx = C.MASS_KG * self.kx * (self.xd(k) - s.com_xd)
+        m = pitch_moment(s, self.kphi, self.dphi, self.phi(k))
+        return Command(stance=Stance((fx, max(fz, 0.0), m), True, True, self.mu))
