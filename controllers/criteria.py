@@ -20,7 +20,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from controllers.records import Outcome, PredictionRecord, TransitionRecord, Trajectory
+from controllers.records import BASIN_KEYS, Outcome, PredictionRecord, TransitionRecord, Trajectory
 from robots.minitaur import constants as C
 
 G = C.GRAVITY_MPS2
@@ -135,22 +135,20 @@ class TakeoffInBasin(Criterion):
     """Guard (5) was reached while a toe still touched the ground, with the true COM velocity and
     pitch inside the basin there. Records the errors at the guard (COM and base) and at real
     lift-off (the first tick with nothing touching), whether lift-off was inside the basin, and
-    the apex rise of the COM against zd_liftoff^2 / 2g and zd*^2 / 2g."""
+    the apex rise of the COM against zd_liftoff^2 / 2g and zd*^2 / 2g.
+
+    The basin's centre (phi*, xd*, zd*) is read from the record: the state of the transition out
+    of ``mode`` (``BASIN_KEYS``, written by the basin guard whichever guard fired), so the verdict
+    can be recomputed from a stored trial alone."""
 
     name = "takeoff_in_basin"
 
-    def __init__(self, mode: str, guard: str, targets: tuple[float, float, float] | Callable[[], tuple],
-                 eps: tuple[float, float, float]) -> None:
-        """``targets``: (phi*, xd*, zd*), or a callable giving the ones the trial used."""
-        self.mode, self.guard = mode, guard
-        self._targets, self.eps = targets, eps
+    def __init__(self, mode: str, guard: str, eps: tuple[float, float, float]) -> None:
+        self.mode, self.guard, self.eps = mode, guard, eps
 
-    @property
-    def targets(self) -> tuple[float, float, float]:
-        return self._targets() if callable(self._targets) else self._targets
-
-    def _errors(self, v: TrialView, i: int, com: bool = True) -> tuple[float, float, float]:
-        phi_t, xd_t, zd_t = self.targets
+    @staticmethod
+    def _errors(v: TrialView, i: int, targets: tuple[float, ...], com: bool = True) -> tuple[float, float, float]:
+        phi_t, xd_t, zd_t = targets
         xd = v.get("com_xd" if com else "xd")[i]
         zd = v.get("com_zd" if com else "zd")[i]
         return float(phi_t - v.get("phi")[i]), float(xd_t - xd), float(zd_t - zd)
@@ -163,28 +161,31 @@ class TakeoffInBasin(Criterion):
         entry = v.transition(dst=self.mode)
         leave = v.transition(src=self.mode)
         g5 = v.transition(guard=self.guard)
+        if leave is None:
+            return [f"guard (5) not reached before lift-off ({self.mode} never ended)"]
+        if not all(key in leave.state for key in BASIN_KEYS):
+            return [f"the record of {self.mode}'s exit has no basin targets ({', '.join(BASIN_KEYS)})"]
+        targets = tuple(float(leave.state[key]) for key in BASIN_KEYS)
         i_entry = v.tick_of(entry.t_s) if entry else 0
         i_lift = v.liftoff_after(i_entry)
-        if leave is not None:
-            i_g = v.tick_of(leave.t_s)
-            e = self._errors(v, i_g)
-            eb = self._errors(v, i_g, com=False)
-            m.update(takeoff_err_phi_rad=e[0], takeoff_err_xd_mps=e[1], takeoff_err_zd_mps=e[2],
-                     takeoff_base_err_xd_mps=eb[1], takeoff_base_err_zd_mps=eb[2])
-            m["stance_s"] = float(v.t[i_g] - v.t[i_entry])
+        i_g = v.tick_of(leave.t_s)
+        e = self._errors(v, i_g, targets)
+        eb = self._errors(v, i_g, targets, com=False)
+        m.update(takeoff_err_phi_rad=e[0], takeoff_err_xd_mps=e[1], takeoff_err_zd_mps=e[2],
+                 takeoff_base_err_xd_mps=eb[1], takeoff_base_err_zd_mps=eb[2])
+        m["stance_s"] = float(v.t[i_g] - v.t[i_entry])
         if g5 is None:
-            why = f"{self.mode} ended on {leave.guard}" if leave else f"{self.mode} never ended"
-            reasons.append(f"guard (5) not reached before lift-off ({why})")
+            reasons.append(f"guard (5) not reached before lift-off ({self.mode} ended on {leave.guard})")
         else:
             i_g = v.tick_of(g5.t_s)
-            if not self._inside(self._errors(v, i_g)):
+            if not self._inside(self._errors(v, i_g, targets)):
                 reasons.append("guard (5) fired but the true state at that tick was outside the basin")
             if not v.anything_touches[i_g] or (i_lift is not None and i_lift < i_g):
                 reasons.append("lift-off happened before guard (5)")
         if i_lift is None:
             reasons.append("the robot never left the ground")
             return reasons
-        e = self._errors(v, i_lift)
+        e = self._errors(v, i_lift, targets)
         m.update(liftoff_t_s=float(v.t[i_lift]), liftoff_err_phi_rad=e[0], liftoff_err_xd_mps=e[1],
                  liftoff_err_zd_mps=e[2], liftoff_in_basin=float(self._inside(e)),
                  zd_at_liftoff_mps=float(v.get("com_zd")[i_lift]))
@@ -196,7 +197,7 @@ class TakeoffInBasin(Criterion):
             zd_lo = float(v.get("com_zd")[i_lift])
             rise = float(zc[i_lift:i_td].max() - zc[i_lift])
             m.update(apex_rise_m=rise, apex_rise_ballistic_m=zd_lo * zd_lo / (2 * G),
-                     apex_rise_target_m=self.targets[2] ** 2 / (2 * G))
+                     apex_rise_target_m=targets[2] ** 2 / (2 * G))
             m["apex_rise_frac_of_target"] = rise / m["apex_rise_target_m"]
         return reasons
 

@@ -18,6 +18,7 @@ import math
 from typing import Callable
 
 from controllers.hybrid import Tick
+from controllers.records import BASIN_KEYS
 from controllers.templates.floating_torso import basin_margin
 from robots.minitaur import constants as C
 
@@ -50,6 +51,12 @@ class Guard:
         else:
             self._count = 0
         return self._count >= self.debounce
+
+    def record(self, k: Tick) -> dict[str, float]:
+        """What this guard decides with that the record cannot rebuild (targets chosen per
+        trial or per tick), as named scalars; recorded with every transition out of its mode,
+        whichever guard fired, so that a criterion judges from the record alone."""
+        return {}
 
     def named(self, name: str) -> "Guard":
         """The same guard under another edge name (e.g. "G_DSG_A" for eq. 5 out of DSG)."""
@@ -84,6 +91,10 @@ class Basin(Guard):
         if self.aim_zd_mps is not None:
             m = min(m, zd - (zd_t + self.aim_zd_mps))
         return m
+
+    def record(self, k: Tick) -> dict[str, float]:
+        """The basin's centre at the crossing: (phi*, xd*, zd*) as ``BASIN_KEYS``."""
+        return dict(zip(BASIN_KEYS, (float(v) for v in self.targets(k))))
 
 
 class Timeout(Guard):

@@ -176,9 +176,13 @@ class HybridSystem:
         c = o.toe_contact
         k.landed[0] = k.landed[0] or c[0] or c[2]
         k.landed[1] = k.landed[1] or c[1] or c[3]
-        for e in self.edges[self.current.name]:
+        edges = self.edges[self.current.name]
+        for e in edges:
             if e.guard.fires(k):
-                self.transitions.append(TransitionRecord(t, e.src, e.dst, e.guard_name, self._snapshot(k)))
+                state = self._snapshot(k)
+                for other in edges:  # what each guard of the mode decided with
+                    state.update(other.guard.record(k))
+                self.transitions.append(TransitionRecord(t, e.src, e.dst, e.guard_name, state))
                 if e.prediction is not None:
                     self.predictions.extend(e.prediction.predict(k))
                 self._enter(self.modes[e.dst], k)

@@ -13,6 +13,10 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:  # channels hold numpy arrays, but reading a record needs no numpy: a read
     import numpy as np  # command that never touches a trajectory starts ~0.1 s sooner
 
+#: The transition-state keys of eq. 5's basin centre (phi* [rad], xd* [m/s], zd* [m/s]), recorded
+#: with every transition out of a mode that has a basin guard (controllers.guards.Basin.record).
+BASIN_KEYS = ("basin_phi_rad", "basin_xd_mps", "basin_zd_mps")
+
 
 class Outcome(str, enum.Enum):
     """How a trial ended (Gymnasium's distinction, plus the judged result).

@@ -11,7 +11,7 @@ from controllers.behaviors.mount import GraspAtEnd, GraspHeld
 from controllers.criteria import (
     LandsUpright, ObjectUndisturbed, OnlyToeTipsTouch, RollUpright, StillWithin, TakeoffInBasin, TrialView, judge,
 )
-from controllers.records import Channel, Outcome, Trajectory, TransitionRecord
+from controllers.records import BASIN_KEYS, Channel, Outcome, Trajectory, TransitionRecord
 from robots.minitaur.constants import LEG_ABBREV
 
 N = 1000  # ticks, 1 ms each
@@ -40,11 +40,13 @@ def hop_like(**override: np.ndarray) -> dict[str, np.ndarray]:
 def view(ch: dict[str, np.ndarray], transitions=None, truncated=False) -> TrialView:
     traj = Trajectory([Channel(k, "", v) for k, v in ch.items()])
     trs = transitions if transitions is not None else [
-        TransitionRecord(0.10, "CROUCH", "DSG", "settled", {}), TransitionRecord(0.299, "DSG", "A", "G_DSG_A", {})]
+        TransitionRecord(0.10, "CROUCH", "DSG", "settled", {}), TransitionRecord(0.299, "DSG", "A", "G_DSG_A", AIM)]
     return TrialView(traj, trs, [], truncated, INFO)
 
 
-TAKEOFF = TakeoffInBasin("DSG", "G_DSG_A", (0.0, 0.65, 1.5), (0.05, 0.1, 0.1))
+TAKEOFF = TakeoffInBasin("DSG", "G_DSG_A", (0.05, 0.1, 0.1))
+#: The basin's centre as the basin guard records it with DSG's exit.
+AIM = dict(zip(BASIN_KEYS, (0.0, 0.65, 1.5)))
 
 
 def test_takeoff_in_basin_holds_and_records_liftoff_and_apex() -> None:
@@ -58,10 +60,16 @@ def test_takeoff_in_basin_holds_and_records_liftoff_and_apex() -> None:
 def test_takeoff_outside_the_basin_or_never_reached_is_named() -> None:
     slow = hop_like(com_zd=np.where(np.arange(N) < 300, 1.3, 0.0))
     assert "outside the basin" in TAKEOFF.check(view(slow))[0]
-    other = [TransitionRecord(0.10, "CROUCH", "DSG", "settled", {}), TransitionRecord(0.299, "DSG", "A", "stroke_end", {})]
+    other = [TransitionRecord(0.10, "CROUCH", "DSG", "settled", {}), TransitionRecord(0.299, "DSG", "A", "stroke_end", AIM)]
     assert TAKEOFF.check(view(hop_like(), other)) == ["guard (5) not reached before lift-off (DSG ended on stroke_end)"]
-    late = [TransitionRecord(0.10, "CROUCH", "DSG", "settled", {}), TransitionRecord(0.35, "DSG", "A", "G_DSG_A", {})]
+    late = [TransitionRecord(0.10, "CROUCH", "DSG", "settled", {}), TransitionRecord(0.35, "DSG", "A", "G_DSG_A", AIM)]
     assert "lift-off happened before guard (5)" in TAKEOFF.check(view(hop_like(), late))
+    # The verdict is the record's: the basin's centre comes from DSG's recorded exit.
+    elsewhere = [TransitionRecord(0.10, "CROUCH", "DSG", "settled", {}),
+                 TransitionRecord(0.299, "DSG", "A", "G_DSG_A", {**AIM, "basin_zd_mps": 1.8})]
+    assert "outside the basin" in TAKEOFF.check(view(hop_like(), elsewhere))[0]
+    unrecorded = [TransitionRecord(0.10, "CROUCH", "DSG", "settled", {}), TransitionRecord(0.299, "DSG", "A", "G_DSG_A", {})]
+    assert "no basin targets" in TAKEOFF.check(view(hop_like(), unrecorded))[0]
 
 
 def test_only_toe_tips_may_touch_anything_over_the_whole_trial() -> None:

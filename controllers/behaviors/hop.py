@@ -88,7 +88,7 @@ class Hop(DeclaredBehavior):
 
     def criteria(self) -> Sequence[Criterion]:
         p = self.p
-        return [TakeoffInBasin("DSG", "G_DSG_A", p.basin_targets(), p.basin_eps()),
+        return [TakeoffInBasin("DSG", "G_DSG_A", p.basin_eps()),
                 LandsUpright(), StillWithin(), OnlyToeTipsTouch()]
 
     def observe(self, v: TrialView) -> None:

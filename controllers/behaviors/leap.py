@@ -306,7 +306,7 @@ class Leap(DeclaredBehavior):
 
     def dss_targets(self) -> tuple[float, float, float]:
         """(phi*, xd*, zd*) of DSS [rad, m/s, m/s]: phi* as chosen at its onset, moved at
-        ``dss_pitch_rate_radps`` up to the latest DSS tick (after the trial: the lift-off's)."""
+        ``dss_pitch_rate_radps`` up to the latest DSS tick (recorded with DSS's exit by guard (5))."""
         return self.plan.dss_phi_now, self.p.dss_xd_target_mps, self.p.dss_zd_target_mps
 
     # -- the declaration ---------------------------------------------------------------------------
@@ -423,7 +423,7 @@ class Leap(DeclaredBehavior):
     def criteria(self) -> Sequence[Criterion]:
         return [ToesOnLedgeAtEnd(self.plan.l1, self.length_m), NoOverrun(self.length_m),
                 LedgeLandsUpright("DSS"), LedgeStillWithin("DSS"), ModeSequence(REQUIRED_SEQUENCE),
-                TakeoffInBasin("DSS", "G_DSS_A2", self.dss_targets, self.p.basin_eps()), OnlyToeTipsTouch()]
+                TakeoffInBasin("DSS", "G_DSS_A2", self.p.basin_eps()), OnlyToeTipsTouch()]
 
     def observe(self, v: TrialView) -> None:
         m = v.metrics

@@ -254,11 +254,12 @@ class Mount(DeclaredBehavior):
     def criteria(self) -> Sequence[Criterion]:
         p = self.p
         return [GraspAtEnd(self.cage), ObjectUndisturbed(), OnlyToeTipsTouch(), RollUpright(), GraspHeld(),
-                TakeoffInBasin("DSG", "G_DSG_A", lambda: (p.phi_target_rad, self.xd_target(), p.zd_target_mps),
-                               p.basin_eps())]
+                TakeoffInBasin("DSG", "G_DSG_A", p.basin_eps())]
 
     def observe(self, v: TrialView) -> None:
-        v.metrics["xd_target_used_mps"] = self.xd_target()
+        leave = v.transition(src="DSG")
+        if leave is not None and "basin_xd_mps" in leave.state:
+            v.metrics["xd_target_used_mps"] = float(leave.state["basin_xd_mps"])
         record_touchdown_predictions(v, self.postures, self.spec.landing_height_m, front_surface="object")
         i_clear = v.clear_after(v.liftoff_after(0))
         if i_clear is not None:
