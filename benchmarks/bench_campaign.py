@@ -2,7 +2,7 @@
 
     python benchmarks/bench_campaign.py [campaigns/paper.toml] [--jobs 2] [--trials K]
 
-Kept as a script for scripts that call it; the work is in :mod:`pedictl.bench_process`. Not a test.
+Kept as a script for scripts that call it; the work is in :mod:`pedictl.bench.process`. Not a test.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pedictl.bench_process import campaign_bench
+from pedictl.bench.process import campaign_bench
 
 REPO = Path(__file__).resolve().parents[1]
 

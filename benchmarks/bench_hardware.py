@@ -33,8 +33,8 @@ sys.path.insert(0, os.path.join(HERE, "..", "tests"))
 
 from hw_helpers import EmulatorProcess, hold  # noqa: E402
 
-from pedictl.catalog import get_case  # noqa: E402
-from pedictl.runner import run_trial, trial_seed  # noqa: E402
+from pedictl.execution.catalog import get_case  # noqa: E402
+from pedictl.execution.runner import run_trial, trial_seed  # noqa: E402
 from robots.backend import Scene  # noqa: E402
 from robots.minitaur.hardware_backend import HardwareBackend  # noqa: E402
 

@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 def build(db: Path, n_trials: int, per_run: int = 100) -> None:
     from factories import make_run_info, make_trial_record
     from pedictl.records import Outcome, RunStatus
-    from pedictl.store import Store
+    from pedictl.store.writer import Store
 
     outcomes = [Outcome.SUCCESS] * 7 + [Outcome.FAILURE, Outcome.TRUNCATED, Outcome.ERROR]
     with Store.open(db) as s:

@@ -1,5 +1,5 @@
 """``python -m pedictl``."""
 
-from pedictl.cli import main
+from pedictl.cli.main import main
 
 main()

@@ -1,5 +1,5 @@
 """Fake cases and backends for campaign tests, registered in this process and, through
-``pedictl.executors.WORKER_SETUP``, in every pool worker (spawned workers start clean)."""
+``pedictl.execution.executors.WORKER_SETUP``, in every pool worker (spawned workers start clean)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import os
 from pathlib import Path
 
 from fakes import FakeBackend, PushBehavior
-from pedictl import backends, catalog
+from pedictl.execution import backends
+from pedictl.execution import catalog
 
 KILL_ENV = "PEDICTL_TEST_KILL"  # "MARKER_PATH:START_X": the worker dies once at that trial
 

@@ -6,9 +6,9 @@ from typing import Any, Iterator
 
 import pytest
 
-from pedictl.catalog import get_case
+from pedictl.execution.catalog import get_case
 from pedictl.records import TrialRecord
-from pedictl.runner import run_trial, trial_seed
+from pedictl.execution.runner import run_trial, trial_seed
 from robots.minitaur.pybullet_backend import PybulletBackend
 
 

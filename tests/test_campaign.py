@@ -17,13 +17,14 @@ from click.testing import CliRunner
 
 import campaign_fakes
 from fakes import PushBehavior
-from pedictl import backends, catalog
-from pedictl import campaign as camp
-from pedictl.campaign_file import CampaignFileError, load_campaign
-from pedictl.cli import cli
+from pedictl.execution import backends
+from pedictl.execution import catalog
+from pedictl.execution import campaign as camp
+from pedictl.execution.campaign_file import CampaignFileError, load_campaign
+from pedictl.cli.main import cli
 from pedictl.records import Outcome, RunStatus
-from pedictl.runner import TrialSettings
-from pedictl.store import Store
+from pedictl.execution.runner import TrialSettings
+from pedictl.store.writer import Store
 
 REPO = Path(__file__).resolve().parents[1]
 WIDE_STOOL = REPO / "examples" / "objects" / "wide_stool.toml"
@@ -33,7 +34,7 @@ WALL_CLOCK_CHANNELS = {"tick_compute", "qp_time"}  # measured compute times, not
 @pytest.fixture
 def fake_world(monkeypatch):
     """Fake cases and backend here and in every pool worker."""
-    from pedictl import executors
+    from pedictl.execution import executors
 
     for name, case in campaign_fakes.CASES.items():
         monkeypatch.setitem(catalog.CASES, name, case)
@@ -336,7 +337,7 @@ def test_ctrl_c_stops_the_pool_and_keeps_finished_trials(tmp_path: Path, fake_wo
 
 
 def test_a_killed_worker_costs_only_its_trial(tmp_path: Path, fake_world, monkeypatch) -> None:
-    from pedictl.runner import trial_seed
+    from pedictl.execution.runner import trial_seed
 
     # Which start_x trial 3 draws (PushBehavior.scene draws it first from the trial's seed).
     rng = np.random.default_rng(trial_seed(5, 3))
@@ -358,7 +359,7 @@ def test_dask_cluster_with_a_killed_worker_stores_every_trial(tmp_path: Path, fa
     """A 10-trial campaign on a LocalCluster of 2 worker processes; the worker that runs
     trial 4 dies mid-trial (once). Every trial is stored, each once."""
     distributed = pytest.importorskip("distributed")
-    from pedictl.runner import trial_seed
+    from pedictl.execution.runner import trial_seed
 
     rng = np.random.default_rng(trial_seed(8, 4))
     marker = tmp_path / "killed"

@@ -8,7 +8,10 @@ import json
 import subprocess
 import sys
 
-from pedictl import cli_plot, cli_read, plot, records
+from pedictl.cli import plot as cli_plot
+from pedictl.cli import read as cli_read
+from pedictl.analysis import plot
+from pedictl import records
 
 HEAVY = ("matplotlib", "sqlalchemy", "alembic", "numpy", "pybullet", "controllers", "piqp")
 
@@ -22,7 +25,7 @@ def _modules_after(code: str) -> set[str]:
 
 def test_help_imports_nothing_heavy() -> None:
     mods = _modules_after(
-        "import sys\nfrom pedictl.cli import cli\n"
+        "import sys\nfrom pedictl.cli.main import cli\n"
         "try:\n    cli.main(['--help'], standalone_mode=False)\nexcept SystemExit:\n    pass\n"
         "for name in ('run', 'report', 'plot', 'export', 'render'):\n"
         "    try:\n        cli.main([name, '--help'], standalone_mode=False)\n"
@@ -33,7 +36,7 @@ def test_help_imports_nothing_heavy() -> None:
 
 def test_read_commands_on_a_file_import_no_sqlalchemy_matplotlib_or_alembic(tmp_path) -> None:
     from factories import fill_store
-    from pedictl.store import Store
+    from pedictl.store.writer import Store
 
     db = tmp_path / "t.db"
     with Store.open(db) as s:
@@ -42,11 +45,11 @@ def test_read_commands_on_a_file_import_no_sqlalchemy_matplotlib_or_alembic(tmp_
     commands = [["report"], ["report", "--json"], ["runs"], ["trials", "--limit", "5"], ["show", str(tid)],
                 ["export", str(tid), "-o", str(tmp_path / "t.csv")]]
     mods = _modules_after(
-        "from pedictl.cli import cli\n"
+        "from pedictl.cli.main import cli\n"
         f"for args in {[c + ['--db', str(db)] for c in commands]!r}:\n"
         "    try:\n        cli.main(args, standalone_mode=False)\n    except SystemExit:\n        pass\n")
     assert (tmp_path / "t.csv").stat().st_size > 0  # the commands did run
-    # The stdlib's sqlite3 reads a file (pedictl.store_read); SQLAlchemy's import alone is ~0.2 s.
+    # The stdlib's sqlite3 reads a file (pedictl.store.reader); SQLAlchemy's import alone is ~0.2 s.
     loaded = sorted(m for m in mods if m.split(".")[0] in ("sqlalchemy", "matplotlib", "alembic", "pybullet", "piqp"))
     assert loaded == [], loaded
 

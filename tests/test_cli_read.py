@@ -14,13 +14,13 @@ import pytest
 from click.testing import CliRunner, Result
 
 from factories import CAMPAIGNS, fill_store
-from pedictl.cli_read import COMMANDS, register
-from pedictl.store import Store
+from pedictl.cli.read import COMMANDS, register
+from pedictl.store.writer import Store
 
 
 @click.group()
 def cli() -> None:
-    """Stand-in for the main group of pedictl/cli.py."""
+    """Stand-in for the main group of pedictl/cli/main.py."""
 
 
 register(cli)

@@ -17,10 +17,11 @@ import pytest
 from click.testing import CliRunner
 
 from fakes import FakeBackend, PushBehavior
-from pedictl import backends, catalog
-from pedictl.cli import cli
+from pedictl.execution import backends
+from pedictl.execution import catalog
+from pedictl.cli.main import cli
 from pedictl.records import RunStatus
-from pedictl.store import Store
+from pedictl.store.writer import Store
 
 TESTS = Path(__file__).resolve().parent
 LONG_REASON = "the toe slipped " * 20  # ~320 characters: would wrap at 80 columns
@@ -128,7 +129,7 @@ def test_export_to_a_full_disk_is_one_line_exit_3(tmp_path: Path) -> None:
 
 
 def test_a_failed_export_leaves_an_older_file_intact(tmp_path: Path, monkeypatch) -> None:
-    from pedictl import export as export_lib
+    from pedictl.analysis import export as export_lib
 
     db = filled_db(tmp_path)
     out = tmp_path / "x.csv"
@@ -253,8 +254,8 @@ def test_paths_with_rich_markup_brackets(tmp_path: Path, fake_world) -> None:
 
 
 def test_ctrl_c_outside_the_trial_loop_exits_130(tmp_path: Path, monkeypatch) -> None:
-    import pedictl.cli as cli_mod
-    import pedictl.store_read as store_read
+    import pedictl.cli.main as cli_mod
+    import pedictl.store.reader as store_read
 
     def interrupted(*a, **kw):
         raise KeyboardInterrupt
@@ -302,8 +303,9 @@ _SCRIPT = textwrap.dedent("""
     import sys, time
     sys.path.insert(0, {tests!r})
     from fakes import FakeBackend, PushBehavior
-    from pedictl import backends, catalog
-    import pedictl.cli as cli_mod
+    from pedictl.execution import backends
+    from pedictl.execution import catalog
+    import pedictl.cli.main as cli_mod
 
     class Slow(FakeBackend):
         def step(self):

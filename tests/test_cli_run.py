@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from pedictl.cli import cli
+from pedictl.cli.main import cli
 from pedictl.records import RunStatus
-from pedictl.store import Store
+from pedictl.store.writer import Store
 
 
 def _run(*args: str):
@@ -79,7 +79,7 @@ def test_a_file_that_is_not_a_database_is_left_untouched(tmp_path) -> None:
 
 
 def test_ctrl_c_keeps_finished_trials_and_exits_130(tmp_path, monkeypatch) -> None:
-    import pedictl.campaign as campaign
+    import pedictl.execution.campaign as campaign
 
     real = campaign.run_trial
     calls = {"n": 0}

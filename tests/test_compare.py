@@ -13,10 +13,10 @@ import pytest
 from click.testing import CliRunner
 
 from factories import make_run_info, make_trial_record
-from pedictl import compare as C
-from pedictl.cli import cli
+from pedictl.analysis import compare as C
+from pedictl.cli.main import cli
 from pedictl.records import Channel, Outcome, RunStatus, Trajectory, TransitionRecord
-from pedictl.store import Store
+from pedictl.store.writer import Store
 
 
 def _run(*args: str):

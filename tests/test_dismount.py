@@ -21,7 +21,7 @@ from controllers.hybrid import Tick
 from controllers.predictions import RearLandingEq14, fall_time, rear_landing_x, rear_landing_x_eq14
 from controllers.records import Channel, Outcome, Trajectory, TransitionRecord
 from objects import load_object
-from pedictl.catalog import get_case
+from pedictl.execution.catalog import get_case
 from robots.backend import Observation
 from robots.minitaur import constants as C
 from robots.minitaur.constants import LEG_ABBREV

@@ -8,9 +8,9 @@ import json
 import pytest
 from click.testing import CliRunner
 
-from pedictl.cli import cli
+from pedictl.cli.main import cli
 from pedictl.records import RunStatus
-from pedictl.store import Store
+from pedictl.store.writer import Store
 
 from hw_helpers import EmulatorProcess
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from controllers.behaviors.hop import Hop, HopParams
-from pedictl.catalog import CASES, get_case
+from pedictl.execution.catalog import CASES, get_case
 from pedictl.records import Outcome
-from pedictl.runner import run_trial, trial_seed
+from pedictl.execution.runner import run_trial, trial_seed
 from robots.minitaur import constants as C
 from robots.minitaur import kinematics as K
 from robots.minitaur import motor as M

@@ -116,7 +116,7 @@ def test_malformed_graphs_are_rejected(modes, edges, initial, message) -> None:
 
 
 def test_hop_and_mount_graphs_are_valid_and_described() -> None:
-    from pedictl.catalog import get_case
+    from pedictl.execution.catalog import get_case
 
     g = get_case("hop-level").make().system.describe()
     assert g["initial"] == "CROUCH"

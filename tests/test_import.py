@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from pedictl.cli import cli
-from pedictl.store import Store
+from pedictl.cli.main import cli
+from pedictl.store.writer import Store
 
 MOCAP = ["x", "y", "z", "phi", "roll", "yaw", "xd", "yd", "zd", "phid", "roll_rate", "yaw_rate",
          "com_x", "com_z", "com_xd", "com_zd"]

@@ -20,10 +20,10 @@ from controllers.predictions import TouchdownEq17, fall_time  # noqa: E402
 from controllers.records import Channel, Trajectory, TransitionRecord  # noqa: E402
 from controllers.templates.leap import RearPush, world_angle_to  # noqa: E402
 from factories import DT_S, make_run_info  # noqa: E402
-from pedictl.catalog import get_case  # noqa: E402
-from pedictl.plot import build_fig10  # noqa: E402
+from pedictl.execution.catalog import get_case  # noqa: E402
+from pedictl.analysis.plot import build_fig10  # noqa: E402
 from pedictl.records import Outcome, RunStatus, TrialRecord  # noqa: E402
-from pedictl.store import Store  # noqa: E402
+from pedictl.store.writer import Store  # noqa: E402
 from robots.backend import Observation  # noqa: E402
 from robots.minitaur import constants as C  # noqa: E402
 from robots.minitaur.motor import torque_bounds  # noqa: E402

@@ -114,7 +114,7 @@ def test_corner_clearance_outline_agrees_with_pybullet_collision_shapes(backend,
     import pybullet
 
     from controllers.behaviors.leap_geometry import corner_clearance_parts
-    from pedictl.catalog import get_case
+    from pedictl.execution.catalog import get_case
     from robots.minitaur import constants as C
 
     behavior = get_case("leap-high-box").make({})

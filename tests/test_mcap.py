@@ -10,10 +10,10 @@ import pytest
 from click.testing import CliRunner
 
 from factories import make_run_info, make_trial_record
-from pedictl import mcap_export as M
-from pedictl.cli import cli
+from pedictl.analysis import mcap_export as M
+from pedictl.cli.main import cli
 from pedictl.records import RunStatus
-from pedictl.store import Store
+from pedictl.store.writer import Store
 
 
 def _run(*args: str):

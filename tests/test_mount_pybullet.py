@@ -9,9 +9,9 @@ import pytest
 
 from controllers.behaviors.mount import cage_flags
 from objects import load_object
-from pedictl.catalog import get_case
+from pedictl.execution.catalog import get_case
 from pedictl.records import Outcome
-from pedictl.runner import trial_seed
+from pedictl.execution.runner import trial_seed
 from robots.minitaur.pybullet_backend import PybulletBackend
 
 from pybullet_helpers import backend  # noqa: F401  (the module's world: a fixture)

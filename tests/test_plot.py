@@ -17,8 +17,8 @@ import pytest  # noqa: E402
 from click.testing import CliRunner  # noqa: E402
 
 from factories import DT_S, make_run_info  # noqa: E402
-from pedictl.cli_plot import plot_command  # noqa: E402
-from pedictl.plot import (  # noqa: E402
+from pedictl.cli.plot import plot_command  # noqa: E402
+from pedictl.analysis.plot import (  # noqa: E402
     NoTrialsForCase,
     build_figure,
     load_cases,
@@ -32,7 +32,7 @@ from pedictl.records import (  # noqa: E402
     TransitionRecord,
     TrialRecord,
 )
-from pedictl.store import Store  # noqa: E402
+from pedictl.store.writer import Store  # noqa: E402
 
 T_SETTLE = 0.4  # CROUCH -> DSG [s]
 HOP_PARAMS = {"behavior": "hop", "eps_phi_rad": 0.05, "eps_x_mps": 0.1, "eps_z_mps": 0.1}

@@ -19,8 +19,8 @@ import pytest  # noqa: E402
 from click.testing import CliRunner  # noqa: E402
 
 from factories import DT_S, make_run_info  # noqa: E402
-from pedictl.cli_plot import plot_command  # noqa: E402
-from pedictl.plot import (  # noqa: E402
+from pedictl.cli.plot import plot_command  # noqa: E402
+from pedictl.analysis.plot import (  # noqa: E402
     build_fig8,
     build_fig10,
     build_figure,
@@ -38,7 +38,7 @@ from pedictl.records import (  # noqa: E402
     TransitionRecord,
     TrialRecord,
 )
-from pedictl.store import Store  # noqa: E402
+from pedictl.store.writer import Store  # noqa: E402
 from test_plot import hop_like  # noqa: E402
 
 HIP_D_M = 0.21  # Minitaur's hip offset from the base origin (robots/minitaur/constants.py)

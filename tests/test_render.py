@@ -12,10 +12,10 @@ import pytest
 from click.testing import CliRunner
 from PIL import Image
 
-from pedictl import cli_render
-from pedictl import render as R
-from pedictl.cli import cli
-from pedictl.store import Store
+from pedictl.cli import render as cli_render
+from pedictl.analysis import render as R
+from pedictl.cli.main import cli
+from pedictl.store.writer import Store
 
 W, H = 160, 120
 

@@ -8,14 +8,14 @@ import pytest
 
 from factories import fill_store
 from pedictl.records import Outcome
-from pedictl.report import (
+from pedictl.analysis.report import (
     GroupStats,
     below_threshold,
     group_stats,
     success_table,
     wilson_interval,
 )
-from pedictl.store import Store
+from pedictl.store.writer import Store
 
 
 @pytest.mark.parametrize(

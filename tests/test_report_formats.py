@@ -11,9 +11,9 @@ import pytest
 from click.testing import CliRunner
 
 from factories import make_run_info, make_trial_record
-from pedictl.cli import cli
+from pedictl.cli.main import cli
 from pedictl.records import Outcome, RunStatus
-from pedictl.store import Store
+from pedictl.store.writer import Store
 
 
 def _run(*args: str):

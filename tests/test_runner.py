@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pedictl import backends, catalog
-from pedictl.campaign import run_campaign
+from pedictl.execution import backends
+from pedictl.execution import catalog
+from pedictl.execution.campaign import run_campaign
 from pedictl.records import Outcome, RunStatus
-from pedictl.runner import TrialSettings, run_trial, trial_seed
-from pedictl.store import Store
+from pedictl.execution.runner import TrialSettings, run_trial, trial_seed
+from pedictl.store.writer import Store
 from fakes import FakeBackend, PushBehavior
 
 
@@ -65,7 +66,7 @@ def test_campaign_commits_every_trial(tmp_path, fake_world) -> None:
 
 
 def test_interrupt_keeps_finished_trials_and_marks_the_run(tmp_path, fake_world, monkeypatch) -> None:
-    import pedictl.campaign as campaign
+    import pedictl.execution.campaign as campaign
 
     real = campaign.run_trial
     calls = {"n": 0}

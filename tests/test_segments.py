@@ -12,12 +12,12 @@ import sqlalchemy as sa
 from click.testing import CliRunner
 
 from factories import make_run_info, make_trial_record
-from pedictl import store as store_mod
-from pedictl.cli import cli
+from pedictl.store import writer as store_mod
+from pedictl.cli.main import cli
 from pedictl.records import Outcome, PredictionRecord, RunStatus, SegmentRecord, TransitionRecord, TrialRecord
-from pedictl.report import success_table
-from pedictl.report_formats import report_rows
-from pedictl.store import Store
+from pedictl.analysis.report import success_table
+from pedictl.analysis.report_formats import report_rows
+from pedictl.store.writer import Store
 
 
 def task_record(index: int, mount: str, dismount: str) -> TrialRecord:

@@ -19,10 +19,10 @@ import sqlalchemy as sa
 from sqlalchemy import event
 
 from factories import make_run_info, make_trajectory, make_trial_record
-from pedictl import store as store_mod
-from pedictl import trajectory_codec as codec
+from pedictl.store import writer as store_mod
+from pedictl.store import codec
 from pedictl.records import Channel, Outcome, RunStatus, Trajectory
-from pedictl.store import (
+from pedictl.store.writer import (
     DatabaseNotFound,
     DatabaseUnwritable,
     NoTrajectory,
@@ -224,7 +224,7 @@ def test_crash_between_trials_loses_nothing_saved(db_path: Path) -> None:
         import os, sys
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from factories import make_run_info, make_trial_record
-        from pedictl.store import Store
+        from pedictl.store.writer import Store
         s = Store.open({str(db_path)!r})
         rid = s.begin_run(make_run_info())
         for i in range(2):
@@ -353,7 +353,7 @@ def schema_with_v2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     def patched():
         yield copy
 
-    from pedictl import store_read
+    from pedictl.store import reader as store_read
 
     store_mod.known_revisions.cache_clear()
     # Both the writer (migrations) and the read side (known revisions) look the scripts up.

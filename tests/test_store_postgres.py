@@ -23,11 +23,12 @@ import pytest
 from click.testing import CliRunner
 
 import campaign_fakes
-from pedictl import backends, catalog
-from pedictl import campaign as camp
-from pedictl.cli import cli
+from pedictl.execution import backends
+from pedictl.execution import catalog
+from pedictl.execution import campaign as camp
+from pedictl.cli.main import cli
 from pedictl.records import RunStatus
-from pedictl.store import Store, known_revisions
+from pedictl.store.writer import Store, known_revisions
 
 REQUIRED = os.environ.get("PEDICTL_TEST_PG_REQUIRED") == "1"
 
@@ -106,7 +107,7 @@ def pg_url(pg_server: str) -> str:
 
 @pytest.fixture
 def fake_world(monkeypatch):
-    from pedictl import executors
+    from pedictl.execution import executors
 
     for name, case in campaign_fakes.CASES.items():
         monkeypatch.setitem(catalog.CASES, name, case)

@@ -1,4 +1,4 @@
-"""The read side of the store (pedictl/store_read.py): the queries are written once and run
+"""The read side of the store (pedictl/store/reader.py): the queries are written once and run
 either through SQLAlchemy (``Store``) or the standard library's sqlite3 (``SqliteReader``, what
 the read commands open for a file path). Both must give the same answers, errors included.
 The same queries on PostgreSQL are exercised by tests/test_store_postgres.py."""
@@ -15,8 +15,8 @@ import pytest
 from factories import fill_store, make_run_info, make_trial_record
 from test_segments import fill as fill_tasks, task_record
 from pedictl.records import Outcome, RunStatus
-from pedictl.store import Store
-from pedictl.store_read import (
+from pedictl.store.writer import Store
+from pedictl.store.reader import (
     DatabaseError, DatabaseNotFound, NotAPedictlDatabase, NoTrajectory, RunNotFound, SchemaOutdated,
     SqliteReader, TrialNotFound, open_reader,
 )

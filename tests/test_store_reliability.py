@@ -20,9 +20,9 @@ import pytest
 import sqlalchemy as sa
 
 from factories import make_run_info, make_trial_record
-from pedictl import store as store_mod
+from pedictl.store import writer as store_mod
 from pedictl.records import Outcome, RunStatus
-from pedictl.store import (
+from pedictl.store.writer import (
     BadDatabaseURL,
     DatabaseError,
     RunNotFound,
@@ -170,7 +170,7 @@ def test_read_only_directory_can_be_read(tmp_path: Path) -> None:
     src = tmp_path / "t.db"
     _fill(src)
     script = (
-        "import sys; from pedictl.store import Store\n"
+        "import sys; from pedictl.store.writer import Store\n"
         "with Store.open(sys.argv[1], create=False) as s:\n"
         "    print(len(s.list_trials()), s.get_trial(1).params['object'])\n"
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 from controllers.behaviors.task import NOT_REACHED, Task
 from controllers.criteria import Judgement
 from pedictl.records import Outcome
-from pedictl.runner import run_trial
+from pedictl.execution.runner import run_trial
 
 from fakes import FakeBackend, PushBehavior
 

@@ -1,6 +1,6 @@
 """Alembic environment of the pedictl trial database.
 
-pedictl runs migrations itself (``pedictl.store.Store.open``): it builds an Alembic ``Config``
+pedictl runs migrations itself (``pedictl.store.writer.Store.open``): it builds an Alembic ``Config``
 with ``script_location`` set to this directory and passes an open connection in
 ``config.attributes["connection"]``; the migration then runs inside that connection's
 transaction. For hand use (e.g. ``alembic revision``), a ``sqlalchemy.url`` main option in
@@ -12,7 +12,7 @@ from __future__ import annotations
 from alembic import context
 from sqlalchemy import Connection, engine_from_config, pool
 
-from pedictl.store import metadata
+from pedictl.store.writer import metadata
 
 config = context.config
 target_metadata = metadata

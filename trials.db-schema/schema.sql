@@ -1,7 +1,7 @@
 -- pedictl trial database schema (SQLite), generated from the models in
--- pedictl/store.py.
+-- pedictl/store/writer.py.
 -- Regenerate with:
---   python -c 'from pedictl.store import schema_sql; print(schema_sql(), end="")' \
+--   python -c 'from pedictl.store.writer import schema_sql; print(schema_sql(), end="")' \
 --       > trials.db-schema/schema.sql
 -- A migrated database also holds Alembic's alembic_version table (one row: the revision
 -- id, prefixed pedictl_). Times are unix seconds [s]; enums are stored by value.

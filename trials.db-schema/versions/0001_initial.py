@@ -4,7 +4,7 @@ Revision ID: pedictl_0001
 Revises:
 Create Date: 2025-01-01
 
-Written by hand to match pedictl/store.py; tests/test_store.py checks that the migrated
+Written by hand to match pedictl/store/writer.py; tests/test_store.py checks that the migrated
 database equals the models (Alembic's compare_metadata) and trials.db-schema/schema.sql.
 Constraint names are spelled out so that this revision never depends on the models' code.
 """

@@ -1,11 +1,11 @@
 """Reading the trial database: the read queries (written once, as plain SQL), what they
 return, and the errors of the store -- everything here works without SQLAlchemy.
 
-:class:`ReadQueries` holds every read; :class:`pedictl.store.Store` (SQLAlchemy, the writer
+:class:`ReadQueries` holds every read; :class:`pedictl.store.writer.Store` (SQLAlchemy, the writer
 and any database URL) and :class:`SqliteReader` (the standard library's ``sqlite3``, what the
 read commands open for a file path) both run them. A read command then never imports
 SQLAlchemy, whose import alone costs ~0.2 s of the 0.4 s a command may take to start.
-:mod:`pedictl.store` re-exports every public name here.
+:mod:`pedictl.store.writer` re-exports every public name here.
 """
 
 from __future__ import annotations
@@ -569,7 +569,7 @@ class ReadQueries:
     """Every read of the trial database, written once as plain SQL that SQLite and PostgreSQL
     both run, over any connection that can execute it (:meth:`_read` gives one transaction).
 
-    :class:`pedictl.store.Store` runs these through SQLAlchemy; :class:`SqliteReader` runs
+    :class:`pedictl.store.writer.Store` runs these through SQLAlchemy; :class:`SqliteReader` runs
     them through the standard library's ``sqlite3`` for the read commands, which then never
     import SQLAlchemy (its import alone is ~0.2 s of a command's start). Results are plain
     dataclasses."""
@@ -771,7 +771,7 @@ class ReadQueries:
                 raise NoTrajectory(f"trial {trial_id} was saved without a trajectory")
             codec, meta, blob, n = rows[0]
             meta = _json(meta)
-        from pedictl import trajectory_codec
+        from pedictl.store import codec as trajectory_codec
 
         try:
             return trajectory_codec.decode(meta, bytes(blob), n, codec=codec)
@@ -882,10 +882,10 @@ def sqlite_files(path: Path) -> list[Path]:
 
 def database_files(db: str | os.PathLike[str]) -> list[Path]:
     """The files of a file-backed SQLite database, for refusing to overwrite them; [] for any
-    other kind of database (a URL is parsed by :func:`pedictl.store.database_files`)."""
+    other kind of database (a URL is parsed by :func:`pedictl.store.writer.database_files`)."""
     if _is_file_path(db):
         return sqlite_files(Path(db))
-    from pedictl.store import database_files as of_url
+    from pedictl.store.writer import database_files as of_url
 
     return of_url(db)
 
@@ -893,9 +893,9 @@ def database_files(db: str | os.PathLike[str]) -> list[Path]:
 def open_reader(db: str | os.PathLike[str]) -> ReadQueries:
     """The trial database ``db`` opened for reading only: a file path through
     :class:`SqliteReader` (no SQLAlchemy import), a URL (or an in-memory name) through
-    ``Store.open(db, create=False)``. Raises the errors of :meth:`pedictl.store.Store.open`."""
+    ``Store.open(db, create=False)``. Raises the errors of :meth:`pedictl.store.writer.Store.open`."""
     if _is_file_path(db):
         return SqliteReader.open(db)
-    from pedictl.store import Store
+    from pedictl.store.writer import Store
 
     return Store.open(db, create=False)

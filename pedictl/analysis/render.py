@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from pedictl.records import Trajectory
-from pedictl.store import Store, TrialDetail
+from pedictl.store.writer import Store, TrialDetail
 
 FORMATS = ("png", "pdf", "gif")
 DEFAULT_SIZE = (320, 240)  # one frame, width x height [px]

@@ -3,7 +3,7 @@
 The file format (docs/compare.md has the full table):
 
 - UTF-8 CSV, comma-separated, one header line. Each header names a channel of
-  :func:`pedictl.recorder.base_channels` — optionally with its unit, ``"x [m]"`` (as
+  :func:`pedictl.execution.recorder.base_channels` — optionally with its unit, ``"x [m]"`` (as
   ``pedictl export`` writes it: an exported trial imports again) — or one of three special
   columns: ``guard`` (on the first row of a new mode: the guard that fired; needed only where
   an edge has several guards, e.g. DSG -> A), ``trial`` (an integer: several trials in one file; rows of a trial in time order)
@@ -44,9 +44,9 @@ from typing import Any
 import numpy as np
 
 from controllers.criteria import TrialView
-from pedictl.catalog import get_case
+from pedictl.execution.catalog import get_case
 from pedictl.records import Channel, Outcome, RunInfo, RunStatus, Trajectory, TransitionRecord, TrialRecord
-from pedictl.recorder import base_channels
+from pedictl.execution.recorder import base_channels
 
 _HEADER = re.compile(r"^\s*([^\[\]]+?)\s*(?:\[([^\]]*)\])?\s*$")
 _VEL = {"xd": "x", "yd": "y", "zd": "z", "phid": "phi", "roll_rate": "roll", "yaw_rate": "yaw",
@@ -278,7 +278,7 @@ def import_csv(store: Any, path: str | os.PathLike, case: str, backend: str = "h
             started_at=now, duration_s=float(t[-1] - t[0]), sim_time_s=float(t[-1] - t[0]),
             metrics=metrics, params=params, transitions=transitions, predictions=predictions,
             trajectory=traj))
-    from pedictl.campaign import config_hash, git_commit, package_versions
+    from pedictl.execution.campaign import config_hash, git_commit, package_versions
 
     config = {"case": case, "imported_from": os.path.basename(str(path)), "sha256": sha,
               "backend": backend, "overrides": {}, "n_trials": len(records)}

@@ -14,13 +14,13 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from pedictl.backends import BACKENDS
-from pedictl.cli_compare import COMMANDS as COMPARE_COMMANDS
-from pedictl.cli_emulate import backend_options_for_run, emulate_robot
-from pedictl.cli_plot import plot_command
-from pedictl.cli_read import COMMANDS as READ_COMMANDS
-from pedictl.cli_render import render_command
-from pedictl.cli_read import (
+from pedictl.execution.backends import BACKENDS
+from pedictl.cli.compare import COMMANDS as COMPARE_COMMANDS
+from pedictl.cli.emulate import backend_options_for_run, emulate_robot
+from pedictl.cli.plot import plot_command
+from pedictl.cli.read import COMMANDS as READ_COMMANDS
+from pedictl.cli.render import render_command
+from pedictl.cli.read import (
     DEFAULT_DB,
     ID_TYPE,
     BadInput,
@@ -30,7 +30,7 @@ from pedictl.cli_read import (
     stderr_console as _stderr_console,
     store_errors,
 )
-from pedictl.validate import MAX_SEED, MAX_TIME_S
+from pedictl.execution.validate import MAX_SEED, MAX_TIME_S
 
 if TYPE_CHECKING:  # numpy, rich.progress, the controllers: imported when a command runs
     from pedictl.records import TrialRecord
@@ -71,7 +71,7 @@ class CaseName(click.ParamType):
     name = "CASE"
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> str:
-        from pedictl.catalog import CASES
+        from pedictl.execution.catalog import CASES
 
         if value not in CASES:
             self.fail(f"{value!r} is not a case; valid cases: {', '.join(sorted(CASES))}", param, ctx)
@@ -79,7 +79,7 @@ class CaseName(click.ParamType):
 
 
 class BackendName(click.ParamType):
-    """A backend of :data:`pedictl.backends.BACKENDS`, looked up when the command runs."""
+    """A backend of :data:`pedictl.execution.backends.BACKENDS`, looked up when the command runs."""
 
     name = "BACKEND"
 
@@ -152,10 +152,10 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from pedictl import campaign as camp
-    from pedictl.catalog import CASES
-    from pedictl.runner import TrialSettings
-    from pedictl.store import Store, StoreError, check_location, is_in_memory
+    from pedictl.execution import campaign as camp
+    from pedictl.execution.catalog import CASES
+    from pedictl.execution.runner import TrialSettings
+    from pedictl.store.writer import Store, StoreError, check_location, is_in_memory
 
     with store_errors():
         if is_in_memory(db):
@@ -185,7 +185,7 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
         sets[key] = value
     name = None
     if campaign_file:
-        from pedictl.campaign_file import CampaignFileError, load_campaign
+        from pedictl.execution.campaign_file import CampaignFileError, load_campaign
 
         try:
             spec = load_campaign(campaign_file)
@@ -317,7 +317,7 @@ def bench(n_trials: int, case_name: str, as_json: bool, process: bool = False, c
     from rich.console import Console
 
     if process or campaign is not None:
-        from pedictl import bench_process
+        from pedictl.bench import process as bench_process
 
         if process and campaign is not None:
             raise click.UsageError("--process and --campaign are two benchmarks; give one")
@@ -336,7 +336,7 @@ def bench(n_trials: int, case_name: str, as_json: bool, process: bool = False, c
                        f"--jobs {jobs} {res['pooled_s']:.1f} s, ratio {res['ratio']:.2f}; "
                        f"same trials bit for bit: {res['same_trials']}")
         return
-    from pedictl.bench import run_bench
+    from pedictl.bench.loop import run_bench
 
     res = run_bench(n_trials=n_trials, case_name=case_name)
     if as_json:

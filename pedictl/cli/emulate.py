@@ -14,7 +14,7 @@ from typing import Any
 
 import click
 
-from pedictl.cli_read import HarnessError
+from pedictl.cli.read import HarnessError
 
 
 def _burst(ctx: click.Context, param: click.Parameter, values: tuple[str, ...]) -> list[list[float]]:

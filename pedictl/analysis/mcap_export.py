@@ -28,14 +28,14 @@ from typing import IO, Any
 import numpy as np
 
 from pedictl.records import Trajectory
-from pedictl.store import NoTrajectory, Store, TrialDetail
+from pedictl.store.writer import NoTrajectory, Store, TrialDetail
 
 GROUPS = ("body", "joints", "toes", "object", "qp", "mode", "other")
 _BODY = {"x", "y", "z", "phi", "roll", "yaw", "xd", "yd", "zd", "phid", "roll_rate", "yaw_rate"}
 
 
 def channel_group(name: str) -> str:
-    """The topic group of a recorded channel (see :func:`pedictl.recorder.base_channels`)."""
+    """The topic group of a recorded channel (see :func:`pedictl.execution.recorder.base_channels`)."""
     if name in _BODY or name.startswith(("com_", "est.")):
         return "body"
     if name.startswith(("q.", "qd.", "tau.", "tau_cmd.")):

@@ -1,8 +1,8 @@
 """``pedictl compare`` (two selections of trials, e.g. simulation vs the robot) and
 ``pedictl import`` (physical trials logged elsewhere, as CSV, into the store).
 
-Each command validates, calls one library function (:mod:`pedictl.compare`,
-:mod:`pedictl.importer`) and formats. Exit codes: 0 done · 2 usage error (an empty selection,
+Each command validates, calls one library function (:mod:`pedictl.analysis.compare`,
+:mod:`pedictl.analysis.importer`) and formats. Exit codes: 0 done · 2 usage error (an empty selection,
 selections sharing no mode graph, a malformed import file: one line on stderr) · 3 database or
 I/O error.
 """
@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from pedictl.cli_read import (
+from pedictl.cli.read import (
     DEFAULT_DB,
     EXIT_BAD_REFERENCE,
     HarnessError,
@@ -35,7 +35,7 @@ class UsageProblem(click.ClickException):
 
 
 def _print_sections(res: object) -> None:
-    from pedictl import compare as compare_lib
+    from pedictl.analysis import compare as compare_lib
 
     console = Console(highlight=False, soft_wrap=False)
     if not console.is_terminal:
@@ -73,7 +73,7 @@ def compare_command(sel_a: tuple[str, ...], sel_b: tuple[str, ...], case: str | 
 
     Example: pedictl compare --case mount-cart --a backend=pybullet --b backend=hardware
     """
-    from pedictl import compare as compare_lib  # lazy: numpy and matplotlib only when used
+    from pedictl.analysis import compare as compare_lib  # lazy: numpy and matplotlib only when used
 
     if as_json and as_md:
         raise UsageProblem("--json and --md exclude each other")
@@ -116,13 +116,13 @@ COMMANDS: list[click.Command] = [compare_command]
 def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | None = None,
                     single_file: bool = False) -> None:
     """``pedictl export TRIAL [TRIAL ...] --format mcap [-o FILE|DIR] [--run RUN_ID]
-    [--single-file]``. Called by ``export`` in cli_read.py.
+    [--single-file]``. Called by ``export`` in cli/read.py.
 
     One trial: one MCAP file (to stdout when no -o is given). Several (or -o an existing
     directory, or one ending in /): one ``trial_<id>.mcap`` per trial into the directory -o, created if absent;
     with ``--single-file`` one file whose topics are prefixed ``/trial_<id>``. Every trial is
     checked (exists, has a trajectory) before anything is written."""
-    from pedictl import mcap_export
+    from pedictl.analysis import mcap_export
 
     name = out if isinstance(out, str) else getattr(out, "name", "-")
     to_stdout = name in ("-", "<stdout>")
@@ -178,9 +178,9 @@ def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | No
 def import_command(file: str, case: str, backend: str, db: str, as_json: bool) -> None:
     """Import physical trials logged elsewhere from a CSV (docs/compare.md: the format) as one
     run, judged by CASE's criteria; a malformed file imports nothing (exit 2)."""
-    from pedictl.catalog import CASES
-    from pedictl.importer import ImportFormatError, import_csv
-    from pedictl.store import Store
+    from pedictl.execution.catalog import CASES
+    from pedictl.analysis.importer import ImportFormatError, import_csv
+    from pedictl.store.writer import Store
 
     if case not in CASES:
         raise UsageProblem(f"unknown case {case!r}; cases: {', '.join(sorted(CASES))}")

@@ -19,7 +19,7 @@ from typing import TextIO
 import numpy as np
 
 from pedictl.records import Trajectory
-from pedictl.store_read import ReadQueries
+from pedictl.store.reader import ReadQueries
 
 
 def column_header(name: str, unit: str) -> str:

@@ -13,14 +13,14 @@ Layout (see ``trials.db-schema/schema.sql`` for the exact DDL):
   A single behavior is one segment spanning the trial. A segment's metrics are the trial's
   metrics prefixed by its name (``dismount.front_hip_peak_m``) when the trial has several.
 - ``trajectories``: each trial's recorded channels as ONE compressed blob
-  (:mod:`pedictl.trajectory_codec`) with the channel names, units and dtypes beside it.
+  (:mod:`pedictl.store.codec`) with the channel names, units and dtypes beside it.
 
 The schema is managed by Alembic (revisions in ``trials.db-schema/versions``, shipped as the
 package ``pedictl._schema``); a database is recognised as pedictl's by its ``alembic_version``
 table holding one of our revision ids (all prefixed ``pedictl_``).
 
 Everything here works from Python without the CLI; failures are the small named exceptions
-of :mod:`pedictl.store_read` (all subclasses of :class:`StoreError`), each with a one-line
+of :mod:`pedictl.store.reader` (all subclasses of :class:`StoreError`), each with a one-line
 message. The reads themselves are written once there, as plain SQL (:class:`ReadQueries`):
 :class:`Store` runs them through SQLAlchemy, the read commands through ``sqlite3`` for a file.
 """
@@ -46,8 +46,8 @@ from sqlalchemy.pool import NullPool, StaticPool
 from pedictl.records import Outcome, RunInfo, RunStatus, SegmentRecord, TrialRecord
 
 # The read side (queries, their results, the errors, the SQLite file checks) lives in
-# pedictl.store_read, which imports no SQLAlchemy; re-exported here as the store's own API.
-from pedictl.store_read import (  # noqa: F401  (re-exports)
+# pedictl.store.reader, which imports no SQLAlchemy; re-exported here as the store's own API.
+from pedictl.store.reader import (  # noqa: F401  (re-exports)
     HEARTBEAT_STALE_S,
     MAX_ID,
     PG_CONNECT_TIMEOUT_S,
@@ -283,9 +283,9 @@ def schema_sql() -> str:
 
     out = [
         "-- pedictl trial database schema (SQLite), generated from the models in\n"
-        "-- pedictl/store.py.\n"
+        "-- pedictl/store/writer.py.\n"
         "-- Regenerate with:\n"
-        "--   python -c 'from pedictl.store import schema_sql; print(schema_sql(), end=\"\")' \\\n"
+        "--   python -c 'from pedictl.store.writer import schema_sql; print(schema_sql(), end=\"\")' \\\n"
         "--       > trials.db-schema/schema.sql\n"
         "-- A migrated database also holds Alembic's alembic_version table (one row: the revision\n"
         "-- id, prefixed pedictl_). Times are unix seconds [s]; enums are stored by value.\n"
@@ -435,7 +435,7 @@ def _make_engine(url: URL, *, wal: bool, query_only: bool, probe: bool = False,
 
 
 def _identify(conn: sa.Connection, known: frozenset[str]) -> _Identity:
-    """Classify the database on ``conn`` (:func:`pedictl.store_read.identify`), reading only."""
+    """Classify the database on ``conn`` (:func:`pedictl.store.reader.identify`), reading only."""
     return identify(set(sa.inspect(conn).get_table_names()),
                     lambda: [r for (r,) in conn.execute(sa.text("SELECT version_num FROM alembic_version"))], known)
 
@@ -675,7 +675,7 @@ class Store(ReadQueries):
             c.execute(runs.update().where(runs.c.id == run_id).values(
                 status=RunStatus(status), ended_at=ended_at, heartbeat_at=ended_at))
 
-    # ---- reads (the queries: pedictl.store_read.ReadQueries)
+    # ---- reads (the queries: pedictl.store.reader.ReadQueries)
 
     @contextlib.contextmanager
     def _read(self) -> Iterator[Any]:
@@ -713,7 +713,7 @@ def _encode(record: TrialRecord) -> tuple[str, Any, bytes] | None:
     cannot be."""
     if record.trajectory is None:
         return None
-    from pedictl import trajectory_codec  # numpy: imported by writers only
+    from pedictl.store import codec as trajectory_codec  # numpy: imported by writers only
 
     try:
         return trajectory_codec.encode(record.trajectory)
@@ -734,7 +734,7 @@ def _insert_run(c: sa.Connection, info: RunInfo, ended_at: float | None, status:
 def _insert_trial(c: sa.Connection, run_id: int, record: TrialRecord, encoded: tuple[str, Any, bytes] | None,
                   cell: int, config_hash: str | None) -> int:
     """Insert one trial's row and everything of it (metrics, segments, transitions,
-    predictions, the trajectory blob ``encoded`` by :mod:`pedictl.trajectory_codec`, or None);
+    predictions, the trajectory blob ``encoded`` by :mod:`pedictl.store.codec`, or None);
     returns its id."""
     if not 0 <= int(record.seed) <= MAX_ID:
         raise ValueError(f"seed {record.seed} is outside 0..{MAX_ID}")

@@ -37,8 +37,8 @@ from typing import Any
 import numpy as np
 
 from pedictl.records import Outcome, Trajectory
-from pedictl.report import wilson_interval
-from pedictl.store import NoTrajectory, Store, TrialDetail
+from pedictl.analysis.report import wilson_interval
+from pedictl.store.writer import NoTrajectory, Store, TrialDetail
 
 #: Channels compared when none are asked for: the body and COM state the templates act on.
 DEFAULT_CHANNELS = ("x", "z", "phi", "roll", "xd", "zd", "phid", "com_x", "com_z", "com_xd", "com_zd")

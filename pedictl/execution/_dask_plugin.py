@@ -1,4 +1,4 @@
-"""The Dask worker plugin of :func:`pedictl.executors.run_dask` (imports ``distributed``, so
+"""The Dask worker plugin of :func:`pedictl.execution.executors.run_dask` (imports ``distributed``, so
 it lives apart: nothing else in pedictl needs Dask installed)."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from typing import Any
 
 from distributed import WorkerPlugin
 
-from pedictl.executors import run_worker_setup
+from pedictl.execution.executors import run_worker_setup
 
 
 class SetupPlugin(WorkerPlugin):

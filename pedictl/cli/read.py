@@ -30,16 +30,16 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from pedictl.validate import MAX_SEED as MAX_ID  # ids and seeds: signed 64-bit integers
+from pedictl.execution.validate import MAX_SEED as MAX_ID  # ids and seeds: signed 64-bit integers
 
 if TYPE_CHECKING:  # the store (SQLAlchemy) and numpy are imported when a command runs
-    from pedictl import report as report_lib
-    from pedictl.store_read import ReadQueries, RunSummary, StoreError, TrialDetail
+    from pedictl.analysis import report as report_lib
+    from pedictl.store.reader import ReadQueries, RunSummary, StoreError, TrialDetail
 
 # Outcome values, spelled here so that building the CLI imports no numpy (pedictl.records
 # does); a test keeps them equal to pedictl.records.Outcome.
 OUTCOMES = ("success", "failure", "truncated", "error")
-from pedictl.report_formats import format_options
+from pedictl.analysis.report_formats import format_options
 
 DEFAULT_DB = "./trials.db"
 EXIT_GATE_FAILED = 1
@@ -75,7 +75,7 @@ class BadInput(click.ClickException):
 def to_click_error(exc: StoreError) -> click.ClickException:
     """Map a store error to its CLI exception: a missing trial/run or a malformed --db is
     the user's bad input (exit 2); everything else is the database's or harness's (exit 3)."""
-    from pedictl.store_read import BadDatabaseURL, NoTrajectory, RunNotFound, TrialNotFound
+    from pedictl.store.reader import BadDatabaseURL, NoTrajectory, RunNotFound, TrialNotFound
 
     if isinstance(exc, (TrialNotFound, RunNotFound, NoTrajectory, BadDatabaseURL)):
         return BadReference(str(exc))
@@ -144,7 +144,7 @@ def store_errors() -> Iterator[None]:
         yield
     except Exception as exc:
         # A StoreError can only come from an imported store: this import is then free.
-        from pedictl.store_read import StoreError
+        from pedictl.store.reader import StoreError
 
         if isinstance(exc, StoreError):
             raise to_click_error(exc) from exc
@@ -154,8 +154,8 @@ def store_errors() -> Iterator[None]:
 @contextlib.contextmanager
 def open_readonly(db: str) -> Iterator[ReadQueries]:
     """The store at ``db`` (path or URL), opened without creating or writing anything (a file
-    path through the standard library's sqlite3: no SQLAlchemy import, see pedictl.store_read)."""
-    from pedictl.store_read import open_reader
+    path through the standard library's sqlite3: no SQLAlchemy import, see pedictl.store.reader)."""
+    from pedictl.store.reader import open_reader
 
     with store_errors():
         store = open_reader(db)
@@ -409,11 +409,11 @@ def report_command(
     count as not successful. Trials with other objects or --set values are other rows; a task
     has a row for the whole and one per behavior segment.
     """
-    if fmt is not None:  # per-group rows with key metrics: pedictl/report_formats.py
-        from pedictl.report_formats import report_cli
+    if fmt is not None:  # per-group rows with key metrics: pedictl/analysis/report_formats.py
+        from pedictl.analysis.report_formats import report_cli
 
         return report_cli(db, case, backend, run_id, min_success, fmt, by)
-    from pedictl import report as report_lib
+    from pedictl.analysis import report as report_lib
 
     with open_readonly(db) as store:
         if run_id is not None:
@@ -503,11 +503,11 @@ def export_command(trial_ids: tuple[int, ...], fmt: str, out: str, run_id: int |
                    single_file: bool, db: str) -> None:
     """Export trials: CSV (one trial: one column per channel, "name [unit]", one row per tick)
     or MCAP (one or several trials: one file each into a directory, or --single-file)."""
-    from pedictl import export as export_lib
-    from pedictl.store_read import database_files
+    from pedictl.analysis import export as export_lib
+    from pedictl.store.reader import database_files
 
-    if fmt == "mcap":  # binary: pedictl/mcap_export.py (the CLI glue is in cli_compare.py)
-        from pedictl.cli_compare import export_mcap_cli
+    if fmt == "mcap":  # binary: pedictl/analysis/mcap_export.py (the CLI glue is in cli/compare.py)
+        from pedictl.cli.compare import export_mcap_cli
 
         if not trial_ids and run_id is None:
             raise BadInput("name a TRIAL (or several, or --run RUN_ID) to export")

@@ -30,7 +30,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from pedictl.campaign import Cell
+from pedictl.execution.campaign import Cell
 
 TOP_KEYS = {"name", "description", "seed", "max_time_s", "trials", "cells"}
 CELL_KEYS = {"case", "cases", "trials", "set", "sets", "backend", "backends", "note"}
@@ -83,7 +83,7 @@ def load_campaign(path: str | Path, default_max_time_s: float = 6.0) -> Campaign
     """Parse and expand a campaign file. Raises :class:`CampaignFileError` (one line).
 
     Checks the file's shape here; cases, parameter values and backends are checked by
-    :func:`pedictl.campaign.prepare` before anything runs."""
+    :func:`pedictl.execution.campaign.prepare` before anything runs."""
     p = Path(path)
     try:
         raw = tomllib.loads(p.read_text(encoding="utf-8"))

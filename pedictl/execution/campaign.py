@@ -30,11 +30,11 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from pedictl.backends import make_backend
-from pedictl.catalog import get_case
+from pedictl.execution.backends import make_backend
+from pedictl.execution.catalog import get_case
 from pedictl.records import Outcome, RunInfo, RunStatus, TrialRecord
-from pedictl.runner import TrialSettings, run_trial, trial_seed
-from pedictl.validate import MAX_SEED, MAX_TIME_S, BadParameterValue, check_params, check_settings
+from pedictl.execution.runner import TrialSettings, run_trial, trial_seed
+from pedictl.execution.validate import MAX_SEED, MAX_TIME_S, BadParameterValue, check_params, check_settings
 
 VERSIONED = ("pedictl", "pybullet", "numpy", "piqp", "qpsolvers", "sqlalchemy", "alembic", "click", "rich", "matplotlib")
 SEED_DERIVATION = "numpy SeedSequence([run_seed, trial_index])"
@@ -177,10 +177,10 @@ def snapshot_object(name_or_path: str) -> tuple[str, dict[str, Any]]:
 def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
                engine_infos: dict[str, dict[str, Any]], backend_options: dict[str, Any],
                parallel: bool = False) -> _PlannedCell:
-    from pedictl.catalog import BadOverride
+    from pedictl.execution.catalog import BadOverride
 
-    from pedictl.backends import BACKENDS
-    from pedictl.catalog import UnknownCase
+    from pedictl.execution.backends import BACKENDS
+    from pedictl.execution.catalog import UnknownCase
 
     if cell.n_trials < 1:
         raise CampaignError(f"{cell.case}: the number of trials must be at least 1")
@@ -474,7 +474,7 @@ def execute(
 
     KeyboardInterrupt (Ctrl-C, SIGTERM, SIGHUP) marks the run interrupted and propagates;
     any other exception marks it failed and propagates."""
-    from pedictl import executors
+    from pedictl.execution import executors
 
     planned, config = plan.planned, plan.config
     # Reach the cluster before recording anything: an unreachable scheduler leaves no run.

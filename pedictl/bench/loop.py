@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from pedictl.catalog import get_case
+from pedictl.execution.catalog import get_case
 from pedictl.records import Outcome
-from pedictl.runner import run_trial, trial_seed
+from pedictl.execution.runner import run_trial, trial_seed
 from robots.minitaur.pybullet_backend import PybulletBackend
 
 

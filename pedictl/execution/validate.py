@@ -1,6 +1,6 @@
 """Range checks of case parameters (``--set KEY=VALUE``, campaign-file overrides).
 
-:meth:`pedictl.catalog.Case.resolve` checks that a key exists and that its text parses as the
+:meth:`pedictl.execution.catalog.Case.resolve` checks that a key exists and that its text parses as the
 parameter's type; this module checks that the *value* is one a robot can be run with: finite,
 and inside physical bounds, before a run starts (nothing is written for a refused value).
 ``nan`` parses as a float and ``-5`` as a friction, but pybullet silently ignores a friction

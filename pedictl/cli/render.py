@@ -2,7 +2,7 @@
 9, 11): a strip of frames at the mode transitions (.png, .pdf) or an animated GIF (.gif).
 
 Read-only like the other read commands. The options are checked before the store is opened;
-:func:`pedictl.render.render_trial` (imported when the command runs: it loads pybullet and
+:func:`pedictl.analysis.render.render_trial` (imported when the command runs: it loads pybullet and
 matplotlib) draws and writes; one summary line goes to stdout.
 
 Exit codes: 0 written; 2 bad input (an unknown trial, a trial without trajectory or without the
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import click
 
-from pedictl.cli_read import (
+from pedictl.cli.read import (
     DEFAULT_DB,
     EXIT_BAD_REFERENCE,
     ID_TYPE,
@@ -28,7 +28,7 @@ from pedictl.cli_read import (
 )
 
 #: Spelled here so that ``pedictl --help`` imports no pybullet; a test keeps them equal to
-#: pedictl.render's.
+#: pedictl.analysis.render's.
 FORMATS = ("png", "pdf", "gif")
 DEFAULT_SIZE = (320, 240)
 
@@ -102,8 +102,8 @@ def render_command(trial_id: int, out: Path, n_frames: int | None, at: tuple[str
                         f"{str(out)!r}; use one of .{', .'.join(FORMATS)}")
     if not out.parent.is_dir():
         raise BadRender(f"output directory {str(out.parent)!r} does not exist")
-    from pedictl.export import OutputRefused, check_output
-    from pedictl.store import database_files
+    from pedictl.analysis.export import OutputRefused, check_output
+    from pedictl.store.writer import database_files
 
     with store_errors():
         protected = database_files(db)
@@ -114,7 +114,7 @@ def render_command(trial_id: int, out: Path, n_frames: int | None, at: tuple[str
     if out.exists() and not os.access(out, os.W_OK):
         raise HarnessError(f"cannot write {str(out)!r}: permission denied")
 
-    from pedictl import render as render_lib
+    from pedictl.analysis import render as render_lib
 
     with open_readonly(db) as store:
         with store_errors():

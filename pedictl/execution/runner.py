@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from controllers.behaviors.base import Behavior
-from pedictl.recorder import Recorder
+from pedictl.execution.recorder import Recorder
 from pedictl.records import Outcome, TrialRecord
 from robots.backend import Backend, BackendError, OperatorStop, SafetyStop
 

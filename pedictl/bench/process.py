@@ -105,7 +105,7 @@ def _timed_both(args: list[str]) -> tuple[float, float]:
 def process_bench(case: str = "hop-level", n_trials: int = 5, repeats: int = 3) -> dict[str, Any]:
     """``pedictl run CASE --trials N`` and the plain loop, each as a whole process, alternately
     ``repeats`` times. Returns ticks per wall second of each and their ratios (median)."""
-    from pedictl.store import Store
+    from pedictl.store.writer import Store
 
     tmp = Path(tempfile.mkdtemp(prefix="pedictl-bench-"))
     ours, plain, ratios, cpu_ratios, ticks = [], [], [], [], 0
@@ -115,7 +115,7 @@ def process_bench(case: str = "hop-level", n_trials: int = 5, repeats: int = 3) 
                                              "--seed", "1", "--db", str(db)])
         with Store.open(db, create=False) as s:
             ticks = sum(t.n_ticks for t in s.list_trials())
-        plain_wall, plain_cpu = _timed_both(_python() + ["-m", "pedictl.bench_process", "plain", str(ticks)])
+        plain_wall, plain_cpu = _timed_both(_python() + ["-m", "pedictl.bench.process", "plain", str(ticks)])
         ours.append(ticks / wall)
         plain.append(ticks / plain_wall)
         ratios.append(ours[-1] / plain[-1])
@@ -130,7 +130,7 @@ def process_bench(case: str = "hop-level", n_trials: int = 5, repeats: int = 3) 
 
 
 def _campaign_trials(db: Path) -> list[tuple[Any, ...]]:
-    from pedictl.store import Store
+    from pedictl.store.writer import Store
 
     with Store.open(db, create=False) as s:
         out = []
@@ -165,8 +165,8 @@ def campaign_bench(campaign: Path, jobs: int = 2, trials: int | None = None,
             "pooled_s": walls[jobs], "ratio": walls[jobs] / walls[1], "same_trials": serial == pooled}
 
 
-if __name__ == "__main__":  # python -m pedictl.bench_process plain N: the plain loop's process
+if __name__ == "__main__":  # python -m pedictl.bench.process plain N: the plain loop's process
     if len(sys.argv) == 3 and sys.argv[1] == "plain":
         print(f"{plain_loop(int(sys.argv[2])):.0f} steps/s")
     else:
-        sys.exit("usage: python -m pedictl.bench_process plain N_TICKS")
+        sys.exit("usage: python -m pedictl.bench.process plain N_TICKS")

@@ -44,7 +44,7 @@ from pathlib import PurePath
 from typing import Any, Iterable
 
 from pedictl.records import Outcome
-from pedictl.store_read import ReadQueries
+from pedictl.store.reader import ReadQueries
 
 Z_95 = 1.959964  # two-sided 95 % standard normal quantile
 

@@ -4,7 +4,7 @@ Fig. 8 (dismount: the front hip's height and its limit) and Fig. 10 (leap). The 
 the cases' behavior (``--figure`` picks one).
 
 Read-only like the other read commands: the store is opened with ``create=False``, one
-library call (:func:`pedictl.plot.plot_figure`) draws and writes the file, and a one-line
+library call (:func:`pedictl.analysis.plot.plot_figure`) draws and writes the file, and a one-line
 summary goes to stdout (skipped trials, one line each, to stderr).
 
 Exit codes: 0 written; 2 bad input (a case without trials, a missing run, a missing output
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import click
 
-from pedictl.cli_read import (
+from pedictl.cli.read import (
     DEFAULT_DB,
     EXIT_BAD_REFERENCE,
     ID_TYPE,
@@ -30,16 +30,16 @@ from pedictl.cli_read import (
 
 
 class _LazyPlot:
-    """pedictl.plot, imported when the command runs: it pulls in matplotlib (~1 s), which
+    """pedictl.analysis.plot, imported when the command runs: it pulls in matplotlib (~1 s), which
     ``pedictl --help`` and every other command do not need. The two constants the options
-    show are repeated here (a test keeps them equal to pedictl.plot's)."""
+    show are repeated here (a test keeps them equal to pedictl.analysis.plot's)."""
 
     FORMATS = ("png", "pdf", "svg")
     DEFAULT_WINDOW_S = (-0.05, 0.35)
     FIGURES = ("6", "8", "10")
 
     def __getattr__(self, name: str):
-        from pedictl import plot
+        from pedictl.analysis import plot
 
         return getattr(plot, name)
 

@@ -4,7 +4,7 @@ A row is one group: by default (case, behavior segment, backend, configuration) 
 with different objects or ``--set`` values are never pooled (the ``overrides`` key is the
 configuration, labelled by what it changes). Each trial key is counted once. ``--by`` picks other keys
 (case, segment, backend, overrides, run). Each row has n (judged trials: errors excluded, as
-in :mod:`pedictl.report`), successes, the rate with its 95 % Wilson interval, and the median
+in :mod:`pedictl.analysis.report`), successes, the rate with its 95 % Wilson interval, and the median
 of each key metric over the group's trials that recorded it (units in the metric's name):
 
 - guard (5) and lift-off errors ``takeoff_err_*``, ``liftoff_err_*`` (target - actual);
@@ -34,7 +34,7 @@ import click
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # imported when a report is made: building the CLI imports no SQLAlchemy, numpy
-    from pedictl.store_read import ReadQueries
+    from pedictl.store.reader import ReadQueries
 
 FORMATS = ("table", "json", "csv", "md")
 GROUP_KEYS = ("case", "segment", "backend", "overrides", "run")
@@ -72,13 +72,13 @@ def report_rows(store: "ReadQueries", case: str | None = None, backend: str | No
                 run_id: int | None = None, by: Sequence[str] = DEFAULT_BY) -> list[ReportRow]:
     """The report's rows, sorted by their group keys."""
     from pedictl.records import Outcome
-    from pedictl.report import group_stats
+    from pedictl.analysis.report import group_stats
 
     bad = [k for k in by if k not in GROUP_KEYS]
     if bad or not by:
         raise ValueError(f"--by takes {', '.join(GROUP_KEYS)}; got {', '.join(bad) or 'nothing'}")
-    from pedictl.report import variant_labels
-    from pedictl.store_read import trial_groups
+    from pedictl.analysis.report import variant_labels
+    from pedictl.store.reader import trial_groups
 
     runs = store.list_runs()
     labels = variant_labels(runs)
@@ -189,7 +189,7 @@ def report_cli(db: str, case: str | None, backend: str | None, run_id: int | Non
                min_success: float | None, fmt: str, by: Sequence[str]) -> None:
     """``pedictl report --format ...``: print the rows, then apply ``--min-success`` (exit 1)
     to every row, whatever the format."""
-    from pedictl.cli_read import open_readonly
+    from pedictl.cli.read import open_readonly
 
     with open_readonly(db) as store:
         rows = report_rows(store, case=case, backend=backend, run_id=run_id, by=tuple(by) or DEFAULT_BY)

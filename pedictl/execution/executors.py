@@ -1,5 +1,5 @@
 """Where trials run: a local process pool (``--jobs N``) or a Dask cluster (``--executor
-dask``). Either way a worker gets a :class:`pedictl.campaign.TrialTask`, runs the trial and
+dask``). Either way a worker gets a :class:`pedictl.execution.campaign.TrialTask`, runs the trial and
 returns its finished :class:`TrialRecord`; the coordinator hands each one to ``commit``
 (which saves it) in the order they finish. Workers never touch the database.
 
@@ -52,7 +52,7 @@ def run_worker_setup(setup: Sequence[str], path: Sequence[str] = ()) -> None:
 
 
 def _run_one(task: Any) -> tuple[Any, TrialRecord]:
-    from pedictl.campaign import execute_task
+    from pedictl.execution.campaign import execute_task
 
     return task, execute_task(task)
 
@@ -147,7 +147,7 @@ def open_dask(scheduler: str | None) -> Any:
     if WORKER_SETUP:
         # A plugin, not client.run(): a worker that joins later (restarted after a crash)
         # gets the same registrations.
-        from pedictl._dask_plugin import SetupPlugin
+        from pedictl.execution._dask_plugin import SetupPlugin
 
         client.register_plugin(SetupPlugin(list(WORKER_SETUP), list(sys.path)),
                                name="pedictl-worker-setup")

@@ -36,7 +36,7 @@ the matplotlib Figure without writing anything.
 against time from the dismount segment's start, one panel per case (object), every repetition
 a line (robot: the case's colour, solid; simulation: black, dotted), and the case's limit of
 guard (12) as a red horizontal line. The trials are tasks whose behavior segments the store
-keeps (:attr:`pedictl.store.TrialDetail.segments`); the dismount segment's
+keeps (:attr:`pedictl.store.writer.TrialDetail.segments`); the dismount segment's
 span [t0_s, t1_s] is cut from the trajectory, the height is that of the front hip from the
 recorded base x, z, phi (:meth:`robots.sagittal.SagittalState.hip`), the limit is the metric
 ``<segment>.front_hip_limit_m``.
@@ -62,7 +62,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from pedictl.records import Outcome
-from pedictl.store import NoTrajectory, Store
+from pedictl.store.writer import NoTrajectory, Store
 
 DEFAULT_WINDOW_S = (-0.05, 0.35)
 DEFAULT_TAKEOFF_MODE = "DSG"
