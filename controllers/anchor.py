@@ -17,8 +17,7 @@ import math
 from typing import Any
 
 from controllers.allocation import AllocationProblem, AllocationResult, Allocator
-from controllers.commands import Command, LegPD, Posture, ToeForce
-from controllers.templates.pregrasp_cage import leg_pd_torques
+from controllers.commands import Command, LegPD, PGCGains, Posture, ToeForce
 from robots.backend import Observation
 from robots.minitaur import constants as C
 from robots.minitaur import kinematics as K
@@ -48,6 +47,26 @@ class PostureGains:
 
     kp: float = 30.0
     kd: float = 0.6
+
+
+def leg_pd_torques(q_l: float, q_r: float, qd_l: float, qd_r: float, side: int, r_t: float,
+                   theta_t: float, g: PGCGains, rd_t: float = 0.0, thetad_t: float = 0.0) -> tuple[float, float]:
+    """Motor torques [N*m] of the leg-space P-D toward (r_t, theta_t) at rates (rd_t, thetad_t).
+
+    F_r = kp_r (r* - r) + kd_r (r_dot* - r_dot) and tau_th = kp_th (theta* - theta) +
+    kd_th (theta_dot* - theta_dot) are generalized forces on (r, theta); with r = r(q_m),
+    q_m = (q_L+q_R)/2 and theta = side (q_L - q_R)/2 the motor torques are
+    tau_L,R = (F_r r' +- side tau_theta) / 2.
+    """
+    qm = 0.5 * (q_l + q_r)
+    dr = K.extension_rate(qm)
+    r = K.extension(qm)
+    rdot = dr * 0.5 * (qd_l + qd_r)
+    th = side * 0.5 * (q_l - q_r)
+    thdot = side * 0.5 * (qd_l - qd_r)
+    f_r = g.kp_r * (r_t - r) + g.kd_r * (rd_t - rdot)
+    t_th = g.kp_theta * (theta_t - th) + g.kd_theta * (thetad_t - thdot)
+    return 0.5 * (f_r * dr + side * t_th), 0.5 * (f_r * dr - side * t_th)
 
 
 class LegDriver:

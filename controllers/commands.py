@@ -14,7 +14,7 @@ Leg indices are the observation's: 0 FL, 1 RL, 2 FR, 3 RR.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Union
+from typing import Union
 
 FRONT_LEGS = (0, 2)
 REAR_LEGS = (1, 3)
@@ -57,14 +57,25 @@ class Posture:
     theta_a: float
 
 
+@dataclasses.dataclass
+class PGCGains:
+    """Gains of a :class:`LegPD` (the PGC template's leg-space P-D, paper section 2.4):
+    extension [N/m, N*s/m] and angle [N*m/rad, N*m*s/rad]."""
+
+    kp_r: float = 900.0
+    kd_r: float = 20.0
+    kp_theta: float = 25.0
+    kd_theta: float = 0.5
+
+
 @dataclasses.dataclass(frozen=True)
 class LegPD:
     """Leg-space P-D toward extension r [m] and *body-frame* angle theta [rad] at rates
-    (rd [m/s], thd [rad/s]); gains is a :class:`controllers.templates.pregrasp_cage.PGCGains`."""
+    (rd [m/s], thd [rad/s]), with the P-D's :class:`PGCGains`."""
 
     r: float
     theta: float
-    gains: Any
+    gains: PGCGains
     rd: float = 0.0
     thd: float = 0.0
 

@@ -18,10 +18,17 @@ import math
 from typing import Callable
 
 from controllers.hybrid import Tick
-from controllers.templates.floating_torso import basin_margin
 from robots.minitaur import constants as C
 
 G = C.GRAVITY_MPS2
+
+
+def basin_margin(
+    phi: float, xd: float, zd: float, phi_t: float, xd_t: float, zd_t: float,
+    eps_phi: float, eps_x: float, eps_z: float,
+) -> float:
+    """Signed margin of guard (5): > 0 inside the task-target basin (every error within eps)."""
+    return min(eps_phi - abs(phi_t - phi), eps_x - abs(xd_t - xd), eps_z - abs(zd_t - zd))
 
 
 class Guard:

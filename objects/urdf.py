@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from objects.model import ObjectSpec
-from robots.tempfiles import write_once
+from common.tempfiles import write_once
 
 _COLOURS = {
     "base": "0.35 0.35 0.40 1", "rim": "0.35 0.35 0.40 1", "column": "0.6 0.6 0.6 1",

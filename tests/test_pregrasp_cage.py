@@ -6,8 +6,9 @@ import math
 
 import pytest
 
+from controllers.anchor import leg_pd_torques
 from controllers.templates.pregrasp_cage import (
-    PGCGains, approach_point, leg_pd_torques, leg_target_for_point, leg_target_rates, to_object_frame, toe_in_cage,
+    PGCGains, approach_point, leg_target_for_point, leg_target_rates, to_object_frame, toe_in_cage,
 )
 from objects import load_object
 from robots.minitaur import kinematics as K

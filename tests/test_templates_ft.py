@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from controllers.templates.floating_torso import FTGains, basin_margin, ft_pitch_dynamics, ft_wrench
+from controllers.guards import basin_margin
+from controllers.templates.floating_torso import FTGains, ft_pitch_dynamics, ft_wrench
 from robots.minitaur.constants import GRAVITY_MPS2, MASS_KG
 
 

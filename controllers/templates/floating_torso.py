@@ -51,14 +51,6 @@ def ft_wrench(
     return mass_kg * u_x, mass_kg * (GRAVITY_MPS2 + zdd_target), inertia_kgm2 * u_phi
 
 
-def basin_margin(
-    phi: float, xd: float, zd: float, phi_t: float, xd_t: float, zd_t: float,
-    eps_phi: float, eps_x: float, eps_z: float,
-) -> float:
-    """Signed margin of guard (5): > 0 inside the task-target basin (every error within eps)."""
-    return min(eps_phi - abs(phi_t - phi), eps_x - abs(xd_t - xd), eps_z - abs(zd_t - zd))
-
-
 class FloatingTorso:
     """The FT template as a command: eq. 4's wrench for the pairs in stance.
 

@@ -15,8 +15,7 @@ import dataclasses
 import math
 from typing import Callable, Protocol
 
-from controllers.commands import Command, LegPD
-from robots.minitaur import kinematics as K
+from controllers.commands import Command, LegPD, PGCGains
 from robots.minitaur.constants import LEG_SIDE
 
 
@@ -40,16 +39,6 @@ def toe_in_cage(toe: tuple[float, float, float] | list[float], obj_pose: tuple[f
     return region.contains(*to_object_frame(toe[0], toe[1], toe[2], *obj_pose))
 
 
-@dataclasses.dataclass
-class PGCGains:
-    """Leg-space P-D: extension [N/m, N*s/m] and angle [N*m/rad, N*m*s/rad]."""
-
-    kp_r: float = 900.0
-    kd_r: float = 20.0
-    kp_theta: float = 25.0
-    kd_theta: float = 0.5
-
-
 def leg_target_for_point(hip_x: float, hip_z: float, phi: float, tx: float, tz: float,
                          r_min: float, r_max: float) -> tuple[float, float]:
     """(r [m], body-frame angle theta [rad]) that put the toe at world point (tx, tz) from a
@@ -71,26 +60,6 @@ def leg_target_rates(hip_x: float, hip_z: float, hip_xd: float, hip_zd: float, p
         return 0.0, 0.0
     r = math.sqrt(r2)
     return -(dx * hip_xd + dz * hip_zd) / r, (dz * hip_xd - dx * hip_zd) / r2 - phid
-
-
-def leg_pd_torques(q_l: float, q_r: float, qd_l: float, qd_r: float, side: int, r_t: float,
-                   theta_t: float, g: PGCGains, rd_t: float = 0.0, thetad_t: float = 0.0) -> tuple[float, float]:
-    """Motor torques [N*m] of the leg-space P-D toward (r_t, theta_t) at rates (rd_t, thetad_t).
-
-    F_r = kp_r (r* - r) + kd_r (r_dot* - r_dot) and tau_th = kp_th (theta* - theta) +
-    kd_th (theta_dot* - theta_dot) are generalized forces on (r, theta); with r = r(q_m),
-    q_m = (q_L+q_R)/2 and theta = side (q_L - q_R)/2 the motor torques are
-    tau_L,R = (F_r r' +- side tau_theta) / 2.
-    """
-    qm = 0.5 * (q_l + q_r)
-    dr = K.extension_rate(qm)
-    r = K.extension(qm)
-    rdot = dr * 0.5 * (qd_l + qd_r)
-    th = side * 0.5 * (q_l - q_r)
-    thdot = side * 0.5 * (qd_l - qd_r)
-    f_r = g.kp_r * (r_t - r) + g.kd_r * (rd_t - rdot)
-    t_th = g.kp_theta * (theta_t - th) + g.kd_theta * (thetad_t - thdot)
-    return 0.5 * (f_r * dr + side * t_th), 0.5 * (f_r * dr - side * t_th)
 
 
 def approach_point(toe_x: float, toe_z: float, hip_x: float, x_outer: float, x_over: float,
@@ -219,5 +188,5 @@ class CageHold:
         return Command(toe_fx=out)
 
 
-__all__ = ["CageGeometry", "CageHold", "PGCApproach", "PGCGains", "approach_point", "leg_pd_torques",
+__all__ = ["CageGeometry", "CageHold", "PGCApproach", "PGCGains", "approach_point",
            "leg_target_for_point", "leg_target_rates", "to_object_frame", "toe_in_cage", "LEG_SIDE"]

@@ -150,7 +150,7 @@ def snapshot_object(name_or_path: str) -> tuple[str, dict[str, Any]]:
     from importlib import resources
 
     from objects import BUILTIN_OBJECTS, ObjectFileError, load_object
-    from robots.tempfiles import write_once
+    from common.tempfiles import write_once
 
     if name_or_path in BUILTIN_OBJECTS:
         data = resources.files("objects").joinpath("data", f"{name_or_path}.toml").read_bytes()

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pybullet_data
 
-from robots.tempfiles import write_once
+from common.tempfiles import write_once
 
 STOCK_URDF = Path(pybullet_data.getDataPath()) / "quadruped" / "minitaur.urdf"
 _TILT = re.compile(r'rpy="(-?)0\.0872665 0 0"')

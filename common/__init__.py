@@ -1,0 +1,1 @@
+"""Helpers every layer may import (controllers/, robots/, objects/, pedictl/); imports none of them."""
