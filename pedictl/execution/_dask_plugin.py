@@ -7,7 +7,7 @@ from typing import Any
 
 from distributed import WorkerPlugin
 
-from pedictl.execution.executors import run_worker_setup
+from pedictl.execution.worker_setup import run_worker_setup
 
 
 class SetupPlugin(WorkerPlugin):

@@ -510,10 +510,10 @@ def execute(
         with interrupt_signals(), _Heartbeat(store, run_id):
             if executor == "dask":
                 close_worker_backends()
-                executors.run_dask(plan.tasks, commit, client)
+                executors.run_dask(plan.tasks, execute_task, commit, client)
             elif jobs > 1 and len(plan.tasks) > 1:
                 close_worker_backends()  # workers build their own worlds
-                executors.run_pool(plan.tasks, commit, jobs)
+                executors.run_pool(plan.tasks, execute_task, commit, jobs)
             else:
                 for task in plan.tasks:
                     commit(task, execute_task(task))

@@ -18,9 +18,13 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from pedictl.execution.worker_setup import run_worker_setup
 from pedictl.records import TrialRecord
 
 Commit = Callable[[Any, TrialRecord], None]
+#: Runs one task to its record: a module-level function (pickled by name for the workers),
+#: :func:`pedictl.execution.campaign.execute_task`.
+Run = Callable[[Any], TrialRecord]
 MAX_POOL_RESTARTS = 3  # a worker that dies (OOM killer, segfault) costs a new pool, this often
 
 
@@ -41,20 +45,8 @@ def _worker_init(setup: list[str], path: list[str]) -> None:
     run_worker_setup(setup, path)
 
 
-def run_worker_setup(setup: Sequence[str], path: Sequence[str] = ()) -> None:
-    """Make the coordinator's import path and registrations (WORKER_SETUP) hold here."""
-    import importlib
-
-    sys.path[:0] = [p for p in path if p not in sys.path]
-    for spec in setup:
-        module, _, func = spec.partition(":")
-        getattr(importlib.import_module(module), func)()
-
-
-def _run_one(task: Any) -> tuple[Any, TrialRecord]:
-    from pedictl.execution.campaign import execute_task
-
-    return task, execute_task(task)
+def _run_one(run: Run, task: Any) -> tuple[Any, TrialRecord]:
+    return task, run(task)
 
 
 def _mp_context() -> Any:
@@ -79,8 +71,8 @@ def _terminate(pool: cf.ProcessPoolExecutor) -> None:
         raise
 
 
-def run_pool(tasks: Sequence[Any], commit: Commit, jobs: int) -> None:
-    """Run ``tasks`` on ``jobs`` local worker processes; commit each result as it arrives.
+def run_pool(tasks: Sequence[Any], run: Run, commit: Commit, jobs: int) -> None:
+    """Run ``run(task)`` for ``tasks`` on ``jobs`` local worker processes; commit each result as it arrives.
 
     A worker killed from outside breaks the pool: the finished results are kept, and the
     tasks that had not come back run again in a new pool (up to MAX_POOL_RESTARTS times).
@@ -93,7 +85,7 @@ def run_pool(tasks: Sequence[Any], commit: Commit, jobs: int) -> None:
         pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending)),
                                       mp_context=_mp_context(), initializer=_worker_init,
                                       initargs=(list(WORKER_SETUP), list(sys.path)))
-        futures = {pool.submit(_run_one, t): t for t in pending}
+        futures = {pool.submit(_run_one, run, t): t for t in pending}
         finished: set[int] = set()
 
         def keep_finished() -> None:
@@ -154,8 +146,8 @@ def open_dask(scheduler: str | None) -> Any:
     return client
 
 
-def run_dask(tasks: Sequence[Any], commit: Commit, client: Any) -> None:
-    """Run ``tasks`` on the Dask cluster of ``client`` (:func:`open_dask`) through
+def run_dask(tasks: Sequence[Any], run: Run, commit: Commit, client: Any) -> None:
+    """Run ``run(task)`` for ``tasks`` on the Dask cluster of ``client`` (:func:`open_dask`) through
     ``distributed.Client.get_executor()``; commit each result as it arrives; close the client.
 
     A worker lost mid-trial costs only that trial's compute: the scheduler runs it again on
@@ -163,7 +155,7 @@ def run_dask(tasks: Sequence[Any], commit: Commit, client: Any) -> None:
     """
     try:
         ex = client.get_executor(pure=False, retries=2)
-        futures = [ex.submit(_run_one, t) for t in tasks]
+        futures = [ex.submit(_run_one, run, t) for t in tasks]
         try:
             for fut in cf.as_completed(futures):
                 task, rec = fut.result()
