@@ -18,8 +18,9 @@ from pedictl.records import Outcome, RunStatus
 from pedictl.store.writer import Store
 from pedictl.store.reader import (
     DatabaseError, DatabaseNotFound, NotAPedictlDatabase, NoTrajectory, RunNotFound, SchemaOutdated,
-    SqliteReader, TrialNotFound, open_reader,
+    SqliteReader, TrialNotFound,
 )
+from pedictl.store.connect import open_reader
 
 
 def _plain(x):

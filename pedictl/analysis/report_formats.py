@@ -1,4 +1,5 @@
-"""``pedictl report --format table|json|csv|md``: success and key metrics per group of trials.
+"""The rows of ``pedictl report --format table|json|csv|md``: success and key metrics per
+group of trials (the options and the gate are in :mod:`pedictl.cli.report_formats`).
 
 A row is one group: by default (case, behavior segment, backend, configuration) — trials run
 with different objects or ``--set`` values are never pooled (the ``overrides`` key is the
@@ -28,8 +29,6 @@ import json
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
-
-import click
 
 from typing import TYPE_CHECKING
 
@@ -174,36 +173,3 @@ def format_rows(rows: Sequence[ReportRow], fmt: str) -> str:
         out += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in body]
         return "\n".join(out)
     raise ValueError(f"unknown format {fmt!r}; formats: {', '.join(FORMATS)}")
-
-
-def format_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    """``--format`` and ``--by`` of ``pedictl report`` (one decorator: cli_read stays small)."""
-    f = click.option("--by", "by", multiple=True, type=click.Choice(GROUP_KEYS),
-                     help="With --format: group by these keys (repeatable; default case, "
-                          "segment, backend, overrides).")(f)
-    return click.option("--format", "fmt", type=click.Choice(FORMATS), default=None,
-                        help="Per-group rows with key-metric medians: table, json, csv or md.")(f)
-
-
-def report_cli(db: str, case: str | None, backend: str | None, run_id: int | None,
-               min_success: float | None, fmt: str, by: Sequence[str]) -> None:
-    """``pedictl report --format ...``: print the rows, then apply ``--min-success`` (exit 1)
-    to every row, whatever the format."""
-    from pedictl.cli.read import open_readonly
-
-    with open_readonly(db) as store:
-        rows = report_rows(store, case=case, backend=backend, run_id=run_id, by=tuple(by) or DEFAULT_BY)
-    if rows or fmt in ("json", "csv"):
-        click.echo(format_rows(rows, fmt))
-    else:
-        click.echo("No trials match.")
-    if min_success is None:
-        return
-    if not rows:
-        raise click.ClickException(f"no trials to judge against --min-success {min_success:g}")
-    failing = [r for r in rows if r.rate is None or r.rate < min_success]
-    if failing:
-        raise click.ClickException(
-            f"success rate below {min_success:g} in {len(failing)} group(s): " + "; ".join(
-                "/".join(r.group.values()) + (f" {r.rate:.3f} ({r.successes}/{r.n})" if r.rate is not None
-                                              else " no judged trials") for r in failing))

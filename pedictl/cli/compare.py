@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from pedictl.cli.read import (
+from pedictl.cli.common import (
     DEFAULT_DB,
     EXIT_BAD_REFERENCE,
     HarnessError,

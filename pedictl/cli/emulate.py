@@ -14,7 +14,7 @@ from typing import Any
 
 import click
 
-from pedictl.cli.read import HarnessError
+from pedictl.cli.common import HarnessError
 
 
 def _burst(ctx: click.Context, param: click.Parameter, values: tuple[str, ...]) -> list[list[float]]:

@@ -20,7 +20,7 @@ from pedictl.cli.emulate import backend_options_for_run, emulate_robot
 from pedictl.cli.plot import plot_command
 from pedictl.cli.read import COMMANDS as READ_COMMANDS
 from pedictl.cli.render import render_command
-from pedictl.cli.read import (
+from pedictl.cli.common import (
     DEFAULT_DB,
     ID_TYPE,
     BadInput,

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import click
 
-from pedictl.cli.read import (
+from pedictl.cli.common import (
     DEFAULT_DB,
     EXIT_BAD_REFERENCE,
     ID_TYPE,
