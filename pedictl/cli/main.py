@@ -6,9 +6,10 @@ Exit codes: 0 done (and any --min-success gate passed) · 1 a gate failed · 2 u
 
 from __future__ import annotations
 
+import contextlib
 import json
-import shlex
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -33,6 +34,8 @@ from pedictl.cli.common import (
 from pedictl.execution.validate import MAX_SEED, MAX_TIME_S
 
 if TYPE_CHECKING:  # numpy, rich.progress, the controllers: imported when a command runs
+    from pedictl.execution.campaign import RunResult
+    from pedictl.execution.run_plan import RunPlan, RunRequest
     from pedictl.records import TrialRecord
 
 EXIT_INTERRUPTED = 130
@@ -148,14 +151,44 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
 
     With --campaign FILE, run every cell of a campaign file instead; with --resume RUN,
     run the trials of RUN that are not in the database yet."""
-    import os
+    from pedictl.execution.run_plan import plan_run
+    from pedictl.store.writer import Store
 
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    request = _parse_run(ctx, case, n_trials, seed, db, backend, robot, yes, gui, max_time_s, min_success,
+                         overrides, object_file, randomize, campaign_file, resume, jobs, executor, scheduler)
+    err = _stderr_console()
+    if request.resume is None:
+        with _planning_errors():
+            # Everything is checked (and the world built once) before the database is touched.
+            run_plan = plan_run(request)
+    with _planning_errors(), store_errors():
+        store = Store.open(db, create=True)
+    with store:
+        if request.resume is not None:
+            with _planning_errors(), store_errors():
+                run_plan = plan_run(request, store)
+            if run_plan.nothing_to_run:
+                err.print(f"run {resume}: nothing to resume, all {run_plan.plan.n_trials} trials are saved",
+                          markup=False)
+                return
+        with _execution_errors(err):
+            result = _execute_run(store, run_plan, jobs, executor, scheduler, as_json, err)
+    _report_run(result, request, run_plan, as_json, err)
+
+
+def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str, backend: str,
+               robot: str | None, yes: bool, gui: bool, max_time_s: float, min_success: float | None,
+               overrides: tuple[str, ...], object_file: str | None, randomize: bool, campaign_file: str | None,
+               resume: int | None, jobs: int, executor: str, scheduler: str | None) -> RunRequest:
+    """``pedictl run``'s options checked against each other (usage errors, exit 2) and the
+    database's location checked, before any work."""
+    import os
 
     from pedictl.execution import campaign as camp
     from pedictl.execution.catalog import CASES
+    from pedictl.execution.run_plan import RunRequest
     from pedictl.execution.runner import TrialSettings
-    from pedictl.store.writer import Store, StoreError, check_location, is_in_memory
+    from pedictl.store.writer import check_location, is_in_memory
 
     with store_errors():
         if is_in_memory(db):
@@ -196,102 +229,91 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
         max_time_s = max_time_s if _given(ctx, "max_time_s") else spec.max_time_s
     else:
         cells = [camp.Cell(case, n_trials, sets, backend)]
-    settings = TrialSettings(max_time_s=max_time_s)
-    parallel = jobs > 1 or executor != "local"
-    err = _stderr_console()
-    store = None
+    # A resumed run takes its backend's options from the run itself.
+    backend_options = backend_options_for_run(backend, robot, yes, gui) if resume is None else {}
+    return RunRequest(cells=cells, seed=seed, settings=TrialSettings(max_time_s=max_time_s),
+                      backend_options=backend_options, parallel=jobs > 1 or executor != "local", db=db,
+                      case=case, n_trials=n_trials, backend=backend, sets=sets, name=name,
+                      campaign_file=campaign_file, resume=resume, robot=robot, yes=yes, gui=gui,
+                      min_success=min_success)
+
+
+@contextlib.contextmanager
+def _planning_errors() -> Iterator[None]:
+    """Planning failures: a campaign that cannot run as asked is bad input (exit 2); a backend
+    that cannot be built, or any other failure, the harness's (exit 3)."""
+    from pedictl.execution.campaign import CampaignError
+
     try:
-        if resume is None:
-            # Everything is checked (and the world built once) before the database is touched.
-            plan = camp.prepare(cells, seed, settings=settings,
-                                backend_options=backend_options_for_run(backend, robot, yes, gui),
-                                name=name, parallel=parallel)
-            with store_errors():
-                store = Store.open(db, create=True)
-        else:
-            with store_errors():
-                store = Store.open(db, create=True)
-                plan = camp.prepare([], None, resume_from=store.get_run(resume),
-                                    done=store.saved_indexes(resume), parallel=parallel)
-    except camp.CampaignError as exc:
-        if store is not None:
-            store.close()
+        yield
+    except CampaignError as exc:
         raise BadInput(str(exc)) from None
     except (click.ClickException, KeyboardInterrupt):
-        if store is not None:
-            store.close()
         raise
-    except Exception as exc:  # the backend could not be built, ...
-        if store is not None:
-            store.close()
+    except Exception as exc:
         raise HarnessError(f"{type(exc).__name__}: {exc}") from exc
-    seed = plan.seed
-    # The command as it resolved (every option spelled out), so it reproduces the run.
-    if campaign_file:
-        parts = ["pedictl", "run", "--campaign", campaign_file, "--seed", str(seed), "--db", db,
-                 "--max-time", repr(max_time_s)]
-    else:
-        parts = ["pedictl", "run", case, "--trials", str(n_trials), "--seed", str(seed), "--db", db,
-                 "--backend", backend, "--max-time", repr(max_time_s)]
-        parts += ["--robot", robot] * (robot is not None) + ["--yes"] * yes
-        parts += ["--gui"] * gui
-        for key, value in sets.items():
-            parts += ["--set", f"{key}={value}"]
-    parts += ["--min-success", repr(min_success)] if min_success is not None else []
-    command = " ".join(shlex.quote(a) for a in parts)
-    if resume is not None:
-        run_row = store.get_run(resume)
-        command = run_row.command
-        if not plan.tasks:
-            store.close()
-            err.print(f"run {resume}: nothing to resume, all {plan.n_trials} trials are saved", markup=False)
-            return
-    lines: list[str] = []
-    result = None
+
+
+@contextlib.contextmanager
+def _execution_errors(err: Any) -> Iterator[None]:
+    """Failures while trials run: Ctrl-C exits 130 (the finished trials are kept), a database
+    or harness failure outside any trial exits 3."""
+    from pedictl.store.writer import StoreError
+
     try:
-        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), console=err, transient=False,
-                      disable=not err.is_terminal) as progress:
-            label = f"campaign {name}" if name else (f"run {resume}" if resume is not None else f"{case} on {backend}")
-            task = progress.add_task(label, total=len(plan.tasks))
-
-            def on_trial(rec: TrialRecord, tid: int) -> None:
-                progress.advance(task)
-                line = _trial_line(rec, tid)
-                lines.append(line)
-                if not as_json:
-                    progress.console.print(line)
-
-            result = camp.execute(store, plan, command=command, on_trial=on_trial, jobs=jobs,
-                                  executor=executor, scheduler=scheduler)
+        yield
     except KeyboardInterrupt:
         err.print("interrupted: finished trials are kept; the run is marked interrupted")
-        store.close()
         sys.exit(EXIT_INTERRUPTED)
     except StoreError as exc:
-        store.close()
         raise HarnessError(str(exc)) from exc
+    except click.ClickException:
+        raise
     except Exception as exc:  # a harness or backend failure outside any trial
-        store.close()
-        if isinstance(exc, click.ClickException):
-            raise
         raise HarnessError(f"{type(exc).__name__}: {exc}") from exc
-    store.close()
+
+
+def _execute_run(store: Any, run_plan: RunPlan, jobs: int, executor: str, scheduler: str | None,
+                 as_json: bool, err: Any) -> RunResult:
+    """Run the plan's trials into ``store`` with a progress bar (on a terminal) and one line
+    per trial on stderr (unless ``--json``)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from pedictl.execution import campaign as camp
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), console=err, transient=False,
+                  disable=not err.is_terminal) as progress:
+        task = progress.add_task(run_plan.label, total=len(run_plan.plan.tasks))
+
+        def on_trial(rec: TrialRecord, tid: int) -> None:
+            progress.advance(task)
+            if not as_json:
+                progress.console.print(_trial_line(rec, tid))
+
+        return camp.execute(store, run_plan.plan, command=run_plan.command, on_trial=on_trial, jobs=jobs,
+                            executor=executor, scheduler=scheduler)
+
+
+def _report_run(result: RunResult, request: RunRequest, run_plan: RunPlan, as_json: bool, err: Any) -> None:
+    """The run's summary (JSON on stdout, or one line on stderr), then the --min-success gate."""
     counts = result.counts()
     judged = counts["success"] + counts["failure"] + counts["truncated"]
     rate = counts["success"] / judged if judged else 0.0
+    seed = run_plan.plan.seed
     summary: dict[str, Any] = {
-        "run_id": result.run_id, "case": case if not name else None, "campaign": name,
-        "backend": backend, "db": db, "seed": seed, "trials": plan.n_trials,
-        "resumed": resume is not None, "skipped": result.skipped,
+        "run_id": result.run_id, "case": request.case if not request.name else None, "campaign": request.name,
+        "backend": request.backend, "db": request.db, "seed": seed, "trials": run_plan.plan.n_trials,
+        "resumed": request.resume is not None, "skipped": result.skipped,
         "counts": counts, "success_rate": rate, "trial_ids": result.trial_ids,
     }
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     else:
-        resumed = f" (resumed; {result.skipped} already saved)" if resume is not None else ""
+        resumed = f" (resumed; {result.skipped} already saved)" if request.resume is not None else ""
         err.print(f"run {result.run_id}: {counts['success']}/{judged} successes "
-                  f"({counts['error']} errors) recorded in {db}{resumed}; seed {seed}", markup=False)
+                  f"({counts['error']} errors) recorded in {request.db}{resumed}; seed {seed}", markup=False)
+    min_success = request.min_success
     if min_success is not None and (judged == 0 or rate < min_success):
         raise click.ClickException(f"success rate {rate:.2f} is below --min-success {min_success:.2f}")
 
