@@ -209,5 +209,16 @@ class Backend(abc.ABC):
         """Settings worth recording with a run (engine, timestep, solver iterations, ...)."""
         return {"backend": self.name}
 
+    # Optional hooks: the runner calls each of them on every backend; these defaults do nothing.
+
+    def end_trial(self) -> None:
+        """The trial is over, however it ended (called before judging): e.g. disarm a robot
+        between trials. A :class:`BackendError` here makes the trial an error."""
+
+    def trial_metrics(self) -> dict[str, float]:
+        """The backend's own figures of the trial just run (a link's loss, jitter, overruns),
+        added to the trial's metrics."""
+        return {}
+
     def close(self) -> None:
         """Release the world (disconnect the engine, close the link)."""

@@ -21,7 +21,7 @@ import numpy as np
 from controllers.anchor import LegDriver
 from controllers.criteria import Criterion, Judgement, TrialView, judge
 from controllers.hybrid import HybridSystem, Mode, Tick, Transition
-from controllers.records import PredictionRecord, TransitionRecord, Trajectory
+from controllers.records import PredictionRecord, SegmentRecord, TransitionRecord, Trajectory
 from robots.backend import Observation, Scene
 from robots.sagittal import SagittalState
 
@@ -55,6 +55,9 @@ class Behavior(abc.ABC):
     #: The backend's engine_info() of the trial (set by the runner before reset): lets a
     #: judge name robot links from contact bitmasks.
     engine_info: dict[str, Any] = {}
+    #: A task's behaviors, each judged on its own span (kept as the trial's segments); a single
+    #: behavior has none.
+    segments: Sequence[SegmentRecord] = ()
 
     @abc.abstractmethod
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
@@ -81,6 +84,12 @@ class Behavior(abc.ABC):
     def extra_row(self) -> list[float]:
         """Values of :meth:`extra_channels` for this tick."""
         return []
+
+    def next_segment(self, traj: Trajectory) -> bool:
+        """Called by the runner when the behavior is :attr:`done`, with every tick recorded so
+        far: True to go on in the same world (a task starts its next behavior), False to end
+        the trial. A single behavior ends it."""
+        return False
 
     @abc.abstractmethod
     def judge(self, traj: Trajectory, transitions: Sequence[TransitionRecord],

@@ -57,7 +57,7 @@ def run_trial(
     max_ticks = int(math.ceil(settings.max_time_s / dt)) + 1
     # A clocked backend's ticks follow the wall clock: a robot that lags repeats states, so its
     # trial ends on the robot's own time (obs.t_s), with room for the extra host ticks.
-    clocked = bool(getattr(backend, "clocked", False))
+    clocked = backend.clocked
     max_rows = 2 * max_ticks if clocked else max_ticks
     rec = Recorder(max_rows, behavior.extra_channels())
     started = time.time()
@@ -102,8 +102,7 @@ def run_trial(
             rec.set_last_tick_time(perf() - t0)
             if behavior.done:
                 # A task judges the behavior that just ended and goes on with the next one.
-                nxt = getattr(behavior, "next_segment", None)
-                if nxt is None or not nxt(rec.trajectory()):
+                if not behavior.next_segment(rec.trajectory()):
                     break
             backend.step()
         else:
@@ -117,12 +116,10 @@ def run_trial(
     except (BackendError, NonFiniteState, ArithmeticError, MemoryError) as exc:
         # A failed world or a numeric blow-up ends this trial as an error; the campaign goes on.
         error = f"{type(exc).__name__}: {exc}"
-    end_trial = getattr(backend, "end_trial", None)  # e.g. a robot disarmed between trials
-    if end_trial is not None:
-        try:
-            end_trial()
-        except BackendError as exc:
-            error = error or f"{type(exc).__name__}: {exc}"
+    try:
+        backend.end_trial()  # e.g. a robot disarmed between trials
+    except BackendError as exc:
+        error = error or f"{type(exc).__name__}: {exc}"
     duration = time.perf_counter() - wall0
     traj = rec.trajectory()
     transitions = list(behavior.system.transitions)
@@ -139,12 +136,10 @@ def run_trial(
         outcome, reason, metrics = j.outcome, j.reason, j.metrics
     metrics.update(loop_metrics(traj, loop_s))
     metrics["loop_cpu_s"] = float(loop_cpu_s)
-    backend_metrics = getattr(backend, "trial_metrics", None)  # a link's loss, jitter, overruns
-    if backend_metrics is not None:
-        metrics.update(backend_metrics())
+    metrics.update(backend.trial_metrics())  # a link's loss, jitter, overruns
     params = {**behavior.params(), "draws": draws, "engine": backend.engine_info(), **(extra_params or {})}
     # A task: each behavior's span, verdict, metrics, transitions (kept as segments by the store).
-    segments = list(getattr(behavior, "segments", None) or []) if error is None and stopped is None else []
+    segments = list(behavior.segments) if error is None and stopped is None else []
     return TrialRecord(
         case=case, backend=backend.name, index=index, seed=seed, outcome=outcome, reason=reason,
         started_at=started, duration_s=duration, sim_time_s=float(len(traj) * dt), metrics=metrics,
