@@ -9,7 +9,7 @@ observation and the sagittal state in :class:`controllers.hybrid.Tick`), never g
 The paper's guards: :class:`Basin` (eq. 5), :class:`HipHeight` (eq. 12), :class:`Apex`
 (eq. 13), :class:`Energy` (eq. 15), :class:`PastX` (eq. 16); and the plumbing every graph
 needs: :class:`Timeout`, :class:`Touchdown`, :class:`Liftoff`, :class:`HeldStill`,
-:class:`StrokeEnd`, :class:`Settled`.
+:class:`StrokeEnd`.
 """
 
 from __future__ import annotations
@@ -106,9 +106,6 @@ class Timeout(Guard):
 
     def margin(self, k: Tick) -> float:
         return k.t_mode - self.seconds
-
-
-Settled = Timeout  # a settle phase is a timed mode; the edge is named "settled"
 
 
 def _cleared(k: Tick, height_m: float) -> bool:
@@ -322,22 +319,6 @@ class PitchRate(Guard):
 
     def margin(self, k: Tick) -> float:
         return -k.s.phid - self.rate_radps
-
-
-class Not(Guard):
-    """Fires while ``inner`` is not in its set and ``when`` holds (e.g. "no lift-off after 150 ms")."""
-
-    def __init__(self, inner: Guard, name: str) -> None:
-        super().__init__()
-        self.inner = inner
-        self.name = name
-
-    def reset(self, k: Tick) -> None:
-        super().reset(k)
-        self.inner.reset(k)
-
-    def margin(self, k: Tick) -> float:
-        return -self.inner.margin(k)
 
 
 class All(Guard):

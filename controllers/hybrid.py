@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections import deque
-from typing import Any, Callable, Protocol, Sequence
+from typing import Any, Callable, Sequence
 
 from controllers.commands import Command, merge
 from controllers.records import PredictionRecord, TransitionRecord
@@ -47,14 +47,6 @@ class Tick:
     t: float = 0.0
     t_mode: float = 0.0
     landed: list[bool] = dataclasses.field(default_factory=lambda: [False, False])
-
-
-class Template(Protocol):
-    """A template maps the tick's state to a command (see controllers.commands)."""
-
-    name: str
-
-    def command(self, k: Tick) -> Command: ...
 
 
 @dataclasses.dataclass

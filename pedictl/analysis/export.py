@@ -19,7 +19,6 @@ from typing import TextIO
 import numpy as np
 
 from pedictl.records import Trajectory
-from pedictl.store.reader import ReadQueries
 
 
 def column_header(name: str, unit: str) -> str:
@@ -48,16 +47,6 @@ def write_csv(traj: Trajectory, out: TextIO) -> int:
     columns = [_column_text(np.asarray(c.data)) for c in traj.channels]
     writer.writerows(zip(*columns))
     return len(traj)
-
-
-def export_csv(store: ReadQueries, trial_id: int, out: TextIO) -> int:
-    """Write trial ``trial_id``'s trajectory as CSV to ``out``; returns the number of rows.
-
-    The trajectory is read before anything is written, so a bad id (TrialNotFound) or a
-    trial without trajectory (NoTrajectory) leaves ``out`` untouched.
-    """
-    traj = store.get_trajectory(trial_id)
-    return write_csv(traj, out)
 
 
 class OutputRefused(ValueError):
