@@ -9,7 +9,7 @@ observation and the sagittal state in :class:`controllers.hybrid.Tick`), never g
 The paper's guards: :class:`Basin` (eq. 5), :class:`HipHeight` (eq. 12), :class:`Apex`
 (eq. 13), :class:`Energy` (eq. 15), :class:`PastX` (eq. 16); and the plumbing every graph
 needs: :class:`Timeout`, :class:`Touchdown`, :class:`Liftoff`, :class:`HeldStill`,
-:class:`StrokeEnd`, :class:`Settled`.
+:class:`StrokeEnd`.
 """
 
 from __future__ import annotations
@@ -19,10 +19,17 @@ from typing import Callable
 
 from controllers.hybrid import Tick
 from controllers.records import BASIN_KEYS
-from controllers.templates.floating_torso import basin_margin
 from robots.minitaur import constants as C
 
 G = C.GRAVITY_MPS2
+
+
+def basin_margin(
+    phi: float, xd: float, zd: float, phi_t: float, xd_t: float, zd_t: float,
+    eps_phi: float, eps_x: float, eps_z: float,
+) -> float:
+    """Signed margin of guard (5): > 0 inside the task-target basin (every error within eps)."""
+    return min(eps_phi - abs(phi_t - phi), eps_x - abs(xd_t - xd), eps_z - abs(zd_t - zd))
 
 
 class Guard:
@@ -109,9 +116,6 @@ class Timeout(Guard):
 
     def margin(self, k: Tick) -> float:
         return k.t_mode - self.seconds
-
-
-Settled = Timeout  # a settle phase is a timed mode; the edge is named "settled"
 
 
 def _cleared(k: Tick, height_m: float) -> bool:
@@ -328,22 +332,6 @@ class PitchRate(Guard):
 
     def margin(self, k: Tick) -> float:
         return -k.s.phid - self.rate_radps
-
-
-class Not(Guard):
-    """Fires while ``inner`` is not in its set and ``when`` holds (e.g. "no lift-off after 150 ms")."""
-
-    def __init__(self, inner: Guard, name: str) -> None:
-        super().__init__()
-        self.inner = inner
-        self.name = name
-
-    def reset(self, k: Tick) -> None:
-        super().reset(k)
-        self.inner.reset(k)
-
-    def margin(self, k: Tick) -> float:
-        return -self.inner.margin(k)
 
 
 class All(Guard):

@@ -67,6 +67,7 @@ from controllers.guards import (
     All, Basin, Energy, HeldStill, Liftoff, PairsLanded, PairsTouching, PastX, StrokeEnd, Timeout, Touchdown,
 )
 from controllers.hybrid import Mode, Tick, Transition
+from controllers.records import BASIN_KEYS, TransitionRecord
 from controllers.predictions import TouchdownEq17
 from controllers.templates.floating_torso import FloatingTorso
 from controllers.templates.aim import AimToes, clamp, world_angle_to
@@ -303,6 +304,18 @@ class Leap(DeclaredBehavior):
         p, pl = self.p, self.plan
         pl.dss_phi_now = pl.dss_phi + p.dss_pitch_rate_radps * k.t_mode
         return pl.dss_phi_now, p.dss_xd_target_mps, p.dss_zdd_target_mps2
+
+    def logged_transition_state(self, v: TrialView, tr: TransitionRecord) -> dict[str, float]:
+        """DSS's basin centre for a logged trial: phi* from the logged pitch at DSS's onset, as
+        the controller chooses it, moved at ``dss_pitch_rate_radps`` to the exit."""
+        if tr.src != "DSS":
+            return {}
+        onset = v.transition(dst="DSS")
+        if onset is None:
+            return {}
+        phi0 = float(v.get("phi")[v.tick_of(onset.t_s)]) + self.p.dss_phi_offset_rad
+        phi = phi0 + self.p.dss_pitch_rate_radps * (tr.t_s - onset.t_s)
+        return dict(zip(BASIN_KEYS, (phi, self.p.dss_xd_target_mps, self.p.dss_zd_target_mps)))
 
     def dss_targets(self) -> tuple[float, float, float]:
         """(phi*, xd*, zd*) of DSS [rad, m/s, m/s]: phi* as chosen at its onset, moved at

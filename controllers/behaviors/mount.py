@@ -42,7 +42,7 @@ from controllers.criteria import (
 from controllers.guards import Cleared, HeldStill, Timeout, Touchdown
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.predictions import TouchdownEq67
-from controllers.records import Trajectory
+from controllers.records import BASIN_KEYS, Trajectory, TransitionRecord
 from controllers.templates.pregrasp_cage import (
     CageGeometry, CageHold, PGCApproach, PGCGains, leg_target_for_point, toe_in_cage,
 )
@@ -191,6 +191,17 @@ class Mount(DeclaredBehavior):
         tp = k.o.toe_pos
         rear_height = 0.0 if k.landed[1] else max(0.0, min(tp[1][2], tp[3][2]))
         return self.spec.landing_height_m - self.p.cage_depth_below_m + rear_height
+
+    def logged_transition_state(self, v: TrialView, tr: TransitionRecord) -> dict[str, float]:
+        """DSG's basin centre for a logged trial: xd* adapted to the logged object placement
+        (its x at the start, when logged), as :meth:`xd_target` adapts it to the sensed one."""
+        if tr.src != "DSG":
+            return {}
+        p = self.p
+        xd = p.xd_target_mps
+        if "obj_x" in v.traj.names():
+            xd += (float(v.get("obj_x")[0]) - self.object_x_nominal()) / (2.0 * p.zd_target_mps / G)
+        return dict(zip(BASIN_KEYS, (p.phi_target_rad, xd, p.zd_target_mps)))
 
     def xd_target(self) -> float:
         """The take-off's xd* for this trial [m/s]: the case's, plus the sensed placement's offset
