@@ -122,10 +122,21 @@ def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | No
     directory, or one ending in /): one ``trial_<id>.mcap`` per trial into the directory -o, created if absent;
     with ``--single-file`` one file whose topics are prefixed ``/trial_<id>``. Every trial is
     checked (exists, has a trajectory) before anything is written."""
+    from pedictl import export as export_lib
     from pedictl import mcap_export
+    from pedictl.store_read import database_files
 
     name = out if isinstance(out, str) else getattr(out, "name", "-")
     to_stdout = name in ("-", "<stdout>")
+    with store_errors():
+        protected = [] if to_stdout else database_files(db)
+
+    def refuse_database(path: str | Path) -> None:
+        # The CSV export's check: neither the database read nor any SQLite file is overwritten.
+        try:
+            export_lib.check_output(path, protected)
+        except export_lib.OutputRefused as exc:
+            raise UsageProblem(str(exc)) from None
     with open_readonly(db) as store:
         with store_errors():
             ids = list(dict.fromkeys(trial_ids))
@@ -147,6 +158,8 @@ def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | No
                                    f"(or use --single-file)")
             if not d.parent.is_dir():
                 raise UsageProblem(f"-o {name!r}: directory {str(d.parent)!r} does not exist")
+            for tid in ids:
+                refuse_database(d / f"trial_{tid}.mcap")
             try:
                 d.mkdir(exist_ok=True)
                 paths = mcap_export.export_mcap_per_trial(store, ids, d)
@@ -160,6 +173,7 @@ def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | No
             return
         if Path(name).is_dir():
             raise UsageProblem(f"-o {name!r} is a directory; --single-file writes one file")
+        refuse_database(name)
         try:
             n = mcap_export.export_mcap(store, ids, name)
         except OSError as exc:

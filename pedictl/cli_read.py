@@ -511,11 +511,8 @@ def export_command(trial_ids: tuple[int, ...], fmt: str, out: str, run_id: int |
 
         if not trial_ids and run_id is None:
             raise BadInput("name a TRIAL (or several, or --run RUN_ID) to export")
-        if out != "-":
-            with store_errors():
-                protected = database_files(db)
-            if any(os.path.realpath(out) == os.path.realpath(p) for p in protected):
-                raise BadInput(f"-o {out!r} is the database being read; choose another file")
+        # The output files are checked not to be databases (export.check_output, as for CSV)
+        # by export_mcap_cli, before anything is written.
         return export_mcap_cli(db, list(trial_ids), out, run_id=run_id, single_file=single_file)
     if single_file or run_id is not None:
         raise BadInput("--single-file and --run go with --format mcap (CSV exports one trial)")
