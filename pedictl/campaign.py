@@ -102,12 +102,17 @@ class _PlannedCell:
 
 
 def package_versions() -> dict[str, str]:
+    """Versions of the packages a run depends on, and of the recorder's channel meaning
+    (``"recorder"``, :data:`pedictl.recorder.RECORDER_VERSION`)."""
+    from pedictl.recorder import RECORDER_VERSION
+
     out = {}
     for name in VERSIONED:
         try:
             out[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
             out[name] = "absent"
+    out["recorder"] = str(RECORDER_VERSION)
     return out
 
 

@@ -305,10 +305,35 @@ def show_command(trial_id: int, as_json: bool, db: str) -> None:
     """Show one trial: outcome, provenance, metrics, params, transitions, predictions."""
     with open_readonly(db) as store:
         detail = store.get_trial(trial_id)
+    notes = _recording_notes(detail)
     if as_json:
-        _echo_json(detail.to_dict())
+        _echo_json({**detail.to_dict(), **({"notes": notes} if notes else {})})
         return
     _print_detail(_console(), detail)
+    for note in notes:
+        click.echo(f"Note: {note}", err=True)
+
+
+# The recorder version (pedictl.recorder.RECORDER_VERSION) from which a task's later segments
+# record their own driver's QP channels; runs recorded before have no "recorder" version.
+_TASK_DRIVER_FIXED = 2
+
+
+def _recording_notes(d: TrialDetail) -> list[str]:
+    """What is known to be wrong in a trial's recorded channels (fixed since, not repairable)."""
+    reached = [sg for sg in d.segments[1:] if sg.t0_s is not None and math.isfinite(sg.t0_s)]
+    if not reached or not d.channels:
+        return []
+    try:
+        version = int(d.run.versions.get("recorder", 1))
+    except (TypeError, ValueError):
+        version = 1
+    if version >= _TASK_DRIVER_FIXED:
+        return []
+    return [f"recorded before recorder version {_TASK_DRIVER_FIXED}: the cmd_*, f_* and qp_* "
+            f"channels after the first segment ({d.segments[0].name}; from t = "
+            f"{reached[0].t0_s:.3f} s) repeat the first segment's last values, not what "
+            f"{', '.join(sg.name for sg in reached)} commanded"]
 
 
 def _print_detail(console: Console, d: TrialDetail) -> None:

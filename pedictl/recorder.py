@@ -17,6 +17,12 @@ from pedictl.records import Channel, Trajectory
 from robots.backend import Observation, Truth
 from robots.minitaur.constants import LEG_ABBREV, MOTOR_NAMES
 
+#: Version of what the recorded channels mean, kept in each run's ``versions`` as "recorder".
+#: 1 (runs without the key): in a task, the ``cmd_*``, ``f_*`` and ``qp_*`` channels of every
+#: segment after the first repeat the first segment's last values (its driver was read once).
+#: 2: each tick records the driver of the behavior segment that is active.
+RECORDER_VERSION = 2
+
 QP_STATUS_CODES = {None: 0, "unconstrained": 1, "optimal": 2, "clipped": 3, "flight": 4,
                    "max_iter": 5, "infeasible": 6, "failed": 7}
 

@@ -105,6 +105,8 @@ def run_trial(
                 nxt = getattr(behavior, "next_segment", None)
                 if nxt is None or not nxt(rec.trajectory()):
                     break
+                # The next behavior has its own driver: record its QP and wrench, not the last one's.
+                driver = getattr(behavior, "driver", None)
             backend.step()
         else:
             truncated = True

@@ -35,6 +35,11 @@ def test_low_cart_dismount_from_the_mounts_grasp(backend) -> None:
     assert {p.quantity for p in rec.predictions if p.name == "R_SSG_DSG"} == {
         "rear_toe_landing_x", "rear_toe_landing_x_eq14"}
     assert rec.params["dismount"]["departures"]
+    # The dismount's own QP is recorded on its span (not the mount's last forces, frozen).
+    t = rec.trajectory.get("t")
+    span = t >= segs[1].t0_s
+    for ch in ("f_fz", "qp_status", "cmd_fz"):
+        assert len(set(rec.trajectory.get(ch)[span].tolist())) > 1, ch
 
 
 @pytest.mark.slow
