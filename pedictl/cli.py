@@ -210,6 +210,9 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
                 store = Store.open(db, create=True)
         else:
             with store_errors():
+                # A run to resume is in an existing database: opened read-only first, so a
+                # missing or mistyped --db is refused without creating an empty one.
+                Store.open(db, create=False).close()
                 store = Store.open(db, create=True)
                 plan = camp.prepare([], None, resume_from=store.get_run(resume),
                                     done=store.saved_indexes(resume), parallel=parallel)
@@ -243,8 +246,20 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
         run_row = store.get_run(resume)
         command = run_row.command
         if not plan.tasks:
+            # Nothing to run, but the run's trials are still judged by the gate (and --json).
+            with store_errors():
+                run_counts = _run_counts(store, resume)
             store.close()
             err.print(f"run {resume}: nothing to resume, all {plan.n_trials} trials are saved", markup=False)
+            summary = {
+                "run_id": resume, "case": run_row.case, "campaign": plan.name, "backend": run_row.backend,
+                "db": db, "seed": plan.seed, "trials": plan.n_trials, "resumed": True,
+                "skipped": plan.skipped, "counts": {k: 0 for k in run_counts}, "success_rate": None,
+                "trial_ids": [], "run_counts": run_counts, "run_success_rate": _rate(run_counts),
+            }
+            if as_json:
+                click.echo(json.dumps(summary, indent=2))
+            _gate(min_success, run_counts, f"run {resume}")
             return
     lines: list[str] = []
     result = None
@@ -276,8 +291,13 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
         if isinstance(exc, click.ClickException):
             raise
         raise HarnessError(f"{type(exc).__name__}: {exc}") from exc
-    store.close()
     counts = result.counts()
+    # The gate judges the whole run: a resumed run's earlier trials count as much as these.
+    try:
+        with store_errors():
+            run_counts = _run_counts(store, result.run_id) if resume is not None else counts
+    finally:
+        store.close()
     judged = counts["success"] + counts["failure"] + counts["truncated"]
     rate = counts["success"] / judged if judged else 0.0
     summary: dict[str, Any] = {
@@ -286,14 +306,47 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
         "resumed": resume is not None, "skipped": result.skipped,
         "counts": counts, "success_rate": rate, "trial_ids": result.trial_ids,
     }
+    if resume is not None:
+        summary.update(run_counts=run_counts, run_success_rate=_rate(run_counts))
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     else:
-        resumed = f" (resumed; {result.skipped} already saved)" if resume is not None else ""
+        resumed = ""
+        if resume is not None:
+            whole = run_counts["success"] + run_counts["failure"] + run_counts["truncated"]
+            resumed = (f" (resumed; {result.skipped} already saved; the whole run: "
+                       f"{run_counts['success']}/{whole} successes)")
         err.print(f"run {result.run_id}: {counts['success']}/{judged} successes "
                   f"({counts['error']} errors) recorded in {db}{resumed}; seed {seed}", markup=False)
-    if min_success is not None and (judged == 0 or rate < min_success):
-        raise click.ClickException(f"success rate {rate:.2f} is below --min-success {min_success:.2f}")
+    _gate(min_success, run_counts, f"run {result.run_id}" if resume is not None else "")
+
+
+def _run_counts(store: Any, run_id: int) -> dict[str, int]:
+    """Outcome counts over every saved trial of run ``run_id`` (resumed or not)."""
+    from pedictl.records import Outcome
+
+    out = {o.value: 0 for o in Outcome}
+    for t in store.list_trials(run_id=run_id):
+        out[getattr(t.outcome, "value", t.outcome)] += 1
+    return out
+
+
+def _rate(counts: dict[str, int]) -> float | None:
+    """Successes over judged trials (errors left out, as in report); None when none was judged."""
+    judged = counts["success"] + counts["failure"] + counts["truncated"]
+    return counts["success"] / judged if judged else None
+
+
+def _gate(min_success: float | None, counts: dict[str, int], what: str) -> None:
+    """``--min-success``: exit 1 unless the judged trials of ``counts`` reach it."""
+    if min_success is None:
+        return
+    rate = _rate(counts)
+    if rate is None or rate < min_success:
+        judged = counts["success"] + counts["failure"] + counts["truncated"]
+        scope = f" ({what}, all {judged} judged trials)" if what else ""
+        raise click.ClickException(f"success rate {rate or 0.0:.2f}{scope} is below "
+                                   f"--min-success {min_success:.2f}")
 
 
 @cli.command()
