@@ -53,8 +53,11 @@ def _print_sections(res: object) -> None:
 
 @click.command("compare")
 @click.option("--a", "sel_a", multiple=True, metavar="KEY=VALUE",
-              help="Selection A: backend=, case=, run=, outcome=, trial=ID[,ID...] (repeatable).")
-@click.option("--b", "sel_b", multiple=True, metavar="KEY=VALUE", help="Selection B, likewise.")
+              help="Selection A: backend=, case=, run=, outcome=, trial=ID[,ID...]. Repeat to "
+                   "combine keys (trial= ids accumulate; another key twice is refused).")
+@click.option("--b", "sel_b", multiple=True, metavar="KEY=VALUE",
+              help="Selection B, likewise. Required on one database: B is never 'everything "
+                   "else', and A and B must not share a trial.")
 @click.option("--case", help="Case of both selections (unless one names its own).")
 @click.option("--db", default=DEFAULT_DB, show_default=True, metavar="PATH|URL",
               help="Trial database of both selections.")
@@ -87,12 +90,16 @@ def compare_command(sel_a: tuple[str, ...], sel_b: tuple[str, ...], case: str | 
         fb = compare_lib.parse_selection(sel_b, case)
     except compare_lib.SelectionError as exc:
         raise UsageProblem(str(exc)) from None
-    if not sel_a and not sel_b and db_a is None and db_b is None:
-        raise UsageProblem("give two selections: --a KEY=VALUE and --b KEY=VALUE (or --db-a/--db-b)")
+    same_db = _same_database(db_a or db, db_b or db)
+    if same_db and (not sel_a or not sel_b):
+        missing = " and ".join(o for o, sel in (("--a", sel_a), ("--b", sel_b)) if not sel)
+        raise UsageProblem(f"give two selections: {missing} missing (on one database B is "
+                           f"not 'everything else'; or name two with --db-a/--db-b)")
     with open_readonly(db_a or db) as store_a, open_readonly(db_b or db) as store_b:
         with store_errors():
             try:
-                res = compare_lib.compare_stores(store_a, fa, store_b, fb, channels or None)
+                res = compare_lib.compare_stores(store_a, fa, store_b, fb, channels or None,
+                                                 same_store=same_db)
             except compare_lib.SelectionError as exc:
                 raise UsageProblem(str(exc)) from None
     if plot_file is not None:
@@ -108,6 +115,16 @@ def compare_command(sel_a: tuple[str, ...], sel_b: tuple[str, ...], case: str | 
         _print_sections(res)
     if plot_file is not None:
         click.echo(f"wrote {plot_file}", err=True)
+
+
+def _same_database(a: str, b: str) -> bool:
+    """Whether two --db values name one database (the same file, or the same URL)."""
+    if a == b:
+        return True
+    try:
+        return os.path.exists(a) and os.path.exists(b) and os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 COMMANDS: list[click.Command] = [compare_command]

@@ -112,8 +112,11 @@ class Side:
 
 def parse_selection(items: Iterable[str], case: str | None = None) -> dict[str, str]:
     """``["backend=hardware", "run=3"]`` -> {"backend": "hardware", "run": "3"}; a bare
-    ``"12,13"`` means trial ids. ``case`` (the shared --case) applies unless overridden."""
+    ``"12,13"`` means trial ids. ``case`` (the shared --case) applies unless overridden.
+    Repeated items combine: ``trial`` ids accumulate; any other key given twice with two
+    different values is refused (a trial cannot have two backends), never silently the last."""
     out: dict[str, str] = {} if case is None else {"case": case}
+    given: set[str] = set()
     for item in items:
         for part in item.split():
             key, eq, value = part.partition("=")
@@ -127,6 +130,13 @@ def parse_selection(items: Iterable[str], case: str | None = None) -> dict[str, 
                                      + ", ".join(SELECTION_KEYS))
             if not value:
                 raise SelectionError(f"empty value in selection {item!r}")
+            if key in given:
+                if key == "trial":
+                    value = f"{out[key]},{value}"
+                elif value != out[key]:
+                    raise SelectionError(f"selection key {key!r} given twice ({out[key]!r} and "
+                                         f"{value!r}); one selection has one {key}")
+            given.add(key)
             out[key] = value
     return out
 
@@ -442,11 +452,19 @@ def compare(a: Side, b: Side, channels: Sequence[str] | None = None) -> Comparis
 
 
 def compare_stores(store_a: Store, sel_a: dict[str, str], store_b: Store, sel_b: dict[str, str],
-                   channels: Sequence[str] | None = None, labels: tuple[str, str] = ("A", "B")
-                   ) -> Comparison:
-    """Select on each store (they may be the same) and :func:`compare`."""
+                   channels: Sequence[str] | None = None, labels: tuple[str, str] = ("A", "B"),
+                   same_store: bool = False) -> Comparison:
+    """Select on each store (they may be the same) and :func:`compare`. ``same_store``: both
+    are one database, whose selections must not share a trial (the statistics compare two
+    independent samples); SelectionError otherwise."""
     a = select(store_a, sel_a, labels[0])
     b = select(store_b, sel_b, labels[1])
+    if same_store:
+        shared = sorted({t.detail.id for t in a.trials} & {t.detail.id for t in b.trials})
+        if shared:
+            ids = ", ".join(map(str, shared[:5])) + (", ..." if len(shared) > 5 else "")
+            raise SelectionError(f"selections {labels[0]} and {labels[1]} share {len(shared)} "
+                                 f"trial(s) ({ids}); compare two disjoint selections")
     res = compare(a, b, channels)
     res.a_selection, res.b_selection = dict(sel_a), dict(sel_b)
     return res

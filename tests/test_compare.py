@@ -162,11 +162,26 @@ def test_markdown_and_plot(twin_db, tmp_path):
     (["--a", "case=hop-level", "--b", "case=mount-stool-level"], "share no mode graph"),
     (["--a", "colour=red", "--b", "backend=pybullet"], "unknown selection key"),
     ([], "give two selections"),
+    # No --b: B would be everything, A included (Fisher p = 1 against itself): refused.
+    (["--a", "trial=1"], "--b missing"),
+    (["--b", "backend=hardware"], "--a missing"),
+    (["--a", "trial=1,2", "--b", "backend=pybullet"], "share 2 trial(s) (1, 2)"),
+    # A repeated key is refused (not the last one silently kept)...
+    (["--a", "backend=hardware", "--a", "backend=pybullet", "--b", "trial=1"], "given twice"),
 ])
 def test_refused_selections_exit_2_with_one_line(twin_db, args, message):
     res = _run("compare", "--db", twin_db, *args)
     assert res.exit_code == 2
     assert message in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_repeated_trial_ids_accumulate(twin_db):
+    # ... but trial= ids combine: --a trial=4 --a trial=5 is trials 4 and 5.
+    res = _run("compare", "--db", twin_db, "--a", "trial=4", "--a", "trial=5", "--b", "trial=1",
+               "--b", "2", "--json")
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["success"]["A"]["n"] == 2 and out["success"]["B"]["n"] == 2
 
 
 # --------------------------------------------------------------------------- real
