@@ -202,7 +202,8 @@ def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | No
 @click.command("import")
 @click.argument("file", type=click.Path(exists=True, dir_okay=False))
 @click.option("--case", required=True, help="The catalog case the trials ran (its criteria judge them).")
-@click.option("--backend", default="hardware", show_default=True, help="Backend label of the trials.")
+@click.option("--backend", default="hardware", show_default=True,
+              help="Backend label of the trials (not a simulator's: pybullet is refused).")
 @click.option("--db", default=DEFAULT_DB, show_default=True, metavar="PATH|URL",
               help="Trial database (created if absent).")
 @click.option("--json", "as_json", is_flag=True, help="Print the imported trials as JSON.")
@@ -210,11 +211,15 @@ def import_command(file: str, case: str, backend: str, db: str, as_json: bool) -
     """Import physical trials logged elsewhere from a CSV (docs/compare.md: the format) as one
     run, judged by CASE's criteria; a malformed file imports nothing (exit 2)."""
     from pedictl.catalog import CASES
-    from pedictl.importer import ImportFormatError, import_csv
+    from pedictl.importer import ImportFormatError, check_backend_label, import_csv
     from pedictl.store import Store
 
     if case not in CASES:
         raise UsageProblem(f"unknown case {case!r}; cases: {', '.join(sorted(CASES))}")
+    try:
+        check_backend_label(backend)
+    except ValueError as exc:
+        raise UsageProblem(str(exc)) from None
     with store_errors():
         store = Store.open(db, create=True)
         try:

@@ -15,7 +15,9 @@ The file format (docs/compare.md has the full table):
   central differences, recorded in ``params.import.derived``), COM ``com_*``, joints
   ``q.* qd.* tau.*``, toe tips ``toe_x.* toe_z.*``, contacts ``toe_ground.* toe_object.*``
   (0/1), ``ground_contact_links`` / ``object_contact_links`` (bitmasks), object ``obj_*``.
-- Empty cells are NaN in float channels; bool and bitmask cells must be integers.
+- Empty cells (and ``nan``) are NaN in float channels; an infinite value is refused. Bool and
+  bitmask cells must be integers, 0/1 and 0..2^63-1 (qp_status 0..7, qp_iter 0..32767). A
+  UTF-8 byte-order mark at the start is accepted.
 
 Each trial is judged by the case's criteria (controllers/, the same code as a simulated trial)
 on the imported ground truth. A criterion whose channels are absent is skipped and named: the
@@ -97,6 +99,11 @@ def _parse_header(path: str, header: list[str]) -> list[tuple[str, str]]:
     return out
 
 
+#: The largest value of each integer channel: bitmasks and counts are never negative, and a
+#: value past its dtype would wrap silently when the column is stored.
+_INT_MAX = {"i1": 127, "i2": 2**15 - 1, "i8": 2**63 - 1, "qp_status": 7}
+
+
 def _cell(path: str, line: int, col: int, name: str, dt: str, text: str) -> float:
     s = text.strip()
     if dt in ("b1", "i1", "i2", "i8"):
@@ -106,6 +113,11 @@ def _cell(path: str, line: int, col: int, name: str, dt: str, text: str) -> floa
             raise ImportFormatError(path, line, col, f"{name}: {text!r} is not an integer") from None
         if dt == "b1" and v not in (0, 1):
             raise ImportFormatError(path, line, col, f"{name}: {text!r} is not 0 or 1")
+        hi = _INT_MAX.get(name, _INT_MAX.get(dt, 1))
+        if not 0 <= v <= hi:
+            raise ImportFormatError(path, line, col, f"{name}: {text!r} is outside 0..{hi}")
+        if dt == "i8":  # float64 holds integers exactly only up to 2^53
+            return v  # type: ignore[return-value]
         return float(v)
     if s == "":
         if name == "t":
@@ -117,6 +129,8 @@ def _cell(path: str, line: int, col: int, name: str, dt: str, text: str) -> floa
         raise ImportFormatError(path, line, col, f"{name}: {text!r} is not a number") from None
     if name == "t" and not math.isfinite(v):
         raise ImportFormatError(path, line, col, f"t is {text!r}")
+    if math.isinf(v):  # NaN is a missing value (as export writes it); infinity is no measurement
+        raise ImportFormatError(path, line, col, f"{name}: {text!r} is not finite")
     return v
 
 
@@ -139,7 +153,8 @@ def parse_csv(path: str | os.PathLike, mode_names: list[str],
     edges = edges or {}
     shown = str(path)
     try:
-        with open(path, newline="", encoding="utf-8") as f:
+        # utf-8-sig: a byte-order mark (spreadsheets write one) is not part of the first header.
+        with open(path, newline="", encoding="utf-8-sig") as f:
             reader = csv.reader(f)
             header = next(reader, None)
             if header is None or not any(h.strip() for h in header):
@@ -206,6 +221,9 @@ def parse_csv(path: str | os.PathLike, mode_names: list[str],
         chans = []
         units = {n: u for n, u, _ in base_channels()}
         for k, (_, n, dt) in enumerate(data_cols):
+            if dt == "i8":  # exactly, not through float64 (which rounds past 2^53)
+                chans.append(Channel(n, units[n], np.asarray([v[k] for v in r.values], dtype=np.int64)))
+                continue
             col = arr[:, k]
             chans.append(Channel(n, units[n], col.astype(bool) if dt == "b1" else col.astype(dt)))
         present = {c.name for c in chans}
@@ -250,11 +268,25 @@ def judge_imported(behavior: Any, traj: Trajectory, transitions: list[Transition
     return (Outcome.SUCCESS if not reasons else Outcome.FAILURE), "; ".join(reasons), v.metrics, v.predictions, missing
 
 
+def check_backend_label(backend: str) -> None:
+    """An imported trial's backend label: a non-empty name that is not a simulator's (imported
+    trials labelled ``pybullet`` would be pooled with, and compared as, simulated ones).
+    Raises ValueError."""
+    from pedictl.backends import BACKENDS
+
+    if not backend.strip() or backend != backend.strip():
+        raise ValueError(f"--backend {backend!r}: give a name for the imported trials' source, e.g. hardware")
+    if backend in BACKENDS and backend != "hardware":
+        raise ValueError(f"--backend {backend!r} is a simulator: imported trials were logged "
+                         f"elsewhere (e.g. hardware, or a name of your lab's rig)")
+
+
 def import_csv(store: Any, path: str | os.PathLike, case: str, backend: str = "hardware",
                command: str = "") -> ImportResult:
     """Parse, judge and save every trial of ``path`` as one new run of ``case`` (one
     transaction). :class:`ImportFormatError` for a malformed file, the catalog's UnknownCase
-    for a bad case; the store's errors as they come."""
+    for a bad case, ValueError for a bad ``backend`` label; the store's errors as they come."""
+    check_backend_label(backend)
     the_case = get_case(case)
     behavior = the_case.make({})
     graph = behavior.system.describe()

@@ -186,6 +186,15 @@ def _bad(kind: str, path) -> tuple[str, str]:
     elif kind == "bad trial":
         h, r = ["trial"] + h, [["a"] + row for row in r]
         want = "line 2, column 1: trial 'a' is not an integer"
+    elif kind == "infinite value":
+        r[2][1] = "inf"
+        want = "line 4, column 2: x: 'inf' is not finite"
+    elif kind in ("negative bitmask", "huge bitmask", "bitmask past int64"):
+        value = {"negative bitmask": "-1", "huge bitmask": "1e23",
+                 "bitmask past int64": str(2**63)}[kind]
+        h, r = h + ["ground_contact_links"], [row + ["0"] for row in r]
+        r[1][6] = value
+        want = f"line 3, column 7: ground_contact_links: {value!r} is "
     else:
         raise AssertionError(kind)
     return _write(path, h, r), want
@@ -193,7 +202,8 @@ def _bad(kind: str, path) -> tuple[str, str]:
 
 KINDS = ["empty", "unknown column", "wrong unit", "duplicate column", "no mode column",
          "not a number", "short row", "time not increasing", "unknown mode", "bad flag",
-         "bad guard", "no such edge", "bad trial"]
+         "bad guard", "no such edge", "bad trial", "infinite value", "negative bitmask",
+         "huge bitmask", "bitmask past int64"]
 
 
 def test_malformed_files_name_line_and_column_and_import_nothing(source, tmp_path):
@@ -223,3 +233,27 @@ def test_a_good_file_imports_and_a_bad_second_trial_imports_nothing(tmp_path):
     assert res.exit_code == 2 and "line 9, column 2: t is 'nan'" in res.stderr
     assert _counts(db) == before == (1, 1)
     assert _run("import", ok, "--case", "no-such-case", "--db", db).exit_code == 2
+
+
+def test_a_byte_order_mark_is_accepted_and_nan_and_big_bitmasks_kept(tmp_path):
+    db = str(tmp_path / "t.db")
+    rows = [row + ["nan" if i == 1 else "0", str(2**62 + 1)] for i, row in enumerate(_rows())]
+    path = tmp_path / "bom.csv"
+    _write(path, GOOD + ["com_x", "ground_contact_links"], rows)
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())  # a spreadsheet's UTF-8 BOM
+    res = _run("import", str(path), "--case", "hop-level", "--db", db)
+    assert res.exit_code == 0, res.output
+    with Store.open(db, create=False) as store:
+        traj = store.get_trajectory(1)
+    assert traj.get("t")[0] == 0.0 and np.isnan(traj.get("com_x")[1])
+    assert traj.get("ground_contact_links").tolist() == [2**62 + 1] * 4  # exact, not via float64
+
+
+@pytest.mark.parametrize("label", ["pybullet", "", " hardware"])
+def test_import_refuses_a_simulator_or_empty_backend_label(tmp_path, label):
+    db = tmp_path / "t.db"
+    ok = _write(tmp_path / "ok.csv", GOOD, _rows())
+    res = _run("import", ok, "--case", "hop-level", "--backend", label, "--db", str(db))
+    assert res.exit_code == 2 and "--backend" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert not db.exists()
