@@ -136,6 +136,17 @@ def config_hash(config: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()
 
 
+#: Keys of a backend's engine_info that say which connection ran a trial, not how: the robot's
+#: session id and address, its lifecycle state and the link figures measured so far. Recorded
+#: (run config, trial params) but not hashed: two runs on one robot are one configuration.
+ENGINE_PROVENANCE = ("session", "robot", "lifecycle", "link")
+
+
+def engine_identity(info: dict[str, Any]) -> dict[str, Any]:
+    """The part of a backend's engine_info that determines a trial (hashed)."""
+    return {k: v for k, v in info.items() if k not in ENGINE_PROVENANCE}
+
+
 def fresh_seed() -> int:
     """A run seed drawn from the OS's entropy (recorded with the run, so it reproduces)."""
     return secrets.randbits(FRESH_SEED_BITS)
@@ -227,9 +238,12 @@ def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
                             f"it cannot run with --jobs or --executor")
     shown = dict(params)
     if object_info is not None:
-        shown["object"] = object_info  # the content, not where the frozen copy happens to be
+        # The content, not where the file is (recorded in object_info["source"]) nor where the
+        # frozen copy happens to be: one object at two paths is one configuration.
+        shown["object"] = {"sha256": object_info["sha256"]}
     trial_config = {
-        "case": case.name, "behavior_params": shown, "backend": engine_infos[cell.backend],
+        "case": case.name, "behavior_params": shown,
+        "backend": engine_identity(engine_infos[cell.backend]),
         "trial_settings": dataclasses.asdict(settings), "seed_derivation": SEED_DERIVATION,
     }
     return _PlannedCell(cell, params, changed, object_info, engine_infos[cell.backend],

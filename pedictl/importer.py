@@ -268,6 +268,12 @@ def judge_imported(behavior: Any, traj: Trajectory, transitions: list[Transition
     return (Outcome.SUCCESS if not reasons else Outcome.FAILURE), "; ".join(reasons), v.metrics, v.predictions, missing
 
 
+def _trial_seed(file_sha256: str, label: str) -> int:
+    """An imported trial's seed: its identity, from the file's content and the trial's label
+    (0..2^60-1; imported trials have no random stream)."""
+    return int(hashlib.sha256(f"{file_sha256}:{label}".encode()).hexdigest()[:15], 16)
+
+
 def check_backend_label(backend: str) -> None:
     """An imported trial's backend label: a non-empty name that is not a simulator's (imported
     trials labelled ``pybullet`` would be pooled with, and compared as, simulated ones).
@@ -306,17 +312,26 @@ def import_csv(store: Any, path: str | os.PathLike, case: str, backend: str = "h
                   "import": {"file": os.path.basename(str(path)), "sha256": sha, "trial": label,
                              "derived": derived, "channels": traj.names()}}
         records.append(TrialRecord(
-            case=case, backend=backend, index=i, seed=0, outcome=outcome, reason=reason,
+            case=case, backend=backend, index=i, seed=_trial_seed(sha, label), outcome=outcome, reason=reason,
             started_at=now, duration_s=float(t[-1] - t[0]), sim_time_s=float(t[-1] - t[0]),
             metrics=metrics, params=params, transitions=transitions, predictions=predictions,
             trajectory=traj))
     from pedictl.campaign import config_hash, git_commit, package_versions
 
+    # The trials' configuration is the case (its defaults) and the label of where they ran;
+    # the file (name, content, trial count) is provenance, so two lab files of one case are one
+    # report row. Each trial's seed names its file content and label instead: the same file
+    # imported twice gives duplicates (counted once), two files distinct trials.
+    trial_config = {"case": case, "backend": backend, "imported": True,
+                    "behavior_params": behavior.params()}
+    trial_hash = config_hash(trial_config)
     config = {"case": case, "imported_from": os.path.basename(str(path)), "sha256": sha,
-              "backend": backend, "overrides": {}, "n_trials": len(records)}
+              "backend": backend, "overrides": {}, "n_trials": len(records),
+              "trial_config_hash": trial_hash}
     info = RunInfo(command=command or f"pedictl import {path} --case {case} --backend {backend}",
                    case=case, backend=backend, seed=0, n_trials=len(records), config=config,
                    config_hash=config_hash(config), versions=package_versions(),
                    git_commit=git_commit(), host=socket.gethostname(), started_at=now)
-    run_id, ids = store.save_run_atomic(info, records, RunStatus.COMPLETED, time.time())
+    run_id, ids = store.save_run_atomic(info, records, RunStatus.COMPLETED, time.time(),
+                                        trial_config_hash=trial_hash)
     return ImportResult(run_id, ids, records)

@@ -653,15 +653,17 @@ class Store(ReadQueries):
             ) from exc
 
     def save_run_atomic(self, info: RunInfo, records: Sequence[TrialRecord], status: RunStatus,
-                        ended_at: float) -> tuple[int, list[int]]:
+                        ended_at: float, trial_config_hash: str | None = None) -> tuple[int, list[int]]:
         """Save a whole run -- its row, every trial with its children -- in ONE transaction
-        (used by ``pedictl import``: a bad trial leaves nothing behind). Returns (run id,
-        trial ids). Raises :class:`TrialNotSaved` if anything cannot be stored."""
+        (used by ``pedictl import``: a bad trial leaves nothing behind). ``trial_config_hash``:
+        the trials' configuration hash (default the run's). Returns (run id, trial ids).
+        Raises :class:`TrialNotSaved` if anything cannot be stored."""
         encoded = [_encode(rec) for rec in records]  # outside the write transaction
+        h = trial_config_hash or info.config_hash
         try:
             with self._tx(write=True) as c:
                 rid = _insert_run(c, info, ended_at, RunStatus(status), None, None)
-                ids = [_insert_trial(c, rid, rec, enc, 0, info.config_hash) for rec, enc in zip(records, encoded)]
+                ids = [_insert_trial(c, rid, rec, enc, 0, h) for rec, enc in zip(records, encoded)]
                 return rid, ids
         except DatabaseUnwritable:
             raise
