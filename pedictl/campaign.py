@@ -47,6 +47,12 @@ class CampaignError(ValueError):
     cannot be resumed). One line; the CLI maps it to exit 2. Nothing was written."""
 
 
+class RunTakenOver(RuntimeError):
+    """Another writer saved a trial index this process was about to save: the run was resumed
+    elsewhere while this process was stopped or silent. This process leaves the run (and its
+    status) to that writer."""
+
+
 @dataclasses.dataclass
 class Cell:
     """One cell of a campaign: ``n_trials`` trials of ``case`` with ``overrides`` (text
@@ -413,8 +419,9 @@ def prepare(
     if resume_from is not None:
         run = resume_from
         if run.shown_status == RunStatus.RUNNING.value:
-            raise CampaignError(f"run {run.id} is still running (pid {run.pid} on {run.host}); "
-                                f"stop it first, or resume it once it shows as abandoned")
+            raise CampaignError(f"run {run.id} is still running (pid {run.pid} on {run.host}, alive, "
+                                f"perhaps stopped); end that process first (kill -CONT {run.pid} to "
+                                f"let it go on, or kill {run.pid}), or resume it once it shows as abandoned")
         cfg = run.config
         if "cells" not in cfg:
             raise CampaignError(f"run {run.id} was recorded by an older pedictl and cannot be resumed")
@@ -516,10 +523,21 @@ def execute(
         run_id = plan.resume
         store.reopen_run(run_id)
     result = RunResult(run_id, RunStatus.RUNNING, [], [], skipped=plan.skipped)
+    taken_over = False
 
     def commit(task: TrialTask, rec: TrialRecord) -> None:
+        from pedictl.store_read import TrialNotSaved
+
         with shielded():
-            tid = store.save_trial(run_id, rec, cell=task.cell, config_hash=task.config_hash)
+            try:
+                tid = store.save_trial(run_id, rec, cell=task.cell, config_hash=task.config_hash)
+            except TrialNotSaved:
+                if task.idx in store.saved_indexes(run_id):  # the unique (run, idx): not our data
+                    raise RunTakenOver(
+                        f"run {run_id}: trial index {task.idx} was saved meanwhile by another "
+                        f"writer (the run was resumed while this process was stopped or silent); "
+                        f"this trial is dropped and the run left to that writer") from None
+                raise
             result.trials.append(rec)
             result.trial_ids.append(tid)
         if on_trial:
@@ -540,6 +558,9 @@ def execute(
     except KeyboardInterrupt:
         result.status = RunStatus.INTERRUPTED
         raise
+    except RunTakenOver:
+        taken_over = True
+        raise
     except BaseException:
         result.status = RunStatus.FAILED
         raise
@@ -548,7 +569,8 @@ def execute(
         # Shielded: a second Ctrl-C waits until the run's end is recorded.
         with interrupt_signals(), shielded():
             try:
-                store.end_run(run_id, result.status, time.time())
+                if not taken_over:  # a run another writer took over is its to end (maybe complete)
+                    store.end_run(run_id, result.status, time.time())
             except Exception:
                 # The run stays "running"; its pid and heartbeat make it "abandoned" once this
                 # process is gone. Do not mask the exception that ended the run.

@@ -283,7 +283,7 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
         err.print("interrupted: finished trials are kept; the run is marked interrupted")
         store.close()
         sys.exit(EXIT_INTERRUPTED)
-    except StoreError as exc:
+    except (StoreError, camp.RunTakenOver) as exc:
         store.close()
         raise HarnessError(str(exc)) from exc
     except Exception as exc:  # a harness or backend failure outside any trial

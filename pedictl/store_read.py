@@ -178,22 +178,48 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _pid_started_at(pid: int) -> float | None:
+    """When process ``pid`` started [unix s, to about a second], from Linux's /proc; None
+    where that cannot be read (another system, no such process)."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as f:
+            fields = f.read().rpartition(")")[2].split()  # after "(comm)", which may hold spaces
+        ticks = int(fields[19])  # field 22, starttime [clock ticks after boot]
+        with open("/proc/stat", encoding="ascii") as f:
+            btime = next(int(ln.split()[1]) for ln in f if ln.startswith("btime "))
+        return btime + ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, StopIteration):
+        return None
+
+
+#: Slack [s] when comparing a process's start with a run's last heartbeat (/proc's boot time
+#: is whole seconds).
+_START_SLACK_S = 2.0
+
+
 def run_state(status: RunStatus | str, host: str, pid: int | None, heartbeat_at: float | None,
               started_at: float, now: float | None = None) -> str:
     """The status to show for a run: its stored status, except that a ``running`` run whose
     writer is gone is ``abandoned``.
 
-    Gone means: on this host, its pid no longer exists; anywhere, no heartbeat for
-    :data:`HEARTBEAT_STALE_S` (writers beat every few tens of seconds, so a live writer on
-    another machine, or a reused pid here, is told apart by its silence).
+    On this host the pid decides: gone if no such process exists, or if the process of that
+    id started after the run's last heartbeat (a reused pid); a live writer is ``running``
+    however long it has been silent (stopped with SIGSTOP, a debugger). On another host, only
+    silence tells: no heartbeat for :data:`HEARTBEAT_STALE_S` (writers beat every few tens of
+    seconds).
     """
     status = RunStatus(status)
     if status is not RunStatus.RUNNING:
         return status.value
     now = time.time() if now is None else now
-    if pid is not None and host == socket.gethostname() and not _pid_alive(pid):
-        return "abandoned"
     last = heartbeat_at if heartbeat_at is not None else started_at
+    if pid is not None and host == socket.gethostname():
+        if not _pid_alive(pid):
+            return "abandoned"
+        began = _pid_started_at(pid)
+        if began is not None and began > last + _START_SLACK_S:
+            return "abandoned"  # that pid is another process now
+        return status.value
     if now - last > HEARTBEAT_STALE_S:
         return "abandoned"
     return status.value
