@@ -178,6 +178,9 @@ def snapshot_object(name_or_path: str) -> tuple[str, dict[str, Any]]:
         data = resources.files("objects").joinpath("data", f"{name_or_path}.toml").read_bytes()
         return name_or_path, {"source": name_or_path,
                               "sha256": hashlib.sha256(data).hexdigest()}
+    if not str(name_or_path).strip():
+        raise ObjectFileError(f"object: empty; give a built-in object "
+                              f"({', '.join(sorted(BUILTIN_OBJECTS))}) or a TOML file")
     path = Path(name_or_path)
     try:
         data = path.read_bytes()
@@ -187,9 +190,14 @@ def snapshot_object(name_or_path: str) -> tuple[str, dict[str, Any]]:
         raise
     except (OSError, UnicodeDecodeError) as exc:
         raise ObjectFileError(f"{path}: cannot read: {exc}") from None
+    if not text.strip():
+        raise ObjectFileError(f"{path}: the file is empty (an object file is TOML: see README, Objects)")
     digest = hashlib.sha256(data).hexdigest()
     frozen = write_once(text, f"pedictl-object-{path.stem}", ".toml")
-    load_object(frozen)  # validate the frozen copy: the one every trial will load
+    try:
+        load_object(frozen)  # validate the frozen copy: the one every trial will load
+    except ObjectFileError as exc:  # named as the user's file, not the temporary copy
+        raise ObjectFileError(str(exc).replace(str(frozen), str(path))) from None
     return str(frozen), {"source": str(path.resolve()), "sha256": digest}
 
 

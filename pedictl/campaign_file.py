@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from pedictl.campaign import Cell
+from pedictl.validate import MAX_TIME_S
 
 TOP_KEYS = {"name", "description", "seed", "max_time_s", "trials", "cells"}
 CELL_KEYS = {"case", "cases", "trials", "set", "sets", "backend", "backends", "note"}
@@ -103,9 +104,14 @@ def load_campaign(path: str | Path, default_max_time_s: float = 6.0) -> Campaign
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63):
         raise CampaignFileError(f"{p}: seed = {seed!r} must be an integer in 0..2^63-1")
     max_time = raw.get("max_time_s", default_max_time_s)
-    if isinstance(max_time, bool) or not isinstance(max_time, (int, float)) or not math.isfinite(max_time):
-        raise CampaignFileError(f"{p}: max_time_s = {max_time!r} must be a finite number of seconds")
+    if (isinstance(max_time, bool) or not isinstance(max_time, (int, float)) or not math.isfinite(max_time)
+            or not 0.0 < max_time <= MAX_TIME_S):
+        raise CampaignFileError(f"{p}: max_time_s = {max_time!r} must be a number of seconds "
+                                f"in (0, {MAX_TIME_S:g}]")
     default_trials = raw.get("trials", 5)
+    if isinstance(default_trials, bool) or not isinstance(default_trials, int) or not 1 <= default_trials <= MAX_CELL_TRIALS:
+        # Checked here, where it is written: not blamed on the first cell that inherits it.
+        raise CampaignFileError(f"{p}: trials = {default_trials!r} must be an integer in 1..{MAX_CELL_TRIALS}")
     tables = raw.get("cells")
     if not isinstance(tables, list) or not tables:
         raise CampaignFileError(f"{p}: no [[cells]]: a campaign needs at least one")

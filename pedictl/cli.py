@@ -176,6 +176,8 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
                                "give only --seed, --max-time, --db, --jobs and the output options")
 
     sets = _parse_sets(overrides)
+    if object_file is not None and "object" in sets:
+        raise click.UsageError("--object-file and --set object=... both name the object; give one")
     the_case = CASES[case]
     for flag, key, value in (("--object-file", "object", object_file), ("--randomize", "randomize", "true" if randomize else None)):
         if value is None:

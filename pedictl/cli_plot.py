@@ -15,6 +15,7 @@ directory, an unsupported suffix, an empty window, cases that call for different
 from __future__ import annotations
 
 import contextlib
+import math
 from pathlib import Path
 
 import click
@@ -90,6 +91,8 @@ def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, dbs: tup
         raise BadOutput(str(exc)) from None
     if not out.parent.is_dir():
         raise BadOutput(f"output directory {str(out.parent)!r} does not exist")
+    if not all(math.isfinite(v) for v in window_s):
+        raise BadOutput(f"--window needs finite times [s], got {window_s[0]:g} {window_s[1]:g}")
     if window_s[0] >= window_s[1]:
         raise BadOutput(f"--window needs T0 < T1, got {window_s[0]:g} {window_s[1]:g}")
     if fig10:

@@ -434,6 +434,11 @@ def report_command(
     count as not successful. Trials with other objects or --set values are other rows; a task
     has a row for the whole and one per behavior segment.
     """
+    if by and fmt is None:
+        raise BadInput("--by groups the rows of --format (table, json, csv or md); add --format")
+    if as_json and fmt is not None:
+        raise BadInput(f"--json and --format {fmt} are two outputs; give one (--format json for "
+                       f"per-group rows as JSON)")
     if fmt is not None:  # per-group rows with key metrics: pedictl/report_formats.py
         from pedictl.report_formats import report_cli
 
@@ -531,6 +536,10 @@ def export_command(trial_ids: tuple[int, ...], fmt: str, out: str, run_id: int |
     from pedictl import export as export_lib
     from pedictl.store_read import database_files
 
+    suffix = os.path.splitext(out)[1].lower() if out != "-" else ""
+    if suffix in (".mcap", ".csv") and suffix != f".{fmt}":
+        raise BadInput(f"-o {out!r} ends in {suffix} but the format is {fmt}; "
+                       f"add --format {suffix[1:]} or name the file .{fmt}")
     if fmt == "mcap":  # binary: pedictl/mcap_export.py (the CLI glue is in cli_compare.py)
         from pedictl.cli_compare import export_mcap_cli
 
@@ -553,6 +562,10 @@ def export_command(trial_ids: tuple[int, ...], fmt: str, out: str, run_id: int |
     if out == "-":
         try:
             export_lib.write_csv(traj, sys.stdout)
+            sys.stdout.flush()
+        except BrokenPipeError:  # `export 1 | head -1`: the reader has what it wanted
+            _drop_stdout()
+            return
         except OSError as exc:
             raise HarnessError(f"cannot write to stdout: {exc.strerror or exc}") from None
         return
@@ -565,6 +578,14 @@ def export_command(trial_ids: tuple[int, ...], fmt: str, out: str, run_id: int |
     except export_lib.OutputFailed as exc:
         raise HarnessError(str(exc.strerror)) from None
     click.echo(f"wrote {n_rows} rows to {out}", err=True)
+
+
+def _drop_stdout() -> None:
+    """After a broken pipe: point stdout at /dev/null so that Python's flush at exit does
+    not report the pipe again."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
 
 
 # --------------------------------------------------------------------------- runs

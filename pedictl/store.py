@@ -338,9 +338,16 @@ def _sqlite_file(url: URL) -> Path | None:
     if url.get_backend_name() != "sqlite":
         return None
     db = url.database
-    if not db or db == ":memory:" or db.startswith("file:") or url.query.get("mode") == "memory":
+    if not db or db == ":memory:" or url.query.get("mode") == "memory":
         return None
-    return Path(db)
+    if db.startswith("file:") and _is_sqlite_memory(url):
+        return None
+    if db.startswith("file:") and str(url.query.get("uri", "")).lower() in ("true", "1"):
+        # An SQLite URI names its file after "file:" (and "//" for an absolute path): checked
+        # like a path, so that a read command never creates it.
+        path = db[5:].split("?", 1)[0].split("#", 1)[0]
+        return Path(path[2:] if path.startswith("//") else path) if path else None
+    return Path(db)  # without uri=true, "file:x.db" is a file of that very name
 
 
 def _is_sqlite_memory(url: URL) -> bool:
