@@ -20,7 +20,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from controllers.records import BASIN_KEYS, Outcome, PredictionRecord, TransitionRecord, Trajectory
+from controllers.records import BASIN_STATE_KEYS, Outcome, PredictionRecord, TransitionRecord, Trajectory
 from robots.minitaur import constants as C
 
 G = C.GRAVITY_MPS2
@@ -138,7 +138,7 @@ class TakeoffInBasin(Criterion):
     the apex rise of the COM against zd_liftoff^2 / 2g and zd*^2 / 2g.
 
     The basin's centre (phi*, xd*, zd*) is read from the record: the state of the transition out
-    of ``mode`` (``BASIN_KEYS``, written by the basin guard whichever guard fired), so the verdict
+    of ``mode`` (``BASIN_STATE_KEYS``, written by the basin guard whichever guard fired), so the verdict
     can be recomputed from a stored trial alone."""
 
     name = "takeoff_in_basin"
@@ -163,9 +163,9 @@ class TakeoffInBasin(Criterion):
         g5 = v.transition(guard=self.guard)
         if leave is None:
             return [f"guard (5) not reached before lift-off ({self.mode} never ended)"]
-        if not all(key in leave.state for key in BASIN_KEYS):
-            return [f"the record of {self.mode}'s exit has no basin targets ({', '.join(BASIN_KEYS)})"]
-        targets = tuple(float(leave.state[key]) for key in BASIN_KEYS)
+        if not all(key in leave.state for key in BASIN_STATE_KEYS):
+            return [f"the record of {self.mode}'s exit has no basin targets ({', '.join(BASIN_STATE_KEYS)})"]
+        targets = tuple(float(leave.state[key]) for key in BASIN_STATE_KEYS)
         i_entry = v.tick_of(entry.t_s) if entry else 0
         i_lift = v.liftoff_after(i_entry)
         i_g = v.tick_of(leave.t_s)

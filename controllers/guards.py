@@ -18,7 +18,7 @@ import math
 from typing import Callable
 
 from controllers.hybrid import Tick
-from controllers.records import BASIN_KEYS
+from controllers.records import BASIN_STATE_KEYS
 from robots.minitaur import constants as C
 
 G = C.GRAVITY_MPS2
@@ -100,8 +100,8 @@ class Basin(Guard):
         return m
 
     def record(self, k: Tick) -> dict[str, float]:
-        """The basin's centre at the crossing: (phi*, xd*, zd*) as ``BASIN_KEYS``."""
-        return dict(zip(BASIN_KEYS, (float(v) for v in self.targets(k))))
+        """The basin's centre at the crossing: (phi*, xd*, zd*) as ``BASIN_STATE_KEYS``."""
+        return dict(zip(BASIN_STATE_KEYS, (float(v) for v in self.targets(k))))
 
 
 class Timeout(Guard):

@@ -15,7 +15,7 @@ if TYPE_CHECKING:  # channels hold numpy arrays, but reading a record needs no n
 
 #: The transition-state keys of eq. 5's basin centre (phi* [rad], xd* [m/s], zd* [m/s]), recorded
 #: with every transition out of a mode that has a basin guard (controllers.guards.Basin.record).
-BASIN_KEYS = ("basin_phi_rad", "basin_xd_mps", "basin_zd_mps")
+BASIN_STATE_KEYS = ("basin_phi_rad", "basin_xd_mps", "basin_zd_mps")
 
 
 class Outcome(str, enum.Enum):

@@ -11,7 +11,7 @@ from controllers.behaviors.mount import GraspAtEnd, GraspHeld
 from controllers.criteria import (
     LandsUpright, ObjectUndisturbed, OnlyToeTipsTouch, RollUpright, StillWithin, TakeoffInBasin, TrialView, judge,
 )
-from controllers.records import BASIN_KEYS, Channel, Outcome, Trajectory, TransitionRecord
+from controllers.records import BASIN_STATE_KEYS, Channel, Outcome, Trajectory, TransitionRecord
 from robots.minitaur.constants import LEG_ABBREV
 
 N = 1000  # ticks, 1 ms each
@@ -46,7 +46,7 @@ def view(ch: dict[str, np.ndarray], transitions=None, truncated=False) -> TrialV
 
 TAKEOFF = TakeoffInBasin("DSG", "G_DSG_A", (0.05, 0.1, 0.1))
 #: The basin's centre as the basin guard records it with DSG's exit.
-AIM = dict(zip(BASIN_KEYS, (0.0, 0.65, 1.5)))
+AIM = dict(zip(BASIN_STATE_KEYS, (0.0, 0.65, 1.5)))
 
 
 def test_takeoff_in_basin_holds_and_records_liftoff_and_apex() -> None:

@@ -67,7 +67,7 @@ from controllers.guards import (
     All, Basin, Energy, HeldStill, Liftoff, PairsLanded, PairsTouching, PastX, StrokeEnd, Timeout, Touchdown,
 )
 from controllers.hybrid import Mode, Tick, Transition
-from controllers.records import BASIN_KEYS, TransitionRecord
+from controllers.records import BASIN_STATE_KEYS, TransitionRecord
 from controllers.predictions import TouchdownEq17
 from controllers.templates.floating_torso import FloatingTorso
 from controllers.templates.aim import AimToes, clamp, world_angle_to
@@ -315,7 +315,7 @@ class Leap(DeclaredBehavior):
             return {}
         phi0 = float(v.get("phi")[v.tick_of(onset.t_s)]) + self.p.dss_phi_offset_rad
         phi = phi0 + self.p.dss_pitch_rate_radps * (tr.t_s - onset.t_s)
-        return dict(zip(BASIN_KEYS, (phi, self.p.dss_xd_target_mps, self.p.dss_zd_target_mps)))
+        return dict(zip(BASIN_STATE_KEYS, (phi, self.p.dss_xd_target_mps, self.p.dss_zd_target_mps)))
 
     def dss_targets(self) -> tuple[float, float, float]:
         """(phi*, xd*, zd*) of DSS [rad, m/s, m/s]: phi* as chosen at its onset, moved at

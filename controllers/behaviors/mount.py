@@ -42,7 +42,7 @@ from controllers.criteria import (
 from controllers.guards import Cleared, HeldStill, Timeout, Touchdown
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.predictions import TouchdownEq67
-from controllers.records import BASIN_KEYS, Trajectory, TransitionRecord
+from controllers.records import BASIN_STATE_KEYS, Trajectory, TransitionRecord
 from controllers.templates.pregrasp_cage import (
     CageGeometry, CageHold, PGCApproach, PGCGains, leg_target_for_point, toe_in_cage,
 )
@@ -201,7 +201,7 @@ class Mount(DeclaredBehavior):
         xd = p.xd_target_mps
         if "obj_x" in v.traj.names():
             xd += (float(v.get("obj_x")[0]) - self.object_x_nominal()) / (2.0 * p.zd_target_mps / G)
-        return dict(zip(BASIN_KEYS, (p.phi_target_rad, xd, p.zd_target_mps)))
+        return dict(zip(BASIN_STATE_KEYS, (p.phi_target_rad, xd, p.zd_target_mps)))
 
     def xd_target(self) -> float:
         """The take-off's xd* for this trial [m/s]: the case's, plus the sensed placement's offset

@@ -53,8 +53,11 @@ def _print_sections(res: object) -> None:
 
 @click.command("compare")
 @click.option("--a", "sel_a", multiple=True, metavar="KEY=VALUE",
-              help="Selection A: backend=, case=, run=, outcome=, trial=ID[,ID...] (repeatable).")
-@click.option("--b", "sel_b", multiple=True, metavar="KEY=VALUE", help="Selection B, likewise.")
+              help="Selection A: backend=, case=, run=, outcome=, trial=ID[,ID...]. Repeat to "
+                   "combine keys (trial= ids accumulate; another key twice is refused).")
+@click.option("--b", "sel_b", multiple=True, metavar="KEY=VALUE",
+              help="Selection B, likewise. Required on one database: B is never 'everything "
+                   "else', and A and B must not share a trial.")
 @click.option("--case", help="Case of both selections (unless one names its own).")
 @click.option("--db", default=DEFAULT_DB, show_default=True, metavar="PATH|URL",
               help="Trial database of both selections.")
@@ -87,12 +90,16 @@ def compare_command(sel_a: tuple[str, ...], sel_b: tuple[str, ...], case: str | 
         fb = compare_lib.parse_selection(sel_b, case)
     except compare_lib.SelectionError as exc:
         raise UsageProblem(str(exc)) from None
-    if not sel_a and not sel_b and db_a is None and db_b is None:
-        raise UsageProblem("give two selections: --a KEY=VALUE and --b KEY=VALUE (or --db-a/--db-b)")
+    same_db = _same_database(db_a or db, db_b or db)
+    if same_db and (not sel_a or not sel_b):
+        missing = " and ".join(o for o, sel in (("--a", sel_a), ("--b", sel_b)) if not sel)
+        raise UsageProblem(f"give two selections: {missing} missing (on one database B is "
+                           f"not 'everything else'; or name two with --db-a/--db-b)")
     with open_readonly(db_a or db) as store_a, open_readonly(db_b or db) as store_b:
         with store_errors():
             try:
-                res = compare_lib.compare_stores(store_a, fa, store_b, fb, channels or None)
+                res = compare_lib.compare_stores(store_a, fa, store_b, fb, channels or None,
+                                                 same_store=same_db)
             except compare_lib.SelectionError as exc:
                 raise UsageProblem(str(exc)) from None
     if plot_file is not None:
@@ -110,6 +117,16 @@ def compare_command(sel_a: tuple[str, ...], sel_b: tuple[str, ...], case: str | 
         click.echo(f"wrote {plot_file}", err=True)
 
 
+def _same_database(a: str, b: str) -> bool:
+    """Whether two --db values name one database (the same file, or the same URL)."""
+    if a == b:
+        return True
+    try:
+        return os.path.exists(a) and os.path.exists(b) and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
 COMMANDS: list[click.Command] = [compare_command]
 
 
@@ -122,10 +139,21 @@ def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | No
     directory, or one ending in /): one ``trial_<id>.mcap`` per trial into the directory -o, created if absent;
     with ``--single-file`` one file whose topics are prefixed ``/trial_<id>``. Every trial is
     checked (exists, has a trajectory) before anything is written."""
+    from pedictl.analysis import export as export_lib
     from pedictl.analysis import mcap_export
+    from pedictl.store.connect import database_files
 
     name = out if isinstance(out, str) else getattr(out, "name", "-")
     to_stdout = name in ("-", "<stdout>")
+    with store_errors():
+        protected = [] if to_stdout else database_files(db)
+
+    def refuse_database(path: str | Path) -> None:
+        # The CSV export's check: neither the database read nor any SQLite file is overwritten.
+        try:
+            export_lib.check_output(path, protected)
+        except export_lib.OutputRefused as exc:
+            raise UsageProblem(str(exc)) from None
     with open_readonly(db) as store:
         with store_errors():
             ids = list(dict.fromkeys(trial_ids))
@@ -147,6 +175,8 @@ def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | No
                                    f"(or use --single-file)")
             if not d.parent.is_dir():
                 raise UsageProblem(f"-o {name!r}: directory {str(d.parent)!r} does not exist")
+            for tid in ids:
+                refuse_database(d / f"trial_{tid}.mcap")
             try:
                 d.mkdir(exist_ok=True)
                 paths = mcap_export.export_mcap_per_trial(store, ids, d)
@@ -160,6 +190,7 @@ def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | No
             return
         if Path(name).is_dir():
             raise UsageProblem(f"-o {name!r} is a directory; --single-file writes one file")
+        refuse_database(name)
         try:
             n = mcap_export.export_mcap(store, ids, name)
         except OSError as exc:
@@ -171,7 +202,8 @@ def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | No
 @click.command("import")
 @click.argument("file", type=click.Path(exists=True, dir_okay=False))
 @click.option("--case", required=True, help="The catalog case the trials ran (its criteria judge them).")
-@click.option("--backend", default="hardware", show_default=True, help="Backend label of the trials.")
+@click.option("--backend", default="hardware", show_default=True,
+              help="Backend label of the trials (not a simulator's: pybullet is refused).")
 @click.option("--db", default=DEFAULT_DB, show_default=True, metavar="PATH|URL",
               help="Trial database (created if absent).")
 @click.option("--json", "as_json", is_flag=True, help="Print the imported trials as JSON.")
@@ -179,11 +211,15 @@ def import_command(file: str, case: str, backend: str, db: str, as_json: bool) -
     """Import physical trials logged elsewhere from a CSV (docs/compare.md: the format) as one
     run, judged by CASE's criteria; a malformed file imports nothing (exit 2)."""
     from pedictl.execution.catalog import CASES
-    from pedictl.analysis.importer import ImportFormatError, import_csv
+    from pedictl.analysis.importer import ImportFormatError, check_backend_label, import_csv
     from pedictl.store.writer import Store
 
     if case not in CASES:
         raise UsageProblem(f"unknown case {case!r}; cases: {', '.join(sorted(CASES))}")
+    try:
+        check_backend_label(backend)
+    except ValueError as exc:
+        raise UsageProblem(str(exc)) from None
     with store_errors():
         store = Store.open(db, create=True)
         try:

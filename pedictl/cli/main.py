@@ -162,18 +162,29 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
             # Everything is checked (and the world built once) before the database is touched.
             run_plan = plan_run(request)
     with _planning_errors(), store_errors():
+        if request.resume is not None:
+            # A run to resume is in an existing database: opened read-only first, so a missing
+            # or mistyped --db is refused without creating an empty one.
+            Store.open(db, create=False).close()
         store = Store.open(db, create=True)
     with store:
         if request.resume is not None:
             with _planning_errors(), store_errors():
                 run_plan = plan_run(request, store)
             if run_plan.nothing_to_run:
+                # Nothing to run, but the run's trials are still judged by the gate (and --json).
+                with store_errors():
+                    run_counts, run_row = _run_counts(store, resume), store.get_run(resume)
                 err.print(f"run {resume}: nothing to resume, all {run_plan.plan.n_trials} trials are saved",
                           markup=False)
+                _report_nothing_to_resume(run_counts, run_row, request, run_plan, as_json)
                 return
         with _execution_errors(err):
             result = _execute_run(store, run_plan, jobs, executor, scheduler, as_json, err)
-    _report_run(result, request, run_plan, as_json, err)
+        # The gate judges the whole run: a resumed run's earlier trials count as much as these.
+        with store_errors():
+            run_counts = _run_counts(store, result.run_id) if request.resume is not None else result.counts()
+    _report_run(result, request, run_plan, run_counts, as_json, err)
 
 
 def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str, backend: str,
@@ -209,6 +220,8 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
                                "give only --seed, --max-time, --db, --jobs and the output options")
 
     sets = _parse_sets(overrides)
+    if object_file is not None and "object" in sets:
+        raise click.UsageError("--object-file and --set object=... both name the object; give one")
     the_case = CASES[case]
     for flag, key, value in (("--object-file", "object", object_file), ("--randomize", "randomize", "true" if randomize else None)):
         if value is None:
@@ -258,6 +271,7 @@ def _planning_errors() -> Iterator[None]:
 def _execution_errors(err: Any) -> Iterator[None]:
     """Failures while trials run: Ctrl-C exits 130 (the finished trials are kept), a database
     or harness failure outside any trial exits 3."""
+    from pedictl.execution.campaign import RunTakenOver
     from pedictl.store.writer import StoreError
 
     try:
@@ -265,7 +279,7 @@ def _execution_errors(err: Any) -> Iterator[None]:
     except KeyboardInterrupt:
         err.print("interrupted: finished trials are kept; the run is marked interrupted")
         sys.exit(EXIT_INTERRUPTED)
-    except StoreError as exc:
+    except (StoreError, RunTakenOver) as exc:
         raise HarnessError(str(exc)) from exc
     except click.ClickException:
         raise
@@ -295,9 +309,12 @@ def _execute_run(store: Any, run_plan: RunPlan, jobs: int, executor: str, schedu
                             executor=executor, scheduler=scheduler)
 
 
-def _report_run(result: RunResult, request: RunRequest, run_plan: RunPlan, as_json: bool, err: Any) -> None:
-    """The run's summary (JSON on stdout, or one line on stderr), then the --min-success gate."""
+def _report_run(result: RunResult, request: RunRequest, run_plan: RunPlan, run_counts: dict[str, int],
+                as_json: bool, err: Any) -> None:
+    """The run's summary (JSON on stdout, or one line on stderr), then the --min-success gate
+    over ``run_counts`` (every trial of a resumed run, not only the ones run now)."""
     counts = result.counts()
+    resume = request.resume
     judged = counts["success"] + counts["failure"] + counts["truncated"]
     rate = counts["success"] / judged if judged else 0.0
     seed = run_plan.plan.seed
@@ -307,15 +324,62 @@ def _report_run(result: RunResult, request: RunRequest, run_plan: RunPlan, as_js
         "resumed": request.resume is not None, "skipped": result.skipped,
         "counts": counts, "success_rate": rate, "trial_ids": result.trial_ids,
     }
+    if resume is not None:
+        summary.update(run_counts=run_counts, run_success_rate=_rate(run_counts))
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     else:
-        resumed = f" (resumed; {result.skipped} already saved)" if request.resume is not None else ""
+        resumed = ""
+        if resume is not None:
+            whole = run_counts["success"] + run_counts["failure"] + run_counts["truncated"]
+            resumed = (f" (resumed; {result.skipped} already saved; the whole run: "
+                       f"{run_counts['success']}/{whole} successes)")
         err.print(f"run {result.run_id}: {counts['success']}/{judged} successes "
                   f"({counts['error']} errors) recorded in {request.db}{resumed}; seed {seed}", markup=False)
-    min_success = request.min_success
-    if min_success is not None and (judged == 0 or rate < min_success):
-        raise click.ClickException(f"success rate {rate:.2f} is below --min-success {min_success:.2f}")
+    _gate(request.min_success, run_counts, f"run {result.run_id}" if resume is not None else "")
+
+
+def _report_nothing_to_resume(run_counts: dict[str, int], run_row: Any, request: RunRequest, run_plan: RunPlan,
+                              as_json: bool) -> None:
+    """A resumed run with every trial saved: its summary (``--json``) and the gate over them."""
+    plan, resume = run_plan.plan, request.resume
+    if as_json:
+        summary = {
+            "run_id": resume, "case": run_row.case, "campaign": plan.name, "backend": run_row.backend,
+            "db": request.db, "seed": plan.seed, "trials": plan.n_trials, "resumed": True,
+            "skipped": plan.skipped, "counts": {k: 0 for k in run_counts}, "success_rate": None,
+            "trial_ids": [], "run_counts": run_counts, "run_success_rate": _rate(run_counts),
+        }
+        click.echo(json.dumps(summary, indent=2))
+    _gate(request.min_success, run_counts, f"run {resume}")
+
+
+def _run_counts(store: Any, run_id: int) -> dict[str, int]:
+    """Outcome counts over every saved trial of run ``run_id`` (resumed or not)."""
+    from pedictl.records import Outcome
+
+    out = {o.value: 0 for o in Outcome}
+    for t in store.list_trials(run_id=run_id):
+        out[getattr(t.outcome, "value", t.outcome)] += 1
+    return out
+
+
+def _rate(counts: dict[str, int]) -> float | None:
+    """Successes over judged trials (errors left out, as in report); None when none was judged."""
+    judged = counts["success"] + counts["failure"] + counts["truncated"]
+    return counts["success"] / judged if judged else None
+
+
+def _gate(min_success: float | None, counts: dict[str, int], what: str) -> None:
+    """``--min-success``: exit 1 unless the judged trials of ``counts`` reach it."""
+    if min_success is None:
+        return
+    rate = _rate(counts)
+    if rate is None or rate < min_success:
+        judged = counts["success"] + counts["failure"] + counts["truncated"]
+        scope = f" ({what}, all {judged} judged trials)" if what else ""
+        raise click.ClickException(f"success rate {rate or 0.0:.2f}{scope} is below "
+                                   f"--min-success {min_success:.2f}")
 
 
 @cli.command()

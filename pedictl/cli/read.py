@@ -15,6 +15,7 @@ The commands are plain ``click.Command`` objects; register them on the main grou
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
 import math
@@ -162,10 +163,35 @@ def show_command(trial_id: int, as_json: bool, db: str) -> None:
     """Show one trial: outcome, provenance, metrics, params, transitions, predictions."""
     with open_readonly(db) as store:
         detail = store.get_trial(trial_id)
+    notes = _recording_notes(detail)
     if as_json:
-        _echo_json(detail.to_dict())
+        _echo_json({**detail.to_dict(), **({"notes": notes} if notes else {})})
         return
     _print_detail(_console(), detail)
+    for note in notes:
+        click.echo(f"Note: {note}", err=True)
+
+
+# The recorder version (pedictl.execution.recorder.RECORDER_VERSION) from which a task's later segments
+# record their own driver's QP channels; runs recorded before have no "recorder" version.
+_TASK_DRIVER_FIXED = 2
+
+
+def _recording_notes(d: TrialDetail) -> list[str]:
+    """What is known to be wrong in a trial's recorded channels (fixed since, not repairable)."""
+    reached = [sg for sg in d.segments[1:] if sg.t0_s is not None and math.isfinite(sg.t0_s)]
+    if not reached or not d.channels:
+        return []
+    try:
+        version = int(d.run.versions.get("recorder", 1))
+    except (TypeError, ValueError):
+        version = 1
+    if version >= _TASK_DRIVER_FIXED:
+        return []
+    return [f"recorded before recorder version {_TASK_DRIVER_FIXED}: the cmd_*, f_* and qp_* "
+            f"channels after the first segment ({d.segments[0].name}; from t = "
+            f"{reached[0].t0_s:.3f} s) repeat the first segment's last values, not what "
+            f"{', '.join(sg.name for sg in reached)} commanded"]
 
 
 def _print_detail(console: Console, d: TrialDetail) -> None:
@@ -266,6 +292,11 @@ def report_command(
     count as not successful. Trials with other objects or --set values are other rows; a task
     has a row for the whole and one per behavior segment.
     """
+    if by and fmt is None:
+        raise BadInput("--by groups the rows of --format (table, json, csv or md); add --format")
+    if as_json and fmt is not None:
+        raise BadInput(f"--json and --format {fmt} are two outputs; give one (--format json for "
+                       f"per-group rows as JSON)")
     if fmt is not None:  # per-group rows with key metrics: pedictl/cli/report_formats.py
         from pedictl.cli.report_formats import report_cli
 
@@ -363,16 +394,17 @@ def export_command(trial_ids: tuple[int, ...], fmt: str, out: str, run_id: int |
     from pedictl.analysis import export as export_lib
     from pedictl.store.connect import database_files
 
+    suffix = os.path.splitext(out)[1].lower() if out != "-" else ""
+    if suffix in (".mcap", ".csv") and suffix != f".{fmt}":
+        raise BadInput(f"-o {out!r} ends in {suffix} but the format is {fmt}; "
+                       f"add --format {suffix[1:]} or name the file .{fmt}")
     if fmt == "mcap":  # binary: pedictl/analysis/mcap_export.py (the CLI glue is in cli/compare.py)
         from pedictl.cli.compare import export_mcap_cli
 
         if not trial_ids and run_id is None:
             raise BadInput("name a TRIAL (or several, or --run RUN_ID) to export")
-        if out != "-":
-            with store_errors():
-                protected = database_files(db)
-            if any(os.path.realpath(out) == os.path.realpath(p) for p in protected):
-                raise BadInput(f"-o {out!r} is the database being read; choose another file")
+        # The output files are checked not to be databases (export.check_output, as for CSV)
+        # by export_mcap_cli, before anything is written.
         return export_mcap_cli(db, list(trial_ids), out, run_id=run_id, single_file=single_file)
     if single_file or run_id is not None:
         raise BadInput("--single-file and --run go with --format mcap (CSV exports one trial)")
@@ -388,6 +420,10 @@ def export_command(trial_ids: tuple[int, ...], fmt: str, out: str, run_id: int |
     if out == "-":
         try:
             export_lib.write_csv(traj, sys.stdout)
+            sys.stdout.flush()
+        except BrokenPipeError:  # `export 1 | head -1`: the reader has what it wanted
+            _drop_stdout()
+            return
         except OSError as exc:
             raise HarnessError(f"cannot write to stdout: {exc.strerror or exc}") from None
         return
@@ -400,6 +436,14 @@ def export_command(trial_ids: tuple[int, ...], fmt: str, out: str, run_id: int |
     except export_lib.OutputFailed as exc:
         raise HarnessError(str(exc.strerror)) from None
     click.echo(f"wrote {n_rows} rows to {out}", err=True)
+
+
+def _drop_stdout() -> None:
+    """After a broken pipe: point stdout at /dev/null so that Python's flush at exit does
+    not report the pipe again."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
 
 
 # --------------------------------------------------------------------------- runs

@@ -47,6 +47,12 @@ class CampaignError(ValueError):
     cannot be resumed). One line; the CLI maps it to exit 2. Nothing was written."""
 
 
+class RunTakenOver(RuntimeError):
+    """Another writer saved a trial index this process was about to save: the run was resumed
+    elsewhere while this process was stopped or silent. This process leaves the run (and its
+    status) to that writer."""
+
+
 @dataclasses.dataclass
 class Cell:
     """One cell of a campaign: ``n_trials`` trials of ``case`` with ``overrides`` (text
@@ -102,12 +108,17 @@ class _PlannedCell:
 
 
 def package_versions() -> dict[str, str]:
+    """Versions of the packages a run depends on, and of the recorder's channel meaning
+    (``"recorder"``, :data:`pedictl.execution.recorder.RECORDER_VERSION`)."""
+    from pedictl.execution.recorder import RECORDER_VERSION
+
     out = {}
     for name in VERSIONED:
         try:
             out[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
             out[name] = "absent"
+    out["recorder"] = str(RECORDER_VERSION)
     return out
 
 
@@ -129,6 +140,17 @@ def git_commit() -> str | None:
 
 def config_hash(config: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()
+
+
+#: Keys of a backend's engine_info that say which connection ran a trial, not how: the robot's
+#: session id and address, its lifecycle state and the link figures measured so far. Recorded
+#: (run config, trial params) but not hashed: two runs on one robot are one configuration.
+ENGINE_PROVENANCE = ("session", "robot", "lifecycle", "link")
+
+
+def engine_identity(info: dict[str, Any]) -> dict[str, Any]:
+    """The part of a backend's engine_info that determines a trial (hashed)."""
+    return {k: v for k, v in info.items() if k not in ENGINE_PROVENANCE}
 
 
 def fresh_seed() -> int:
@@ -156,6 +178,9 @@ def snapshot_object(name_or_path: str) -> tuple[str, dict[str, Any]]:
         data = resources.files("objects").joinpath("data", f"{name_or_path}.toml").read_bytes()
         return name_or_path, {"source": name_or_path,
                               "sha256": hashlib.sha256(data).hexdigest()}
+    if not str(name_or_path).strip():
+        raise ObjectFileError(f"object: empty; give a built-in object "
+                              f"({', '.join(sorted(BUILTIN_OBJECTS))}) or a TOML file")
     path = Path(name_or_path)
     try:
         data = path.read_bytes()
@@ -165,9 +190,14 @@ def snapshot_object(name_or_path: str) -> tuple[str, dict[str, Any]]:
         raise
     except (OSError, UnicodeDecodeError) as exc:
         raise ObjectFileError(f"{path}: cannot read: {exc}") from None
+    if not text.strip():
+        raise ObjectFileError(f"{path}: the file is empty (an object file is TOML: see README, Objects)")
     digest = hashlib.sha256(data).hexdigest()
     frozen = write_once(text, f"pedictl-object-{path.stem}", ".toml")
-    load_object(frozen)  # validate the frozen copy: the one every trial will load
+    try:
+        load_object(frozen)  # validate the frozen copy: the one every trial will load
+    except ObjectFileError as exc:  # named as the user's file, not the temporary copy
+        raise ObjectFileError(str(exc).replace(str(frozen), str(path))) from None
     return str(frozen), {"source": str(path.resolve()), "sha256": digest}
 
 
@@ -222,9 +252,12 @@ def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
                             f"it cannot run with --jobs or --executor")
     shown = dict(params)
     if object_info is not None:
-        shown["object"] = object_info  # the content, not where the frozen copy happens to be
+        # The content, not where the file is (recorded in object_info["source"]) nor where the
+        # frozen copy happens to be: one object at two paths is one configuration.
+        shown["object"] = {"sha256": object_info["sha256"]}
     trial_config = {
-        "case": case.name, "behavior_params": shown, "backend": engine_infos[cell.backend],
+        "case": case.name, "behavior_params": shown,
+        "backend": engine_identity(engine_infos[cell.backend]),
         "trial_settings": dataclasses.asdict(settings), "seed_derivation": SEED_DERIVATION,
     }
     return _PlannedCell(cell, params, changed, object_info, engine_infos[cell.backend],
@@ -394,8 +427,9 @@ def prepare(
     if resume_from is not None:
         run = resume_from
         if run.shown_status == RunStatus.RUNNING.value:
-            raise CampaignError(f"run {run.id} is still running (pid {run.pid} on {run.host}); "
-                                f"stop it first, or resume it once it shows as abandoned")
+            raise CampaignError(f"run {run.id} is still running (pid {run.pid} on {run.host}, alive, "
+                                f"perhaps stopped); end that process first (kill -CONT {run.pid} to "
+                                f"let it go on, or kill {run.pid}), or resume it once it shows as abandoned")
         cfg = run.config
         if "cells" not in cfg:
             raise CampaignError(f"run {run.id} was recorded by an older pedictl and cannot be resumed")
@@ -497,10 +531,19 @@ def execute(
         run_id = plan.resume
         store.reopen_run(run_id)
     result = RunResult(run_id, RunStatus.RUNNING, [], [], skipped=plan.skipped)
+    taken_over = False
 
     def commit(task: TrialTask, rec: TrialRecord) -> None:
         with shielded():
-            tid = store.save_trial(run_id, rec, cell=task.cell, config_hash=task.config_hash)
+            try:
+                tid = store.save_trial(run_id, rec, cell=task.cell, config_hash=task.config_hash)
+            except Exception:  # the store's own error; execution does not import the store
+                if task.idx in store.saved_indexes(run_id):  # the unique (run, idx): not our data
+                    raise RunTakenOver(
+                        f"run {run_id}: trial index {task.idx} was saved meanwhile by another "
+                        f"writer (the run was resumed while this process was stopped or silent); "
+                        f"this trial is dropped and the run left to that writer") from None
+                raise
             result.trials.append(rec)
             result.trial_ids.append(tid)
         if on_trial:
@@ -521,6 +564,9 @@ def execute(
     except KeyboardInterrupt:
         result.status = RunStatus.INTERRUPTED
         raise
+    except RunTakenOver:
+        taken_over = True
+        raise
     except BaseException:
         result.status = RunStatus.FAILED
         raise
@@ -529,7 +575,8 @@ def execute(
         # Shielded: a second Ctrl-C waits until the run's end is recorded.
         with interrupt_signals(), shielded():
             try:
-                store.end_run(run_id, result.status, time.time())
+                if not taken_over:  # a run another writer took over is its to end (maybe complete)
+                    store.end_run(run_id, result.status, time.time())
             except Exception:
                 # The run stays "running"; its pid and heartbeat make it "abandoned" once this
                 # process is gone. Do not mask the exception that ended the run.

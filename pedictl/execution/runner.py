@@ -104,6 +104,8 @@ def run_trial(
                 # A task judges the behavior that just ended and goes on with the next one.
                 if not behavior.next_segment(rec.trajectory()):
                     break
+                # The next behavior has its own driver: record its QP and wrench, not the last one's.
+                driver = getattr(behavior, "driver", None)
             backend.step()
         else:
             truncated = True
