@@ -7,6 +7,7 @@ until Ctrl-C or SIGTERM.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import sys
@@ -25,6 +26,8 @@ def _burst(ctx: click.Context, param: click.Parameter, values: tuple[str, ...]) 
             b = [float(start), float(ms)]
         except ValueError:
             raise click.BadParameter(f"{v!r} is not START_S:DURATION_MS", param_hint="'--burst'") from None
+        if not all(math.isfinite(x) for x in b):
+            raise click.BadParameter(f"{v!r}: START_S and DURATION_MS must be finite numbers", param_hint="'--burst'")
         if not colon or b[0] < 0 or b[1] <= 0:
             raise click.BadParameter(f"{v!r}: START_S >= 0 and DURATION_MS > 0", param_hint="'--burst'")
         out.append(b)
@@ -54,10 +57,20 @@ def backend_options_for_run(backend: str, robot: str | None, yes: bool, gui: boo
     return {"robot": robot, "yes": yes, "confirm": lambda prompt: click.confirm(prompt, err=True)}
 
 
-_MS = click.FloatRange(0.0, 10_000.0)
-_SD = click.FloatRange(0.0, 1.0)
-_P = click.FloatRange(0.0, 1.0)
-_SCALE = click.FloatRange(0.1, 10.0)
+class _Finite(click.FloatRange):
+    """A float range that also refuses NaN (which passes every range comparison) and inf."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        rv = super().convert(value, param, ctx)
+        if rv is not None and not math.isfinite(rv):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return rv
+
+
+_MS = _Finite(0.0, 10_000.0)
+_SD = _Finite(0.0, 1.0)
+_P = _Finite(0.0, 1.0)
+_SCALE = _Finite(0.1, 10.0)
 
 
 @click.command("emulate-robot")
@@ -72,7 +85,7 @@ _SCALE = click.FloatRange(0.1, 10.0)
 @click.option("--burst", "bursts", multiple=True, callback=_burst, metavar="START_S:DURATION_MS",
               help="A link outage (both directions) START_S after each ARM (repeatable).")
 @click.option("--noise-joint-rad", type=_SD, default=0.0, show_default=True, help="Encoder angle noise sd [rad].")
-@click.option("--noise-joint-radps", type=click.FloatRange(0.0, 100.0), default=0.0, show_default=True,
+@click.option("--noise-joint-radps", type=_Finite(0.0, 100.0), default=0.0, show_default=True,
               help="Encoder speed noise sd [rad/s].")
 @click.option("--noise-imu-rad", type=_SD, default=0.0, show_default=True, help="IMU attitude noise sd [rad].")
 @click.option("--noise-gyro-radps", type=_SD, default=0.0, show_default=True, help="Gyro noise sd [rad/s].")
@@ -81,26 +94,30 @@ _SCALE = click.FloatRange(0.1, 10.0)
 @click.option("--mocap-latency-ms", type=_MS, default=0.0, show_default=True, help="Motion-capture delay [ms].")
 @click.option("--mocap-noise-m", type=_SD, default=0.0, show_default=True, help="Motion-capture position noise sd [m].")
 @click.option("--mocap-noise-rad", type=_SD, default=0.0, show_default=True, help="Motion-capture angle noise sd [rad].")
-@click.option("--mocap-hz", type=click.FloatRange(1.0, 1000.0), default=1000.0, show_default=True,
+@click.option("--mocap-hz", type=_Finite(1.0, 1000.0), default=1000.0, show_default=True,
               help="Motion-capture rate [Hz].")
-@click.option("--ground-friction", type=click.FloatRange(0.01, 5.0), default=None,
+@click.option("--ground-friction", type=_Finite(0.01, 5.0), default=None,
               help="Model mismatch: toe-ground friction replacing the scene's.")
 @click.option("--mass-scale", type=_SCALE, default=1.0, show_default=True, help="Model mismatch: robot mass scale.")
 @click.option("--motor-strength", type=_SCALE, default=1.0, show_default=True,
               help="Model mismatch: motor torque scale (0.9 = 10 % weaker).")
 @click.option("--object-mass-scale", type=_SCALE, default=1.0, show_default=True,
               help="Model mismatch: object mass scale.")
-@click.option("--tilt-limit-rad", type=click.FloatRange(0.05, 1.5), default=0.5, show_default=True,
+@click.option("--tilt-limit-rad", type=_Finite(0.05, 1.5), default=0.5, show_default=True,
               help="Robot-side tilt trip on |roll| or |pitch|.")
-@click.option("--watchdog-ms", type=click.FloatRange(1.0, 1000.0), default=20.0, show_default=True,
+@click.option("--watchdog-ms", type=_Finite(1.0, 1000.0), default=20.0, show_default=True,
               help="No command for this long: damping.")
-@click.option("--off-after-ms", type=click.FloatRange(1.0, 10_000.0), default=200.0, show_default=True,
+@click.option("--off-after-ms", type=_Finite(1.0, 10_000.0), default=200.0, show_default=True,
               help="No command for this long: motors off, latched until a new session.")
 @click.option("--solver-iterations", type=click.IntRange(5, 500), default=50, show_default=True,
               help="pybullet solver iterations (50 = the pybullet backend's world; fewer is cheaper).")
-@click.option("--rate-hz", type=click.FloatRange(10.0, 1000.0), default=1000.0, show_default=True,
+@click.option("--rate-hz", type=_Finite(10.0, 1000.0), default=1000.0, show_default=True,
               help="Ticks per wall second, each 1 ms of robot time: 1000 is real time; lower runs the "
                    "world slower than real time where the machine cannot step it at 1 kHz.")
+@click.option("--lockstep", is_flag=True,
+              help="Robot time advances one 1 ms tick per command received (or STEP request), not on the "
+                   "wall clock: faults and trips then fire on the same tick however busy the machine is "
+                   "(the hardware backend detects it from the handshake).")
 @click.option("--nice", type=click.IntRange(0, 19), default=0, show_default=True,
               help="Lower the emulator's CPU priority (the host driver then preempts it on a shared machine).")
 @click.option("--verbose", is_flag=True, help="Log safety events on stderr.")
@@ -110,29 +127,34 @@ def emulate_robot(port: int, host: str, seed: int, latency_ms: float, jitter_ms:
                   mocap_latency_ms: float, mocap_noise_m: float, mocap_noise_rad: float, mocap_hz: float,
                   ground_friction: float | None, mass_scale: float, motor_strength: float,
                   object_mass_scale: float, tilt_limit_rad: float, watchdog_ms: float, off_after_ms: float,
-                  solver_iterations: int, rate_hz: float, nice: int, verbose: bool) -> None:
+                  solver_iterations: int, rate_hz: float, lockstep: bool, nice: int, verbose: bool) -> None:
     """Emulate a Minitaur and its robot-side bridge on a UDP port (see docs/hardware-protocol.md)."""
     from robots.minitaur.emulator import FaultConfig, RobotEmulator, SafetyConfig
     from robots.minitaur.pybullet_backend import PybulletBackend
 
     if off_after_ms <= watchdog_ms:
         raise click.BadParameter("must be longer than --watchdog-ms", param_hint="'--off-after-ms'")
-    faults = FaultConfig(latency_ms=latency_ms, jitter_ms=jitter_ms, loss=loss, corrupt=corrupt, bursts=bursts,
-                         noise_joint_rad=noise_joint_rad, noise_joint_radps=noise_joint_radps,
-                         noise_imu_rad=noise_imu_rad, noise_gyro_radps=noise_gyro_radps, noise_est_m=noise_est_m,
-                         noise_est_mps=noise_est_mps, mocap_latency_ms=mocap_latency_ms,
-                         mocap_noise_m=mocap_noise_m, mocap_noise_rad=mocap_noise_rad, mocap_hz=mocap_hz,
-                         ground_friction=ground_friction, mass_scale=mass_scale, motor_strength=motor_strength,
-                         object_mass_scale=object_mass_scale)
-    safety = SafetyConfig(watchdog_s=watchdog_ms * 1e-3, off_after_s=off_after_ms * 1e-3,
-                          tilt_limit_rad=tilt_limit_rad)
+    if lockstep and rate_hz != 1000.0:
+        raise click.BadParameter("not with --lockstep (ticks follow the host's commands)", param_hint="'--rate-hz'")
+    try:  # the robot side's own checks (the option types have checked first)
+        faults = FaultConfig(latency_ms=latency_ms, jitter_ms=jitter_ms, loss=loss, corrupt=corrupt, bursts=bursts,
+                             noise_joint_rad=noise_joint_rad, noise_joint_radps=noise_joint_radps,
+                             noise_imu_rad=noise_imu_rad, noise_gyro_radps=noise_gyro_radps, noise_est_m=noise_est_m,
+                             noise_est_mps=noise_est_mps, mocap_latency_ms=mocap_latency_ms,
+                             mocap_noise_m=mocap_noise_m, mocap_noise_rad=mocap_noise_rad, mocap_hz=mocap_hz,
+                             ground_friction=ground_friction, mass_scale=mass_scale,
+                             motor_strength=motor_strength, object_mass_scale=object_mass_scale)
+        safety = SafetyConfig(watchdog_s=watchdog_ms * 1e-3, off_after_s=off_after_ms * 1e-3,
+                              tilt_limit_rad=tilt_limit_rad)
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from None
     if nice:
         os.nice(nice)
     log = (lambda m: click.echo(f"emulate-robot: {m}", err=True)) if verbose else None
     try:
         emu = RobotEmulator(port=port, host=host, faults=faults, safety=safety, seed=seed, log=log,
                             backend_factory=lambda: PybulletBackend(solver_iterations=solver_iterations),
-                            rate_hz=rate_hz)
+                            rate_hz=rate_hz, lockstep=lockstep)
     except OSError as exc:
         raise HarnessError(f"cannot listen on udp://{host}:{port}: {exc.strerror or exc}") from None
     stopping = []

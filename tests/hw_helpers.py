@@ -1,5 +1,8 @@
 """Helpers for the hardware tests: an emulator subprocess, a raw protocol client, a hold loop.
 
+Against ``emulate-robot --lockstep`` everything here counts robot ticks: ``EmulatorProcess.step``
+runs ticks with the host silent, ``RawHost.tick`` sends one command and waits for its tick.
+
 Runnable as a script too (``python tests/hw_helpers.py PORT``): a host process that connects,
 arms and holds the crouch until the link fails, for the SIGSTOP test.
 """
@@ -17,7 +20,7 @@ from typing import Any
 
 from robots.backend import BackendError, Scene
 from robots.minitaur import protocol as P
-from robots.minitaur.emulator import FaultConfig, monitor, set_faults
+from robots.minitaur.emulator import FaultConfig, monitor, set_faults, step
 from robots.minitaur.hardware_backend import HardwareBackend
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -27,8 +30,11 @@ class EmulatorProcess:
     """``pedictl emulate-robot --port 0`` in a subprocess; ``addr`` is where it listens."""
 
     def __init__(self, *args: str) -> None:
-        # Few solver iterations: the tests exercise the link, and the machine is shared.
-        cmd = [sys.executable, "-m", "pedictl", "emulate-robot", "--port", "0", "--solver-iterations", "10", "--nice", "5",
+        # Few solver iterations: the tests exercise the link, and the machine is shared. In real
+        # time a lower priority lets the host preempt it; in lockstep the two take turns, and a
+        # lower priority would only queue each of the robot's turns behind other work.
+        nice = [] if "--lockstep" in args else ["--nice", "5"]
+        cmd = [sys.executable, "-m", "pedictl", "emulate-robot", "--port", "0", "--solver-iterations", "10", *nice,
                *args]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
         line = self.proc.stdout.readline()
@@ -43,6 +49,10 @@ class EmulatorProcess:
 
     def set_faults(self, **kw: Any) -> None:
         set_faults(self.addr, **kw)
+
+    def step(self, n: int) -> int:
+        """Run ``n`` robot ticks of a lockstep emulator with no command; the tick count after."""
+        return step(self.addr, n)
 
     def clear_faults(self) -> None:
         d = dataclasses.asdict(FaultConfig())
@@ -110,10 +120,14 @@ class RawHost:
 
     def _recv(self, want: int, timeout_s: float = 1.0) -> P.Packet:
         end = time.monotonic() + timeout_s
+        self.sock.settimeout(timeout_s)
         while time.monotonic() < end:
             data, _ = self.sock.recvfrom(P.MAX_PACKET_BYTES)
-            pkt = P.decode(data)
-            if pkt.type == P.MsgType.STATE:
+            try:
+                pkt = P.decode(data)
+            except P.ProtocolError:
+                continue
+            if pkt.type == P.MsgType.STATE and pkt.session == self.session:
                 self.states.append(P.unpack_state(pkt.payload))
             if pkt.type == want:
                 return pkt
@@ -133,6 +147,32 @@ class RawHost:
     def reset_scene(self) -> None:
         status, text = self.request(P.MsgType.RESET_SCENE, P.pack_json(P.scene_to_json(Scene())))
         assert status == 0, text
+
+    def tick(self, tau: list[float] | None = None, joints: list[P.JointCommand] | None = None) -> None:
+        """Lockstep: send one command (it runs one robot tick) and collect what that tick sent,
+        up to its TICK marker."""
+        self.command(tau, joints)
+        seq = self.cmd_seq
+        while True:
+            pkt = self._recv(P.MsgType.TICK, 10.0)
+            _, trigger, tseq, _ = P.TICK.unpack_from(pkt.payload)
+            if trigger == P.MsgType.COMMAND and tseq == seq:
+                return
+
+    def ticks(self, n: int, tau: list[float] | None = None) -> None:
+        for _ in range(n):
+            self.tick(tau)
+
+    def step(self, n: int) -> None:
+        """Lockstep: ``n`` ticks with no command (STEP), collecting their STATE packets."""
+        self.seq += 1
+        seq = self.seq
+        self.send(P.MsgType.STEP, P.STEP.pack(n), seq=seq)
+        while True:
+            pkt = self._recv(P.MsgType.TICK, 60.0)
+            _, trigger, tseq, _ = P.TICK.unpack_from(pkt.payload)
+            if trigger == P.MsgType.STEP and tseq == seq:
+                return
 
     def pump(self, seconds: float, tau: list[float] | None = None) -> None:
         """Receive STATE for ``seconds``; with ``tau``, send that command every millisecond."""

@@ -16,6 +16,16 @@ Robot-side safety (the rules a bridge must implement, see the protocol document)
 * watchdog: no valid command for ``watchdog_s`` (20 ms) -> damping (ARM may re-arm); none for
   ``off_after_s`` (200 ms) -> motors off, latched until a new session (HELLO).
 
+Lockstep (``lockstep=True``, ``pedictl emulate-robot --lockstep``): robot time is a tick count,
+not the wall clock. Each COMMAND of the session's host that reaches the socket runs exactly one
+tick (the command enters the emulated link at that tick), a STEP request runs N ticks, and
+after each tick a TICK marker tells the host that everything the tick sent is on the wire.
+Latency, jitter, bursts, the watchdog, the off time, the disarm time and the host-silence idle
+time are all counted in ticks (1 ms each, rounded), so a fault fires on the same tick however
+busy the machine is. The link faults apply to the 1 kHz streams (COMMAND up; STATE, META and
+MOCAP down); control requests and their replies are handled when they arrive, unfaulted, and the
+fault RNG is reseeded at each new session, so a trial's faults are a function of the seed.
+
 Injected faults (each a command-line option of ``pedictl emulate-robot``, recorded in the META
 stream and changeable at run time by the emulator-only SET_FAULTS message): one-way latency
 and jitter, loss, bursts (outages), corruption (both directions), sensor noise, model mismatch
@@ -68,6 +78,9 @@ class FaultConfig:
     motor_strength: float = 1.0            # motor torque scale (saturation included)
     object_mass_scale: float = 1.0
 
+    def __post_init__(self) -> None:
+        self.check()
+
     def check(self) -> None:
         """Raise ValueError with a one-line reason for a value out of range."""
         for name in ("latency_ms", "jitter_ms", "mocap_latency_ms", "noise_joint_rad", "noise_joint_radps",
@@ -89,8 +102,9 @@ class FaultConfig:
         if not (1.0 <= self.mocap_hz <= 1000.0):
             raise ValueError(f"mocap_hz = {self.mocap_hz!r} must be in [1, 1000]")
         for b in self.bursts:
-            if len(b) != 2 or b[0] < 0 or b[1] <= 0:
-                raise ValueError(f"burst {b!r} must be [start s >= 0, duration ms > 0]")
+            ok = len(b) == 2 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in b)
+            if not ok or not (0.0 <= b[0] < 1e6 and 0.0 < b[1] <= 1e7):
+                raise ValueError(f"burst {b!r} must be [start s in [0, 1e6), duration ms in (0, 1e7]]")
 
 
 @dataclasses.dataclass
@@ -108,13 +122,29 @@ class SafetyConfig:
     idle_s: float = 2.0            # no packet from the host: stop streaming and stepping
     limits: P.CommandLimits = dataclasses.field(default_factory=P.CommandLimits)
 
+    _RANGES = {"disarm_damp_s": (0.0, 10.0), "arm_ramp_s": (0.0, 1.0), "damp_kd": (0.0, 2.0),
+               "hold_kp": (0.0, 50.0), "hold_kd": (0.0, 2.0), "idle_s": (0.01, 3600.0)}
+
+    def __post_init__(self) -> None:
+        """Refuse a limit that would disable its own trip (NaN compares false with everything)
+        or lies outside :data:`protocol.SAFETY_LIMIT_RANGES`: ValueError, one line."""
+        why = P.check_safety_limits(dataclasses.asdict(self))
+        for k, (lo, hi) in self._RANGES.items():
+            why = why or P.check_range(k, getattr(self, k), lo, hi)
+        if why is None and isinstance(self.limits, P.CommandLimits):
+            why = P.check_command_limits(dataclasses.asdict(self.limits))
+        elif why is None:
+            why = f"limits = {self.limits!r} is not CommandLimits"
+        if why:
+            raise ValueError(why)
+
 
 class _Link:
     """One direction of the emulated network: delay, jitter, loss, outages, corruption."""
 
     def __init__(self, emu: "RobotEmulator", name: str) -> None:
         self.emu, self.name = emu, name
-        self.queue: list[tuple[float, int, bytes, Any]] = []
+        self.queue: list[tuple[float, int, bytes, Any, bool]] = []
         self.n = 0
         self.dropped = self.corrupted = self.burst_dropped = 0
 
@@ -126,21 +156,24 @@ class _Link:
         if f.loss and rnd.random() < f.loss:
             self.dropped += 1
             return
+        bad = False
         if f.corrupt and rnd.random() < f.corrupt:
             b = bytearray(data)
             b[rnd.randrange(len(b))] ^= 1 << rnd.randrange(8)
             data = bytes(b)
             self.corrupted += 1
-        delay = (f.latency_ms + (rnd.random() * f.jitter_ms if f.jitter_ms else 0.0)) * 1e-3
+            bad = True
+        delay = self.emu.ms_span(f.latency_ms + (rnd.random() * f.jitter_ms if f.jitter_ms else 0.0))
         self.n += 1
-        heapq.heappush(self.queue, (now + delay, self.n, data, meta))
+        heapq.heappush(self.queue, (now + delay, self.n, data, meta, bad))
 
-    def due(self, now: float) -> list[tuple[bytes, Any]]:
+    def due(self, now: float) -> list[tuple[bytes, Any, bool]]:
+        """The packets due by ``now``: (data, meta, corrupted on the way)."""
         out = []
         q = self.queue
         while q and q[0][0] <= now:
-            _, _, data, meta = heapq.heappop(q)
-            out.append((data, meta))
+            _, _, data, meta, bad = heapq.heappop(q)
+            out.append((data, meta, bad))
         return out
 
     def next_time(self) -> float:
@@ -148,22 +181,34 @@ class _Link:
 
 
 class RobotEmulator:
-    """The emulated robot. ``serve(stop)`` runs the 1 kHz loop until ``stop()`` is true."""
+    """The emulated robot. ``serve(stop)`` runs the 1 kHz loop until ``stop()`` is true.
+
+    Its clock, ``now`` in every method: the wall clock [s] in real time; in lockstep the robot
+    tick number (an int, 1 ms of robot time each). Durations go through :meth:`span` and
+    :meth:`ms_span`, which give them in the clock's unit (whole ticks in lockstep)."""
 
     def __init__(self, port: int = 0, host: str = "127.0.0.1", faults: FaultConfig | None = None,
                  safety: SafetyConfig | None = None, seed: int = 0,
                  backend_factory: Callable[[], Any] | None = None, log: Callable[[str], None] | None = None,
-                 rate_hz: float = 1000.0) -> None:
+                 rate_hz: float = 1000.0, lockstep: bool = False) -> None:
         """``rate_hz``: ticks per wall-clock second, each 1 ms of robot time (1000: real time;
-        lower runs the world slower than real time where the machine cannot step it at 1 kHz)."""
+        lower runs the world slower than real time where the machine cannot step it at 1 kHz).
+        ``lockstep``: ticks are driven by the host's COMMANDs and STEP requests, not the wall
+        clock (``rate_hz`` must then be 1000)."""
         if not (10.0 <= rate_hz <= 1000.0):
             raise ValueError(f"rate_hz = {rate_hz!r} must be in [10, 1000]")
+        if lockstep and rate_hz != 1000.0:
+            raise ValueError("rate_hz has no meaning in lockstep (ticks follow the host's commands)")
+        self.lockstep = lockstep
+        self.tick_n = 0  # ticks run (lockstep: the clock itself)
         self.rate_hz = rate_hz
         self.period_s = 1.0 / rate_hz
+        self._tick_span = 1 if lockstep else self.period_s
         self.faults = faults or FaultConfig()
         self.faults.check()
         self.safety_cfg = safety or SafetyConfig()
-        self.rng = random.Random(seed)
+        self._session_rng = random.Random(seed)  # session IDs (never reused within a run)
+        self.rng = random.Random(seed)  # faults and sensor noise (reseeded per session in lockstep)
         self.seed = seed
         self.log = log or (lambda msg: None)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -208,12 +253,26 @@ class RobotEmulator:
         self._last_host_rx = -math.inf
         self._next_mocap = 0.0
         self._late_us: list[float] = []
-        self._t0 = time.monotonic()
+        self._t0 = 0 if lockstep else time.monotonic()
+        self._wire_state_seq = 0  # newest STATE of this session sent uncorrupted (lockstep marker)
         self._state = P.RobotState()
         self._prev_vel = (0.0, 0.0, 0.0)
         self._reset_pending: tuple[int, Any] | None = None
         self._burst_until = -math.inf
         self._temp = [25.0] * 8
+
+    # -- the clock ------------------------------------------------------------------------------
+    def span(self, seconds: float) -> float:
+        """A duration [s] in the clock's unit: seconds, or in lockstep whole ticks (rounded)."""
+        return math.floor(seconds * 1000.0 + 0.5) if self.lockstep else seconds
+
+    def ms_span(self, ms: float) -> float:
+        """A duration [ms] in the clock's unit."""
+        return math.floor(ms + 0.5) if self.lockstep else ms * 1e-3
+
+    def seconds(self, span: float) -> float:
+        """A span of the clock [its unit] in seconds (of robot time in lockstep)."""
+        return span * DT_S if self.lockstep else span
 
     # -- session and safety state ----------------------------------------------------------
     def _new_session_state(self) -> None:
@@ -233,9 +292,11 @@ class RobotEmulator:
         self.q_arm = [0.0] * 8
         self.last_ctl_seq: int | None = None  # ARM / DISARM / RESET_SCENE sequence (dedupe retries)
         self.frozen = True
+        self._wire_state_seq = 0
 
     def _event(self, now: float, name: str, detail: str = "") -> None:
-        self.events.append((now - self._t0, name, detail))
+        # (time [s] since start: robot time in lockstep, name, detail, robot tick)
+        self.events.append((self.seconds(now - self._t0), name, detail, now if self.lockstep else self.tick_n))
         if name in ("damp", "off", "off latched"):
             # The host learns why from META, sent at once (before this tick's STATE).
             self._meta_json["last_safety_event"] = f"{name}: {detail}" if detail else name
@@ -266,7 +327,7 @@ class RobotEmulator:
         if self.arm_time == -math.inf or not self.faults.bursts:
             return False
         t = now - self.arm_time
-        return any(s <= t < s + ms * 1e-3 for s, ms in self.faults.bursts)
+        return any(self.span(s) <= t < self.span(s) + self.ms_span(ms) for s, ms in self.faults.bursts)
 
     # -- world --------------------------------------------------------------------------
     def _reset_world(self, scene: Any) -> None:
@@ -298,7 +359,8 @@ class RobotEmulator:
             "emulator": True,
             "control_hz": 1000,
             "stream_hz": self.rate_hz,
-            "realtime": self.rate_hz == 1000.0,
+            "realtime": self.rate_hz == 1000.0 and not self.lockstep,
+            "lockstep": self.lockstep,
             "faults": dataclasses.asdict(self.faults),
             "safety": {k: v for k, v in dataclasses.asdict(s).items() if k != "limits"},
             "command_limits": dataclasses.asdict(s.limits),
@@ -319,7 +381,7 @@ class RobotEmulator:
             self._seq_out += 1
             seq = self._seq_out
         pkt = P.encode(mtype, self.session, seq, time.monotonic_ns(), payload)
-        self.downlink.push(now, pkt, self.host_addr)
+        self.downlink.push(now, pkt, (self.host_addr, self.session, seq if mtype == MsgType.STATE else 0))
 
     def _reply(self, addr: tuple[str, int], mtype: int, payload: bytes, session: int | None = None) -> None:
         """Direct reply (tooling, HELLO_ACK): through the link model only for the host."""
@@ -332,11 +394,13 @@ class RobotEmulator:
             pass
 
     def _flush(self, now: float) -> None:
-        for data, addr in self.downlink.due(now):
+        for data, (addr, session, state_seq), bad in self.downlink.due(now):
             try:
                 self.sock.sendto(data, addr)
             except OSError:
-                pass
+                continue
+            if state_seq and not bad and session == self.session:
+                self._wire_state_seq = state_seq
         q = self.mocap_q
         while q and q[0][0] <= now:
             _, _, data = heapq.heappop(q)
@@ -361,7 +425,11 @@ class RobotEmulator:
                 self._handle(now, data, addr)
             else:
                 self.uplink.push(now, data, addr)
-        for data, addr in self.uplink.due(now):
+        self._deliver(now)
+
+    def _deliver(self, now: float) -> None:
+        """Act on the host packets the emulated uplink delivers by ``now``."""
+        for data, addr, _ in self.uplink.due(now):
             self._handle(now, data, addr)
 
     def _handle(self, now: float, data: bytes, addr: tuple[str, int]) -> None:
@@ -382,6 +450,12 @@ class RobotEmulator:
         if t == MsgType.SET_FAULTS:
             self._set_faults(now, pkt, addr)
             return
+        if t == MsgType.STEP:
+            self._step_request(pkt, addr)
+            return
+        if t >= 0x80:  # robot -> host / tooling replies are not requests
+            c["malformed"] += 1
+            return
         if t == MsgType.HELLO:
             self._hello(now, pkt, addr)
             return
@@ -400,7 +474,7 @@ class RobotEmulator:
         if self.host_addr == addr and getattr(self, "_hello_nonce", None) == nonce and self.session:
             session = self.session  # a retried HELLO: the same grant again
         else:
-            session = self.rng.randrange(1, 1 << 32)
+            session = self._session_rng.randrange(1, 1 << 32)
             if self.safety != Safety.OFF:
                 self._event(now, "session replaced while motors on", "")
             self.session = session
@@ -411,9 +485,12 @@ class RobotEmulator:
             self._meta_json.pop("last_safety_event", None)
             self._seq_out = 0
             self._state_seq = 0
+            self._next_meta = now + self.span(1.0)  # META: the 5 repeats now, then each second
+            if self.lockstep:  # a trial's faults and noise are a function of the seed alone
+                self.rng = random.Random(self.seed)
             self._event(now, "session", f"{session:08x} from {addr[0]}:{addr[1]}")
         self._last_host_rx = now
-        caps = P.Capability.EMULATOR | P.Capability.SIM_TRUTH
+        caps = P.Capability.EMULATOR | P.Capability.SIM_TRUTH | (P.Capability.LOCKSTEP if self.lockstep else 0)
         self._reply(addr, MsgType.HELLO_ACK, P.HELLO_ACK.pack(nonce, session, int(caps), round(self.rate_hz)),
                     session=session)
         self._meta_repeat = 5
@@ -514,6 +591,8 @@ class RobotEmulator:
         try:
             req = P.unpack_json(pkt.payload)
             burst_ms = float(req.pop("burst_now_ms", 0.0))
+            if not (math.isfinite(burst_ms) and 0.0 <= burst_ms <= 1e7):
+                raise ValueError(f"burst_now_ms = {burst_ms!r} must be in [0, 1e7]")
             estop = bool(req.pop("estop_now", False))
             new = dataclasses.replace(self.faults, **req)
             new.check()
@@ -521,8 +600,8 @@ class RobotEmulator:
             self._reply(addr, MsgType.ACK, P.pack_ack(pkt.type, pkt.seq, 5, str(exc)), session=0)
             return
         self.faults = new
-        if burst_ms > 0:
-            self._burst_until = now + burst_ms * 1e-3
+        if burst_ms > 0:  # in lockstep: the next burst_ms ticks (now is the next tick's number)
+            self._burst_until = now + self.ms_span(burst_ms)
             self._event(now, "burst", f"{burst_ms:g} ms")
         if estop and self.safety == Safety.ARMED:  # as if the operator hit the robot's e-stop
             self._damp(now, "e-stop pressed", Fault.ESTOP)
@@ -545,19 +624,20 @@ class RobotEmulator:
                         break
             # Until the first servo command after ARM the robot holds its posture and allows a
             # round trip or two (ACK out, command back) up to off_after_s; then watchdog_s.
-            limit = cfg.watchdog_s if self.cmd is not None else cfg.off_after_s
+            limit = self.span(cfg.watchdog_s if self.cmd is not None else cfg.off_after_s)
             if self.safety == Safety.ARMED and now - self.last_cmd_time > limit:
                 self.counters["watchdog_trips"] += 1
-                gap_ms = (now - self.last_cmd_time) * 1e3
+                gap_ms = self.seconds(now - self.last_cmd_time) * 1e3
                 self._damp(now, f"watchdog: no valid command for {gap_ms:.1f} ms", Fault.WATCHDOG_DAMP)
         elif s == Safety.DAMP:
             silent = now - max(self.last_cmd_time, self.last_valid_rx)
-            if self.fault_bits & Fault.WATCHDOG_DAMP and silent >= cfg.off_after_s:
+            off_after = self.span(cfg.off_after_s)
+            if self.fault_bits & Fault.WATCHDOG_DAMP and silent >= off_after:
                 self.fault_bits |= Fault.WATCHDOG_OFF
                 self._motors_off(now, True, f"watchdog: no valid command for {cfg.off_after_s * 1e3:.0f} ms")
-            elif self.fault_bits & (Fault.TILT | Fault.JOINT_LIMIT | Fault.ESTOP) and now - self.damp_since >= cfg.off_after_s:
+            elif self.fault_bits & (Fault.TILT | Fault.JOINT_LIMIT | Fault.ESTOP) and now - self.damp_since >= off_after:
                 self._motors_off(now, True, self.damp_reason)
-            elif self.fault_bits & Fault.DISARMED and now - self.damp_since >= cfg.disarm_damp_s:
+            elif self.fault_bits & Fault.DISARMED and now - self.damp_since >= self.span(cfg.disarm_damp_s):
                 self._motors_off(now, False, "disarm")
 
     def _torques(self, now: float) -> list[float]:
@@ -586,10 +666,14 @@ class RobotEmulator:
             tau = [base[k] + ramp * (tau[k] - base[k]) for k in range(8)]
         return tau
 
-    def tick(self, now: float) -> None:
-        """One 1 kHz tick: network in, sensors, safety, STATE out, torques, physics."""
-        self._receive(now)
-        if self.host_addr is None or now - self._last_host_rx > self.safety_cfg.idle_s:
+    def tick(self, now: float, read_socket: bool = True) -> None:
+        """One 1 kHz tick: network in, sensors, safety, STATE out, torques, physics.
+        ``read_socket`` False (lockstep): only the emulated uplink's due packets come in."""
+        if read_socket:
+            self._receive(now)
+        else:
+            self._deliver(now)
+        if self.host_addr is None or now - self._last_host_rx > self.span(self.safety_cfg.idle_s):
             if self.safety != Safety.OFF:
                 self._motors_off(now, True, "host silent: idle")
             self._flush(now)
@@ -672,11 +756,11 @@ class RobotEmulator:
         if now >= self._next_meta or self._meta_repeat > 0:
             # Every second, and on each of the 5 ticks after a change (a lossy link may drop one).
             if now >= self._next_meta:
-                self._next_meta = now + 1.0
+                self._next_meta = now + self.span(1.0)
             self._meta_repeat = max(0, self._meta_repeat - 1)
             self._send(now, MsgType.META, P.pack_json(self._meta_json))
         if now >= self._next_mocap:
-            self._next_mocap = max(now, self._next_mocap + self.period_s * (1000.0 / f.mocap_hz - 0.5))
+            self._next_mocap = max(now, self._next_mocap + self._tick_span * (1000.0 / f.mocap_hz - 0.5))
             self._mocap(now, tr)
 
     def _mocap(self, now: float, tr: Any) -> None:
@@ -709,7 +793,7 @@ class RobotEmulator:
         self._mocap_seq += 1
         pkt = P.encode(MsgType.MOCAP, 0, self._mocap_seq, time.monotonic_ns(), payload)
         self._mocap_n += 1
-        heapq.heappush(self.mocap_q, (now + f.mocap_latency_ms * 1e-3, self._mocap_n, pkt))
+        heapq.heappush(self.mocap_q, (now + self.ms_span(f.mocap_latency_ms), self._mocap_n, pkt))
 
     # -- status (MONITOR) ---------------------------------------------------------------------
     def status(self, now: float) -> dict[str, Any]:
@@ -725,14 +809,20 @@ class RobotEmulator:
                      "down_corrupted": self.downlink.corrupted, "down_burst_dropped": self.downlink.burst_dropped},
             "events": [list(e) for e in self.events[-50:]], "invalid_reasons": self.invalid_reasons,
             "tick_late_p50_us": pct(0.5), "tick_late_p99_us": pct(0.99), "meta": self._meta_json,
-            "last_tau": list(self._state.tau_est), "now_s": now - self._t0,
+            "last_tau": list(self._state.tau_est), "now_s": self.seconds(now - self._t0),
+            "lockstep": self.lockstep, "tick": self.tick_n,
+            "last_cmd_tick": (self.last_cmd_time if self.lockstep and self.last_cmd_time != -math.inf else None),
         }
 
     # -- the loop -----------------------------------------------------------------------------
     def serve(self, stop: Callable[[], bool] = lambda: False, max_late_s: float = 0.005) -> None:
         """Tick at 1 kHz on absolute deadlines until ``stop()``. Late ticks catch up, but a
         tick more than ``max_late_s`` late (a world rebuild, the machine stalled) re-bases the
-        deadline and counts a slip: a burst of catch-up STATE packets helps no host."""
+        deadline and counts a slip: a burst of catch-up STATE packets helps no host.
+        In lockstep the loop only waits for packets: each one is acted on as it comes."""
+        if self.lockstep:
+            self._serve_lockstep(stop)
+            return
         next_t = time.monotonic()
         c = self.counters
         late = self._late_us
@@ -740,6 +830,7 @@ class RobotEmulator:
             now = time.monotonic()
             if (self.host_addr is None or now - self._last_host_rx > self.safety_cfg.idle_s) and not self.downlink.queue:
                 # No host: no stream, no physics; wake for packets only (a cheap idle).
+                self.tick_n += 1
                 self.tick(now)
                 select.select([self.sock], [], [], 0.02)
                 next_t = time.monotonic()
@@ -755,6 +846,7 @@ class RobotEmulator:
                 late.append(lateness * 1e6)
                 if len(late) > 20000:
                     del late[:10000]
+            self.tick_n += 1
             self.tick(now)
             next_t += self.period_s
             # Wait for the next deadline, waking for packets and delayed sends on the way.
@@ -772,14 +864,73 @@ class RobotEmulator:
                 if r:
                     self._receive(time.monotonic())
 
+    # -- lockstep -------------------------------------------------------------------------------
+    def _serve_lockstep(self, stop: Callable[[], bool]) -> None:
+        while not stop():
+            try:
+                r, _, _ = select.select([self.sock], [], [], 0.05)
+            except InterruptedError:
+                continue
+            while r:
+                try:
+                    data, addr = self.sock.recvfrom(P.MAX_PACKET_BYTES)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:
+                    break
+                self.lockstep_datagram(data, addr)
+
+    def lockstep_datagram(self, data: bytes, addr: tuple[str, int]) -> None:
+        """Act on one datagram in lockstep. Arriving between ticks, it belongs to the next one
+        (``now`` = tick_n + 1). A COMMAND of this session from its host enters the emulated
+        uplink and runs that tick; anything else is handled at once without a tick."""
+        now = self.tick_n + 1
+        if (self.session and addr == self.host_addr and len(data) >= P.OVERHEAD
+                and data[3] == MsgType.COMMAND):
+            try:
+                pkt: P.Packet | None = P.decode(data)
+            except P.ProtocolError:
+                pkt = None
+            if pkt is not None and pkt.session == self.session:
+                self.uplink.push(now, data, addr)
+                self._lockstep_tick()
+                self._send_tick(addr, MsgType.COMMAND, pkt.seq)
+                return
+        self._handle(now, data, addr)
+
+    def _lockstep_tick(self) -> None:
+        self.tick_n += 1
+        self.tick(self.tick_n, read_socket=False)
+
+    def _send_tick(self, addr: tuple[str, int], trigger: int, seq: int) -> None:
+        """The TICK marker, straight to ``addr`` after everything the tick sent (loopback keeps
+        one sender's datagrams in order): the host then knows the tick is complete."""
+        payload = P.TICK.pack(self.tick_n, int(trigger), seq & 0xFFFFFFFF, self._wire_state_seq)
+        try:
+            self.sock.sendto(P.encode(MsgType.TICK, self.session, self.tick_n, time.monotonic_ns(), payload), addr)
+        except OSError:
+            pass
+
+    def _step_request(self, pkt: P.Packet, addr: tuple[str, int]) -> None:
+        """STEP N: run N ticks now (no command arrives with them: the watchdog sees silence),
+        then one TICK marker to the requester. Real time refuses it (ACK status 6)."""
+        (n,) = P.STEP.unpack_from(pkt.payload)
+        if not self.lockstep:
+            self._reply(addr, MsgType.ACK, P.pack_ack(pkt.type, pkt.seq, 6, "STEP needs --lockstep"), session=0)
+            return
+        for _ in range(min(n, 1_000_000)):
+            self._lockstep_tick()
+        self._send_tick(addr, MsgType.STEP, pkt.seq)
+
     def close(self) -> None:
         self.sock.close()
         self.mocap_sock.close()
         self.pb.close()
 
 
-def request(addr: tuple[str, int], mtype: int, payload: bytes = b"", timeout_s: float = 1.0) -> P.Packet:
-    """Send one tooling packet (MONITOR, SET_FAULTS) and wait for its reply."""
+def request(addr: tuple[str, int], mtype: int, payload: bytes = b"", timeout_s: float = 1.0,
+            want: tuple[int, ...] = (MsgType.MONITOR_REPLY, MsgType.ACK)) -> P.Packet:
+    """Send one tooling packet (MONITOR, SET_FAULTS, STEP) and wait for its reply."""
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         s.settimeout(timeout_s)
@@ -787,10 +938,19 @@ def request(addr: tuple[str, int], mtype: int, payload: bytes = b"", timeout_s: 
         while True:
             data, _ = s.recvfrom(P.MAX_PACKET_BYTES)
             pkt = P.decode(data)
-            if pkt.type in (MsgType.MONITOR_REPLY, MsgType.ACK):
+            if pkt.type in want:
                 return pkt
     finally:
         s.close()
+
+
+def step(addr: tuple[str, int], n: int, timeout_s: float = 60.0) -> int:
+    """Run ``n`` ticks of a lockstep emulator (as if the host were silent); the robot tick count
+    after them. ValueError if the emulator is not in lockstep."""
+    pkt = request(addr, MsgType.STEP, P.STEP.pack(n), timeout_s, want=(MsgType.TICK, MsgType.ACK))
+    if pkt.type == MsgType.ACK:
+        raise ValueError(P.unpack_ack(pkt.payload)[3])
+    return P.TICK.unpack_from(pkt.payload)[0]
 
 
 def monitor(addr: tuple[str, int], timeout_s: float = 1.0) -> dict[str, Any]:

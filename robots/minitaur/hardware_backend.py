@@ -18,6 +18,16 @@ alarm (more than ``loss_alarm`` of the last ``loss_window`` STATE packets lost).
 
 Torques go out as SERVO with kp = kd = 0 and tau_ff = the controller's torque, clamped on the
 host to +-3.5 N*m (the robot clamps again). ``apply`` returns the clamped torques it sent.
+
+Before arming, the robot's META must have come and its reported safety and command limits must
+be finite and in range (:func:`protocol.check_robot_meta`): a NaN limit would disable its trip.
+
+Lockstep (a robot whose HELLO_ACK has the LOCKSTEP capability: ``pedictl emulate-robot
+--lockstep``): the loop is the same, except where it meets the wall clock. ``read`` first waits
+for the robot's TICK marker of the last COMMAND (so it sees exactly what that tick delivered),
+``step`` does not wait for a deadline, the link timeout counts ticks without a valid STATE
+(``timeout_s`` / 1 ms of them), and waits for the state stream outside the loop ask the robot
+for ticks (STEP). A wall-clock guard (``lockstep_timeout_s``) only catches a dead robot.
 """
 
 from __future__ import annotations
@@ -46,6 +56,15 @@ TRUTH_MISSING_ON_ROBOT = [
 ]
 
 
+def resolve_robot_host(host: str, port: int) -> str:
+    """The IPv4 address of ``host``; ValueError saying it cannot be resolved otherwise."""
+    try:
+        infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise ValueError(f"robot host {host!r} cannot be resolved: {getattr(exc, 'strerror', None) or exc}") from None
+    return infos[0][4][0]
+
+
 def parse_robot_url(url: str) -> tuple[str, int]:
     """``udp://HOST:PORT`` -> (host, port); ValueError with a one-line reason otherwise."""
     u = urlparse(url)
@@ -72,16 +91,19 @@ class HardwareBackend(Backend):
                  confirm: Callable[[str], bool] | None = None, timeout_s: float = 0.05,
                  loss_alarm: float = 0.15, loss_window: int = 250, connect_timeout_s: float = 2.0,
                  scene_timeout_s: float = 15.0, tau_max_nm: float = C.MOTOR_MAX_TORQUE_NM,
-                 state_grace_s: float = 0.0, phase_lock: bool = True) -> None:
+                 state_grace_s: float = 0.0, phase_lock: bool = True, lockstep_timeout_s: float = 10.0) -> None:
         """``robot``: udp://HOST:PORT of the bridge. ``yes``: arm (and accept placements)
         without asking; otherwise ``confirm(prompt) -> bool`` is asked (no confirm: refuse).
         ``timeout_s``: latched link timeout [s]; ``loss_alarm``: the STATE loss fraction over
         ``loss_window`` packets that ends a trial; ``state_grace_s``: how long a tick may wait
         past its deadline for a STATE packet that has not arrived yet [s] (0: never wait, run
         on the held state; waiting ties the host's period to a late robot); ``phase_lock``:
-        slew the deadlines to follow the STATE stream's phase (off: fixed deadlines)."""
+        slew the deadlines to follow the STATE stream's phase (off: fixed deadlines);
+        ``lockstep_timeout_s``: against a lockstep robot, how long [s, wall clock] a tick may take
+        before the robot counts as dead (a guard only: the link is judged in ticks)."""
         try:
-            self.addr = parse_robot_url(robot)
+            host, port = parse_robot_url(robot)
+            self.addr = (resolve_robot_host(host, port), port)
         except ValueError as exc:
             raise BackendError(str(exc)) from None
         self.url = robot
@@ -95,9 +117,16 @@ class HardwareBackend(Backend):
         self.tau_max = tau_max_nm
         self.state_grace_s = state_grace_s
         self.phase_lock = phase_lock
+        self.lockstep_timeout_s = lockstep_timeout_s
+        self.timeout_ticks = round(timeout_s / self.control_dt_s)
+        self.lockstep = False  # set from HELLO_ACK
+        self._step_seq = 0
+        self._ls_done: dict[tuple[int, int], int] = {}  # (trigger, seq) -> STATE seq on the wire
+        self._ls_wait: tuple[int, int] | None = None
+        self._bad_meta: str | None = None
         # configure: the socket (any local port); the robot learns our address from HELLO.
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("0.0.0.0" if self.addr[0] not in ("127.0.0.1", "localhost") else "127.0.0.1", 0))
+        self.sock.bind(("127.0.0.1" if self.addr[0].startswith("127.") else "0.0.0.0", 0))
         self.sock.setblocking(False)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self._rng = random.Random()
@@ -143,10 +172,15 @@ class HardwareBackend(Backend):
         self._period: list[float] = []
         self._compute: list[float] = []
         self._rtt: list[float] = []
+        self._echo_lag: list[int] = []  # commands sent since the one the STATE echoes [ticks]
+        self._missed = 0  # ticks since the last new STATE (lockstep link timeout)
+        self._ls_done.clear()
+        self._ls_wait = None
         self._t_read = 0.0
         self._prev_wake: float | None = None
         self._deadline = time.perf_counter()
         self._have_state = False
+        self._fresh = False
 
     # -- sending --------------------------------------------------------------------------------
     def _send(self, mtype: int, payload: bytes, seq: int) -> None:
@@ -233,7 +267,8 @@ class HardwareBackend(Backend):
                 c["state_lost"] += gap
                 self._loss.add(pkt.seq)
                 now = time.monotonic()
-                self._max_gap_s = max(self._max_gap_s, now - self._state_time)
+                if not self.lockstep:  # lockstep: the gap is counted in ticks, in read()
+                    self._max_gap_s = max(self._max_gap_s, now - self._state_time)
                 self._state_time = now
                 self._state_arrival = time.perf_counter()
                 self._new_state = pkt.payload
@@ -242,9 +277,20 @@ class HardwareBackend(Backend):
                 self._acks[rs] = (rt, status, text)
             elif t == MsgType.META:
                 try:
-                    self.meta = P.unpack_json(pkt.payload)
+                    meta = P.unpack_json(pkt.payload)
                 except P.ProtocolError:
                     c["malformed"] += 1
+                    continue
+                if not isinstance(meta, dict):
+                    c["malformed"] += 1
+                    continue
+                self.meta = meta
+                why = P.check_robot_meta(meta)
+                if why:
+                    self._bad_meta = f"robot reports an unusable limit in its META: {why}"
+            elif t == MsgType.TICK:
+                _, trigger, seq, state_seq = P.TICK.unpack_from(pkt.payload)
+                self._ls_done[(trigger, seq)] = state_seq
 
     def _take_state(self) -> bool:
         """Decode the newest STATE (if a new one came) into the observation."""
@@ -268,8 +314,10 @@ class HardwareBackend(Backend):
             p = o.toe_pos[i]
             p[0], p[1], p[2] = tp[3 * i], tp[3 * i + 1], tp[3 * i + 2]
             o.toe_contact[i] = bool(st.contact_bits >> i & 1)
-        if st.last_cmd_t_ns:
+        if st.last_cmd_t_ns and not self.lockstep:
             self._rtt.append((time.monotonic_ns() - st.last_cmd_t_ns) * 1e-9)
+        if st.last_cmd_seq:
+            self._echo_lag.append((self._cmd_seq - st.last_cmd_seq) & 0xFFFFFFFF)
         self._have_state = True
         return True
 
@@ -281,7 +329,7 @@ class HardwareBackend(Backend):
         target = self._st.robot_t_ns
         ring = self._mocap_ring
         payload = ring.get(target)
-        if payload is None and self._mocap_exact and ring:
+        if payload is None and self._mocap_exact and ring and not self.lockstep:
             # Sent beside the STATE: it is normally a few µs behind it.
             self._wait(0.0003)
             payload = ring.get(target)
@@ -348,6 +396,8 @@ class HardwareBackend(Backend):
         self._nonce = self._rng.randrange(1, 1 << 32)
         self._hello_ack = None
         self.session = 0
+        self.meta = {}  # this session's META must come (and pass) before arming
+        self._bad_meta = None
         end = time.monotonic() + self.connect_timeout_s
         self._ctl_seq += 1
         while time.monotonic() < end:
@@ -361,6 +411,7 @@ class HardwareBackend(Backend):
                     raise BackendError(f"robot streams at {hz} Hz: outside 10-1000 Hz")
                 # Each STATE is 1 ms of robot time; an emulator below real time streams slower.
                 self.period_s = 1.0 / hz
+                self.lockstep = bool(self.capabilities & P.Capability.LOCKSTEP)
                 return
         raise BackendError(f"no answer from {self.url} within {self.connect_timeout_s:.1f} s "
                            f"(is the robot bridge or `pedictl emulate-robot` running?)")
@@ -384,6 +435,16 @@ class HardwareBackend(Backend):
         self._await_state(1.0, "state stream after the scene reset")
         if self._st.fault_bits & Fault.LATCHED:
             raise BackendError("robot latched off in a fresh session: " + self._fault_text())
+        # Its limits, before any torque: META comes on the ticks after HELLO and every second.
+        end = time.monotonic() + 1.5
+        for _ in range(1500):
+            if self.meta or self._bad_meta or (not self.lockstep and time.monotonic() > end):
+                break
+            self._await_state(0.1, "state stream after the scene reset")
+        if self._bad_meta:
+            raise BackendError(self._bad_meta)
+        if not self.meta:
+            raise BackendError(f"no META (safety limits) from {self.url} after the scene reset")
         if not self._ask("Arm the motors (torque on)?"):
             raise OperatorStop("arming not confirmed (pass --yes to arm without asking)")
         # While armed the loop must not stall: a collector pause of tens of ms (a large heap, as
@@ -406,9 +467,17 @@ class HardwareBackend(Backend):
         self._await_state(0.1, "state stream after arming")
         self._take_mocap()
         self._deadline = time.perf_counter()
+        self._fresh = True  # the first read returns this observation (lockstep: not a held tick)
         return self._obs
 
     def _await_state(self, timeout_s: float, what: str) -> None:
+        if self.lockstep:  # ask for ticks: timeout_s of robot time
+            n = max(1, round(timeout_s / self.control_dt_s))
+            for _ in range(n):
+                self._lockstep_step()
+                if self._take_state():
+                    return
+            raise BackendError(f"{what}: no state packet from {self.url} within {n} robot ticks")
         end = time.monotonic() + timeout_s
         while True:
             self._drain()
@@ -418,6 +487,39 @@ class HardwareBackend(Backend):
             if left <= 0:
                 raise BackendError(f"{what}: no state packet from {self.url} within {timeout_s:.1f} s")
             self._wait(min(left, 0.01))
+
+    def _lockstep_step(self) -> None:
+        """Ask a lockstep robot for one tick (no command with it) and wait until it is done."""
+        self._step_seq += 1
+        self._send(MsgType.STEP, P.STEP.pack(1), self._step_seq)
+        self._ls_wait = (MsgType.STEP, self._step_seq)
+        self._lockstep_sync()
+
+    def _lockstep_sync(self) -> None:
+        """Wait for the TICK marker of the packet that ran the robot's tick, then for the STATE
+        it names (sent before it, so normally here already). Wall-clock guard: a dead robot."""
+        key = self._ls_wait
+        self._ls_wait = None
+        if key is None:
+            return
+        end = time.monotonic() + self.lockstep_timeout_s
+        while key not in self._ls_done:
+            self._drain()
+            if key in self._ls_done:
+                break
+            left = end - time.monotonic()
+            if left <= 0:
+                self._latch(f"lockstep robot at {self.url} did not finish a tick within "
+                            f"{self.lockstep_timeout_s:.1f} s (is it alive?)")
+            self._wait(min(left, 0.05))
+        want = self._ls_done.pop(key)
+        if want:
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                last = self._last_state_seq
+                if last is not None and P.classify_seq(last, want)[0] is not P.SeqVerdict.NEW:
+                    break  # the newest STATE on the wire, or a newer one, is in
+                self._wait(0.01)
 
     def _fault_text(self) -> str:
         st = self._st
@@ -454,9 +556,18 @@ class HardwareBackend(Backend):
     def read(self) -> Observation:
         if self._latched:
             raise BackendError(self._latched)
+        if self._bad_meta:
+            self._latch(self._bad_meta)
+        if self.lockstep:
+            self._lockstep_sync()
         self._drain()
         got = self._take_state()
-        if not got:
+        if self._fresh and self.lockstep:
+            got = True  # reset's observation, no command since: nothing was due
+        self._fresh = False
+        if not got and self.lockstep:
+            self.counts["held_ticks"] += 1
+        elif not got:
             # Not here yet: wait a little past the deadline before running on the held state.
             if self.state_grace_s > 0 and self._wait(self.state_grace_s) and self._take_state():
                 self.counts["late_state_ticks"] += 1
@@ -469,7 +580,18 @@ class HardwareBackend(Backend):
             e = (self._state_arrival + PHASE_S) - self._tick_start
             self._deadline += max(-2e-5, min(2e-5, 0.1 * e))
         self._take_mocap()
-        silent = time.monotonic() - self._state_time
+        if self.lockstep:
+            # Counted in robot ticks: each read follows exactly one tick of the robot.
+            if got:
+                self._max_gap_s = max(self._max_gap_s, (self._missed + 1) * self.control_dt_s)
+                self._missed = 0
+            else:
+                self._missed += 1
+            if self._missed > self.timeout_ticks:
+                self._max_gap_s = max(self._max_gap_s, (self._missed + 1) * self.control_dt_s)
+                self._latch(f"link timeout: no valid state packet for {self._missed} robot ticks "
+                            f"(limit {self.timeout_ticks} ticks)")
+        silent = 0.0 if self.lockstep else time.monotonic() - self._state_time
         if silent > self.timeout_s:
             # The host itself may have stalled (paused, swapped out) with the robot's packets
             # queued in its socket: judge the link on the newest of them, not on the stall.
@@ -517,6 +639,8 @@ class HardwareBackend(Backend):
             out[k] = t
         self._cmd_seq += 1
         self._send(MsgType.COMMAND, P.pack_torque_command(out, self._last_state_seq or 0), self._cmd_seq)
+        if self.lockstep:  # this command runs the robot's next tick: the next read waits for it
+            self._ls_wait = (MsgType.COMMAND, self._cmd_seq)
         self._compute.append(time.perf_counter() - self._t_read)
         return out
 
@@ -524,6 +648,8 @@ class HardwareBackend(Backend):
         """Wait for the next absolute 1 ms deadline, draining packets as they come so that each
         STATE's arrival time (the phase lock's input) is known to the wake-up latency."""
         self.counts["ticks"] += 1
+        if self.lockstep:  # the robot's tick is the clock: no deadline to keep
+            return
         self._deadline += self.period_s
         now = time.perf_counter()
         if now - self._deadline > 0.05:  # stalled (the host was paused): re-base, count it
@@ -561,6 +687,9 @@ class HardwareBackend(Backend):
             out[f"link_{name}_p50_us"] = _pct(xs, 50) * 1e6
             out[f"link_{name}_p99_us"] = _pct(xs, 99) * 1e6
             out[f"link_{name}_max_us"] = (max(xs) if xs else math.nan) * 1e6
+        lag = self._echo_lag
+        out["link_echo_lag_p50_ticks"] = float(_pct(lag, 50)) if lag else math.nan
+        out["link_echo_lag_max_ticks"] = float(max(lag)) if lag else math.nan
         for k in ("cmd_received", "cmd_lost", "cmd_bad_crc", "cmd_rejected", "cmd_invalid", "cmd_ignored",
                   "watchdog_trips"):
             out[f"robot_{k}"] = float(getattr(st, k))
@@ -576,6 +705,7 @@ class HardwareBackend(Backend):
             "session": f"{self.session:08x}",
             "control_hz": round(1.0 / self.control_dt_s),
             "stream_hz": round(1.0 / self.period_s),
+            "lockstep": self.lockstep,
             "lifecycle": self.lifecycle,
             "emulator": bool(self.capabilities & P.Capability.EMULATOR),
             "state_estimate": "the robot's estimator (STATE estimate block: body position and velocity, "

@@ -53,6 +53,8 @@ class MsgType(enum.IntEnum):
     SET_FAULTS = 0x80   # tooling -> emulator: change injected faults at run time (JSON)
     MONITOR = 0x81      # tooling -> emulator: ask for a status snapshot
     MONITOR_REPLY = 0xC1  # emulator -> tooling: JSON status snapshot
+    STEP = 0x82         # tooling or host -> emulator in lockstep: run N robot ticks now
+    TICK = 0xC2         # emulator in lockstep -> host / tooling: a tick (or a STEP) is done
 
 
 class JointMode(enum.IntEnum):
@@ -93,6 +95,7 @@ class Capability(enum.IntFlag):
     NONE = 0
     EMULATOR = 1 << 0    # accepts RESET_SCENE, SET_FAULTS, MONITOR
     SIM_TRUTH = 1 << 1   # MOCAP packets carry the simulator's contact truth extension
+    LOCKSTEP = 1 << 2    # robot time advances one tick per COMMAND (or STEP), not on the wall clock
 
 
 class ProtocolError(ValueError):
@@ -211,6 +214,11 @@ MOCAP_SIM = struct.Struct("<6d12dBB4f4fII")
 # emulator extension: com x y z, com xd yd zd; toe tips 4 x 3; tip-ground bits, tip-object bits;
 # tip-ground normal forces 4, tip-object normal forces 4 [N]; ground-link mask, object-link mask
 
+STEP = struct.Struct("<I")              # ticks to run
+TICK = struct.Struct("<QBII")
+# lockstep marker: robot tick count, what triggered it (COMMAND or STEP), that packet's seq, the
+# newest STATE seq of this session the robot put on the wire uncorrupted (0: none yet)
+
 MOCAP_BODY_VALID, MOCAP_OBJECT_VALID, MOCAP_SIM_TRUTH = 1, 2, 4
 
 _FIXED_SIZE = {
@@ -220,6 +228,8 @@ _FIXED_SIZE = {
     MsgType.COMMAND: COMMAND_HEAD.size + N_JOINTS * JOINT_CMD.size,
     MsgType.STATE: STATE_HEAD.size + N_JOINTS * JOINT_STATE.size + STATE_TAIL.size,
     MsgType.MOCAP: MOCAP_HEAD.size,
+    MsgType.STEP: STEP.size,
+    MsgType.TICK: TICK.size,
 }
 
 
@@ -265,9 +275,73 @@ def unpack_command(payload: bytes) -> Command:
     return Command(joints, last)
 
 
+# -- safety limits: the ranges a robot may use (both ends check them) ------------------------
+SAFETY_LIMIT_RANGES: dict[str, tuple[float, float]] = {
+    "watchdog_s": (0.001, 1.0),      # no valid command this long: damping
+    "off_after_s": (0.001, 10.0),    # none this long: motors off, latched (must exceed watchdog_s)
+    "tilt_limit_rad": (0.05, 1.5),   # |roll| or |pitch| trip
+}
+COMMAND_LIMIT_RANGES: dict[str, tuple[float, float]] = {
+    "q_min_rad": (-7.0, 7.0),
+    "q_max_rad": (-7.0, 7.0),        # and q_min_rad < q_max_rad
+    "dq_max_radps": (0.1, 1000.0),
+    "kp_max": (0.0, 1000.0),
+    "kd_max": (0.0, 100.0),
+    "tau_ff_max_nm": (0.01, 10.0),
+}
+
+
+def check_range(name: str, value: Any, lo: float, hi: float) -> str | None:
+    """Why ``value`` is not a finite number in [lo, hi] (NaN compares false with everything, so
+    a NaN limit would silently disable its trip), or None."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"{name} = {value!r} is not a number"
+    if not math.isfinite(value):
+        return f"{name} = {value!r} is not finite"
+    if not lo <= value <= hi:
+        return f"{name} = {value!r} outside [{lo:g}, {hi:g}]"
+    return None
+
+
+def check_command_limits(lim: dict[str, Any]) -> str | None:
+    """Why a robot's command limits (keys of :class:`CommandLimits`) are unusable, or None."""
+    for k, (lo, hi) in COMMAND_LIMIT_RANGES.items():
+        if k in lim:
+            why = check_range(k, lim[k], lo, hi)
+            if why:
+                return why
+    if "q_min_rad" in lim and "q_max_rad" in lim and not lim["q_min_rad"] < lim["q_max_rad"]:
+        return f"q_min_rad {lim['q_min_rad']!r} must be below q_max_rad {lim['q_max_rad']!r}"
+    return None
+
+
+def check_safety_limits(s: dict[str, Any]) -> str | None:
+    """Why a robot's safety settings (``watchdog_s``, ``off_after_s``, ``tilt_limit_rad``) are
+    unusable, or None. Missing keys are not judged."""
+    for k, (lo, hi) in SAFETY_LIMIT_RANGES.items():
+        if k in s:
+            why = check_range(k, s[k], lo, hi)
+            if why:
+                return why
+    if "watchdog_s" in s and "off_after_s" in s and not s["off_after_s"] > s["watchdog_s"]:
+        return f"off_after_s {s['off_after_s']!r} must be longer than watchdog_s {s['watchdog_s']!r}"
+    return None
+
+
+def check_robot_meta(meta: dict[str, Any]) -> str | None:
+    """The host's check of a robot's META: its reported safety and command limits."""
+    s = meta.get("safety")
+    why = check_safety_limits(s) if isinstance(s, dict) else None
+    if why is None:
+        cl = meta.get("command_limits")
+        why = check_command_limits(cl) if isinstance(cl, dict) else None
+    return why
+
+
 @dataclasses.dataclass
 class CommandLimits:
-    """What a robot accepts in a COMMAND (a joint outside them rejects the whole packet)."""
+    """What a robot accepts in a COMMAND (a joint outside them rejects the whole packet).
+    The constructor refuses a non-finite or out-of-range limit (:data:`COMMAND_LIMIT_RANGES`)."""
 
     q_min_rad: float = -0.6
     q_max_rad: float = 3.7
@@ -275,6 +349,11 @@ class CommandLimits:
     kp_max: float = 50.0       # [N*m/rad]
     kd_max: float = 2.0        # [N*m*s/rad]
     tau_ff_max_nm: float = 3.5
+
+    def __post_init__(self) -> None:
+        why = check_command_limits(dataclasses.asdict(self))
+        if why:
+            raise ValueError(why)
 
 
 def validate_command(cmd: Command, lim: CommandLimits) -> str | None:
