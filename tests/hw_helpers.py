@@ -144,8 +144,8 @@ class RawHost:
         _, _, status, text = P.unpack_ack(self._recv(P.MsgType.ACK, timeout_s).payload)
         return status, text
 
-    def reset_scene(self) -> None:
-        status, text = self.request(P.MsgType.RESET_SCENE, P.pack_json(P.scene_to_json(Scene())))
+    def reset_scene(self, scene: Scene | None = None) -> None:
+        status, text = self.request(P.MsgType.RESET_SCENE, P.pack_json(P.scene_to_json(scene or Scene())))
         assert status == 0, text
 
     def tick(self, tau: list[float] | None = None, joints: list[P.JointCommand] | None = None) -> None:

@@ -147,6 +147,7 @@ class HardwareBackend(Backend):
         self._last_state_seq = self._last_mocap_seq = None
         self._clear_trial()
         self._hello()  # configure fails fast (exit 3) when nothing answers at the URL
+        self._await_meta("after the handshake")  # ... or when the robot's limits are unusable
         self.lifecycle = "configured"
 
     # -- per-trial bookkeeping ------------------------------------------------------------------
@@ -435,16 +436,7 @@ class HardwareBackend(Backend):
         self._await_state(1.0, "state stream after the scene reset")
         if self._st.fault_bits & Fault.LATCHED:
             raise BackendError("robot latched off in a fresh session: " + self._fault_text())
-        # Its limits, before any torque: META comes on the ticks after HELLO and every second.
-        end = time.monotonic() + 1.5
-        for _ in range(1500):
-            if self.meta or self._bad_meta or (not self.lockstep and time.monotonic() > end):
-                break
-            self._await_state(0.1, "state stream after the scene reset")
-        if self._bad_meta:
-            raise BackendError(self._bad_meta)
-        if not self.meta:
-            raise BackendError(f"no META (safety limits) from {self.url} after the scene reset")
+        self._await_meta("after the scene reset")
         if not self._ask("Arm the motors (torque on)?"):
             raise OperatorStop("arming not confirmed (pass --yes to arm without asking)")
         # While armed the loop must not stall: a collector pause of tens of ms (a large heap, as
@@ -469,6 +461,19 @@ class HardwareBackend(Backend):
         self._deadline = time.perf_counter()
         self._fresh = True  # the first read returns this observation (lockstep: not a held tick)
         return self._obs
+
+    def _await_meta(self, when: str) -> None:
+        """This session's META (it comes on the ticks after HELLO, then every second) and its
+        limits checked, before any torque: BackendError if it does not come or does not pass."""
+        end = time.monotonic() + 1.5
+        for _ in range(1500):
+            if self.meta or self._bad_meta or (not self.lockstep and time.monotonic() > end):
+                break
+            self._await_state(0.1, f"state stream {when}")
+        if self._bad_meta:
+            raise BackendError(self._bad_meta)
+        if not self.meta:
+            raise BackendError(f"no META (safety limits) from {self.url} {when}")
 
     def _await_state(self, timeout_s: float, what: str) -> None:
         if self.lockstep:  # ask for ticks: timeout_s of robot time
