@@ -2,6 +2,7 @@
 
     python benchmarks/bench_hardware.py [--case hop-level] [--trials 5] [--hold-s 5]
         [--emulator-args "--loss 0.05 --jitter-ms 2"] [--no-cut] [--json]
+    python benchmarks/bench_hardware.py --fault-matrix [--repeats 5] [--load 2] [--json]
 
 Starts ``pedictl emulate-robot --port 0 EMULATOR_ARGS`` as a subprocess (the robot side and its
 pybullet world: one process, as a robot would be), then in this process:
@@ -16,6 +17,14 @@ pybullet world: one process, as a robot would be), then in this process:
 
 The emulator's own lateness (tick start minus its deadline) is reported beside: on a shared
 2-core machine the physics (about 0.2-0.7 ms a step) competes with the host for the CPU.
+
+``--fault-matrix`` measures instead the real-time figures the fault tests no longer assert (the
+tests run the emulator in lockstep and assert exact tick counts): for one-way latencies of 2, 5
+and 10 ms with 2 ms of jitter, 5 % loss and none, REPEATS holds of 0.5 s each against a
+real-time emulator, printing the medians of the host's period p50 / p99, the round trip p50,
+the STATE packets received, reordered and lost and the held ticks. ``--load N`` runs N
+CPU-bound processes beside it (``python -c "while True: pass"``, ended afterwards) to see the
+same figures under wall-clock load. Printed, never asserted.
 """
 
 from __future__ import annotations
@@ -25,6 +34,8 @@ import json
 import os
 import re
 import shlex
+import statistics
+import subprocess
 import sys
 import time
 
@@ -60,6 +71,51 @@ def _keep(m: dict[str, float]) -> dict[str, float]:
     return {k: round(m[k], 3) for k in keys if k in m}
 
 
+MATRIX = [("latency 2 ms, jitter 2 ms", {"latency_ms": 2.0, "jitter_ms": 2.0}),
+          ("latency 5 ms, jitter 2 ms", {"latency_ms": 5.0, "jitter_ms": 2.0}),
+          ("latency 10 ms, jitter 2 ms", {"latency_ms": 10.0, "jitter_ms": 2.0}),
+          ("loss 5 %", {"loss": 0.05}),
+          ("no fault", {})]
+MATRIX_KEYS = ("link_period_p50_us", "link_period_p99_us", "link_rtt_p50_us", "link_state_rx", "link_reordered",
+               "link_state_lost", "link_held_ticks", "link_overruns")
+
+
+def fault_matrix(repeats: int, load: int, as_json: bool) -> None:
+    """Real-time link figures per fault, medians over ``repeats`` holds of 0.5 s."""
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(load)]
+    emu = _Emu(["--solver-iterations", "10", "--nice", "5"])
+    out: dict = {"load_processes": load, "repeats": repeats, "cases": {}}
+    try:
+        for name, faults in MATRIX:
+            emu.clear_faults()
+            emu.set_faults(**faults)
+            rows, errors = [], []
+            for _ in range(repeats):
+                b = HardwareBackend(emu.url, yes=True)
+                try:
+                    b.reset(Scene())
+                    why = hold(b, 0.5, kp=1.0, kd=0.01)
+                    if why:
+                        errors.append(why)
+                    rows.append(b.trial_metrics())
+                finally:
+                    b.close()
+            med = {k: round(statistics.median(r[k] for r in rows), 1) for k in MATRIX_KEYS}
+            out["cases"][name] = {"median": med, "errors": errors}
+            if not as_json:
+                print(f"{name:28s} period p50 {med['link_period_p50_us']:6.0f} / p99 {med['link_period_p99_us']:6.0f} µs, "
+                      f"rtt p50 {med['link_rtt_p50_us']:6.0f} µs, rx {med['link_state_rx']:4.0f}, reordered "
+                      f"{med['link_reordered']:3.0f}, lost {med['link_state_lost']:3.0f}, held {med['link_held_ticks']:3.0f}, "
+                      f"overruns {med['link_overruns']:3.0f}; {len(errors)}/{repeats} holds ended early", flush=True)
+    finally:
+        emu.close()
+        for p in busy:
+            p.kill()
+            p.wait()
+    if as_json:
+        print(json.dumps(out, indent=2))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--case", default="hop-level")
@@ -71,7 +127,13 @@ def main() -> None:
     ap.add_argument("--no-phase-lock", action="store_true", help="fixed deadlines (not slewed to the STATE stream)")
     ap.add_argument("--grace-ms", type=float, default=0.0, help="how long a tick waits for a late STATE")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--fault-matrix", action="store_true", help="real-time figures per fault (medians), then exit")
+    ap.add_argument("--repeats", type=int, default=5, help="--fault-matrix: holds per fault")
+    ap.add_argument("--load", type=int, default=0, help="--fault-matrix: CPU-bound processes run beside it")
     a = ap.parse_args()
+    if a.fault_matrix:
+        fault_matrix(a.repeats, a.load, a.json)
+        return
     emu = _Emu(shlex.split(a.emulator_args))
     out: dict = {"emulator_args": a.emulator_args, "case": a.case}
     try:
