@@ -42,9 +42,34 @@ def test_a_hop_runs_on_the_emulated_robot_and_records_the_link(tmp_path):
         emu.close()
 
 
+def test_a_lockstep_hop_is_repeatable_tick_for_tick(tmp_path):
+    """In lockstep the robot's time follows the host's commands: the same seed gives the same
+    trial, down to the link counts and the last sample of the trajectory."""
+    emu = EmulatorProcess("--lockstep", "--loss", "0.01")
+    try:
+        out = []
+        for k in range(2):
+            db = tmp_path / f"t{k}.db"
+            res = _run("run", "hop-level", "--trials", "1", "--seed", "7", "--backend", "hardware", "--robot", emu.url,
+                       "--yes", "--db", str(db), "--json")
+            assert res.exit_code == 0, res.output
+            with Store.open(db, create=False) as store:
+                t = store.list_trials(run_id=store.list_runs()[0].id)[0]
+                eng = store.get_trial(t.id).params["engine"]
+                assert eng["lockstep"] and eng["robot_meta"]["lockstep"]
+                link = {k: v for k, v in eng["link"].items() if k.startswith(("link_state", "link_held", "link_ticks",
+                                                                              "robot_cmd", "link_echo"))}
+                traj = store.get_trajectory(t.id)
+                out.append((t.outcome, t.reason, link, float(traj.get("q.front_leftL")[-1]), float(traj.get("x")[-1])))
+        assert out[0][2]["link_state_lost"] > 0  # the loss was real
+        assert out[0] == out[1]
+    finally:
+        emu.close()
+
+
 def test_a_link_cut_ends_each_trial_as_error_and_the_run_goes_on(tmp_path):
-    # An outage 0.3 s after every ARM, longer than the host's 50 ms timeout.
-    emu = EmulatorProcess("--burst", "0.3:400")
+    # An outage 0.3 s (300 ticks) after every ARM, longer than the host's 50-tick timeout.
+    emu = EmulatorProcess("--lockstep", "--burst", "0.3:400")
     try:
         db = tmp_path / "t.db"
         res = _run("run", "hop-level", "--trials", "2", "--backend", "hardware", "--robot", emu.url, "--yes",
@@ -56,7 +81,7 @@ def test_a_link_cut_ends_each_trial_as_error_and_the_run_goes_on(tmp_path):
             assert run.status == RunStatus.COMPLETED.value
             trials = store.list_trials(run_id=run.id)
             assert [t.outcome for t in trials] == ["error", "error"]
-            assert all("link timeout" in t.reason for t in trials)
+            assert all("link timeout: no valid state packet for 51 robot ticks" in t.reason for t in trials)
             assert store.get_trajectory(trials[0].id) is not None  # the ticks before the cut are kept
         st = emu.monitor()
         assert any(e[1] == "damp" and "watchdog" in e[2] for e in st["events"])
