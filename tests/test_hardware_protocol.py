@@ -179,3 +179,26 @@ def test_attitude_helpers_match_pybullet():
         assert P.rotation_from_rpy(*rpy) == pytest.approx(m, abs=1e-12)
         v = (0.3, -1.0, 2.0)
         assert P.rotate_t(m, P.rotate(m, v)) == pytest.approx(v, abs=1e-12)
+
+
+def test_lockstep_step_and_tick_round_trip():
+    pkt = P.decode(P.encode(P.MsgType.TICK, 7, 3, 0, P.TICK.pack(12345, P.MsgType.COMMAND, 99, 98)))
+    assert pkt.type == P.MsgType.TICK and P.TICK.unpack_from(pkt.payload) == (12345, P.MsgType.COMMAND, 99, 98)
+    assert P.STEP.unpack_from(P.decode(P.encode(P.MsgType.STEP, 0, 1, 0, P.STEP.pack(250))).payload) == (250,)
+    with pytest.raises(P.BadLength):
+        P.decode(P.encode(P.MsgType.TICK, 7, 3, 0, b"\x00" * 4))
+    assert P.Capability.LOCKSTEP not in (P.Capability.EMULATOR | P.Capability.SIM_TRUTH)
+
+
+@pytest.mark.parametrize("meta, bad", [
+    ({"safety": {"watchdog_s": 0.02, "off_after_s": 0.2, "tilt_limit_rad": 0.5}}, None),
+    ({"safety": {"tilt_limit_rad": math.nan}}, "tilt_limit_rad"),
+    ({"safety": {"watchdog_s": 0.2, "off_after_s": 0.1}}, "off_after_s"),
+    ({"safety": {"watchdog_s": True}}, "watchdog_s"),
+    ({"command_limits": {"q_min_rad": 1.0, "q_max_rad": 0.5}}, "q_min_rad"),
+    ({"command_limits": {"kd_max": math.inf}}, "kd_max"),
+    ({}, None),  # a robot that reports nothing is not judged here (the host requires a META)
+])
+def test_check_robot_meta_names_the_unusable_limit(meta, bad):
+    why = P.check_robot_meta(meta)
+    assert (why is None) if bad is None else (why is not None and why.startswith(bad)), why
