@@ -19,23 +19,33 @@ def _run(*args: str):
     return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
-def test_a_hop_runs_on_the_emulated_robot_and_records_the_link(tmp_path):
-    emu = EmulatorProcess()
+@pytest.mark.parametrize("clock", ["lockstep", "realtime"])
+def test_a_hop_runs_on_the_emulated_robot_and_records_the_link(tmp_path, clock):
+    """In lockstep the run is judged on every tick; in real time (CI's path) only what holds on
+    a busy machine is asserted: the run completes and records the link, whatever the outcome."""
+    emu = EmulatorProcess(*(["--lockstep"] if clock == "lockstep" else []))
     try:
         db = tmp_path / "t.db"
         res = _run("run", "hop-level", "--trials", "1", "--backend", "hardware", "--robot", emu.url, "--yes",
                    "--db", str(db), "--json")
         assert res.exit_code == 0, res.output
-        assert json.loads(res.stdout)["counts"]["error"] == 0
         with Store.open(db, create=False) as store:
             run = store.list_runs()[0]
             assert run.backend == "hardware" and f"--robot {emu.url} --yes" in run.command
             t = store.list_trials(run_id=run.id)[0]
-            assert t.outcome in ("success", "failure")  # judged, not an error
             eng = store.get_trial(t.id).params["engine"]
             assert eng["backend"] == "hardware" and eng["emulator"] and eng["truth_missing"] == []
-            assert eng["link"]["link_state_rx"] > 1000 and eng["link"]["link_bad_crc"] == 0
+            assert eng["lockstep"] is (clock == "lockstep") and eng["robot_meta"]["realtime"] is (clock == "realtime")
+            assert eng["link"]["link_state_rx"] > 0 and eng["link"]["link_bad_crc"] == 0
             assert "contact_link_bits" in eng and eng["robot_meta"]["faults"]["loss"] == 0.0
+            if clock == "realtime":
+                return
+            assert json.loads(res.stdout)["counts"]["error"] == 0
+            assert t.outcome in ("success", "failure")  # judged, not an error
+            # A STATE for every tick (and the arming handshake's), none lost or held: each of the
+            # trial's ticks ran on fresh data.
+            assert eng["link"]["link_state_rx"] == eng["link"]["link_ticks"] + 1 > 1000
+            assert eng["link"]["link_held_ticks"] == eng["link"]["link_state_lost"] == 0
             traj = store.get_trajectory(t.id)
             assert traj.get("toe_ground.FL").any()  # contact truth came over the mocap stream
     finally:
