@@ -19,32 +19,67 @@ def _run(*args: str):
     return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
-def test_a_hop_runs_on_the_emulated_robot_and_records_the_link(tmp_path):
-    emu = EmulatorProcess()
+@pytest.mark.parametrize("clock", ["lockstep", "realtime"])
+def test_a_hop_runs_on_the_emulated_robot_and_records_the_link(tmp_path, clock):
+    """In lockstep the run is judged on every tick; in real time (CI's path) only what holds on
+    a busy machine is asserted: the run completes and records the link, whatever the outcome."""
+    emu = EmulatorProcess(*(["--lockstep"] if clock == "lockstep" else []))
     try:
         db = tmp_path / "t.db"
         res = _run("run", "hop-level", "--trials", "1", "--backend", "hardware", "--robot", emu.url, "--yes",
                    "--db", str(db), "--json")
         assert res.exit_code == 0, res.output
-        assert json.loads(res.stdout)["counts"]["error"] == 0
         with Store.open(db, create=False) as store:
             run = store.list_runs()[0]
             assert run.backend == "hardware" and f"--robot {emu.url} --yes" in run.command
             t = store.list_trials(run_id=run.id)[0]
-            assert t.outcome in ("success", "failure")  # judged, not an error
             eng = store.get_trial(t.id).params["engine"]
             assert eng["backend"] == "hardware" and eng["emulator"] and eng["truth_missing"] == []
-            assert eng["link"]["link_state_rx"] > 1000 and eng["link"]["link_bad_crc"] == 0
+            assert eng["lockstep"] is (clock == "lockstep") and eng["robot_meta"]["realtime"] is (clock == "realtime")
+            assert eng["link"]["link_state_rx"] > 0 and eng["link"]["link_bad_crc"] == 0
             assert "contact_link_bits" in eng and eng["robot_meta"]["faults"]["loss"] == 0.0
+            if clock == "realtime":
+                return
+            assert json.loads(res.stdout)["counts"]["error"] == 0
+            assert t.outcome in ("success", "failure")  # judged, not an error
+            # A STATE for every tick (and the arming handshake's), none lost or held: each of the
+            # trial's ticks ran on fresh data.
+            assert eng["link"]["link_state_rx"] == eng["link"]["link_ticks"] + 1 > 1000
+            assert eng["link"]["link_held_ticks"] == eng["link"]["link_state_lost"] == 0
             traj = store.get_trajectory(t.id)
             assert traj.get("toe_ground.FL").any()  # contact truth came over the mocap stream
     finally:
         emu.close()
 
 
+def test_a_lockstep_hop_is_repeatable_tick_for_tick(tmp_path):
+    """In lockstep the robot's time follows the host's commands: the same seed gives the same
+    trial, down to the link counts and the last sample of the trajectory."""
+    emu = EmulatorProcess("--lockstep", "--loss", "0.01")
+    try:
+        out = []
+        for k in range(2):
+            db = tmp_path / f"t{k}.db"
+            res = _run("run", "hop-level", "--trials", "1", "--seed", "7", "--backend", "hardware", "--robot", emu.url,
+                       "--yes", "--db", str(db), "--json")
+            assert res.exit_code == 0, res.output
+            with Store.open(db, create=False) as store:
+                t = store.list_trials(run_id=store.list_runs()[0].id)[0]
+                eng = store.get_trial(t.id).params["engine"]
+                assert eng["lockstep"] and eng["robot_meta"]["lockstep"]
+                link = {k: v for k, v in eng["link"].items() if k.startswith(("link_state", "link_held", "link_ticks",
+                                                                              "robot_cmd", "link_echo"))}
+                traj = store.get_trajectory(t.id)
+                out.append((t.outcome, t.reason, link, float(traj.get("q.front_leftL")[-1]), float(traj.get("x")[-1])))
+        assert out[0][2]["link_state_lost"] > 0  # the loss was real
+        assert out[0] == out[1]
+    finally:
+        emu.close()
+
+
 def test_a_link_cut_ends_each_trial_as_error_and_the_run_goes_on(tmp_path):
-    # An outage 0.3 s after every ARM, longer than the host's 50 ms timeout.
-    emu = EmulatorProcess("--burst", "0.3:400")
+    # An outage 0.3 s (300 ticks) after every ARM, longer than the host's 50-tick timeout.
+    emu = EmulatorProcess("--lockstep", "--burst", "0.3:400")
     try:
         db = tmp_path / "t.db"
         res = _run("run", "hop-level", "--trials", "2", "--backend", "hardware", "--robot", emu.url, "--yes",
@@ -56,7 +91,7 @@ def test_a_link_cut_ends_each_trial_as_error_and_the_run_goes_on(tmp_path):
             assert run.status == RunStatus.COMPLETED.value
             trials = store.list_trials(run_id=run.id)
             assert [t.outcome for t in trials] == ["error", "error"]
-            assert all("link timeout" in t.reason for t in trials)
+            assert all("link timeout: no valid state packet for 51 robot ticks" in t.reason for t in trials)
             assert store.get_trajectory(trials[0].id) is not None  # the ticks before the cut are kept
         st = emu.monitor()
         assert any(e[1] == "damp" and "watchdog" in e[2] for e in st["events"])
