@@ -197,6 +197,27 @@ class Liftoff(Guard):
         return 1.0
 
 
+class ToesBeyond(Guard):
+    """Every toe of ``legs`` is past ``bound(k)`` [m] along world ``axis`` (0: x, 2: z):
+    ``direction`` +1, the least coordinate above it; -1, the greatest below it. E.g. the front
+    toes risen above a rim, or led back behind an object's face."""
+
+    name = "toes_beyond"
+
+    def __init__(self, legs: tuple[int, ...], axis: int, bound: Callable[[Tick], float], direction: int = 1,
+                 name: str = "toes_beyond") -> None:
+        super().__init__()
+        if direction not in (1, -1):
+            raise ValueError("direction is +1 or -1")
+        self.legs, self.axis, self.bound, self.direction, self.name = legs, axis, bound, direction, name
+
+    def margin(self, k: Tick) -> float:
+        tp = k.o.toe_pos
+        if self.direction > 0:
+            return min(tp[li][self.axis] for li in self.legs) - self.bound(k)
+        return self.bound(k) - max(tp[li][self.axis] for li in self.legs)
+
+
 class HeldStill(Guard):
     """The body has been still (speed < ``speed_mps``) with the given legs in contact for
     ``seconds``; the margin is the time held beyond that [s]."""

@@ -86,8 +86,57 @@ class Transition:
         return self.guard.name
 
 
+class Region:
+    """Sub-modes of one set of legs, composed in parallel with the body's modes (an orthogonal
+    region, as in a statechart): e.g. the front legs' tuck -> over the edge -> descend while the
+    body flies A1 and lands in TD1. The body's mode graph does not see it; the template that
+    commands those legs enters the region (on its mode's entry) and advances it when it
+    computes their targets, so the sub-mode changes exactly where that template looks.
+
+    ``edges``: (src, dst, guard); a switch fires on the guard's tick and may chain within one
+    tick (a guard of the new sub-mode is evaluated at once). Each switch is recorded with the
+    system's transitions as ``REGION:SRC -> REGION:DST`` and the sub-mode is recorded per tick
+    (channel ``region.REGION``, the index into ``phases``)."""
+
+    def __init__(self, name: str, phases: Sequence[str], edges: Sequence[tuple[str, str, Any]]) -> None:
+        self.name, self.phases = name, list(phases)
+        self.edges: dict[str, list[tuple[str, Any]]] = {ph: [] for ph in self.phases}
+        for src, dst, guard in edges:
+            if src not in self.edges or dst not in self.edges:
+                raise HybridGraphError(f"region {name!r}: edge {src!r} -> {dst!r} names an unknown phase")
+            self.edges[src].append((dst, guard))
+        self.current = self.phases[0]
+        self.sink: list[TransitionRecord] | None = None
+
+    @property
+    def index(self) -> int:
+        return self.phases.index(self.current)
+
+    def enter(self, k: Tick, phase: str | None = None) -> None:
+        """Start at ``phase`` (default: the first), its guards reset."""
+        self.current = phase or self.phases[0]
+        for _, guard in self.edges[self.current]:
+            guard.reset(k)
+
+    def advance(self, k: Tick) -> str:
+        """Switch on the first guard of the current sub-mode that fires (chained at most once per
+        sub-mode within a tick); returns the sub-mode."""
+        for _ in range(len(self.phases)):
+            for dst, guard in self.edges[self.current]:
+                if guard.fires(k):
+                    if self.sink is not None:
+                        self.sink.append(TransitionRecord(k.t, f"{self.name}:{self.current}", f"{self.name}:{dst}",
+                                                          guard.name, {}))
+                    self.enter(k, dst)
+                    break
+            else:
+                break
+        return self.current
+
+
 class HybridSystem:
-    """Executes a mode graph one tick at a time and keeps its history."""
+    """Executes a mode graph one tick at a time and keeps its history (and that of its
+    :class:`Region` objects, the sub-modes of legs composed in parallel)."""
 
     def __init__(
         self,
@@ -95,6 +144,7 @@ class HybridSystem:
         transitions: Sequence[Transition],
         initial: str,
         snapshot: Callable[[Tick], dict[str, float]] | None = None,
+        regions: Sequence[Region] = (),
     ) -> None:
         self.modes = {m.name: m for m in modes}
         if len(self.modes) != len(modes):
@@ -126,6 +176,7 @@ class HybridSystem:
         self.mode_names = list(self.modes)  # stable index for recording
         self._index = {n: i for i, n in enumerate(self.mode_names)}
         self._snapshot = snapshot or (lambda k: {})
+        self.regions = list(regions)
         self.tick = Tick()
         self.reset()
 
@@ -135,6 +186,9 @@ class HybridSystem:
         self.transitions: list[TransitionRecord] = []
         self.predictions: list[PredictionRecord] = []
         self._started = False
+        for r in self.regions:
+            r.sink = self.transitions
+            r.current = r.phases[0]
 
     @property
     def mode_index(self) -> int:
@@ -197,4 +251,8 @@ class HybridSystem:
                 for es in self.edges.values()
                 for e in es
             ],
+            **({"regions": {r.name: {"phases": r.phases,
+                                     "transitions": [{"src": s, "dst": d, "guard": g.name}
+                                                     for s, es in r.edges.items() for d, g in es]}
+                            for r in self.regions}} if self.regions else {}),
         }

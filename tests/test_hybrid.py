@@ -6,7 +6,7 @@ import pytest
 
 from controllers.commands import Command, CommandConflict, LegPD, Posture, Stance, merge
 from controllers.guards import Guard
-from controllers.hybrid import HybridGraphError, HybridSystem, Mode, Transition
+from controllers.hybrid import HybridGraphError, HybridSystem, Mode, Region, Tick, Transition
 from controllers.predictions import Prediction
 from controllers.records import PredictionRecord
 from robots.backend import Observation
@@ -81,6 +81,31 @@ def test_mode_entry_resets_its_templates_and_guards() -> None:
     _step(h, 5.0, 0.0)
     assert tpl_b.resets == 1
     assert h.tick.t_mode == 0.0
+
+
+def test_a_region_switches_on_its_guards_chains_within_a_tick_and_is_recorded() -> None:
+    """A leg region's sub-modes: entered by its owner, advanced where the owner computes its
+    targets; a guard of the new sub-mode is evaluated at once (two switches in one tick), and
+    each switch is recorded with the system's transitions as REGION:SRC -> REGION:DST."""
+    region = Region("front", ("TUCK", "OVER", "DESCEND"), [("TUCK", "OVER", XAbove(1.0)),
+                                                          ("OVER", "DESCEND", XAbove(2.0))])
+    h = HybridSystem([Mode("A", "(0,0)", [Log("A", [])], terminal=True)], [], "A", regions=[region])
+    k = Tick(o=Observation(x=0.5), t=0.1)
+    region.enter(k)
+    assert region.advance(k) == "TUCK" and region.index == 0 and h.transitions == []
+    k.o.x, k.t = 1.5, 0.2
+    assert region.advance(k) == "OVER"
+    k.o.x, k.t = 2.5, 0.3
+    region.enter(k)  # back to TUCK; both guards hold now: TUCK -> OVER -> DESCEND in one tick
+    assert region.advance(k) == "DESCEND" and region.index == 2
+    assert [(tr.t_s, tr.src, tr.dst, tr.guard) for tr in h.transitions] == [
+        (0.2, "front:TUCK", "front:OVER", "x_above_1"), (0.3, "front:TUCK", "front:OVER", "x_above_1"),
+        (0.3, "front:OVER", "front:DESCEND", "x_above_2")]
+    assert h.describe()["regions"]["front"]["phases"] == ["TUCK", "OVER", "DESCEND"]
+    h.reset()
+    assert region.current == "TUCK" and h.transitions == [] and region.sink is h.transitions
+    with pytest.raises(HybridGraphError, match="unknown phase"):
+        Region("r", ("A",), [("A", "B", XAbove(0.0))])
 
 
 def test_reset_clears_history() -> None:

@@ -32,6 +32,15 @@ def test_low_box_leap_lands_on_the_ledge_through_the_papers_modes(backend) -> No
     assert {p.quantity for p in eq17} == {"touchdown_t_rear", "touchdown_t_front"}
     assert all(p.actual is not None for p in eq17)
     assert rec.params["departures"] and rec.params["L"]["L1"] == pytest.approx(0.22)
+    # The front legs' sub-modes in A1/TD1 (region "front"), recorded as switches and per tick.
+    subs = [(t.src, t.dst) for t in rec.transitions if t.src.startswith("front:")]
+    assert subs == [("front:TUCK", "front:OVER"), ("front:OVER", "front:DESCEND")]
+    a1 = next(t.t_s for t in rec.transitions if t.dst == "A1")
+    over = next(t.t_s for t in rec.transitions if t.dst == "front:OVER")
+    dss = next(t.t_s for t in rec.transitions if t.dst == "DSS")
+    assert a1 <= over < dss
+    ch, t = rec.trajectory.get("region.front"), rec.trajectory.get("t")
+    assert ch[(t > over) & (t < dss)].min() >= 1 and set(ch.tolist()) <= {0.0, 1.0, 2.0}
 
 
 @pytest.mark.slow

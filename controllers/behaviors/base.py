@@ -20,7 +20,7 @@ import numpy as np
 
 from controllers.anchor import LegDriver
 from controllers.criteria import Criterion, Judgement, TrialView, judge
-from controllers.hybrid import HybridSystem, Mode, Tick, Transition
+from controllers.hybrid import HybridSystem, Mode, Region, Tick, Transition
 from controllers.records import PredictionRecord, SegmentRecord, TransitionRecord, Trajectory
 from robots.backend import Observation, Scene
 from robots.sagittal import SagittalState
@@ -105,16 +105,27 @@ class DeclaredBehavior(Behavior):
     """A behavior declared as modes + edges + parameters + criteria.
 
     Subclasses define :meth:`graph` (modes, edges, initial mode) and :meth:`criteria`, and
-    :meth:`scene`; the tick loop, the driver, the judge and the recorded description are here."""
+    :meth:`scene`; the tick loop, the driver, the judge and the recorded description are here.
+    A graph that composes leg sub-modes in parallel with the body's modes lists their
+    :class:`controllers.hybrid.Region` objects in ``self.regions`` (set in :meth:`graph`)."""
 
-    #: The QP's default friction bound and minimum normal force [N] of the driver.
+    regions: Sequence[Region] = ()
+
     def __init__(self, params: Any, driver: LegDriver | None = None) -> None:
         self.p = params
         self.driver = driver or LegDriver(mu=getattr(params, "mu", 0.5))
         self.s = SagittalState()
         modes, edges, initial = self.graph()
-        self.system = HybridSystem(modes, edges, initial, snapshot=self.snapshot)
+        self.system = HybridSystem(modes, edges, initial, snapshot=self.snapshot, regions=self.regions)
         self._criteria = list(self.criteria())
+
+    def extra_channels(self) -> list[tuple[str, str]]:
+        """Each region's sub-mode per tick (its index into the region's phases, recorded in the
+        graph's description)."""
+        return [(f"region.{r.name}", "index") for r in self.system.regions]
+
+    def extra_row(self) -> list[float]:
+        return [float(r.index) for r in self.system.regions]
 
     # -- the declaration -------------------------------------------------------------------
     @abc.abstractmethod

@@ -65,8 +65,8 @@ from controllers.criteria import (
     Criterion, DismountLandsUpright, DismountStillWithin, EndsBehindObject, FrontHipUnderLimit,
     NoObjectContactAfterRelease, ObjectStillOnRelease, OnlyToeTipsTouch, TrialView, dismount_landing_tick,
 )
-from controllers.guards import Apex, HeldStill, HipHeight, Liftoff, PitchRate, StrokeEnd, Timeout, Touchdown
-from controllers.hybrid import Mode, Tick, Transition
+from controllers.guards import Apex, HeldStill, HipHeight, Liftoff, PitchRate, StrokeEnd, Timeout, ToesBeyond, Touchdown
+from controllers.hybrid import Mode, Region, Tick, Transition
 from controllers.predictions import RearLandingEq14
 from controllers.templates.aim import AimToes, clamp
 from controllers.templates.crouch import RampedCrouch, RearStep
@@ -160,12 +160,11 @@ class DismountParams:
 
 class _Plan:
     """What the controller plans with: the sensed object's placement (handed over by the
-    mount); where the front toes stood at SSG's entry; the front legs' phase."""
+    mount); where the front toes stood at SSG's entry."""
 
     def __init__(self) -> None:
         self.obj_x = 0.0
         self.front_toe_x = 0.0
-        self.front_phase = 0
 
 
 # -- the behavior -------------------------------------------------------------------------------------
@@ -218,27 +217,21 @@ class Dismount(DeclaredBehavior):
 
     # -- leg targets -----------------------------------------------------------------------------
     def _front_ssg(self, k: Tick):
-        p, pl = self.p, self.plan
-        tp = k.o.toe_pos
-        top = self.spec.clear_height_m + p.front_rise_m
-        if pl.front_phase == 0 and min(tp[0][2], tp[2][2]) > top - 0.005:
-            pl.front_phase = 1
-        if pl.front_phase == 0:
-            return ("point", pl.front_toe_x, top + 0.01, 0.10, 0.28)
+        """SSG's front toes: straight up over the rim/lip (RISE), then folded back (FOLD)."""
+        p = self.p
+        if self.ssg_front.advance(k) == "RISE":
+            return ("point", self.plan.front_toe_x, self.spec.clear_height_m + p.front_rise_m + 0.01, 0.10, 0.28)
         return ("posture", p.front_fold_r_m, p.front_back_angle_rad)
 
     def _front_a(self, k: Tick):
+        """A's front toes: led back over the rim/lip top in leg space while over the object
+        (LEAD: a point above it and behind its outer face, so the leg keeps its height while it
+        swings back), then behind the hips and forward only as far as the face allows (SWING)."""
         p = self.p
         s = k.s
-        if self.plan.front_phase < 2:
-            # Toes still over the object: leg-space P-D to a point above the rim/lip top and
-            # behind its outer face, so the leg keeps its height while it swings back.
-            tp = k.o.toe_pos
+        if self.a_front.advance(k) == "LEAD":
             face = self.outer_face_x()
-            if max(tp[0][0], tp[2][0]) > face - p.front_over_back_m + 0.01:
-                return ("point", face - p.front_over_back_m, self.spec.clear_height_m + p.front_rise_m + 0.02,
-                        0.10, 0.22)
-            self.plan.front_phase = 2
+            return ("point", face - p.front_over_back_m, self.spec.clear_height_m + p.front_rise_m + 0.02, 0.10, 0.22)
         hx, _ = s.hip(True)
         hxd, _ = s.hip_velocity(True)
         hx_ahead = max(hx, hx + hxd * p.front_lookahead_s)
@@ -261,10 +254,17 @@ class Dismount(DeclaredBehavior):
     def graph(self):
         p, pl = self.p, self.plan
 
+        self.ssg_front = Region("ssg_front", ("RISE", "FOLD"), [
+            ("RISE", "FOLD", ToesBeyond(FRONT_LEGS, 2, lambda k: self.spec.clear_height_m + p.front_rise_m - 0.005,
+                                        name="front_toes_over_top"))])
+        self.a_front = Region("a_front", ("LEAD", "SWING"), [
+            ("LEAD", "SWING", ToesBeyond(FRONT_LEGS, 0, lambda k: self.outer_face_x() - p.front_over_back_m + 0.01,
+                                         direction=-1, name="front_toes_behind_face"))])
+        self.regions = (self.ssg_front, self.a_front)
+
         def ssg_reset(k: Tick) -> None:
-            tp = k.o.toe_pos
-            pl.front_toe_x = pair_mid(tp, front=True)
-            pl.front_phase = 0
+            pl.front_toe_x = pair_mid(k.o.toe_pos, front=True)
+            self.ssg_front.enter(k)
 
         eq14 = RearLandingEq14(self.rear_posture)
         front_ssg = AimToes(FRONT_LEGS, self._front_ssg, unless_landed=False, on_reset=ssg_reset)
@@ -286,7 +286,7 @@ class Dismount(DeclaredBehavior):
             Mode("DSS", "(1,2)", [push], description="four-leg push, front GRF vertical (eq. 8)"),
             Mode("SSG", "(1,0)", [PinnedToePush(p.ssg_ux_n, p.ssg_mu), front_ssg],
                  description="rear stance, eqs. 9-10; front toes up over the rim/lip, then folded back"),
-            Mode("A", "(0,0)", [AimToes(FRONT_LEGS, self._front_a, unless_landed=False),
+            Mode("A", "(0,0)", [AimToes(FRONT_LEGS, self._front_a, unless_landed=False, on_reset=self.a_front.enter),
                                 AimToes(REAR_LEGS, self._rear_a, unless_landed=False)],
                  description="flight: front legs behind the hips until clear of the object"),
             Mode("LAND", "(1,1)", [landing()], description="DSG: land behind the object and damp"),

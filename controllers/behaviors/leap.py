@@ -64,9 +64,10 @@ from controllers.criteria import (
 )
 from controllers.behaviors.leap_geometry import corner_clearance
 from controllers.guards import (
-    All, Basin, Energy, HeldStill, Liftoff, PairsLanded, PairsTouching, PastX, StrokeEnd, Timeout, Touchdown,
+    All, Basin, Energy, HeldStill, Liftoff, PairsLanded, PairsTouching, PastX, StrokeEnd, Timeout, ToesBeyond,
+    Touchdown,
 )
-from controllers.hybrid import Mode, Tick, Transition
+from controllers.hybrid import Mode, Region, Tick, Transition
 from controllers.records import BASIN_STATE_KEYS, TransitionRecord
 from controllers.predictions import TouchdownEq17
 from controllers.templates.floating_torso import FloatingTorso
@@ -183,7 +184,7 @@ class LeapParams(TakeoffParams):
 
 class _Plan:
     """What the controller plans with: the ledge's sensed face x and top, per trial; the DSG
-    and DSS targets chosen on mode entry; the A1 approach phase (latched)."""
+    and DSS targets chosen on mode entry."""
 
     def __init__(self) -> None:
         self.edge_x = 0.0
@@ -193,7 +194,6 @@ class _Plan:
         self.dss_phi_now = 0.0
         self.hold_phi = 0.0
         self.dss0_z = 0.0
-        self.front_phase = 0
 
 
 class Leap(DeclaredBehavior):
@@ -251,18 +251,15 @@ class Leap(DeclaredBehavior):
         return phi, p.xd_target_mps, p.zdd_target_mps2
 
     def _front_a1(self, k: Tick):
+        """The front toes in A1 and TD1 (region ``front``): tucked until above the top (TUCK),
+        aimed over the edge until past it (OVER), then down onto the top (DESCEND)."""
         p, pl = self.p, self.plan
         tp = k.o.toe_pos
-        zmin = min(tp[0][2], tp[2][2])
-        xmin = min(tp[0][0], tp[2][0])
-        if pl.front_phase == 0 and zmin > pl.l1 + p.front_rise_m:
-            pl.front_phase = 1
-        if pl.front_phase == 1 and xmin > pl.edge_x + p.front_past_m:
-            pl.front_phase = 2
+        phase = self.front.advance(k)
         tx = pl.edge_x + p.front_land_dx_m
-        if pl.front_phase == 0:
+        if phase == "TUCK":
             return ("posture", p.front_tuck_r_m, p.front_tuck_angle_rad)
-        if pl.front_phase == 1:
+        if phase == "OVER":
             return ("point", tx, pl.l1 + p.front_over_m, p.front_tuck_r_m, p.front_stroke_m)
         tz = pl.l1 + p.front_hover_m
         if not k.landed[1]:
@@ -333,8 +330,12 @@ class Leap(DeclaredBehavior):
         def dsg_reset(k: Tick) -> None:
             pl.dsg_t0 = k.t
 
-        def a1_reset(k: Tick) -> None:
-            pl.front_phase = 0
+        self.front = Region("front", ("TUCK", "OVER", "DESCEND"), [
+            ("TUCK", "OVER", ToesBeyond(FRONT_LEGS, 2, lambda k: pl.l1 + p.front_rise_m, name="front_toes_above_top")),
+            ("OVER", "DESCEND", ToesBeyond(FRONT_LEGS, 0, lambda k: pl.edge_x + p.front_past_m,
+                                           name="front_toes_past_edge"))])
+        self.regions = (self.front,)
+        a1_reset = self.front.enter
 
         def hold_reset(k: Tick) -> None:
             pl.hold_phi, pl.dss0_z = k.s.phi, p.dss0_z_m

@@ -73,6 +73,23 @@ class Task(Behavior):
     def current(self) -> DeclaredBehavior:
         return self.behaviors[self.i]
 
+    def extra_channels(self) -> list[tuple[str, str]]:
+        """Each behavior's channels, named ``NAME.BEHAVIOR`` (e.g. ``region.dismount.ssg_front``)."""
+        out = []
+        for b in self.behaviors:
+            for name, unit in b.extra_channels():
+                head, _, tail = name.partition(".")
+                out.append((f"{head}.{b.name}.{tail}" if tail else f"{b.name}.{name}", unit))
+        return out
+
+    def extra_row(self) -> list[float]:
+        """The current behavior's values; -1 for the others' (not running)."""
+        row: list[float] = []
+        for j, b in enumerate(self.behaviors):
+            values = b.extra_row()
+            row += values if j == self.i else [-1.0] * len(values)
+        return row
+
     @property
     def driver(self) -> Any:
         return self.current.driver

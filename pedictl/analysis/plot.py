@@ -692,6 +692,7 @@ def build_fig10(store: Stores, case: str | Sequence[str], run_id: int | None = N
         color = CASE_COLORS[k % len(CASE_COLORS)]
         enter: dict[str, list[float]] = {}
         leave: dict[str, list[float]] = {}
+        regions: dict[str, list[float]] = {}  # leg sub-mode -> its entry time per trial [s]
         basins: dict[tuple[str, str], tuple[float, float]] = {}
         drawn = 0
         for st, row in rows_of[c]:
@@ -712,6 +713,11 @@ def build_fig10(store: Stores, case: str | Sequence[str], run_id: int | None = N
             drawn += 1
             seen: set[str] = set()
             for tr in d.transitions:
+                if ":" in tr.dst:  # a leg region's sub-mode (e.g. front:OVER), first entry per trial
+                    if tr.dst not in seen:
+                        regions.setdefault(tr.dst, []).append(tr.t_s)
+                        seen.add(tr.dst)
+                    continue
                 if tr.dst in FIG10_MODE_COLOURS and tr.dst not in seen:
                     enter.setdefault(tr.dst, []).append(tr.t_s)
                     seen.add(tr.dst)
@@ -739,6 +745,12 @@ def build_fig10(store: Stores, case: str | Sequence[str], run_id: int | None = N
                            alpha=0.5 if white else 0.15, ec="0.6" if white else "none",
                            lw=0.6 if white else 0, gid=f"mode:{mode}" if i == 0 else None,
                            label=mode if i == 0 else None)
+        for j, (sub, ts) in enumerate(sorted(regions.items(), key=lambda kv: float(np.mean(kv[1])))):
+            t_sub = float(np.mean(ts))  # the legs' sub-modes, dotted at their mean entry
+            for i, ax in enumerate(axes):
+                ax.axvline(t_sub, color="0.25", lw=0.7, ls=":", gid=f"region:{sub}" if i == 0 else None)
+            axes[-1].annotate(sub, (t_sub, 0.02), xycoords=("data", "axes fraction"), fontsize=6, rotation=90,
+                              va="bottom", ha="right", color="0.25")
         for ax, (_, label) in zip(axes, FIG10_CHANNELS):
             ax.set_ylabel(label)
             ax.grid(True, lw=0.4, alpha=0.5)
