@@ -13,7 +13,7 @@ import threading
 import pytest
 from click.testing import CliRunner
 
-from pedictl.cli import cli
+from pedictl.cli.main import cli
 from robots.backend import BackendError, Scene
 from robots.minitaur import protocol as P
 from robots.minitaur.emulator import FaultConfig, SafetyConfig, set_faults
