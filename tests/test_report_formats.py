@@ -70,7 +70,85 @@ def test_min_success_gates_every_format(db, fmt):
 
 def test_markdown_and_table_show_the_rows(db):
     md = _run("report", "--db", db, "--format", "md").stdout.splitlines()
-    assert md[0].startswith("| case | segment | backend | overrides | n |") and len(md) == 4
+    rates = md.index("## Success rates") + 2
+    assert md[rates].startswith("| case | segment | backend | overrides | n | successes |")
+    assert md[rates + 2].startswith("| mount-cart | mount | pybullet | - | 5 | 4 | 1 | 0 | 0 | 0.800 | [0.376, 0.964] |")
+    assert md[rates + 3].endswith("| run 2 (seed 1) |")
     table = _run("report", "--db", db, "--format", "table").stdout.splitlines()
     assert table[0].split()[:5] == ["case", "segment", "backend", "overrides", "n"] and len(table) == 3
     assert _run("report", "--db", db, "--json").exit_code == 0  # the old output is untouched
+
+
+def test_md_document_names_its_provenance_and_regenerates_the_same(db, tmp_path):
+    out = tmp_path / "results.md"
+    res = _run("report", "--db", db, "--format", "md", "-o", str(out))
+    assert res.exit_code == 0 and res.stdout == "", res.output
+    text = out.read_text()
+    assert f"trial database `{db}` by `pedictl report --db {db} --format md -o {out}`" in text
+    runs = text.split("## Runs")[1].split("##")[0]
+    assert "| 1 | pedictl run mount-cart --trials 5 --seed 0 | 0 | 0123456789abcdef0123456789abcdef01234567 | 2023-11-14 22:13 UTC |" in runs
+    assert "## Key-metric medians" in text and "| takeoff_err_zd_mps |" in text
+    first = out.read_bytes()
+    assert _run("report", "--db", db, "--format", "md", "-o", str(out)).exit_code == 0
+    assert out.read_bytes() == first  # nothing in it but the database and the command
+    csv_out = tmp_path / "r.csv"
+    assert _run("report", "--db", db, "--format", "csv", "-o", str(csv_out)).exit_code == 0
+    assert csv_out.read_text() == _run("report", "--db", db, "--format", "csv").stdout
+
+
+def test_postgres_url_password_is_not_written():
+    from pedictl.cli.report_formats import shown_db
+
+    assert shown_db("postgresql+psycopg://me:s3cret@db.lab:5432/trials") == "postgresql+psycopg://me:***@db.lab:5432/trials"
+    assert shown_db("postgresql+psycopg://me@db.lab/trials") == "postgresql+psycopg://me@db.lab/trials"
+    assert shown_db("results.db") == "results.db"
+
+
+def _bad_outputs(db, tmp_path):
+    a_file = tmp_path / "a_file.txt"
+    a_file.write_text("keep me")
+    with_db = tmp_path / "with_db"
+    with_db.mkdir()
+    (with_db / "other.sqlite").write_bytes(open(db, "rb").read())
+    a_dir = tmp_path / "a_dir"
+    a_dir.mkdir()
+    return [
+        (["--format", "html"], "give -o DIR"),
+        (["-o", str(tmp_path / "x.md")], "add --format"),
+        (["--json", "-o", str(tmp_path / "x.json")], "add --format"),
+        (["--format", "html", "-o", str(a_file)], "is not a directory"),
+        (["--format", "html", "-o", str(with_db)], "holds a database (other.sqlite)"),
+        (["--format", "html", "-o", str(tmp_path / "no" / "such")], "does not exist"),
+        (["--format", "md", "-o", str(a_dir)], "is a directory"),
+        (["--format", "md", "-o", db], "database being read"),
+        (["--format", "md", "-o", str(with_db / "other.sqlite")], "is an SQLite database"),
+    ]
+
+
+def test_bad_outputs_are_one_line_exit_2_and_write_nothing(db, tmp_path):
+    import hashlib
+    import os
+
+    db_sum = hashlib.sha256(open(db, "rb").read()).hexdigest()
+    for args, words in _bad_outputs(db, tmp_path):
+        before = sorted((p, p.stat().st_size) for p in tmp_path.rglob("*"))
+        res = _run("report", "--db", db, *args)
+        assert res.exit_code == 2, (args, res.output)
+        assert words in res.stderr and len(res.stderr.strip().splitlines()) == 1, (args, res.stderr)
+        assert sorted((p, p.stat().st_size) for p in tmp_path.rglob("*")) == before, args
+    assert (tmp_path / "a_file.txt").read_text() == "keep me"
+    assert hashlib.sha256(open(db, "rb").read()).hexdigest() == db_sum
+    assert not os.path.exists(tmp_path / "x.md")
+
+
+def test_cases_on_their_defaults_read_as_defaults(tmp_path):
+    """Two cases' default configurations hash apart (the case is in them): both read "-"."""
+    path = tmp_path / "two.db"
+    with Store.open(path) as store:
+        for k, case in enumerate(["hop-level", "hop-pitch"]):
+            info = make_run_info(case, "pybullet", seed=k, n_trials=1)
+            rid = store.begin_run(info)
+            store.save_trial(rid, make_trial_record(case, "pybullet", index=0))
+            store.end_run(rid, RunStatus.COMPLETED, 1.0)
+    rows = json.loads(_run("report", "--db", str(path), "--format", "json").stdout)
+    assert [(r["group"]["case"], r["group"]["overrides"]) for r in rows] == [("hop-level", "-"), ("hop-pitch", "-")]

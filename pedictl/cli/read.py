@@ -285,6 +285,7 @@ def _print_detail(console: Console, d: TrialDetail) -> None:
 def report_command(
     case: str | None, backend: str | None, run_id: int | None, min_success: float | None,
     as_json: bool, db: str, fmt: str | None = None, by: tuple[str, ...] = (),
+    out: str | None = None,
 ) -> None:
     """Success rate per (case, segment, backend, configuration) with 95 % Wilson intervals.
 
@@ -294,13 +295,15 @@ def report_command(
     """
     if by and fmt is None:
         raise BadInput("--by groups the rows of --format (table, json, csv or md); add --format")
+    if out is not None and fmt is None:
+        raise BadInput("-o writes the output of --format (md, html, ...); add --format")
     if as_json and fmt is not None:
         raise BadInput(f"--json and --format {fmt} are two outputs; give one (--format json for "
                        f"per-group rows as JSON)")
     if fmt is not None:  # per-group rows with key metrics: pedictl/cli/report_formats.py
         from pedictl.cli.report_formats import report_cli
 
-        return report_cli(db, case, backend, run_id, min_success, fmt, by)
+        return report_cli(db, case, backend, run_id, min_success, fmt, by, out)
     from pedictl.analysis import report as report_lib
 
     with open_readonly(db) as store:
