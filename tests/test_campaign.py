@@ -383,8 +383,9 @@ def test_dask_cluster_with_a_killed_worker_stores_every_trial(tmp_path: Path, fa
     assert _records(db, 1) == _records(db, 2)
 
 
-def test_dask_without_a_reachable_scheduler_is_one_line_exit_3(tmp_path: Path, fake_world) -> None:
+def test_dask_without_a_reachable_scheduler_is_one_line_exit_3(tmp_path: Path, fake_world, monkeypatch) -> None:
     pytest.importorskip("distributed")
+    monkeypatch.setenv("PEDICTL_DASK_CONNECT_TIMEOUT_S", "1")
     db = tmp_path / "t.db"
     res = invoke("run", "push", "--backend", "fake", "--trials", "1", "--executor", "dask",
                  "--scheduler", "tcp://127.0.0.1:1", "--db", str(db))

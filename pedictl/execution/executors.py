@@ -13,6 +13,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import multiprocessing as mp
+import os
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -132,8 +133,11 @@ def open_dask(scheduler: str | None) -> Any:
     except ImportError:
         raise ExecutorError("--executor dask needs the 'distributed' package "
                             "(pip install distributed)") from None
+    # How long to wait for the scheduler [s]: 10 by default (a cluster coming up), settable
+    # with PEDICTL_DASK_CONNECT_TIMEOUT_S (the tests of an unreachable one wait 1 s).
+    wait_s = float(os.environ.get("PEDICTL_DASK_CONNECT_TIMEOUT_S", "10"))
     try:
-        client = Client(scheduler, timeout="10s")
+        client = Client(scheduler, timeout=f"{wait_s}s")
     except (OSError, TimeoutError, ValueError) as exc:
         raise ExecutorError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
     if WORKER_SETUP:
