@@ -25,18 +25,33 @@ from controllers.records import PredictionRecord, SegmentRecord, TransitionRecor
 from robots.backend import Observation, Scene
 from robots.sagittal import SagittalState
 
-__all__ = ["Behavior", "DeclaredBehavior", "Judgement", "param", "grouped_params"]
+__all__ = ["Behavior", "DeclaredBehavior", "Judgement", "declared_bounds", "param", "grouped_params"]
 
 #: Parameter groups of a behavior's parameter dataclass (field metadata "group").
 GROUPS = ("targets", "gains", "settings", "randomization")
 
 
-def param(default: Any, group: str, doc: str = "") -> Any:
-    """A behavior parameter's dataclass field, tagged with its group (targets, gains, settings,
-    randomization). Success criteria are not parameters: they live in the criteria objects."""
+def param(default: Any, group: str, doc: str = "", *, bounds: tuple[float, float] | None = None,
+          lo_open: bool = False) -> Any:
+    """A behavior parameter's dataclass field, declared once: its group (targets, gains,
+    settings, randomization), its meaning (``doc``, the unit in brackets or in the name's
+    suffix) and, where physics or the machine gives one, the closed interval of values a robot
+    can be run with (``bounds``, in the parameter's unit; ``lo_open`` excludes the low end).
+    ``--set`` and campaign overrides are checked against it (pedictl.execution.validate; a
+    parameter without bounds gets its unit suffix's). Success criteria are not parameters:
+    they live in the criteria objects."""
     if group not in GROUPS:
         raise ValueError(f"unknown parameter group {group!r}")
-    return dataclasses.field(default=default, metadata={"group": group, "doc": doc})
+    if bounds is not None and not bounds[0] <= bounds[1]:
+        raise ValueError(f"bounds {bounds} are empty")
+    return dataclasses.field(default=default, metadata={"group": group, "doc": doc, "bounds": bounds,
+                                                        "lo_open": lo_open})
+
+
+def declared_bounds(params_cls: Any) -> dict[str, tuple[float, float, bool]]:
+    """{name: (lo, hi, lo_open)} of the parameters of ``params_cls`` that declare bounds."""
+    return {f.name: (*f.metadata["bounds"], f.metadata["lo_open"])
+            for f in dataclasses.fields(params_cls) if f.metadata.get("bounds") is not None}
 
 
 def grouped_params(p: Any) -> dict[str, dict[str, Any]]:

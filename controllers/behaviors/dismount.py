@@ -98,7 +98,7 @@ class DismountParams:
     front_hip_limit_m: float | None = param(None, "targets", "guard (12)'s limit (None: L2 - 0.10 - hip_limit_margin_m) [m]")
     hip_limit_margin_m: float = param(0.02, "targets", "margin below L2 - 0.10 when the limit is derived [m]")
     mu: float = param(0.38, "gains", "the QP's friction bound at the toes on the ground "
-                      "(randomized ground friction goes down to 0.4)")
+                      "(randomized ground friction goes down to 0.4)", bounds=(0.0, 3.0), lo_open=True)
     # PRE (departure): the crouch the push starts from.
     pre_ramp_s: float = param(0.4, "settings")
     pre_hold_s: float = param(0.2, "settings")

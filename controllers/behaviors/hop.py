@@ -28,6 +28,7 @@ from controllers.records import Trajectory
 from controllers.touchdowns import record_touchdown_predictions
 from controllers.templates.stance import HoldPosture, StanceGains, StancePD
 from robots.backend import Scene
+from robots.minitaur import constants as C
 
 #: Legacy parameter names that are success criteria now (``--set`` on them is refused).
 CRITERION_KEYS = {"upright_pitch_rad": "lands_upright", "upright_roll_rad": "lands_upright",
@@ -38,10 +39,10 @@ CRITERION_KEYS = {"upright_pitch_rad": "lands_upright", "upright_roll_rad": "lan
 class HopParams(TakeoffParams):
     """Targets and settings of one hop case (SI units)."""
 
-    flight_extension_m: float = param(0.20, "settings")
+    flight_extension_m: float = param(0.20, "settings", bounds=(C.R_MIN_M, C.R_USABLE_MAX_M))
     flight_angle_front_rad: float = param(0.05, "settings", "world frame, toe forward positive")
     flight_angle_rear_rad: float = param(0.05, "settings")
-    stand_height_m: float = param(0.18, "targets")
+    stand_height_m: float = param(0.18, "targets", bounds=(C.R_MIN_M, C.R_USABLE_MAX_M))
     land_kp_x: float = param(25.0, "gains", "[1/s^2] COM over the support centre after touchdown")
     land_kd_x: float = param(10.0, "gains", "[1/s]")
     landing_timeout_s: float = param(2.0, "settings")

@@ -175,11 +175,11 @@ class LeapParams(TakeoffParams):
     land_kphi: float = param(400.0, "gains", "LAND: pitch stiffness [N*m/rad]")
     land_dphi: float = param(40.0, "gains", "LAND: pitch damping [N*m*s/rad]")
     landing_timeout_s: float = param(2.5, "settings")
-    sense_error_m: float = param(0.005, "randomization", "+- error of the sensed ledge placement")
+    sense_error_m: float = param(0.005, "randomization", "+- error of the sensed ledge placement", bounds=(0.0, 0.05))
     randomize: bool = param(False, "randomization")
     rand_object_dx_m: float = param(0.02, "randomization")
-    rand_friction_lo: float = param(0.4, "randomization")
-    rand_friction_hi: float = param(0.8, "randomization")
+    rand_friction_lo: float = param(0.4, "randomization", bounds=(0.0, 3.0), lo_open=True)
+    rand_friction_hi: float = param(0.8, "randomization", bounds=(0.0, 3.0), lo_open=True)
 
 
 class _Plan:

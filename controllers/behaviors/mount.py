@@ -68,10 +68,10 @@ class MountParams(TakeoffParams):
     # crouched front knees (~0.1 m ahead of the hips) clear it whatever the object's size.
     approach_gap_m: float = param(0.17, "settings")
     # Flight: rear posture; front toes over the rim/lip, then into the cage.
-    rear_flight_extension_m: float = param(0.20, "settings")
+    rear_flight_extension_m: float = param(0.20, "settings", bounds=(C.R_MIN_M, C.R_USABLE_MAX_M))
     rear_flight_angle_rad: float = param(0.30, "settings", "world frame, toe forward: brakes on landing")
-    front_tuck_extension_m: float = param(0.12, "settings")
-    front_max_extension_m: float = param(0.27, "settings")
+    front_tuck_extension_m: float = param(0.12, "settings", bounds=(C.R_MIN_M, C.R_USABLE_MAX_M))
+    front_max_extension_m: float = param(0.27, "settings", bounds=(C.R_MIN_M, C.R_USABLE_MAX_M))
     over_clearance_m: float = param(0.03, "settings", "toe height above the rim/lip top while crossing it")
     over_margin_m: float = param(0.015, "settings", "how far past the rim's inner face before descending")
     # Cage point: this far inside the rim's inner face. The toe lands ~1.6 cm deeper than it aims
@@ -107,14 +107,15 @@ class MountParams(TakeoffParams):
     grasp_timeout_s: float = param(3.0, "settings", "DSS without a held grasp ends here (judged a failure)")
     flight_timeout_s: float = param(0.8, "settings")
     landing_timeout_s: float = param(1.0, "settings")
-    sense_error_m: float = param(0.005, "randomization", "+- error of the sensed object placement (drawn per trial)")
+    sense_error_m: float = param(0.005, "randomization", "+- error of the sensed object placement (drawn per trial)",
+                                 bounds=(0.0, 0.05))
     # --randomize: per-trial draws (uniform) of the world; the controller senses the placement
     # (with sense_error_m), never the friction or the mass.
     randomize: bool = param(False, "randomization")
     rand_object_dx_m: float = param(0.02, "randomization")
-    rand_friction_lo: float = param(0.4, "randomization")
-    rand_friction_hi: float = param(0.8, "randomization")
-    rand_mass_frac: float = param(0.2, "randomization")
+    rand_friction_lo: float = param(0.4, "randomization", bounds=(0.0, 3.0), lo_open=True)
+    rand_friction_hi: float = param(0.8, "randomization", bounds=(0.0, 3.0), lo_open=True)
+    rand_mass_frac: float = param(0.2, "randomization", bounds=(0.0, 0.9))
 
 
 class _DSSTargets:

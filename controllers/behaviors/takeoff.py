@@ -24,6 +24,7 @@ from controllers.hybrid import Mode, Tick, Transition
 from controllers.templates.floating_torso import FloatingTorso, FTGains
 from controllers.templates.stance import StanceGains, StancePD
 from robots.backend import Scene, SceneObject
+from robots.minitaur import constants as C
 
 CROUCH_GAINS = StanceGains(kz=200.0, dz=30.0, kx=0.0, dx=20.0, kphi=900.0, dphi=60.0)
 
@@ -32,28 +33,30 @@ CROUCH_GAINS = StanceGains(kz=200.0, dz=30.0, kx=0.0, dx=20.0, kphi=900.0, dphi=
 class TakeoffParams:
     """Targets of the DSG take-off, its gains and the start state (SI units)."""
 
-    xd_target_mps: float = param(0.65, "targets")
-    zd_target_mps: float = param(1.5, "targets")
-    phi_target_rad: float = param(0.0, "targets")
-    zdd_target_mps2: float = param(13.0, "targets", "eq. 4's constant vertical acceleration")
-    eps_phi_rad: float = param(0.05, "targets", "eq. 5's basin half-widths")
-    eps_x_mps: float = param(0.1, "targets")
-    eps_z_mps: float = param(0.1, "targets")
+    # Take-off targets (DSG, eq. 4): bounded by the machine's reach, not the paper's values.
+    xd_target_mps: float = param(0.65, "targets", bounds=(-2.0, 2.0))
+    zd_target_mps: float = param(1.5, "targets", bounds=(0.0, 3.0))
+    phi_target_rad: float = param(0.0, "targets", bounds=(-0.6, 0.6))
+    zdd_target_mps2: float = param(13.0, "targets", "eq. 4's constant vertical acceleration", bounds=(0.0, 40.0))
+    eps_phi_rad: float = param(0.05, "targets", "eq. 5's basin half-widths", bounds=(0.0, 1.0), lo_open=True)
+    eps_x_mps: float = param(0.1, "targets", bounds=(0.0, 2.0), lo_open=True)
+    eps_z_mps: float = param(0.1, "targets", bounds=(0.0, 2.0), lo_open=True)
     # The hand-over: guard (5) also waits for zd >= zd* + aim (aim = -eps_z: eq. 5 alone, which
     # fires at the basin's edge), judged on the whole robot's COM (the templates' state).
     handover_aim_zd_mps: float = param(0.0, "gains")
     kp_phi: float = param(4900.0, "gains", "eq. 4 pitch P [1/s^2]")
     kd_phi: float = param(140.0, "gains", "eq. 4 pitch D [1/s]")
     kp_x: float = param(60.0, "gains", "eq. 4 horizontal-velocity P [1/s]")
-    mu: float = param(0.5, "gains", "the QP's friction bound")
-    ground_friction: float = param(1.0, "settings", "the world's toe-ground friction")
-    crouch_extension_m: float = param(0.117, "settings")
+    mu: float = param(0.5, "gains", "the QP's friction bound", bounds=(0.0, 3.0), lo_open=True)
+    # pybullet silently ignores a friction that is not positive: refused instead.
+    ground_friction: float = param(1.0, "settings", "the world's toe-ground friction", bounds=(0.0, 3.0), lo_open=True)
+    crouch_extension_m: float = param(0.117, "settings", bounds=(C.R_MIN_M, C.R_USABLE_MAX_M))
     settle_s: float = param(0.4, "settings")
     # Per-trial start perturbation half-widths (uniform draws from the trial's seed).
-    perturb_x_m: float = param(0.005, "randomization")
-    perturb_pitch_rad: float = param(0.01, "randomization")
-    perturb_yaw_rad: float = param(0.01, "randomization")
-    perturb_extension_m: float = param(0.003, "randomization")
+    perturb_x_m: float = param(0.005, "randomization", bounds=(0.0, 0.1))
+    perturb_pitch_rad: float = param(0.01, "randomization", bounds=(0.0, 0.3))
+    perturb_yaw_rad: float = param(0.01, "randomization", bounds=(0.0, 0.5))
+    perturb_extension_m: float = param(0.003, "randomization", bounds=(0.0, 0.02))
 
     def ft_gains(self) -> FTGains:
         return FTGains(kp_phi=self.kp_phi, kd_phi=self.kd_phi, kp_x=self.kp_x)

@@ -233,7 +233,7 @@ def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
             sets["object"] = frozen
     try:
         params = case.resolve(sets)
-        check_params(params, keys=list(sets))
+        check_params(params, keys=list(sets), declared=case.bounds)
     except (BadOverride, BadParameterValue) as exc:
         raise CampaignError(str(exc)) from None
     changed = {k: v for k, v in params.items() if v != case.params[k]}

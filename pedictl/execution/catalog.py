@@ -17,6 +17,7 @@ from controllers.behaviors.mount import Mount, MountParams
 from controllers.behaviors.leap import Leap, LeapParams
 from controllers.behaviors.dismount import Dismount, DismountParams
 from controllers.behaviors.task import Task
+from pedictl.execution.validate import bounds_of_params
 
 
 class UnknownCase(KeyError):
@@ -49,6 +50,11 @@ class Case:
     params: dict[str, Any]
     #: Names that were (or look like) parameters but are success criteria of the behavior.
     criteria: dict[str, str] = dataclasses.field(default_factory=dict)
+    #: The bounds the parameters declare (validate.Bound per key), read from their dataclasses.
+    bounds: dict[str, Any] = dataclasses.field(default_factory=dict)
+    #: Optional parameters (declared with default None: "derived" or "the case's"): floats
+    #: when set, ``none`` restores the derived value.
+    optional: frozenset[str] = frozenset()
 
     def resolve(self, overrides: dict[str, str] | None = None) -> dict[str, Any]:
         """The case's parameters with ``overrides`` (text values, as typed) applied."""
@@ -59,13 +65,18 @@ class Case:
                                   "criteria are fixed per behavior version and cannot be set")
             if key not in out:
                 raise BadOverride(f"{self.name} has no parameter {key!r}; parameters: {', '.join(sorted(out))}")
-            # An optional parameter (default None: "derived" or "the case's") is a float when set.
-            kind = float if out[key] is None else type(out[key])
+            optional = key in self.optional or out[key] is None
+            kind = float if optional else type(out[key])
             try:
-                out[key] = None if out[key] is None and str(text).strip().lower() == "none" else _parse(kind, text)
+                out[key] = None if optional and str(text).strip().lower() == "none" else _parse(kind, text)
             except ValueError:
                 raise BadOverride(f"{key}={text!r} is not a valid {kind.__name__}") from None
         return out
+
+
+def _optional(params_cls: Any) -> frozenset[str]:
+    """The parameters of ``params_cls`` declared with default None."""
+    return frozenset(f.name for f in dataclasses.fields(params_cls) if f.default is None)
 
 
 def _parse(kind: type, text: Any) -> Any:
@@ -88,7 +99,7 @@ def _hop(name: str, description: str, **targets: float) -> Case:
     def make(overrides: dict[str, Any] | None = None) -> Behavior:
         return Hop(HopParams(**{**params, **(overrides or {})}))
 
-    return Case(name, description, make, params, hop_module.CRITERION_KEYS)
+    return Case(name, description, make, params, hop_module.CRITERION_KEYS, bounds_of_params(HopParams), _optional(HopParams))
 
 
 def _mount(name: str, description: str, object_name: str, **targets: float) -> Case:
@@ -101,7 +112,7 @@ def _mount(name: str, description: str, object_name: str, **targets: float) -> C
         spec = load_object(merged.pop("object"))
         return Mount(MountParams(**merged), spec)
 
-    return Case(name, description, make, params, mount_module.CRITERION_KEYS)
+    return Case(name, description, make, params, mount_module.CRITERION_KEYS, bounds_of_params(MountParams), _optional(MountParams))
 
 
 def _leap(name: str, description: str, object_name: str, **targets: Any) -> Case:
@@ -114,7 +125,7 @@ def _leap(name: str, description: str, object_name: str, **targets: Any) -> Case
         spec = load_object(merged.pop("object"))
         return Leap(LeapParams(**merged), spec)
 
-    return Case(name, description, make, params, {})
+    return Case(name, description, make, params, {}, bounds_of_params(LeapParams), _optional(LeapParams))
 
 
 #: The mount the dismount tasks start with, per object kind: the catalog's own mount cases' targets.
@@ -143,7 +154,9 @@ def _dismount(name: str, description: str, object_name: str, kind: str, **target
         mount = Mount(MountParams(**mp, randomize=randomize), spec)
         return Task(name, [mount, Dismount(DismountParams(**merged), spec)])
 
-    return Case(name, description, make, params, mount_module.CRITERION_KEYS)
+    return Case(name, description, make, params, mount_module.CRITERION_KEYS,
+                {**bounds_of_params(DismountParams), **bounds_of_params(MountParams, "mount.")},
+                _optional(DismountParams) | {f"mount.{k}" for k in _optional(MountParams)})
 
 
 CASES: dict[str, Case] = {

@@ -7,9 +7,11 @@ and inside physical bounds, before a run starts (nothing is written for a refuse
 that is not positive and a NaN crouch makes every state NaN: recorded as "the value used",
 either would be a lie in the database.
 
-Bounds are per parameter where the physics gives one (leg stroke, friction, the machine's
-speed range) and otherwise per unit suffix (``_m``, ``_s``, ``_rad``, ...). A parameter of a
-type other than float/int/bool (the mount's ``object``) is checked where it is loaded.
+Bounds are declared with each parameter where the physics gives one (leg stroke, friction, the
+machine's speed range: ``param(..., bounds=...)`` in the behavior's parameter dataclass, read
+here by :func:`bounds_of_params`) and otherwise per unit suffix (``_m``, ``_s``, ``_rad``, ...).
+A parameter of a type other than float/int/bool (the mount's ``object``) is checked where it is
+loaded.
 """
 
 from __future__ import annotations
@@ -18,12 +20,6 @@ import dataclasses
 import math
 from collections.abc import Iterable, Mapping
 from typing import Any
-
-# Leg stroke of the Minitaur's five-bar leg [m] (robots/minitaur/constants.py: R_MIN_M is
-# fully folded, R_USABLE_MAX_M the end of the usable stroke). Kept as numbers here so that
-# validating a command line does not import the robot package.
-LEG_R_MIN_M = 0.085
-LEG_R_USABLE_MAX_M = 0.29
 
 MAX_TIME_S = 300.0  # per-trial simulated-time limit [s]; the recorder preallocates for it
 MAX_SEED = 2**63 - 1  # seeds (and ids) are signed 64-bit integers in the database
@@ -49,41 +45,6 @@ class Bound:
         return f"{left}{self.lo:g}, {self.hi:g}]{unit}"
 
 
-_LEG = Bound(LEG_R_MIN_M, LEG_R_USABLE_MAX_M, "m")
-_FRICTION = Bound(0.0, 3.0, "", lo_open=True)
-
-# Per-parameter bounds where physics or the machine gives one.
-BOUNDS: dict[str, Bound] = {
-    # take-off targets (DSG, eq. 4): the machine's reach, not the paper's values
-    "xd_target_mps": Bound(-2.0, 2.0, "m/s"),
-    "zd_target_mps": Bound(0.0, 3.0, "m/s"),
-    "phi_target_rad": Bound(-0.6, 0.6, "rad"),
-    "zdd_target_mps2": Bound(0.0, 40.0, "m/s^2"),
-    "eps_phi_rad": Bound(0.0, 1.0, "rad", lo_open=True),
-    "eps_x_mps": Bound(0.0, 2.0, "m/s", lo_open=True),
-    "eps_z_mps": Bound(0.0, 2.0, "m/s", lo_open=True),
-    # friction: the QP's bound and the world's; pybullet ignores a value <= 0
-    "mu": _FRICTION,
-    "ground_friction": _FRICTION,
-    "rand_friction_lo": _FRICTION,
-    "rand_friction_hi": _FRICTION,
-    # leg extensions (virtual leg length r) inside the stroke
-    "crouch_extension_m": _LEG,
-    "flight_extension_m": _LEG,
-    "stand_height_m": _LEG,
-    "rear_flight_extension_m": _LEG,
-    "front_tuck_extension_m": _LEG,
-    "front_max_extension_m": _LEG,
-    # start perturbations (half-widths)
-    "perturb_x_m": Bound(0.0, 0.1, "m"),
-    "perturb_pitch_rad": Bound(0.0, 0.3, "rad"),
-    "perturb_yaw_rad": Bound(0.0, 0.5, "rad"),
-    "perturb_extension_m": Bound(0.0, 0.02, "m"),
-    "rand_mass_frac": Bound(0.0, 0.9),
-    "grasp_contact_frac": Bound(0.0, 1.0),
-    "sense_error_m": Bound(0.0, 0.05, "m"),
-}
-
 # Fallbacks by unit suffix (the house writes the unit in the name).
 SUFFIX_BOUNDS: list[tuple[str, Bound]] = [
     ("_mps2", Bound(-100.0, 100.0, "m/s^2")),
@@ -107,10 +68,30 @@ class BadParameterValue(ValueError):
         super().__init__(f"{key} = {value!r} is out of range: allowed {allowed}")
 
 
-def bound_of(key: str) -> Bound | None:
-    """The bound that applies to parameter ``key`` (None: only finiteness is checked)."""
-    if key in BOUNDS:
-        return BOUNDS[key]
+def bounds_of_params(params_cls: Any, prefix: str = "") -> dict[str, Bound]:
+    """The bounds a behavior's parameter dataclass declares with ``param(..., bounds=...)``
+    (controllers.behaviors.base), as :class:`Bound` in each parameter's unit, keyed
+    ``prefix + name``."""
+    from controllers.behaviors.base import declared_bounds
+
+    return {prefix + name: Bound(lo, hi, unit_of(name), lo_open)
+            for name, (lo, hi, lo_open) in declared_bounds(params_cls).items()}
+
+
+def unit_of(key: str) -> str:
+    """The unit the house writes in a parameter's name suffix ("" when there is none)."""
+    for suffix, bound in SUFFIX_BOUNDS:
+        if key.endswith(suffix):
+            return bound.unit
+    return ""
+
+
+def bound_of(key: str, declared: Mapping[str, Bound] | None = None) -> Bound | None:
+    """The bound that applies to parameter ``key``: the one its declaration gives
+    (``declared``, e.g. a case's :attr:`bounds`), else its gain or unit suffix's (None: only
+    finiteness is checked)."""
+    if declared and key in declared:
+        return declared[key]
     if key.startswith(_GAIN_PREFIXES) or key.split("_")[-1] in ("kp", "kd"):
         return _GAIN
     for suffix, bound in SUFFIX_BOUNDS:
@@ -119,24 +100,26 @@ def bound_of(key: str) -> Bound | None:
     return None
 
 
-def check_value(key: str, value: Any) -> None:
+def check_value(key: str, value: Any, declared: Mapping[str, Bound] | None = None) -> None:
     """Raise :class:`BadParameterValue` unless ``value`` is allowed for ``key``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return  # bools parse or not; strings (object names, files) are checked where loaded
     if not math.isfinite(value):
         raise BadParameterValue(key, value, "a finite number")
-    bound = bound_of(key)
+    bound = bound_of(key, declared)
     if bound is not None and not bound.admits(float(value)):
         raise BadParameterValue(key, value, bound.text())
 
 
-def check_params(params: Mapping[str, Any], keys: Iterable[str] | None = None) -> None:
-    """Check ``params`` (resolved, typed values): every key in ``keys`` (default: all).
+def check_params(params: Mapping[str, Any], keys: Iterable[str] | None = None,
+                 declared: Mapping[str, Bound] | None = None) -> None:
+    """Check ``params`` (resolved, typed values): every key in ``keys`` (default: all), against
+    the bounds the parameters declare (``declared``) or their suffix's.
 
     Cross-checks between keys come after the single ones (e.g. a randomized friction range
     with lo > hi)."""
     for key in (params if keys is None else keys):
-        check_value(key, params[key])
+        check_value(key, params[key], declared)
     lo, hi = params.get("rand_friction_lo"), params.get("rand_friction_hi")
     if isinstance(lo, (int, float)) and isinstance(hi, (int, float)) and lo > hi:
         raise BadParameterValue("rand_friction_lo", lo, f"<= rand_friction_hi = {hi!r}")

@@ -1,0 +1,35 @@
+"""Floors for the randomized campaign tests: what a test of N trials must reach, from the rate
+measured on fresh seeds, never from the count one seed happened to give.
+
+``FRESH`` holds, per case, the successes and trials of ``pedictl run CASE --trials 60
+--randomize`` on run seeds 1001 and 1002 (seeds no test or tuning used), measured on
+2026-12-22 at commit c7ff856 (the behaviors' code as it is; later commits only moved code or
+added records, checked bit-identical). A test of N trials asserts at least
+``floor(N * lower)``, ``lower`` the 95 % Wilson lower bound of that rate: a trial flipped by a
+last-bit difference between machines stays above it, a real regression of the case does not.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pedictl.analysis.report import wilson_interval
+
+#: case -> (successes, trials) with --randomize over run seeds 1001 and 1002 (60 trials each).
+FRESH: dict[str, tuple[int, int]] = {
+    "mount-stool-level": (50 + 54, 120),
+    "mount-stool-pitch": (58 + 57, 120),
+    "mount-cart": (56 + 57, 120),
+    "dismount-stool": (49 + 0, 120),
+    "dismount-low-cart": (48 + 0, 120),
+    "dismount-high-cart": (50 + 0, 120),
+    "leap-low-box": (59 + 0, 120),
+    "leap-high-box": (56 + 0, 120),
+}
+
+
+def floor_for(case: str, n_trials: int) -> int:
+    """The least number of successes a randomized campaign test of ``n_trials`` trials of
+    ``case`` must reach: ``floor(n_trials * Wilson lower bound)`` of the fresh-seed rate."""
+    k, n = FRESH[case]
+    return math.floor(n_trials * wilson_interval(k, n)[0])
