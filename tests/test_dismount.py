@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from controllers.behaviors.dismount import Dismount, DismountParams, hip_limit
-from controllers.templates.slot_hopper import eq10_leg_inputs, eq11_front_hip_accel, ssg_toe_force
-from controllers.templates.vertical_push import eq8_vertical_push, leg_force_to_grf
+from controllers.anchor import LegDriver
+from controllers.templates.slot_hopper import PinnedToePush, ssg_toe_force
 from controllers.criteria import (
     DismountLandsUpright, DismountStillWithin, EndsBehindObject, FrontHipUnderLimit, NoObjectContactAfterRelease,
     ObjectStillOnRelease, OnlyToeTipsTouch, TrialView, dismount_landing_tick, front_release_tick, judge,
@@ -23,6 +23,7 @@ from objects import load_object
 from pedictl.execution.catalog import get_case
 from robots.backend import Observation
 from robots.minitaur import constants as C
+from robots.minitaur import kinematics as K
 from robots.minitaur.constants import LEG_ABBREV
 from robots.sagittal import SagittalState
 
@@ -38,39 +39,29 @@ def tick(**state: float) -> Tick:
     return Tick(o=o, s=s)
 
 
-# -- eqs. 8-11 ------------------------------------------------------------------------------------
+# -- eqs. 9-10 through the driver ------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("theta_a", [-0.4, -0.1, 0.0, 0.2, 0.5])
-def test_eq8_keeps_the_front_grf_vertical(theta_a: float) -> None:
-    u_r = 40.0
-    fx, fz = leg_force_to_grf(u_r, eq8_vertical_push(u_r, 0.2, theta_a), theta_a)
-    assert fx == pytest.approx(0.0, abs=1e-9)
-    assert fz == pytest.approx(u_r / math.cos(theta_a))  # all of it carries the body
-    # Any other tangential input tilts the force: the object would feel it.
-    assert abs(leg_force_to_grf(u_r, eq8_vertical_push(u_r, 0.2, theta_a) + 5.0, theta_a)[0]) > 1.0
-
-
-def test_eqs9_10_rear_stance_force_and_its_leg_inputs() -> None:
-    fx, fz = ssg_toe_force(48.0, 0.5)
-    assert (fx, fz) == (-48.0, 96.0)  # u_z = u_x / mu: the toe stays pinned at friction mu
-    for theta_a in (-0.3, 0.0, 0.45):
-        u_r, u_t = eq10_leg_inputs(48.0, 0.5, theta_a)
-        assert leg_force_to_grf(u_r, u_t, theta_a) == pytest.approx((fx, fz))
-        # Eq. 10's axial line: u_x sin + (u_x / mu) cos.
-        assert u_r == pytest.approx(48.0 * math.sin(theta_a) + 96.0 * math.cos(theta_a))
+@pytest.mark.parametrize("theta_a", [-0.3, 0.0, 0.45])
+def test_ssg_push_is_eq9s_force_at_each_rear_toe_through_the_drivers_jacobian(theta_a: float) -> None:
+    """SSG's PinnedToePush as the robot gets it: the driver turns it into motor torques (eq. 10's
+    map, J^T); those torques, read back through the leg's Jacobian, are half of eq. 9's
+    (-u_x, u_x / mu) at each rear toe, whatever the leg's angle, and the front legs get none of it."""
+    assert ssg_toe_force(48.0, 0.5) == (-48.0, 96.0)  # u_z = u_x / mu: pinned at friction mu
     with pytest.raises(ValueError):
         ssg_toe_force(48.0, 0.0)
-
-
-def test_eq11_front_hip_acceleration() -> None:
-    assert eq11_front_hip_accel(0.0, 0.5, 0.5, 0.3) == pytest.approx(-G)
-    # kappa = mu < 1: the push adds to gravity's deceleration of the front hip.
-    a = eq11_front_hip_accel(48.0, 0.58, 0.58, 0.3)
-    assert a < -G
-    u, k, mu, th = 60.0, 0.5, 0.5, 0.2
-    assert eq11_front_hip_accel(u, k, mu, th) == pytest.approx(
-        -G + u * (k - 1) * (1 + th * th - 2 * th * mu) / (C.MASS_KG * k * mu))
+    o = Observation(phi=0.1)
+    for li in range(4):
+        o.q[2 * li], o.q[2 * li + 1] = K.motor_angles(0.2, theta_a - o.phi, C.LEG_SIDE[li])
+    cmd = PinnedToePush(48.0, 0.5).command(None)
+    assert set(cmd.legs) == {1, 3}
+    tau = LegDriver().execute(cmd, o)
+    for li in (1, 3):
+        t00, t01, t10, t11 = K.torque_matrix(o.q[2 * li], o.q[2 * li + 1], C.LEG_SIDE[li], o.phi)
+        det = t00 * t11 - t01 * t10
+        tl, tr = tau[2 * li], tau[2 * li + 1]
+        fx, fz = (t11 * tl - t01 * tr) / det, (-t10 * tl + t00 * tr) / det
+        assert (fx, fz) == pytest.approx((-24.0, 48.0))
 
 
 def test_hip_limits_follow_the_paper() -> None:

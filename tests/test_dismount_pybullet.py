@@ -40,6 +40,13 @@ def test_low_cart_dismount_from_the_mounts_grasp(backend) -> None:
     span = t >= segs[1].t0_s
     for ch in ("f_fz", "qp_status", "cmd_fz"):
         assert len(set(rec.trajectory.get(ch)[span].tolist())) > 1, ch
+    # Eq. 8 in DSS: the front toes' allocated force is vertical (friction bound 0), the push
+    # carried by the rear toes.
+    entry = next(tr.t_s for tr in rec.transitions if tr.src == "PRE" and tr.dst == "DSS")
+    leave = next(tr.t_s for tr in rec.transitions if tr.src == "DSS" and tr.t_s > entry)
+    dss = (t >= entry + 0.002) & (t < leave)  # from the first tick the DSS command was applied
+    assert dss.sum() > 50
+    assert abs(rec.trajectory.get("f_fx")[dss]).max() < 1e-6 and abs(rec.trajectory.get("f_rx")[dss]).max() > 5.0
 
 
 @pytest.mark.slow

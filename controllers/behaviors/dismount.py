@@ -17,7 +17,7 @@ object's upper shelf / seat, without dragging the object.
 * DSS: the four-leg push. The front toes' ground reaction force is kept vertical -- eq. 8,
   u_theta,f = -(u_r,f / r_f) tan(theta_a,f), is the leg-space statement of "f_x = 0 at the front
   toe" and is realised here by the allocation QP's front friction bound 0 (see
-  ``controllers.templates.vertical_push.eq8_vertical_push``); the rear toes carry the horizontal force (friction bound ``mu``).
+  ``controllers.templates.vertical_push``); the rear toes carry the horizontal force (friction bound ``mu``).
   The body wrench: back ``dss_ax_mps2``, up ``dss_az_mps2``, pitch toward ``dss_phi_max_rad`` at
   ``dss_phi_rate_radps``. Leaves on guard (12) (:class:`controllers.guards.HipHeight`), read as
   zd_f <= sqrt(2 a (limit - z_f)) with a = -zdd_f of eq. 11 in SSG (eq. 12 as printed,

@@ -12,7 +12,7 @@ This module holds
     ``fsh_wrench``, which turns (u_x, u_z) into the body wrench request (F_x, F_z, M) that the
     force allocation consumes, and
 (c) the template as the behaviors command it, open loop in single stance on the rear pair:
-    ``PinnedToePush`` (eqs. 9-10, the dismount's SSG, with eq. 11 its front-hip acceleration)
+    ``PinnedToePush`` (eqs. 9-10, the dismount's SSG: eq. 10's map is the driver's J^T)
     and ``RearPush`` (eq. 15's constant u_x, the leap's SSG). No behavior servoes the front hip
     in closed loop (the servo's template command was removed for that reason).
 
@@ -42,8 +42,6 @@ __all__ = [
     "fsh_wrench",
     "front_hip_acceleration",
     "ssg_toe_force",
-    "eq10_leg_inputs",
-    "eq11_front_hip_accel",
     "PinnedToePush",
     "RearPush",
 ]
@@ -257,26 +255,6 @@ def ssg_toe_force(u_x_n: float, mu: float) -> tuple[float, float]:
     if mu <= 0.0:
         raise ValueError("mu must be > 0")
     return -u_x_n, u_x_n / mu
-
-
-def eq10_leg_inputs(u_x_n: float, mu: float, theta_a: float) -> tuple[float, float]:
-    """Eq. 10: the rear leg's inputs (u_r, u_theta) [N] that produce eq. 9's force at a leg at
-    world angle theta_a [rad] (the inverse of :func:`leg_force_to_grf`):
-    u_r = u_x sin theta_a + (u_x/mu) cos theta_a, u_theta = u_x cos theta_a - (u_x/mu) sin theta_a.
-    As printed, eq. 10's first line reads u_x sin - u_x cos (the 1/mu dropped) and its second
-    carries a factor r (a torque); we read both as the tangential/axial forces here."""
-    fx, fz = ssg_toe_force(u_x_n, mu)
-    s, c = math.sin(theta_a), math.cos(theta_a)
-    u_r = -fx * s + fz * c
-    u_t = -fx * c - fz * s
-    return u_r, u_t
-
-
-def eq11_front_hip_accel(u_x_n: float, kappa: float, mu: float, theta_ar: float,
-                         m_b: float = MASS_KG) -> float:
-    """Eq. 11 as printed: the front hip's vertical acceleration in SSG [m/s^2],
-    zdd_f = -g + u_x (kappa - 1)(1 + theta_ar^2 - 2 theta_ar mu) / (m_b kappa mu)."""
-    return -GRAVITY_MPS2 + u_x_n * (kappa - 1.0) * (1.0 + theta_ar * theta_ar - 2.0 * theta_ar * mu) / (m_b * kappa * mu)
 
 
 class PinnedToePush:

@@ -1,15 +1,14 @@
 """The dismount's push off the object (paper section 3.3, eqs. 8 and 10): energy injected with
 the front toes' ground reaction kept vertical, so the released object feels no horizontal force.
 
-* :func:`eq8_vertical_push` and :func:`leg_force_to_grf`: eq. 8's leg inputs and the ground
-  reaction they make.
-* :class:`VerticalPush`: the DSS template — a body wrench on both pairs with the front pair's
-  friction bound 0 (the QP's statement of eq. 8), pitch ramped toward a target.
+:class:`VerticalPush` is the DSS template: a body wrench on both pairs with the front pair's
+friction bound 0. That bound is the QP's statement of eq. 8: as printed, u_theta,f = -(u_r,f /
+r_f) tan(theta_a,f) reads as a torque per metre; with u_theta the tangential force at the toe,
+the ground reaction is vertical iff u_theta = -u_r tan(theta_a) (r drops out), which is what a
+front force with f_x = 0 is (tests/test_dismount_pybullet.py checks the allocated f_x).
 """
 
 from __future__ import annotations
-
-import math
 
 from controllers.commands import Command, Stance
 from controllers.hybrid import Tick
@@ -17,28 +16,6 @@ from controllers.templates.stance import pitch_moment
 from robots.minitaur import constants as C
 
 G = C.GRAVITY_MPS2
-
-
-def eq8_vertical_push(u_r: float, r: float, theta_a: float) -> float:
-    """Eq. 8: the tangential input u_theta [N] that keeps a leg's ground reaction force vertical
-    for a push u_r [N] along the leg of extension r [m] at world angle theta_a [rad].
-
-    Our reading: eq. 8 as printed, u_theta = -(u_r / r) tan theta_a, is a torque per metre; with
-    u_theta the tangential force at the toe (the leg torque over r, :func:`leg_force_to_grf`)
-    the GRF is vertical iff u_theta = -u_r tan theta_a (r drops out; the leg torque is r times
-    it). In the behavior the allocation QP's front friction bound 0 imposes the same condition."""
-    del r  # the tangential force does not depend on the extension; the torque would be r u_theta
-    return -u_r * math.tan(theta_a)
-
-
-def leg_force_to_grf(u_r: float, u_theta: float, theta_a: float) -> tuple[float, float]:
-    """World ground reaction force (f_x, f_z) [N] on the toe of a leg at world angle theta_a
-    [rad] (toe forward positive) from its inputs: u_r [N], the push along the leg, and u_theta
-    [N], the tangential force the leg puts on the ground (positive toward the toe's forward swing).
-    With e_r = (sin, -cos) theta_a the unit vector hip -> toe and e_t = (cos, sin) theta_a, the
-    ground pushes back: GRF = -u_r e_r - u_theta e_t."""
-    s, c = math.sin(theta_a), math.cos(theta_a)
-    return -u_r * s - u_theta * c, u_r * c - u_theta * s
 
 
 class VerticalPush:
@@ -69,4 +46,4 @@ class VerticalPush:
         return Command(stance=Stance(w, True, True, mu=(0.0, self.mu), yaw_pairs=(False, True)))
 
 
-__all__ = ["VerticalPush", "eq8_vertical_push", "leg_force_to_grf"]
+__all__ = ["VerticalPush"]
