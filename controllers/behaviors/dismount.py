@@ -6,45 +6,14 @@ object's upper shelf / seat, without dragging the object.
     SSG --G_apex (13) [R_SSG_DSG, eq. 14] / G_pitch_rate [eq. 14] / rear_liftoff [eq. 14] / ssg_timeout--> A (0,0)
     A --touchdown--> LAND (1,1) --still--> STAND;   A --flight_timeout--> END;   LAND --landing_timeout--> STAND
 
-* PRE (a departure, see docs/behaviors.md): from the mount's held grasp the body is moved, over
-  ``pre_ramp_s`` and held ``pre_hold_s``, to the crouch the push starts from: ``pre_drop_m``
-  lower and with the front hip ``pre_hip_ahead_m`` ahead of the front toes (the rear toes at most
-  ``pre_rear_ahead_max_m`` ahead of the rear hip: that wins when the mount landed them far
-  forward, a posture the mount does not choose for the dismount). The front toes push
-  straight down (friction bound 0): the object feels no horizontal force. A rear toe further than
-  ``pre_step_tol_m`` from its place (``pre_rear_toe_ahead_m`` ahead of the rear hip at the crouch)
-  steps there, one leg at a time, on a three-leg stance (``Stance.lifted``).
-* DSS: the four-leg push. The front toes' ground reaction force is kept vertical -- eq. 8,
-  u_theta,f = -(u_r,f / r_f) tan(theta_a,f), is the leg-space statement of "f_x = 0 at the front
-  toe" and is realised here by the allocation QP's front friction bound 0 (see
-  ``controllers.templates.vertical_push``); the rear toes carry the horizontal force (friction bound ``mu``).
-  The body wrench: back ``dss_ax_mps2``, up ``dss_az_mps2``, pitch toward ``dss_phi_max_rad`` at
-  ``dss_phi_rate_radps``. Leaves on guard (12) (:class:`controllers.guards.HipHeight`), read as
-  zd_f <= sqrt(2 a (limit - z_f)) with a = -zdd_f of eq. 11 in SSG (eq. 12 as printed,
-  sqrt(2 (L2 - z_f) zdd_f0^2), is not a velocity), or on the front stroke's end.
-* SSG: rear stance alone with the open-loop toe force of eqs. 9-10, (f_x, f_z) = (-u_x, u_x/mu)
-  (``controllers.templates.slot_hopper``: ``PinnedToePush``): u_z = u_x / mu is the least normal force that
-  keeps the toe pinned for a conservative friction mu. The front toes rise straight up over the
-  rim/lip, then fold back. Leaves on guard (13) (the front hip's apex) or, a departure, on the
-  pitch-rate guard phid <= -``ssg_pitch_rate_radps``: the rear-only push spins the body nose-down,
-  and at the apex guard the body already turns at -3.8...-4.6 rad/s and lands at |phi| ~ 0.55.
-* A: flight. Eq. 14's rear-toe landing prediction is recorded at the crossing in both forms
-  (:class:`controllers.predictions.RearLandingEq14`): as printed, x_RT = xd0 sqrt(2/g (z0 -
-  r_r cos theta_a,r)), a fall from rest in z that ignores zd0, placed at the rear toe under the
-  hip; and our reading, the rear toe at x_hip,r0 + r_r sin theta_a,r + xd0 t with t eq. 7's fall
-  time from the rear hip's height z_r0 rising at zd0 (the COM's). The rear legs hold
-  (``rear_land_r_m``, ``rear_land_angle_rad``) in the world (shortened to ``rear_swing_r_m``
-  while swinging there); the front legs are first led back over the rim/lip top in leg space
-  (to ``front_over_back_m`` behind its outer face) while a toe is over the object, then swung
-  behind the hips (r ``front_back_r_m`` at world angle ``front_back_angle_rad``) and brought forward to their landing posture only as far as
-  a clearance check allows (the leg's reach stays ``front_clear_m`` behind the rim/lip's outer
-  face, now and ``front_lookahead_s`` ahead).
-* LAND (DSG (1,1)): each pair is in stance once both its toes have touched (or ``land_hold_s``
-  after the first did: until then it holds its flight posture, so an airborne leg cannot swing
-  into the object under force control); a leg of a pair in stance that has not touched for
-  ``land_leg_lost_s`` holds its posture while its partner carries the pair; the stance P-D brakes
-  the height from the first touchdown but not x until all four toes are down, then damps x toward where they were
-  (target frozen there). STAND after the body is still.
+Modes: PRE (a departure) ramps the crouch the push starts from, stepping a misplaced rear toe
+(RampedCrouch); DSS pushes on four legs, the front ground reaction vertical (VerticalPush,
+eq. 8) until guard (12) reads zd_f <= sqrt(2 a (limit - z_f)); SSG pushes on the rear pair
+alone with eq. 9's force (PinnedToePush) until the front hip's apex (13) or, a departure, the
+pitch-rate guard, the front legs' region RISE -> FOLD; A flies with eq. 14's landing recorded,
+the front legs' region LEAD -> SWING; LAND/STAND land pair by pair (PairwiseLanding). Each
+mode, parameter and departure, with its reason and measured effect: docs/behaviors.md,
+"Dismount"; the departures are also recorded with every trial (:data:`DEPARTURES`).
 
 The controller plans with the object's *sensed* placement handed over by the mount
 (:meth:`Dismount.take_over`); nothing is teleported: a dismount runs only after a mount, in a

@@ -10,38 +10,14 @@ sequential leaps — the front toes first, then a pitch-stable double-stance lea
     A2 --touchdown--> LAND (on the ledge) --still--> STAND
     timeouts (A1, TD1, DSS, A2) --> END (judged a failure by the criteria)
 
-* DSG: the FT template (eq. 4) injects energy with the front toes pinned; guard (15)
-  ``G_energy`` or the end of the front legs' stroke hands over to SSG (both edges declared;
-  the one that fired is recorded).
-* SSG: the rear pair alone pushes (FT wrench on the rear pair: the FSH template's role),
-  accelerating the front hip toward the ledge until guard (16) (front hip past the edge), or
-  until the rear toes leave (the pitch-up lifts them: recorded as ``rear_liftoff``).
-* A1: front toes tucked, then aimed over the edge and down onto the top; rear toes
-  recirculated toward a foothold ``rear_foothold_m`` behind the face (eq. 6's form), or moving
-  with the body (``rear_foothold_follow``: the high box).
-* TD1: the first pair down carries half the weight, no braking, until the other is down.
-* DSS0 (a departure from the paper, declared): a 0.1 s crouch that absorbs the A1 touchdown
-  and gives DSS its stroke.
-* DSS: the FT template; phi* = phi at DSS onset + ``dss_phi_offset_rad``, then moving at
-  ``dss_pitch_rate_radps`` (low box: -0.1 rad and -1 rad/s, about the paper's -0.2 at lift-off;
-  high box: no step, -1 rad/s), the COM velocity servoed to (xd*, zd*); guard (5) on the COM at
-  the target's centre (high box: 0.05 m/s short of zd*, inside the basin) and phi* as it stands
-  at that tick.
-* A2: rear legs tucked until past the edge, then reaching for the top; eq. 17's touchdown
-  times are recorded at the crossing beside what the physics did.
-* LAND: both-way height servo to L1 + 0.18 m, fore-aft damping of the body and of each landed
-  toe (a lightly loaded toe under force control otherwise slides along the top).
-
-Departures from the paper's graph (each recorded per trial in :data:`DEPARTURES`, with its
-reason; ``pedictl show`` prints them and each mode's description says so):
-
-* guard (15) is declared but the front legs' stroke end always fires first (the energy it asks
-  for is not there when the stroke runs out);
-* SSG is kept as a contact mode without the push: it ends on ``rear_liftoff`` after 5-8 ms, never
-  on guard (16); A1 is a real flight that recirculates the rear legs;
-* TD1 and DSS0 are added modes (pairs landing apart; the crouch that gives DSS its stroke);
-* the DSG pitch target ramps (both pairs land together); the DSS pitch target ramps nose-down;
-* the QP's friction bound never exceeds the world's least friction (:meth:`Leap.friction_bounds`).
+Modes: DSG injects energy with FT (eq. 4; guard (15) declared, the front stroke's end fires
+first); SSG is the rear stance (RearPush, eq. 15's u_x, or none: the high box); A1 flies with
+the front legs' region TUCK -> OVER -> DESCEND (continued through TD1) and the rear toes
+recirculated; TD1 and DSS0 are added modes (a pair landing alone carries a share; a crouch gives
+DSS its stroke); DSS is FT toward (xd*, zd*) with phi* from its onset pitch, guard (5) with eq.
+17 recorded; A2 and LAND/STAND land on the top. Each mode, parameter and departure, with its
+reason and measured effect: docs/behaviors.md, "Leap"; the departures are recorded with every
+trial (:data:`DEPARTURES`, shown by ``pedictl show``).
 
 Every trial records the corner clearance (:mod:`controllers.behaviors.leap_geometry`): how far
 the chassis, motors and legs pass from the box's near top edge [m].
