@@ -20,6 +20,7 @@ from pedictl.cli_emulate import backend_options_for_run, emulate_robot
 from pedictl.cli_plot import plot_command
 from pedictl.cli_read import COMMANDS as READ_COMMANDS
 from pedictl.cli_render import render_command
+from pedictl.cli_tune import tune_command
 from pedictl.cli_read import (
     DEFAULT_DB,
     ID_TYPE,
@@ -49,6 +50,7 @@ for _cmd in READ_COMMANDS + COMPARE_COMMANDS:
 cli.add_command(plot_command)
 cli.add_command(render_command)
 cli.add_command(emulate_robot)
+cli.add_command(tune_command)
 
 
 def _trial_line(rec: TrialRecord, tid: int) -> str:
