@@ -343,8 +343,13 @@ def optuna_storage_url(db: str) -> str:
 
 
 def _storage(url: str) -> Any:
+    """Optuna's storage at ``url``: an RDB URL, or a plain path for a journal file."""
     import optuna
 
+    if "://" not in url:
+        from optuna.storages.journal import JournalFileBackend
+
+        return optuna.storages.JournalStorage(JournalFileBackend(url))
     if not url.startswith("sqlite"):
         return optuna.storages.RDBStorage(url)
     import sqlalchemy as sa
@@ -366,10 +371,9 @@ def _storage(url: str) -> Any:
 
 def _study_exists(url: str, name: str) -> bool:
     """Whether study ``name`` exists, without creating a storage file that does not."""
-    if url.startswith("sqlite:///"):
-        path = Path(url[len("sqlite:///"):])
-        if not path.exists():
-            return False
+    path = Path(url[len("sqlite:///"):]) if url.startswith("sqlite:///") else (Path(url) if "://" not in url else None)
+    if path is not None and not path.exists():
+        return False
     import optuna
 
     try:
@@ -756,8 +760,11 @@ def tune(
     ``jobs``: candidates evaluated at once (each candidate's trials run one after another, so
     its pruner sees each one). KeyboardInterrupt marks the runs in flight interrupted and their
     candidates failed (enqueued again for a resume), then propagates."""
+    from concurrent.futures.process import BrokenProcessPool
+
     import optuna
 
+    from pedictl import executors
     from pedictl.campaign import close_worker_backends, interrupt_signals, shielded
     from pedictl.records import RunStatus
 
@@ -778,6 +785,7 @@ def tune(
     dists = {r.key: r.distribution() for r in spec.space}
     parallel = jobs > 1 or executor != "local"
     ex, client = _open_executor(jobs, executor, scheduler)
+    restarts = 0
     width = max(1, jobs)
     inflight: dict[cf.Future, _InFlight] = {}  # one trial in flight per candidate
     active: dict[int, _InFlight] = {}  # candidates whose run is open, by trial number
@@ -798,10 +806,15 @@ def tune(
         c = active[trial.number] = _InFlight(trial, plan, run_id)
         submit(c)
 
+    lost: list[_InFlight] = []  # candidates whose trial a dead worker took with it
+
     def submit(c: _InFlight) -> None:
         task = c.plan.tasks[c.next]
         c.next += 1
-        inflight[ex.submit(_run_task, task)] = c
+        try:
+            inflight[ex.submit(_run_task, task)] = c
+        except BrokenProcessPool:
+            lost.append(c)
 
     def finish(c: _InFlight, state: Any) -> None:
         active.pop(c.trial.number, None)
@@ -840,7 +853,7 @@ def tune(
             while True:
                 while len(active) < width and _finished(study) + len(active) < spec.candidates:
                     start()
-                if not inflight:
+                if not inflight and not lost:
                     break
                 done, _ = cf.wait(list(inflight), timeout=HEARTBEAT_S, return_when=cf.FIRST_COMPLETED)
                 if not done:  # long trials: tell the store the writer is alive
@@ -848,6 +861,9 @@ def tune(
                         store.heartbeat(c.run_id)
                 for fut in done:
                     c = inflight.pop(fut)
+                    if isinstance(fut.exception(), BrokenProcessPool):
+                        lost.append(c)  # its worker died: the trial runs again in a new pool
+                        continue
                     task, rec = fut.result()
                     commit(c, task, rec)
                     if c.next >= len(c.plan.tasks):
@@ -855,6 +871,19 @@ def tune(
                     elif c.trial.should_prune():
                         finish(c, pruned_state)
                     else:
+                        submit(c)
+                if lost:
+                    restarts += 1
+                    if restarts > executors.MAX_POOL_RESTARTS:
+                        raise executors.ExecutorError(f"worker processes died {restarts} times; "
+                                                      f"resume the study to retry")
+                    retry = lost + list(inflight.values())  # the rest of a broken pool fails too
+                    lost.clear()
+                    inflight.clear()
+                    ex.shutdown(wait=False, cancel_futures=True)
+                    ex, client = _open_executor(jobs, executor, scheduler)
+                    for c in retry:
+                        c.next -= 1
                         submit(c)
     except BaseException as exc:
         status = RunStatus.INTERRUPTED if isinstance(exc, KeyboardInterrupt) else RunStatus.FAILED

@@ -248,3 +248,50 @@ def test_margins_are_below_one_and_a_success_outranks_them() -> None:
     one_more = [(1.0, 0.0)] * 4
     assert lib.score(one_more) > lib.score(best_failures)
     assert lib.score([(1.0, 0.5), (0.0, 0.5)]) > lib.score([(1.0, 0.2), (0.0, 0.2)])
+
+
+def test_a_worker_killed_mid_trial_costs_only_that_trial(tmp_path: Path, fake_world, monkeypatch) -> None:
+    db = tmp_path / "t.db"
+    marker = tmp_path / "kill" / "killed"
+    marker.parent.mkdir()
+    monkeypatch.setenv(tune_fakes.KILL_ENV, f"{marker}:2")  # the 3rd judged trial kills its worker
+    res = tune(db, *SPACE, "--candidates", "3", "--seeds", "2", "--seed", "9", "--pruner", "none",
+               "--confirm", "0", "--jobs", "2", "--study", "w")
+    assert res.exit_code == 0, res.output
+    assert marker.exists()
+    search = [r for r in runs_of(db) if r.config["tune"]["phase"] == "search"]
+    assert [(r.n_saved, r.status.value) for r in search] == [(2, "completed")] * 3
+    assert [c.state for c in lib.show(str(db), "w").candidates] == ["complete"] * 3
+
+
+def test_an_interrupted_search_keeps_its_trials_and_reruns_the_cut_candidate(tmp_path: Path, fake_world) -> None:
+    db = tmp_path / "t.db"
+    spec = lib.TuneSpec(case="aim", space=[lib.parse_param("a_m=-0.5:0.8")], candidates=2, seeds=3, seed=2,
+                        confirm=0, backend="fake", pruner="none", study="ctrl-c")
+    spec, _ = lib.resolve_spec(spec, str(db))
+    seen = []
+
+    def stop(tid: int, rec) -> None:
+        seen.append(tid)
+        if len(seen) == 5:  # candidate 1, trial 1: as Ctrl-C would
+            raise KeyboardInterrupt
+
+    with Store.open(db, create=True) as store, pytest.raises(KeyboardInterrupt):
+        lib.tune(store, spec, str(db), on_trial=stop)
+    runs = runs_of(db)
+    assert [(r.n_saved, r.shown_status) for r in runs] == [(3, "completed"), (2, "interrupted")]
+    assert [c.state for c in lib.show(str(db), "ctrl-c").candidates] == ["complete", "fail", "waiting"]
+    with Store.open(db, create=True) as store:
+        res = lib.tune(store, lib.resolve_spec(lib.TuneSpec(study="ctrl-c"), str(db))[0], str(db))
+    assert [c.state for c in res.candidates] == ["complete", "fail", "complete"]
+    assert res.candidates[2].params == res.candidates[1].params and res.candidates[2].n == 3
+
+
+@pytest.mark.parametrize("sampler", ["cmaes", "random", "tpe"])
+def test_each_sampler_runs_and_an_integer_range_stays_whole(tmp_path: Path, fake_world, sampler: str) -> None:
+    db = tmp_path / "t.db"
+    res = tune(db, *SPACE, "--param", "repeats=1:4", "--candidates", "3", "--seeds", "1", "--seed", "3",
+               "--confirm", "0", "--sampler", sampler, "--study", sampler, "--json")
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert len(out["candidates"]) == 3 and all(isinstance(c["params"]["repeats"], int) for c in out["candidates"])
