@@ -342,6 +342,18 @@ def optuna_storage_url(db: str) -> str:
     return make_url(str(url.set(database=url.database + "_optuna"))).render_as_string(hide_password=False)
 
 
+def shown_url(url: str) -> str:
+    """A storage URL as it may be recorded or printed: without its password."""
+    if "://" not in url or "@" not in url:
+        return url
+    from sqlalchemy.engine import make_url
+
+    try:
+        return make_url(url).render_as_string(hide_password=True)
+    except ValueError:
+        return url
+
+
 def _storage(url: str) -> Any:
     """Optuna's storage at ``url``: an RDB URL, or a plain path for a journal file."""
     import optuna
@@ -659,6 +671,18 @@ def _open_executor(jobs: int, executor: str, scheduler: str | None) -> tuple[Any
     return pool, None
 
 
+def _close_executor(ex: Any, client: Any) -> None:
+    """Stop the executor: queued trials cancelled, running ones finished (a worker killed
+    mid-send could leave the pool's manager thread blocked at exit)."""
+    try:
+        ex.shutdown(wait=True, cancel_futures=True)
+    except TypeError:  # an executor without cancel_futures
+        ex.shutdown(wait=True)
+    finally:
+        if client is not None:
+            client.close()
+
+
 def _run_task(task: TrialTask) -> tuple[TrialTask, TrialRecord]:
     from pedictl.campaign import execute_task
 
@@ -677,7 +701,7 @@ def _plan_candidate(spec: TuneSpec, overrides: dict[str, str], n: int, seed: int
                             parallel=parallel)
     except camp.CampaignError as exc:
         raise TuneError(str(exc)) from None
-    plan.config["tune"] = {"study": spec.study, "candidate": number, "phase": phase, "storage": storage,
+    plan.config["tune"] = {"study": spec.study, "candidate": number, "phase": phase, "storage": shown_url(storage),
                            "space": [r.text() for r in spec.space]}
     return plan
 
@@ -770,13 +794,19 @@ def tune(
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     url = storage or optuna_storage_url(db)
-    existed = _study_exists(url, spec.study)
-    study = optuna.create_study(study_name=spec.study, storage=_storage(url), direction="maximize",
-                                sampler=_sampler(spec.sampler, spec.seed), pruner=_pruner(spec.pruner, spec.seeds),
-                                load_if_exists=True)
+    # Reach the cluster before recording anything: an unreachable scheduler leaves no study.
+    ex, client = _open_executor(jobs, executor, scheduler)
+    try:
+        existed = _study_exists(url, spec.study)
+        study = optuna.create_study(study_name=spec.study, storage=_storage(url), direction="maximize",
+                                    sampler=_sampler(spec.sampler, spec.seed),
+                                    pruner=_pruner(spec.pruner, spec.seeds), load_if_exists=True)
+    except BaseException:
+        _close_executor(ex, client)
+        raise
     if not existed:
         study.set_user_attr(ATTR, {**spec.identity(), **{k: getattr(spec, k) for k in SETTING_KEYS},
-                                   "db": db, "created_at": time.time()})
+                                   "db": shown_url(db), "created_at": time.time()})
     else:
         attrs = dict(study.user_attrs[ATTR])
         attrs.update({k: getattr(spec, k) for k in SETTING_KEYS})
@@ -784,7 +814,6 @@ def tune(
     _recover_stale(study, store)
     dists = {r.key: r.distribution() for r in spec.space}
     parallel = jobs > 1 or executor != "local"
-    ex, client = _open_executor(jobs, executor, scheduler)
     restarts = 0
     width = max(1, jobs)
     inflight: dict[cf.Future, _InFlight] = {}  # one trial in flight per candidate
@@ -897,9 +926,7 @@ def tune(
                     pass  # the run shows abandoned; a resume re-runs the candidate
         raise
     finally:
-        ex.shutdown(wait=True, cancel_futures=True)
-        if client is not None:
-            client.close()
+        _close_executor(ex, client)
         close_worker_backends()
 
     best = best_candidate(study)
@@ -907,7 +934,7 @@ def tune(
     if best is not None and spec.confirm > 0:
         confirmation = confirm(store, study, spec, db, best, url, jobs=jobs, executor=executor,
                                scheduler=scheduler, on_trial=on_trial)
-    return TuneResult(spec, url, existed, study_candidates(study), best, confirmation)
+    return TuneResult(spec, shown_url(url), existed, study_candidates(study), best, confirmation)
 
 
 def study_candidates(study: Any) -> list[CandidateResult]:
@@ -997,7 +1024,7 @@ def show(db: str, name: str, storage: str | None = None) -> StudyReport:
         except (RuntimeError, ValueError, ImportError):
             imp = None
     conf = study.user_attrs.get("confirmation")
-    return StudyReport(name, storage or optuna_storage_url(db), dict(study.user_attrs.get(ATTR, {})),
+    return StudyReport(name, shown_url(storage or optuna_storage_url(db)), dict(study.user_attrs.get(ATTR, {})),
                        study_candidates(study), best_candidate(study),
                        Confirmation(**conf) if conf else None, imp)
 

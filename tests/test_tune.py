@@ -295,3 +295,25 @@ def test_each_sampler_runs_and_an_integer_range_stays_whole(tmp_path: Path, fake
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
     assert len(out["candidates"]) == 3 and all(isinstance(c["params"]["repeats"], int) for c in out["candidates"])
+
+
+def test_candidates_on_a_dask_cluster(tmp_path: Path, fake_world) -> None:
+    distributed = pytest.importorskip("distributed")
+    db = tmp_path / "t.db"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, host="127.0.0.1") as cluster:
+        res = tune(db, *SPACE, "--candidates", "3", "--seeds", "2", "--seed", "9", "--pruner", "none",
+                   "--confirm", "2", "--jobs", "2", "--executor", "dask", "--scheduler", cluster.scheduler_address,
+                   "--study", "dask")
+        assert res.exit_code == 0, res.output
+    search = [r for r in runs_of(db) if r.config["tune"]["phase"] == "search"]
+    assert [(r.n_saved, r.status.value) for r in search] == [(2, "completed")] * 3
+
+
+def test_an_unreachable_scheduler_is_exit_3_and_leaves_no_study(tmp_path: Path, fake_world) -> None:
+    pytest.importorskip("distributed")
+    db = tmp_path / "t.db"
+    res = tune(db, *SPACE, "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1", "--study", "none")
+    assert res.exit_code == 3, res.output
+    assert "Dask scheduler" in res.stderr and "Traceback" not in res.output
+    assert runs_of(db) == [] and "no study" in tune(db, "--show", "none", case=None).stderr
