@@ -20,9 +20,9 @@ failing: the front hip under its limit, the corner clearance, lift-off inside th
 object's shift below its bound; :data:`MARGIN_TERMS`), recorded with the trial as the metrics
 ``tune_margin`` and ``tune_objective`` (= s + m). A candidate's score after n trials is
 
-    score = sum s / n + mean m / (n + 1),
+    score = sum s / n + mean m / (K + 1)      (K the trials planned per candidate),
 
-the success fraction plus a tie-breaker worth less than one trial: one more success always
+after K trials the success fraction plus a tie-breaker worth less than one trial: one more success always
 outranks any margin, and between equal success counts the larger mean margin wins. A harness error counts as a failure with margin 0 (a setting that blows up
 the world is a bad setting). The score after each trial is reported to Optuna's pruner, which
 may stop a candidate early (its run ends ``completed`` with fewer trials than planned and the
@@ -312,12 +312,16 @@ def trial_objective(rec: TrialRecord) -> tuple[float, float]:
     return success, margin
 
 
-def score(results: Sequence[tuple[float, float]]) -> float:
-    """A candidate's score from its trials' (success, margin): sum s / n + mean m / (n + 1)."""
+def score(results: Sequence[tuple[float, float]], planned: int | None = None) -> float:
+    """A candidate's score from its trials' (success, margin): sum s / n + mean m / (K + 1),
+    K the trials planned per candidate (default n). With K fixed, the score after each trial
+    is on the same scale at every step (what the pruner compares); after K trials it is the
+    success fraction plus a tie-breaker worth less than one trial."""
     if not results:
         return 0.0
     n = len(results)
-    return sum(s for s, _ in results) / n + sum(m for _, m in results) / n / (n + 1)
+    k = n if planned is None else max(planned, n)
+    return sum(s for s, _ in results) / n + sum(m for _, m in results) / n / (k + 1)
 
 
 # --------------------------------------------------------------------------- storage
@@ -801,6 +805,9 @@ def tune(
         study = optuna.create_study(study_name=spec.study, storage=_storage(url), direction="maximize",
                                     sampler=_sampler(spec.sampler, spec.seed),
                                     pruner=_pruner(spec.pruner, spec.seeds), load_if_exists=True)
+        # A resumed study's sampler draws on from where it stopped, not from its first draws
+        # again (a fresh seeded sampler would repeat the first random candidates).
+        study.sampler = _sampler(spec.sampler, spec.seed + len(study.get_trials(deepcopy=False)))
     except BaseException:
         _close_executor(ex, client)
         raise
@@ -852,7 +859,7 @@ def tune(
             c.trial.set_user_attr("successes", c.successes)
             c.trial.set_user_attr("n", len(c.results))
             c.trial.set_user_attr("trial_ids", c.trial_ids)
-            value = score(c.results)
+            value = score(c.results, spec.seeds)
             if state is pruned_state:
                 study.tell(c.trial, state=pruned_state)
             else:
@@ -873,7 +880,7 @@ def tune(
         c.results.append((s, m))
         c.successes += int(s)
         c.trial_ids.append(tid)
-        c.trial.report(score(c.results), step=len(c.results) - 1)
+        c.trial.report(score(c.results, spec.seeds), step=len(c.results) - 1)
         if on_trial:
             on_trial(tid, rec)
 
@@ -1056,7 +1063,7 @@ def figure(rep: StudyReport, path: str | os.PathLike[str], top: int = 3) -> Path
         best.append(run)
     ax.step(xs, best, where="post", color="tab:red", label="best so far")
     ax.set_xlabel("candidate")
-    ax.set_ylabel("score = success fraction + margin / (n + 1)")
+    ax.set_ylabel("score = success fraction + margin / (K + 1)")
     ax.set_title(f"study {rep.name}")
     ax.legend(fontsize=7)
     for a, key in zip(axes[0][1:], keys):

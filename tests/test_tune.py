@@ -170,6 +170,8 @@ def test_a_killed_study_resumes_without_rerunning_finished_candidates(tmp_path: 
     assert [(r.n_saved, r.shown_status) for r in search] == [(3, "completed"), (1, "abandoned"),
                                                              (3, "completed"), (3, "completed")]
     assert search[2].config["overrides"] == killed_params and set(killed_params) == {"a_m", "b_m"}
+    # The resumed sampler draws on: the new candidate is not a repeat of the first one.
+    assert search[3].config["overrides"] != search[0].config["overrides"]
     states = [c.state for c in lib.show(str(db), "k").candidates]
     assert states == ["complete", "fail", "complete", "complete"]
     assert sum(r.config["tune"]["phase"] == "confirm" for r in runs) == 1
