@@ -267,7 +267,7 @@ def _show(db: str, name: str, storage: str | None, figure_path: str | None, as_j
         rep: StudyReport = lib.show(db, name, storage)
     except lib.TuneError as exc:
         raise BadInput(str(exc)) from None
-    path = figure_path or f"{name}.png"
+    path = figure_path or "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name) + ".png"
     try:
         lib.figure(rep, path)
     except OSError as exc:

@@ -213,7 +213,7 @@ def check_space(case_name: str, space: Sequence[ParamRange], sets: Mapping[str, 
         params = case.resolve(dict(sets))
         check_params(params, keys=[k for k in sets if k != "object"])
     except (BadOverride, BadParameterValue) as exc:
-        raise TuneError(f"--set {exc}") from None
+        raise TuneError(f"--set: {exc}") from None
     out, seen = [], set()
     for r in space:
         if r.key in case.criteria:
