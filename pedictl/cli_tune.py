@@ -242,7 +242,7 @@ def _print_result(result: TuneResult, keys: list[str], as_json: bool, err: Any) 
         return
     from rich.console import Console
 
-    out = Console()
+    out = Console(highlight=False)
     out.print(_table(_best(result.candidates), keys, f"best candidates of {spec.study}"))
     if result.best is None:
         err.print("no candidate completed; nothing to confirm", markup=False)
@@ -284,7 +284,7 @@ def _show(db: str, name: str, storage: str | None, figure_path: str | None, as_j
         return
     from rich.console import Console
 
-    out = Console()
+    out = Console(highlight=False)
     s = rep.settings
     out.print(f"study {rep.name} in {rep.storage}: {s.get('case')}, {s.get('seeds')} seeds per candidate "
               f"(seed {s.get('seed')}), sampler {s.get('sampler')}, pruner {s.get('pruner')}", markup=False)

@@ -319,3 +319,16 @@ def test_an_unreachable_scheduler_is_exit_3_and_leaves_no_study(tmp_path: Path, 
     assert res.exit_code == 3, res.output
     assert "Dask scheduler" in res.stderr and "Traceback" not in res.output
     assert runs_of(db) == [] and "no study" in tune(db, "--show", "none", case=None).stderr
+
+
+@pytest.mark.slow
+def test_a_small_study_on_pybullet(tmp_path: Path) -> None:
+    """Two hop candidates of one trial each and a one-trial confirmation, on the real backend."""
+    db = tmp_path / "t.db"
+    res = invoke("tune", "hop-level", "--param", "zd_target_mps=1.4:1.6", "--candidates", "2", "--seeds", "1",
+                 "--seed", "1000", "--confirm", "1", "--pruner", "none", "--db", str(db), "--study", "hop")
+    assert res.exit_code == 0, res.output
+    runs = runs_of(db)
+    assert [r.config["tune"]["phase"] for r in runs] == ["search", "search", "confirm"]
+    t = trials_of(db, runs[0].id)[0]
+    assert "tune_margin" in t.metrics and "liftoff_in_basin" in t.metrics
