@@ -833,9 +833,9 @@ def tune(
         trial.set_user_attr("host", socket.gethostname())
         trial.set_user_attr("pid", os.getpid())
         overrides = {**spec.sets, **{k: value_text(v) for k, v in trial.params.items()}}
+        # The world prepare() builds for the engine info stays open for the next candidate's
+        # plan (workers build their own); it is closed when the search ends.
         plan = _plan_candidate(spec, overrides, spec.seeds, spec.seed, "search", trial.number, url, parallel)
-        if parallel:
-            close_worker_backends()
         with shielded():
             run_id = _begin(store, plan, _command(spec, db, trial.number))
             trial.set_user_attr("run_id", run_id)
