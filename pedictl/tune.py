@@ -749,17 +749,42 @@ def _command(spec: TuneSpec, db: str, number: int) -> str:
     return " ".join(shlex.quote(a) for a in parts) + f"  # candidate {number}"
 
 
-def _recover_stale(study: Any, store: Any) -> None:
+def _recover_stale(study: Any, store: Any, seeds: int) -> None:
     """Candidates left running by a process that is gone: failed in the study, their parameters
-    enqueued again (the partial run stays, abandoned); a live writer is refused."""
+    enqueued again (the partial run stays, abandoned); a live writer is refused. A candidate
+    whose run had ended (the process died between ending it and telling Optuna) is told from
+    its recorded trials instead: complete after all ``seeds`` trials, else pruned."""
     import optuna
 
-    for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+    from pedictl.records import Outcome, RunStatus
+    from pedictl.store_read import RunNotFound
+
+    S = optuna.trial.TrialState
+    for t in study.get_trials(deepcopy=False, states=(S.RUNNING,)):
         host, pid = t.user_attrs.get("host"), t.user_attrs.get("pid")
         if host == socket.gethostname() and pid is not None and _pid_alive(int(pid)) and int(pid) != os.getpid():
             raise TuneError(f"study {study.study_name} is being run by pid {pid} on {host}; "
                             f"stop it first, or wait for it to end")
-        study.tell(t.number, state=optuna.trial.TrialState.FAIL)
+        run = None
+        if t.user_attrs.get("run_id") is not None:
+            try:
+                run = store.get_run(int(t.user_attrs["run_id"]))
+            except RunNotFound:
+                run = None
+        if run is not None and RunStatus(run.status) is RunStatus.COMPLETED and run.n_saved:
+            rows = store.list_trials(run_id=run.id, metrics=["tune_margin"])
+            results = [(1.0 if r.outcome is Outcome.SUCCESS else 0.0, float(r.metrics.get("tune_margin", 0.0)))
+                       for r in sorted(rows, key=lambda r: r.idx)]
+            live = optuna.trial.Trial(study, t._trial_id)  # the running trial, to set its attributes
+            live.set_user_attr("successes", int(sum(s for s, _ in results)))
+            live.set_user_attr("n", len(results))
+            live.set_user_attr("trial_ids", [r.id for r in rows])
+            if len(results) >= seeds:
+                study.tell(t.number, score(results, seeds))
+            else:
+                study.tell(t.number, state=S.PRUNED)
+            continue
+        study.tell(t.number, state=S.FAIL)
         study.enqueue_trial(dict(t.params), user_attrs={"rerun_of": t.number}, skip_if_exists=False)
 
 
@@ -818,7 +843,7 @@ def tune(
         attrs = dict(study.user_attrs[ATTR])
         attrs.update({k: getattr(spec, k) for k in SETTING_KEYS})
         study.set_user_attr(ATTR, attrs)
-    _recover_stale(study, store)
+    _recover_stale(study, store, spec.seeds)
     dists = {r.key: r.distribution() for r in spec.space}
     parallel = jobs > 1 or executor != "local"
     restarts = 0

@@ -332,3 +332,34 @@ def test_a_small_study_on_pybullet(tmp_path: Path) -> None:
     assert [r.config["tune"]["phase"] for r in runs] == ["search", "search", "confirm"]
     t = trials_of(db, runs[0].id)[0]
     assert "tune_margin" in t.metrics and "liftoff_in_basin" in t.metrics
+
+
+def test_a_candidate_whose_run_ended_before_optuna_was_told_is_not_run_again(tmp_path: Path, fake_world,
+                                                                             monkeypatch) -> None:
+    """The process dies between ending a candidate's run and telling Optuna: the resume tells
+    Optuna from the recorded trials."""
+    import optuna
+
+    db = tmp_path / "t.db"
+    spec = lib.TuneSpec(case="aim", space=[lib.parse_param("a_m=-0.5:0.8")], candidates=2, seeds=2, seed=2,
+                        confirm=0, backend="fake", pruner="none", study="tell")
+    spec, _ = lib.resolve_spec(spec, str(db))
+    real_tell = optuna.Study.tell
+
+    def dying_tell(self, trial, *args, **kwargs):
+        number = trial if isinstance(trial, int) else trial.number
+        if number == 1 and kwargs.get("state") is None:
+            raise KeyboardInterrupt  # as if killed right after the run's end was recorded
+        return real_tell(self, trial, *args, **kwargs)
+
+    monkeypatch.setattr(optuna.Study, "tell", dying_tell)
+    monkeypatch.setattr(lib, "_pid_alive", lambda pid: False)  # this process plays the dead writer
+    with Store.open(db, create=True) as store, pytest.raises(KeyboardInterrupt):
+        lib.tune(store, spec, str(db))
+    monkeypatch.setattr(optuna.Study, "tell", real_tell)
+    # The Ctrl-C path did not see candidate 1 as in flight (its run had ended): still running.
+    assert [c.state for c in lib.show(str(db), "tell").candidates] == ["complete", "running"]
+    with Store.open(db, create=True) as store:
+        res = lib.tune(store, lib.resolve_spec(lib.TuneSpec(study="tell"), str(db))[0], str(db))
+    assert [c.state for c in res.candidates] == ["complete", "complete"]
+    assert res.candidates[1].n == 2 and len(runs_of(db)) == 2  # told from its trials, not run again
