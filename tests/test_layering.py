@@ -13,6 +13,7 @@ The rules:
 
        pedictl/__main__.py
        pedictl/cli/                        the commands
+       pedictl/tuning/                     parameter search (runs, reads and reports trials)
        pedictl/analysis/  pedictl/bench/   reading trials back; benchmarks
        pedictl/store/  pedictl/execution/  the trial database; running trials
        pedictl/records.py                  the run and trial records
@@ -45,6 +46,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pedictl.records",),
     ("pedictl.store", "pedictl.execution"),
     ("pedictl.analysis", "pedictl.bench"),
+    ("pedictl.tuning",),
     ("pedictl.cli",),
     ("pedictl.__main__", "pedictl"),
 )

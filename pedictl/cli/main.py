@@ -21,6 +21,7 @@ from pedictl.cli.emulate import backend_options_for_run, emulate_robot
 from pedictl.cli.plot import plot_command
 from pedictl.cli.read import COMMANDS as READ_COMMANDS
 from pedictl.cli.render import render_command
+from pedictl.cli.tune import tune_command
 from pedictl.cli.common import (
     DEFAULT_DB,
     ID_TYPE,
@@ -52,6 +53,7 @@ for _cmd in READ_COMMANDS + COMPARE_COMMANDS:
 cli.add_command(plot_command)
 cli.add_command(render_command)
 cli.add_command(emulate_robot)
+cli.add_command(tune_command)
 
 
 def _trial_line(rec: TrialRecord, tid: int) -> str:

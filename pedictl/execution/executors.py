@@ -57,6 +57,13 @@ def _mp_context() -> Any:
     return mp.get_context("spawn")
 
 
+def worker_pool(jobs: int) -> cf.ProcessPoolExecutor:
+    """A pool of ``jobs`` spawned worker processes that run the registered worker setup and
+    leave Ctrl-C to the coordinator (the trial runners' pool: campaigns and tune)."""
+    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=_mp_context(), initializer=_worker_init,
+                                  initargs=(list(WORKER_SETUP), list(sys.path)))
+
+
 def _terminate(pool: cf.ProcessPoolExecutor) -> None:
     """Stop the pool: cancel what is queued and let each worker finish the trial it is running
     (at most one each), so no worker dies half-way through sending a result. A worker killed
@@ -83,9 +90,7 @@ def run_pool(tasks: Sequence[Any], run: Run, commit: Commit, jobs: int) -> None:
     pending = list(tasks)
     restarts = 0
     while pending:
-        pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending)),
-                                      mp_context=_mp_context(), initializer=_worker_init,
-                                      initargs=(list(WORKER_SETUP), list(sys.path)))
+        pool = worker_pool(min(jobs, len(pending)))
         futures = {pool.submit(_run_one, run, t): t for t in pending}
         finished: set[int] = set()
 

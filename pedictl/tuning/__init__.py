@@ -1,0 +1,1 @@
+"""Parameter search over a case's declared parameters (pedictl tune), on Optuna."""
