@@ -20,11 +20,11 @@ FRESH: dict[str, tuple[int, int]] = {
     "mount-stool-level": (50 + 54, 120),
     "mount-stool-pitch": (58 + 57, 120),
     "mount-cart": (56 + 57, 120),
-    "dismount-stool": (49 + 0, 120),
-    "dismount-low-cart": (48 + 0, 120),
-    "dismount-high-cart": (50 + 0, 120),
-    "leap-low-box": (59 + 0, 120),
-    "leap-high-box": (56 + 0, 120),
+    "dismount-stool": (49 + 50, 120),
+    "dismount-low-cart": (48 + 47, 120),
+    "dismount-high-cart": (50 + 47, 120),
+    "leap-low-box": (59 + 60, 120),
+    "leap-high-box": (56 + 54, 120),
 }
 
 

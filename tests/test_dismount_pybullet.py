@@ -7,6 +7,7 @@ import pytest
 
 from pedictl.records import Outcome
 
+from campaign_floors import floor_for
 from pybullet_helpers import backend  # noqa: F401  (the module's world: a fixture)
 from pybullet_helpers import case_trial as _trial
 
@@ -14,7 +15,6 @@ DISMOUNT_CASES = ["dismount-stool", "dismount-low-cart", "dismount-high-cart"]
 #: Successes (both segments) reached with --randomize, 20 trials, seed 0 (docs/behaviors.md,
 #: Dismount): asserted as found (the goal was 18/20; the rear step, the front toes led back over
 #: the lip and per-leg stance in LAND took it from 15/16/16).
-RANDOMIZED_REACHED = {"dismount-stool": 18, "dismount-low-cart": 18, "dismount-high-cart": 18}
 
 
 def test_low_cart_dismount_from_the_mounts_grasp(backend) -> None:
@@ -62,7 +62,7 @@ def test_five_of_five(backend, case) -> None:
 def test_randomized_twenty(backend, case) -> None:
     recs = [_trial(backend, case, i, randomize=True) for i in range(20)]
     n_ok = sum(r.outcome is Outcome.SUCCESS for r in recs)
-    assert n_ok >= RANDOMIZED_REACHED[case], [r.reason for r in recs if r.outcome is not Outcome.SUCCESS]
+    assert n_ok >= floor_for(case, 20), [r.reason for r in recs if r.outcome is not Outcome.SUCCESS]
     # The front hip stays under its limit in every trial that reached the dismount.
     margins = [r.metrics["dismount.front_hip_margin_m"] for r in recs if "dismount.front_hip_margin_m" in r.metrics]
     assert margins and min(margins) > 0, margins

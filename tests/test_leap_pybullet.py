@@ -8,6 +8,7 @@ import pytest
 
 from pedictl.records import Outcome
 
+from campaign_floors import floor_for
 from pybullet_helpers import backend  # noqa: F401  (the module's world: a fixture)
 from pybullet_helpers import case_trial as _trial
 
@@ -56,7 +57,7 @@ def test_low_box_randomized_campaign(backend) -> None:
     """Measured: 20/20 with run seeds 0, 1 and 2 (placement +-2 cm, ground and ledge friction
     0.4-0.8); every link at least 2.7 cm from the box's corner."""
     recs = [_trial(backend, "leap-low-box", i, seed=0, randomize=True) for i in range(20)]
-    assert [r.outcome for r in recs].count(Outcome.SUCCESS) >= 18
+    assert [r.outcome for r in recs].count(Outcome.SUCCESS) >= floor_for("leap-low-box", 20)
     assert min(r.metrics["corner_clearance_m"] for r in recs if r.outcome is Outcome.SUCCESS) >= 0.02
 
 
@@ -90,7 +91,7 @@ def test_high_box_randomized_campaign(backend) -> None:
     >= 2 cm away in 18 of the 19 successes (186 of 191 on seeds 0-9); the front lower links do not
     (0.1-0.8 cm), so the links are only required to miss it."""
     recs = [_trial(backend, "leap-high-box", i, seed=0, randomize=True) for i in range(20)]
-    assert [r.outcome for r in recs].count(Outcome.SUCCESS) >= 18, [r.reason for r in recs]
+    assert [r.outcome for r in recs].count(Outcome.SUCCESS) >= floor_for("leap-high-box", 20), [r.reason for r in recs]
     ok = [r for r in recs if r.outcome is Outcome.SUCCESS]
     assert all(r.metrics["liftoff_in_basin"] == 1.0 for r in ok)
     assert min(r.metrics["corner_clearance_base_m"] for r in ok) >= 0.01
