@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import hashlib
 import os
 from pathlib import Path
@@ -62,3 +64,14 @@ def register() -> None:
     """Add the fake cases and the ``fake`` backend (``dying`` if KILL_ENV is set)."""
     catalog.CASES.update(CASES)
     backends.BACKENDS["fake"] = lambda **kw: (DyingBackend() if os.environ.get(KILL_ENV) else InfoBackend())
+
+
+@pytest.fixture
+def fake_world(monkeypatch):
+    """Fake cases and backend here and in every pool worker (campaign tests import it)."""
+    from pedictl.execution import backends, catalog, executors
+
+    for name, case in CASES.items():
+        monkeypatch.setitem(catalog.CASES, name, case)
+    monkeypatch.setitem(backends.BACKENDS, "fake", lambda **kw: InfoBackend())
+    monkeypatch.setattr(executors, "WORKER_SETUP", ["campaign_fakes:register"])

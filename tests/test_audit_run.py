@@ -11,20 +11,11 @@ import pytest
 from click.testing import CliRunner
 
 import campaign_fakes
+from campaign_fakes import fake_world  # noqa: F401  (a fixture)
 from pedictl.execution import backends, catalog
 from pedictl.execution import campaign as camp
 from pedictl.cli.main import cli
 from pedictl.records import Outcome
-
-
-@pytest.fixture
-def fake_world(monkeypatch):
-    from pedictl.execution import executors
-
-    for name, case in campaign_fakes.CASES.items():
-        monkeypatch.setitem(catalog.CASES, name, case)
-    monkeypatch.setitem(backends.BACKENDS, "fake", lambda **kw: campaign_fakes.InfoBackend())
-    monkeypatch.setattr(executors, "WORKER_SETUP", ["campaign_fakes:register"])
 
 
 def invoke(*args: str):

@@ -16,6 +16,7 @@ import pytest
 from click.testing import CliRunner
 
 import campaign_fakes
+from campaign_fakes import fake_world  # noqa: F401  (a fixture)
 from fakes import PushBehavior
 from pedictl.execution import backends
 from pedictl.execution import catalog
@@ -29,17 +30,6 @@ from pedictl.store.writer import Store
 REPO = Path(__file__).resolve().parents[1]
 WIDE_STOOL = REPO / "examples" / "objects" / "wide_stool.toml"
 WALL_CLOCK_CHANNELS = {"tick_compute", "qp_time"}  # measured compute times, not the trial
-
-
-@pytest.fixture
-def fake_world(monkeypatch):
-    """Fake cases and backend here and in every pool worker."""
-    from pedictl.execution import executors
-
-    for name, case in campaign_fakes.CASES.items():
-        monkeypatch.setitem(catalog.CASES, name, case)
-    monkeypatch.setitem(backends.BACKENDS, "fake", lambda **kw: campaign_fakes.InfoBackend())
-    monkeypatch.setattr(executors, "WORKER_SETUP", ["campaign_fakes:register"])
 
 
 def invoke(*args: str):

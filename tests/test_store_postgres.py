@@ -23,6 +23,7 @@ import pytest
 from click.testing import CliRunner
 
 import campaign_fakes
+from campaign_fakes import fake_world  # noqa: F401  (a fixture)
 from pedictl.execution import backends
 from pedictl.execution import catalog
 from pedictl.execution import campaign as camp
@@ -103,16 +104,6 @@ def pg_url(pg_server: str) -> str:
     with psycopg.connect(f"{plain}/postgres", autocommit=True) as con:
         con.execute(f"CREATE DATABASE {name}")
     return f"{pg_server}/{name}"
-
-
-@pytest.fixture
-def fake_world(monkeypatch):
-    from pedictl.execution import executors
-
-    for name, case in campaign_fakes.CASES.items():
-        monkeypatch.setitem(catalog.CASES, name, case)
-    monkeypatch.setitem(backends.BACKENDS, "fake", lambda **kw: campaign_fakes.InfoBackend())
-    monkeypatch.setattr(executors, "WORKER_SETUP", ["campaign_fakes:register"])
 
 
 def invoke(*args: str):

@@ -23,11 +23,11 @@ import html
 import io
 import os
 import re
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from common.tempfiles import write_atomic
 from pedictl.analysis.report_formats import (
     COUNTING_NOTE,
     ReportRow,
@@ -214,21 +214,6 @@ def page_html(rows: Sequence[ReportRow], runs: Sequence[Any], db: str, command: 
     return "\n".join(parts)
 
 
-def _write(path: Path, data: bytes) -> None:
-    """Through a temporary file beside ``path``, renamed into place."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_results_page(store: ReadQueries, rows: Sequence[ReportRow], out_dir: str | os.PathLike[str],
                        db: str, command: str, backend: str | None = None,
                        run_id: int | None = None) -> PageSummary:
@@ -247,7 +232,7 @@ def write_results_page(store: ReadQueries, rows: Sequence[ReportRow], out_dir: s
     files = []
     for s in [*figures, *snapshots]:
         if s.image is not None:
-            _write(out / s.image.name, s.image.png)
+            write_atomic(out / s.image.name, s.image.png)
             files.append(s.image.name)
-    _write(out / "index.html", text.encode("utf-8"))  # last: the page never names a missing image
+    write_atomic(out / "index.html", text.encode("utf-8"))  # last: the page never names a missing image
     return PageSummary(out, files + ["index.html"], figures, snapshots)

@@ -11,7 +11,6 @@ exit 2, and nothing is written.
 
 from __future__ import annotations
 
-import os
 import re
 import shlex
 from collections.abc import Callable, Sequence
@@ -128,21 +127,10 @@ def check_output(db: str, fmt: str, out: str | None) -> None:
 
 def _write_text(out: str, text: str) -> None:
     """``text`` into ``out`` through a temporary file beside it, renamed into place."""
-    import tempfile
+    from common.tempfiles import write_atomic
 
-    path = Path(out)
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.resolve().parent, prefix=f".{path.name}.")
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-            mask = os.umask(0)
-            os.umask(mask)
-            os.chmod(tmp, 0o666 & ~mask)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_atomic(Path(out), text.encode("utf-8"))
     except OSError as exc:
         raise HarnessError(f"cannot write {out!r}: {exc.strerror or exc}") from None
 
