@@ -7,6 +7,9 @@ same model, engine settings and a comparable motion and contact load. (Stepping 
 torques instead lets the robot collapse onto its chassis, and the extra contacts make the
 "bare" world slower than the real loop.) The ratio of steps per second is the figure of merit (machines here are shared and noisy, so
 only ratios and medians measured in one run are quoted).
+
+The timed trials also carry a :class:`~pedictl.bench.profile.TickProfile`: each tick split into
+read / controller / QP / motor model / record / step (medians, p99 and shares in ``profile``).
 """
 
 from __future__ import annotations
@@ -18,12 +21,17 @@ import numpy as np
 
 from pedictl.execution.catalog import get_case
 from pedictl.records import Outcome
+from pedictl.bench.profile import TickProfile
 from pedictl.execution.runner import run_trial, trial_seed
 from robots.minitaur.pybullet_backend import PybulletBackend
 
 
 def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]:
+    """Time ``n_trials`` trials of ``case_name`` (after one warm-up trial) against bare stepping
+    of their replayed torques; rates in steps per second, tick figures in µs, and the per-phase
+    ``profile`` of the timed trials' ticks (:meth:`TickProfile.summary`)."""
     case = get_case(case_name)
+    profile = TickProfile()
     backend = PybulletBackend()
     try:
         ticks: list[np.ndarray] = []
@@ -36,7 +44,7 @@ def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]
         run_trial(backend, case.make(), case.name, -1, trial_seed(0, n_trials))
         for i in range(n_trials):
             seed = trial_seed(0, i)
-            rec = run_trial(backend, case.make(), case.name, i, seed)
+            rec = run_trial(backend, case.make(), case.name, i, seed, profile=profile)
             traj = rec.trajectory
             ticks.append(traj.get("tick_compute").astype(float))
             rtf.append(rec.metrics["realtime_factor"])
@@ -69,4 +77,5 @@ def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]
         "loop_steps_per_s": loop_rate, "bare_steps_per_s": bare, "ratio": loop_rate / bare,
         "ratio_median_of_trials": statistics.median(ratios),
         "cpu_ratio_median_of_trials": statistics.median(cpu_ratios),
+        "profile": profile.summary(),
     }

@@ -386,9 +386,11 @@ def _gate(min_success: float | None, counts: dict[str, int], what: str) -> None:
 
 @cli.command()
 @click.option("--trials", "n_trials", type=click.IntRange(min=1), default=3, show_default=True)
-@click.option("--case", "case_name", type=CaseName(), default="hop-level", show_default=True,
-              metavar="CASE", help="The case whose trials are timed.")
-@click.option("--json", "as_json", is_flag=True)
+@click.option("--case", "case_names", type=CaseName(), multiple=True, default=("hop-level",), show_default=True,
+              metavar="CASE", help="The case whose trials are timed; repeat it to time several, one after "
+                                   "the other (--process and --campaign take one).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print the figures as JSON: one object, or a list of them for several --case.")
 @click.option("--process", is_flag=True,
               help="Instead: `pedictl run CASE --trials N` as a whole process against a plain loop of "
                    "pybullet_envs' Minitaur, in ticks per wall second (3 alternations, median).")
@@ -398,10 +400,10 @@ def _gate(min_success: float | None, counts: dict[str, int], what: str) -> None:
 @click.option("--jobs", type=click.IntRange(min=2), default=2, show_default=True, help="With --campaign.")
 @click.option("--cell-trials", type=click.IntRange(min=1), default=None,
               help="With --campaign: this many trials per cell instead of the file's.")
-def bench(n_trials: int, case_name: str, as_json: bool, process: bool = False, campaign: Path | None = None,
-          jobs: int = 2, cell_trials: int | None = None) -> None:
-    """Benchmark the trial loop of CASE against bare stepping of the same world (or, with
-    --process / --campaign, whole processes)."""
+def bench(n_trials: int, case_names: tuple[str, ...], as_json: bool, process: bool = False,
+          campaign: Path | None = None, jobs: int = 2, cell_trials: int | None = None) -> None:
+    """Benchmark the trial loop of CASE against bare stepping of the same world, with each tick
+    split into phases (or, with --process / --campaign, whole processes)."""
     from rich.console import Console
 
     if process or campaign is not None:
@@ -409,6 +411,9 @@ def bench(n_trials: int, case_name: str, as_json: bool, process: bool = False, c
 
         if process and campaign is not None:
             raise click.UsageError("--process and --campaign are two benchmarks; give one")
+        if len(case_names) > 1:
+            raise click.UsageError("--process and --campaign take one --case")
+        case_name = case_names[0]
         res = (bench_process.process_bench(case_name, n_trials=max(n_trials, 5)) if process
                else bench_process.campaign_bench(campaign, jobs=jobs, trials=cell_trials))
         if as_json:
@@ -426,20 +431,38 @@ def bench(n_trials: int, case_name: str, as_json: bool, process: bool = False, c
         return
     from pedictl.bench.loop import run_bench
 
-    res = run_bench(n_trials=n_trials, case_name=case_name)
+    results = []
+    for case_name in dict.fromkeys(case_names):  # each case once, in the order given
+        results.append(run_bench(n_trials=n_trials, case_name=case_name))
     if as_json:
-        click.echo(json.dumps(res, indent=2))
+        click.echo(json.dumps(results[0] if len(results) == 1 else results, indent=2))
         return
     c = Console()
-    c.print(f"{case_name}, {n_trials} trials, {res['ticks']} control ticks")
+    for res in results:
+        _print_bench(c, res)
+
+
+def _print_bench(c, res: dict) -> None:
+    """One case's loop bench as text: the loop against bare stepping, then the per-phase table."""
+    from rich.table import Table
+
+    c.print(f"{res['case']}, {res['trials']} trials, {res['ticks']} control ticks")
     c.print(f"  simulated seconds per wall second: {res['realtime_factor_median']:.2f} (median of trials)")
     c.print(f"  control-tick compute p50 / p99: {res['tick_p50_us']:.0f} / {res['tick_p99_us']:.0f} µs "
-            f"(state read + controller + QP + record)")
+            f"(state read + controller + QP + motor model + record)")
     c.print(f"  trial loop {res['loop_steps_per_s']:.0f} steps/s vs bare stepping "
             f"{res['bare_steps_per_s']:.0f} steps/s: ratio {res['ratio']:.2f} "
             f"(median of per-trial ratios {res['ratio_median_of_trials']:.2f}; "
             f"in CPU time {res['cpu_ratio_median_of_trials']:.2f})")
-    c.print(f"  successes: {res['successes']}/{n_trials}")
+    c.print(f"  successes: {res['successes']}/{res['trials']}")
+    prof = res["profile"]
+    t = Table(title=f"  {res['case']}: a tick by phase ({prof['ticks']} ticks; QP on {prof['qp_ticks']}, "
+                    f"median there {prof['qp_p50_us_on_qp_ticks']:.1f} µs)", title_justify="left")
+    for col in ("phase", "p50 [µs]", "p99 [µs]", "share of tick"):
+        t.add_column(col, justify="left" if col == "phase" else "right")
+    for name, ph in prof["phases"].items():
+        t.add_row(name, f"{ph['p50_us']:.1f}", f"{ph['p99_us']:.1f}", f"{100 * ph['share']:.1f} %")
+    c.print(t)
 
 
 def main() -> None:

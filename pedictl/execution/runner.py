@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from typing import Protocol
 
 import numpy as np
 
@@ -30,6 +31,16 @@ def trial_seed(run_seed: int, index: int) -> int:
     return int(np.random.SeedSequence([run_seed, index]).generate_state(1, dtype=np.uint64)[0] >> 1)
 
 
+class TickTimer(Protocol):
+    """What ``run_trial``'s optional ``profile`` is handed once per tick (implemented by
+    :class:`pedictl.bench.profile.TickProfile`): ``perf_counter`` readings [s] at the tick's
+    start, after its read, control, motor model and record, before and after its step, and its
+    QP time [s] (0 when no QP ran this tick)."""
+
+    def tick(self, t0: float, t_read: float, t_control: float, t_apply: float, t_record: float,
+             t_step: float, t_end: float, qp_s: float) -> None: ...
+
+
 @dataclasses.dataclass
 class TrialSettings:
     """Per-trial limits: simulated time limit [s] and whether to keep the trajectory."""
@@ -46,9 +57,13 @@ def run_trial(
     seed: int,
     settings: TrialSettings | None = None,
     extra_params: dict | None = None,
+    profile: TickTimer | None = None,
 ) -> TrialRecord:
     """Run one trial to its end and return its judged record (never raises on a backend
-    failure: that becomes an ``error`` outcome; KeyboardInterrupt propagates)."""
+    failure: that becomes an ``error`` outcome; KeyboardInterrupt propagates).
+
+    ``profile`` (``pedictl bench``): given, each tick's phase boundaries go to it; None (every
+    ordinary run) costs one ``is None`` check per phase and changes nothing recorded."""
     settings = settings or TrialSettings()
     rng = np.random.default_rng(seed)
     scene, draws = behavior.scene(rng)
@@ -77,6 +92,8 @@ def run_trial(
         loop0, cpu0 = perf(), time.process_time()
         truth = backend.truth
         no_wrench = (0.0, 0.0, 0.0)
+        t_read = t_control = t_apply = t_step = 0.0
+        last_qp = None  # the allocation result the profile last counted (a stale one ran no QP)
         for _tick in range(max_rows):
             t0 = perf()
             obs = backend.read()
@@ -86,8 +103,14 @@ def run_trial(
             tr = truth()
             if obs.z != obs.z or tr.z != tr.z:  # NaN: the world or the estimate blew up
                 raise NonFiniteState(f"non-finite body state at t = {tr.t_s:.3f} s")
+            if profile is not None:
+                t_read = perf()
             tau_cmd = behavior.control(obs)
+            if profile is not None:
+                t_control = perf()
             tau = backend.apply(tau_cmd)
+            if profile is not None:
+                t_apply = perf()
             res = driver.last if driver is not None else None
             rec.append(
                 obs, tr,
@@ -99,14 +122,21 @@ def run_trial(
                 res.solve_time_s if res is not None else 0.0,
                 tau_cmd, tau, system.mode_index, 0.0, behavior.extra_row(),  # copied into the row now
             )
-            rec.set_last_tick_time(perf() - t0)
+            t_record = perf()
+            rec.set_last_tick_time(t_record - t0)
             if behavior.done:
                 # A task judges the behavior that just ended and goes on with the next one.
                 if not behavior.next_segment(rec.trajectory()):
                     break
                 # The next behavior has its own driver: record its QP and wrench, not the last one's.
                 driver = getattr(behavior, "driver", None)
+            if profile is not None:
+                t_step = perf()
             backend.step()
+            if profile is not None:
+                qp_s = res.solve_time_s if res is not None and res is not last_qp else 0.0
+                last_qp = res
+                profile.tick(t0, t_read, t_control, t_apply, t_record, t_step, perf(), qp_s)
         else:
             truncated = True
         loop_s = perf() - loop0
