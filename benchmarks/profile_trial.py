@@ -7,9 +7,10 @@ Per case, a child process runs one warm-up trial and then ``--trials`` trials (t
 ``pedictl bench``'s timed trials), and py-spy samples it from outside (no tracing inside the
 process, so Python code is not slowed relative to C calls). Only the timed trials' loops are
 counted. Reported: each loop phase's share of the loop (``read``, ``control``, ``apply``,
-``step``, the recorder's ``append``); inside ``read``, ``control`` and the loop's own code the lines with the most
-samples of their own (a C call such as a pybullet query counts as the line that makes it) and,
-for ``control``, the functions with the most samples under them. Shares of samples, not times,
+``step``, the recorder's ``append``; ``run_trial itself``: the loop's own lines); inside
+``read`` and ``control`` the lines with the most samples of their own (a C call such as a
+pybullet query counts as the line that makes it) and, for ``control``, the functions with the
+most samples under them. Shares of samples, not times,
 are what to read; nothing here is asserted anywhere.
 """
 
@@ -84,7 +85,7 @@ def _label(fr: tuple[str, str, int], source: dict[str, list[str]]) -> str:
 def analyse(raw: Path, top: int) -> str:
     """Markdown: phase shares of the measured loop, and the top lines inside read and control."""
     loop: Counter[str] = Counter()
-    own: dict[str, Counter[tuple]] = {"read": Counter(), "control": Counter(), "run_trial itself": Counter()}
+    own: dict[str, Counter[tuple]] = {"read": Counter(), "control": Counter()}
     incl: Counter[str] = Counter()
     total = 0
     for row in raw.read_text().splitlines():
@@ -99,7 +100,6 @@ def analyse(raw: Path, top: int) -> str:
         total += int(n)
         if i + 1 == len(fr):
             loop["run_trial itself"] += int(n)
-            own["run_trial itself"][fr[-1]] += int(n)
             continue
         head = fr[i + 1][0]
         ph = next((p for p, s in PHASE_FRAMES.items() if head.endswith(s)), f"other: {head}")
