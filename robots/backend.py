@@ -19,6 +19,8 @@ import dataclasses
 import math
 from typing import Any, Sequence
 
+from robots.mismatch import Mismatch
+
 
 N_LEGS = 4
 N_MOTORS = 8
@@ -163,7 +165,9 @@ class SceneObject:
 
 @dataclasses.dataclass
 class Scene:
-    """What a trial's world holds: ground friction, the robot's start, an optional object."""
+    """What a trial's world holds: ground friction, the robot's start, an optional object, and
+    how the simulated robot departs from the nominal model (:class:`robots.mismatch.Mismatch`;
+    a simulator setting: the hardware backend refuses anything but the nominal)."""
 
     ground_friction: float = 1.0
     start_x_m: float = 0.0
@@ -171,9 +175,10 @@ class Scene:
     start_yaw_rad: float = 0.0
     start_extension_m: float = 0.117
     start_leg_angle_rad: float = 0.0
-    #: Seeds the backend's own noise (state-estimate noise on pybullet) for this trial.
+    #: Seeds the backend's own noise (state-estimate and mismatch sensor noise on pybullet).
     noise_seed: int = 0
     objects: list[SceneObject] = dataclasses.field(default_factory=list)
+    mismatch: Mismatch = dataclasses.field(default_factory=Mismatch)
 
 
 class Backend(abc.ABC):

@@ -46,6 +46,7 @@ import socket
 import time
 from typing import Any, Callable
 
+from robots import mismatch as MM
 from robots.minitaur import constants as C
 from robots.minitaur import motor as M
 from robots.minitaur import protocol as P
@@ -74,7 +75,9 @@ class FaultConfig:
     mocap_noise_rad: float = 0.0
     mocap_hz: float = 1000.0
     ground_friction: float | None = None   # replaces the scene's toe-ground friction
-    mass_scale: float = 1.0                # robot link masses
+    # Model mismatch, applied by the world's backend (robots.mismatch, the same physics as
+    # pybullet's Scene.mismatch): sensor noise above, and these three.
+    mass_scale: float = 1.0                # robot link masses and inertias
     motor_strength: float = 1.0            # motor torque scale (saturation included)
     object_mass_scale: float = 1.0
 
@@ -331,20 +334,12 @@ class RobotEmulator:
 
     # -- world --------------------------------------------------------------------------
     def _reset_world(self, scene: Any) -> None:
-        import copy
-
+        # The emulator's mismatch settings are the scene's model mismatch (robots.mismatch): the
+        # backend scales the robot's and the objects' masses and the motors, and adds the noise.
         f = self.faults
-        sc = copy.copy(scene)
-        sc.objects = [dataclasses.replace(o, mass_scale=o.mass_scale * f.object_mass_scale) for o in scene.objects]
-        self.pb.reset(sc)
+        self.pb.reset(dataclasses.replace(scene, mismatch=MM.from_faults(f)))
         if f.ground_friction is not None:
             self.pb.set_ground_friction(f.ground_friction)
-        if f.mass_scale != 1.0:
-            eng, rob = self.pb.client(), self.pb.robot_id()
-            for link in range(-1, eng.getNumJoints(rob)):
-                info = eng.getDynamicsInfo(rob, link)
-                eng.changeDynamics(rob, link, mass=info[0] * f.mass_scale,
-                                   localInertiaDiagonal=[v * f.mass_scale for v in info[2]])
         self.obs = self.pb.read()
         self.truth = self.pb.truth()
         self.robot_t_ns = 0
@@ -600,6 +595,7 @@ class RobotEmulator:
             self._reply(addr, MsgType.ACK, P.pack_ack(pkt.type, pkt.seq, 5, str(exc)), session=0)
             return
         self.faults = new
+        self.pb.set_mismatch(MM.from_faults(new))  # motor strength and noise now; masses at the next reset
         if burst_ms > 0:  # in lockstep: the next burst_ms ticks (now is the next tick's number)
             self._burst_until = now + self.ms_span(burst_ms)
             self._event(now, "burst", f"{burst_ms:g} ms")
@@ -682,14 +678,8 @@ class RobotEmulator:
         self._safety_checks(now)
         tau = self._torques(now)
         lim = C.MOTOR_MAX_TORQUE_NM
-        strength = self.faults.motor_strength
-        qd = self.obs.qd
-        out = [0.0] * 8
-        for k in range(8):
-            t = lim if tau[k] > lim else (-lim if tau[k] < -lim else tau[k])
-            if strength != 1.0:  # a weaker / stronger motor: the model's torque scaled
-                t = strength * M.torque_from_pwm(M.pwm_for_torque(t, qd[k]), qd[k])
-            out[k] = t
+        # Clamped to the nominal cap; a motor strength scales what the shaft gives (the backend).
+        out = [lim if t > lim else (-lim if t < -lim else t) for t in tau]
         applied = self.pb.apply(out)
         self._publish(now, applied)
         if not self.frozen:
@@ -701,8 +691,9 @@ class RobotEmulator:
 
     def _publish(self, now: float, applied: Any) -> None:
         """STATE (and META every second, MOCAP at its rate) for the current sensor reading."""
+        # The sensor noise is the backend's (robots.mismatch.SensorNoise, from the scene's noise
+        # seed): self.obs already carries it; the truth does not.
         o, tr, f, s = self.obs, self.truth, self.faults, self._state
-        g = self.rng.gauss
         s.robot_t_ns = self.robot_t_ns
         s.last_cmd_seq = self.last_cmd_seq or 0
         s.last_cmd_t_ns = self.last_cmd_t_ns
@@ -713,10 +704,9 @@ class RobotEmulator:
         (s.cmd_received, s.cmd_lost, s.cmd_bad_crc, s.cmd_rejected, s.cmd_invalid, s.cmd_ignored,
          s.watchdog_trips) = (c[k] - b.get(k, 0) for k in ("cmd_received", "cmd_lost", "cmd_bad_crc", "cmd_rejected",
                                                            "cmd_invalid", "cmd_ignored", "watchdog_trips"))
-        nq, nqd = f.noise_joint_rad, f.noise_joint_radps
         for k in range(8):
-            s.q[k] = o.q[k] + (g(0.0, nq) if nq else 0.0)
-            s.dq[k] = o.qd[k] + (g(0.0, nqd) if nqd else 0.0)
+            s.q[k] = o.q[k]
+            s.dq[k] = o.qd[k]
             tau = applied[k]
             s.tau_est[k] = tau
             pwm = M.pwm_for_torque(tau, o.qd[k])
@@ -726,30 +716,22 @@ class RobotEmulator:
             # First-order winding temperature: 20 J/K, 2 K/W to ambient (a rough figure).
             self._temp[k] += DT_S * (cur * cur * C.MOTOR_RESISTANCE_OHM - (self._temp[k] - 25.0) / 2.0) / 20.0
             s.temperature[k] = self._temp[k]
-        na, nr = f.noise_imu_rad, f.noise_gyro_radps
         roll, pitch, yaw = o.roll, -o.phi, o.yaw  # pitch about +y (nose-down positive) on the wire
-        s.rpy[0], s.rpy[1], s.rpy[2] = (roll + (g(0.0, na) if na else 0.0), pitch + (g(0.0, na) if na else 0.0),
-                                        yaw + (g(0.0, na) if na else 0.0))
+        s.rpy[0], s.rpy[1], s.rpy[2] = roll, pitch, yaw
         rot = P.rotation_from_rpy(roll, pitch, yaw)
-        wb = P.rotate_t(rot, (o.roll_rate, -o.phid, o.yaw_rate))
-        s.gyro[0], s.gyro[1], s.gyro[2] = (wb[0] + (g(0.0, nr) if nr else 0.0), wb[1] + (g(0.0, nr) if nr else 0.0),
-                                           wb[2] + (g(0.0, nr) if nr else 0.0))
+        s.gyro[:] = P.rotate_t(rot, (o.roll_rate, -o.phid, o.yaw_rate))
+        # The accelerometer from the true velocity (the estimate's noise, differenced, would be
+        # 1000 times larger than any accelerometer's).
         pv = self._prev_vel
-        acc = ((o.xd - pv[0]) / DT_S, (o.yd - pv[1]) / DT_S, (o.zd - pv[2]) / DT_S + C.GRAVITY_MPS2)
-        self._prev_vel = (o.xd, o.yd, o.zd)
+        acc = ((tr.xd - pv[0]) / DT_S, (tr.yd - pv[1]) / DT_S, (tr.zd - pv[2]) / DT_S + C.GRAVITY_MPS2)
+        self._prev_vel = (tr.xd, tr.yd, tr.zd)
         s.acc[:] = P.rotate_t(rot, acc)
         s.contact_bits = sum(1 << i for i in range(4) if o.toe_contact[i])
-        npos, nvel = f.noise_est_m, f.noise_est_mps
-        ex = g(0.0, npos) if npos else 0.0
-        ey = g(0.0, npos) if npos else 0.0
-        ez = g(0.0, npos) if npos else 0.0
-        s.est_pos[0], s.est_pos[1], s.est_pos[2] = o.x + ex, o.y + ey, o.z + ez
-        s.est_vel[0], s.est_vel[1], s.est_vel[2] = (o.xd + (g(0.0, nvel) if nvel else 0.0),
-                                                    o.yd + (g(0.0, nvel) if nvel else 0.0),
-                                                    o.zd + (g(0.0, nvel) if nvel else 0.0))
+        s.est_pos[0], s.est_pos[1], s.est_pos[2] = o.x, o.y, o.z
+        s.est_vel[0], s.est_vel[1], s.est_vel[2] = o.xd, o.yd, o.zd
         for i in range(4):
             tp = o.toe_pos[i]
-            s.toe_pos[3 * i], s.toe_pos[3 * i + 1], s.toe_pos[3 * i + 2] = tp[0] + ex, tp[1] + ey, tp[2] + ez
+            s.toe_pos[3 * i], s.toe_pos[3 * i + 1], s.toe_pos[3 * i + 2] = tp[0], tp[1], tp[2]
         s.est_flags = 1
         self._send(now, MsgType.STATE, P.pack_state(s))
         c["state_sent"] += 1

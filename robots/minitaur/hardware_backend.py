@@ -418,6 +418,11 @@ class HardwareBackend(Backend):
                            f"(is the robot bridge or `pedictl emulate-robot` running?)")
 
     def reset(self, scene: Scene) -> Observation:
+        if not scene.mismatch.nominal:
+            # A robot is what it is: a simulated departure from the model would be silently lost.
+            raise BackendError("model mismatch (" + ", ".join(f"{k}={v}" for k, v in scene.mismatch.describe().items())
+                               + ") is a simulator setting: on the robot emulator use its own options "
+                               "(pedictl emulate-robot --motor-strength ..., docs/hardware.md)")
         if self.armed or getattr(self, "_gc_paused", False):
             self._stop_robot()  # also resumes the collector a failed arm left paused
         self._latched = None

@@ -6,6 +6,10 @@ TORQUE_CONTROL is cleared after each ``stepSimulation``). The four five-bar legs
 with point-to-point constraints as pybullet_envs does; the default velocity motors of the 8
 motors and the 8 knees are disabled once at load; the 8 motors are driven in torque mode
 through Minitaur's motor model (:mod:`robots.minitaur.motor`).
+
+A trial's :class:`robots.mismatch.Mismatch` (``Scene.mismatch``) makes the world depart from
+that model: motor strength, robot and object mass, control latency, sensor noise, an IMU pitch
+bias; the nominal default changes nothing.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import pybullet_data
 import numpy as np
 
 from robots.backend import TOE_TIP_RADIUS_M, Backend, BackendError, Observation, Scene, Truth
+from robots.mismatch import NOMINAL, CommandDelay, Mismatch, SensorNoise, scale_robot_mass, scaled_objects
 from robots.minitaur import constants as C
 from robots.minitaur import kinematics as K
 from robots.minitaur import motor as M
@@ -93,6 +98,11 @@ class PybulletBackend(Backend):
             raise ValueError("estimate_noise needs four standard deviations in [0, 1)")
         self.estimate_noise = tuple(float(s) for s in estimate_noise)
         self._noise: np.random.Generator | None = None
+        self._mismatch: Mismatch = NOMINAL
+        self._strength = 1.0  # Mismatch.motor_strength of the trial
+        self._delay = CommandDelay(0)
+        self._sensor_noise: SensorNoise | None = None
+        self._qd_true = [0.0] * 8  # the shafts' true speeds [rad/s] (the motor model's; obs.qd may be noisy)
         self._robot = -1
         self._plane = -1
         self._object_ids: list[int] = []
@@ -277,11 +287,18 @@ class PybulletBackend(Backend):
         pb.resetBasePositionAndOrientation(rob, [scene.start_x_m, 0.0, z0], quat)
         pb.resetBaseVelocity(rob, [0, 0, 0], [0, 0, 0])
         self.set_ground_friction(scene.ground_friction)
-        self._place_objects(scene)
+        mm = scene.mismatch
+        # A uniform mass scale leaves every COM where it was: the truth's mass model (sampled from
+        # the URDF's masses, see _mass_properties) stays exact.
+        scale_robot_mass(pb, rob, mm.robot_mass_scale)
+        self._place_objects(scene, mm.object_mass_scale)
         self._t = 0.0
         self._tau = [0.0] * 8
         self._pwm = [0.0] * 8
-        self._noise = np.random.default_rng(scene.noise_seed) if any(self.estimate_noise) else None
+        noisy = any(self.estimate_noise) or mm.noisy
+        self._noise = np.random.default_rng(scene.noise_seed) if noisy else None
+        self._delay = CommandDelay(mm.latency_ticks)
+        self.set_mismatch(mm)
         # Contact points exist only after collision detection: run it so the first
         # observation already reports the toes' contacts.
         pb.performCollisionDetection()
@@ -301,11 +318,21 @@ class PybulletBackend(Backend):
             pb.resetJointState(rob, kn, d * knee, 0.0)
         return ql, qr
 
-    def _place_objects(self, scene: Scene) -> None:
+    def set_mismatch(self, mm: Mismatch) -> None:
+        """Take the run-time part of ``mm`` now: motor strength, sensor noise and bias (the
+        emulator's SET_FAULTS). Masses and latency are set at :meth:`reset` only. Noise drawn
+        before the trial's first reset uses seed 0."""
+        self._mismatch = mm
+        self._strength = float(mm.motor_strength)
+        if mm.noisy and self._noise is None:
+            self._noise = np.random.default_rng(0)
+        self._sensor_noise = SensorNoise(mm, self._noise) if mm.noisy or mm.imu_pitch_bias_rad else None
+
+    def _place_objects(self, scene: Scene, mass_scale: float = 1.0) -> None:
         self.placed = []
         if scene.objects:
             from objects.world import place_object
-        for so in scene.objects:
+        for so in scaled_objects(scene.objects, mass_scale):
             placed = place_object(self._pb, so.spec, so.x_m, so.y_m, so.yaw_rad)
             placed.set_dynamics(mass_scale=so.mass_scale, lateral_friction=so.lateral_friction)
             self.placed.append(placed)
@@ -336,7 +363,7 @@ class PybulletBackend(Backend):
         o.t_s = self._t
         states = _joint_states(rob, self._motor_ids, cid)
         dirs = C.MOTOR_DIRECTIONS
-        oq, oqd = o.q, o.qd
+        oq, oqd, qd_true = o.q, o.qd, self._qd_true
         # The encoders, and the whole-robot COM: sum of mass * position over every link, in the
         # base frame: the constant part, plus each motor's chain at K + A cos q + B sin q (see
         # _mass_properties); its rate in the base frame from the motor rates.
@@ -348,7 +375,7 @@ class PybulletBackend(Backend):
             q, w = s[0], s[1]
             d = dirs[k]
             oq[k] = d * q
-            oqd[k] = d * w
+            oqd[k] = qd_true[k] = d * w
             c, sq = cos(q), sin(q)
             lx += ax * c + bx * sq
             ly += ay * c + by * sq
@@ -390,6 +417,8 @@ class PybulletBackend(Backend):
             (tr.obj_x, tr.obj_y, tr.obj_z, tr.obj_yaw, tr.obj_xd, tr.obj_yd,
              tr.obj_yaw_rate) = self._obj_main.planar_state()
         self._estimate()
+        if self._sensor_noise is not None:
+            self._sensor_noise.apply(o)
         return o
 
     def _read_contacts(self) -> None:
@@ -481,21 +510,29 @@ class PybulletBackend(Backend):
 
     def apply(self, tau_cmd: Sequence[float]) -> Sequence[float]:
         # The driver turns each request into a duty cycle and holds it for the control
-        # period; what the motor gives follows from the model at the shaft's speed.
-        M.drive(tau_cmd, self._obs.qd, self._pwm, self._tau)
+        # period; what the motor gives follows from the model at the shaft's (true) speed.
+        # With latency the request is the one of latency_ticks ticks ago; with a motor
+        # strength the shaft gives that fraction of the nominal model's torque (cap included).
+        M.drive(self._delay.push(tau_cmd), self._qd_true, self._pwm, self._tau)
+        s = self._strength
+        if s != 1.0:
+            tau = self._tau
+            for k in range(8):
+                tau[k] *= s
         return self._tau
 
     def step(self) -> None:
         rob, ids = self._robot, self._motor_ids
         dirs = C.MOTOR_DIRECTIONS
         raw = self._raw
+        strength = self._strength
         set_motors, step_sim, ctrl = self._set_motors, self._step_sim, pybullet.TORQUE_CONTROL
         try:
             for sub in range(self._substeps):
                 if sub:  # later substeps: the shaft speed has changed under the held PWM
                     js = self._get_joint_states(rob, ids)
                     for k in range(8):
-                        self._tau[k] = M.torque_from_pwm(self._pwm[k], dirs[k] * js[k][1])
+                        self._tau[k] = strength * M.torque_from_pwm(self._pwm[k], dirs[k] * js[k][1])
                 raw[:] = [d * t for d, t in zip(dirs, self._tau)]
                 set_motors(rob, ids, ctrl, forces=raw)
                 step_sim()
@@ -520,6 +557,7 @@ class PybulletBackend(Backend):
                                "simulator state + Gaussian noise, sd (pos m, vel m/s, att rad, rate rad/s) = "
                                + repr(self.estimate_noise)),
             "toe_tip_radius_m": TOE_TIP_RADIUS_M,
+            **({"mismatch": self._mismatch.describe()} if not self._mismatch.nominal else {}),
         }
 
     def link_names(self) -> dict[int, str]:
