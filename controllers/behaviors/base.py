@@ -23,12 +23,14 @@ from controllers.criteria import Criterion, Judgement, TrialView, judge
 from controllers.hybrid import HybridSystem, Mode, Region, Tick, Transition
 from controllers.records import PredictionRecord, SegmentRecord, TransitionRecord, Trajectory
 from robots.backend import Observation, Scene
+from robots.mismatch import FIELDS as MISMATCH_FIELDS, Mismatch
 from robots.sagittal import SagittalState
 
-__all__ = ["Behavior", "DeclaredBehavior", "Judgement", "param", "grouped_params"]
+__all__ = ["Behavior", "DeclaredBehavior", "Judgement", "MismatchParams", "param", "grouped_params"]
 
-#: Parameter groups of a behavior's parameter dataclass (field metadata "group").
-GROUPS = ("targets", "gains", "settings", "randomization")
+#: Parameter groups of a behavior's parameter dataclass (field metadata "group"); "mismatch":
+#: how the simulated robot departs from the model the controller was designed on.
+GROUPS = ("targets", "gains", "settings", "randomization", "mismatch")
 
 
 def param(default: Any, group: str, doc: str = "") -> Any:
@@ -37,6 +39,29 @@ def param(default: Any, group: str, doc: str = "") -> Any:
     if group not in GROUPS:
         raise ValueError(f"unknown parameter group {group!r}")
     return dataclasses.field(default=default, metadata={"group": group, "doc": doc})
+
+
+@dataclasses.dataclass
+class MismatchParams:
+    """The model-mismatch block every behavior's parameters carry (``--set motor_strength=0.9``
+    on any case): the world's departure from the nominal robot, fixed per run and recorded with
+    it; the controller never reads it. Meanings in :mod:`robots.mismatch`; defaults: none."""
+
+    motor_strength: float = param(1.0, "mismatch", "motor torque scale, saturation included")
+    robot_mass_scale: float = param(1.0, "mismatch", "every robot link's mass and inertia")
+    object_mass_scale: float = param(1.0, "mismatch", "times the object's (randomised) mass scale")
+    latency_ticks: int = param(0, "mismatch", "control ticks from a torque command to the motors")
+    noise_joint_rad: float = param(0.0, "mismatch", "encoder angle noise sd [rad]")
+    noise_joint_radps: float = param(0.0, "mismatch", "encoder speed noise sd [rad/s]")
+    noise_imu_rad: float = param(0.0, "mismatch", "IMU attitude noise sd [rad]")
+    noise_gyro_radps: float = param(0.0, "mismatch", "IMU rate noise sd [rad/s]")
+    noise_est_m: float = param(0.0, "mismatch", "state-estimate position noise sd [m]")
+    noise_est_mps: float = param(0.0, "mismatch", "state-estimate velocity noise sd [m/s]")
+    imu_pitch_bias_rad: float = param(0.0, "mismatch", "constant offset of the observed pitch [rad]")
+
+    def mismatch(self) -> Mismatch:
+        """The block as the backend's :class:`robots.mismatch.Mismatch` (``Scene.mismatch``)."""
+        return Mismatch(**{k: getattr(self, k) for k in MISMATCH_FIELDS})
 
 
 def grouped_params(p: Any) -> dict[str, dict[str, Any]]:

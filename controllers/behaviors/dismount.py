@@ -59,7 +59,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from controllers.behaviors.base import DeclaredBehavior, param
+from controllers.behaviors.base import DeclaredBehavior, MismatchParams, param
 from controllers.commands import FRONT_LEGS, REAR_LEGS, Posture, pair_mid
 from controllers.criteria import (
     Criterion, DismountLandsUpright, DismountStillWithin, EndsBehindObject, FrontHipUnderLimit,
@@ -92,8 +92,9 @@ def hip_limit(max_height_m: float, margin_m: float) -> float:
 
 
 @dataclasses.dataclass
-class DismountParams:
-    """Targets, gains and settings of one dismount (SI units)."""
+class DismountParams(MismatchParams):
+    """Targets, gains and settings of one dismount (SI units). The mismatch block is the task's:
+    the mount before it builds the world with the same values (pedictl.execution.catalog)."""
 
     front_hip_limit_m: float | None = param(None, "targets", "guard (12)'s limit (None: L2 - 0.10 - hip_limit_margin_m) [m]")
     hip_limit_margin_m: float = param(0.02, "targets", "margin below L2 - 0.10 when the limit is derived [m]")

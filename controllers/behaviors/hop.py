@@ -96,7 +96,7 @@ class Hop(DeclaredBehavior):
 
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
         draws = start_draws(self.p, rng)
-        return Scene(ground_friction=self.p.ground_friction, **draws), draws
+        return Scene(ground_friction=self.p.ground_friction, mismatch=self.p.mismatch(), **draws), draws
 
     def params(self) -> dict[str, Any]:
         return {**super().params(), "takeoff_mode": "DSG", "basin_guard": "G_DSG_A", "basin_keys": BASIN_KEYS}

@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from controllers.behaviors.base import param
+from controllers.behaviors.base import MismatchParams, param
 from controllers.guards import Basin, Liftoff, StrokeEnd, Timeout
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.templates.floating_torso import FloatingTorso, FTGains
@@ -29,8 +29,9 @@ CROUCH_GAINS = StanceGains(kz=200.0, dz=30.0, kx=0.0, dx=20.0, kphi=900.0, dphi=
 
 
 @dataclasses.dataclass
-class TakeoffParams:
-    """Targets of the DSG take-off, its gains and the start state (SI units)."""
+class TakeoffParams(MismatchParams):
+    """Targets of the DSG take-off, its gains and the start state (SI units); the world's model
+    mismatch (:class:`MismatchParams`, put into the scene by :func:`object_scene` and the hop)."""
 
     xd_target_mps: float = param(0.65, "targets")
     zd_target_mps: float = param(1.5, "targets")
@@ -105,7 +106,8 @@ def object_scene(p: Any, spec: Any, x_nominal_m: float, rng: np.random.Generator
     err = float(rng.uniform(-p.sense_error_m, p.sense_error_m))
     draws["object_sense_error_m"] = err
     start = {k: draws[k] for k in ("start_x_m", "start_pitch_rad", "start_yaw_rad", "start_extension_m")}
-    return Scene(ground_friction=ground_mu, objects=[obj], **start, **scene_kw), draws, obj.x_m + err
+    scene = Scene(ground_friction=ground_mu, objects=[obj], mismatch=p.mismatch(), **start, **scene_kw)
+    return scene, draws, obj.x_m + err
 
 
 class _EntryHeight:

@@ -17,6 +17,7 @@ from controllers.behaviors.mount import Mount, MountParams
 from controllers.behaviors.leap import Leap, LeapParams
 from controllers.behaviors.dismount import Dismount, DismountParams
 from controllers.behaviors.task import Task
+from robots.mismatch import FIELDS as MISMATCH_FIELDS
 
 
 class UnknownCase(KeyError):
@@ -127,9 +128,11 @@ _MOUNT_FOR = {
 
 def _dismount(name: str, description: str, object_name: str, kind: str, **targets: Any) -> Case:
     """A dismount case: the task mount -> dismount on one object, in one world. Its parameters are
-    the dismount's, ``object`` and ``randomize`` (both behaviors), and the mount's as ``mount.KEY``."""
+    the dismount's, ``object``, ``randomize`` and the model mismatch (both behaviors: one world),
+    and the mount's as ``mount.KEY``."""
     mount_params = dataclasses.asdict(MountParams(**_MOUNT_FOR[kind]))
-    mount_params.pop("randomize")
+    for k in ("randomize", *MISMATCH_FIELDS):
+        mount_params.pop(k)
     params: dict[str, Any] = {**dataclasses.asdict(DismountParams(**targets)), "object": object_name,
                               "randomize": False, **{f"mount.{k}": v for k, v in mount_params.items()}}
 
@@ -140,6 +143,7 @@ def _dismount(name: str, description: str, object_name: str, kind: str, **target
         spec = load_object(merged.pop("object"))
         randomize = bool(merged.pop("randomize"))
         mp = {k[len("mount."):]: merged.pop(k) for k in list(merged) if k.startswith("mount.")}
+        mp.update({k: merged[k] for k in MISMATCH_FIELDS})  # the mount builds the task's world
         mount = Mount(MountParams(**mp, randomize=randomize), spec)
         return Task(name, [mount, Dismount(DismountParams(**merged), spec)])
 

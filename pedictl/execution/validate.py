@@ -82,6 +82,18 @@ BOUNDS: dict[str, Bound] = {
     "rand_mass_frac": Bound(0.0, 0.9),
     "grasp_contact_frac": Bound(0.0, 1.0),
     "sense_error_m": Bound(0.0, 0.05, "m"),
+    # model mismatch (robots.mismatch): a robot the controller could still be asked to run
+    "motor_strength": Bound(0.3, 1.5),
+    "robot_mass_scale": Bound(0.5, 2.0),
+    "object_mass_scale": Bound(0.5, 2.0),
+    "latency_ticks": Bound(0, 50, "ticks"),
+    "noise_joint_rad": Bound(0.0, 0.05, "rad"),
+    "noise_joint_radps": Bound(0.0, 2.0, "rad/s"),
+    "noise_imu_rad": Bound(0.0, 0.05, "rad"),
+    "noise_gyro_radps": Bound(0.0, 1.0, "rad/s"),
+    "noise_est_m": Bound(0.0, 0.05, "m"),
+    "noise_est_mps": Bound(0.0, 0.5, "m/s"),
+    "imu_pitch_bias_rad": Bound(-0.2, 0.2, "rad"),
 }
 
 # Fallbacks by unit suffix (the house writes the unit in the name).
