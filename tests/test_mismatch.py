@@ -235,3 +235,22 @@ def test_cli_records_the_mismatch_and_refuses_a_bad_value(tmp_path) -> None:
     lines = [ln for ln in bad.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and "latency_ticks" in lines[0]
     assert not (tmp_path / "b.db").exists()
+
+
+def test_a_mismatch_on_the_hardware_backend_is_refused_before_connecting(tmp_path) -> None:
+    db = tmp_path / "h.db"
+    res = CliRunner().invoke(cli, ["run", "hop-level", "--backend", "hardware", "--robot", "udp://127.0.0.1:9", "--yes",
+                                   "--db", str(db), "--set", "motor_strength=0.9"])
+    assert res.exit_code == 2
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "motor_strength" in lines[0] and "simulator setting" in lines[0]
+    assert not db.exists()
+
+
+def test_the_hardware_backend_itself_refuses_a_non_nominal_scene() -> None:
+    from robots.backend import BackendError
+    from robots.minitaur.hardware_backend import HardwareBackend
+
+    b = HardwareBackend.__new__(HardwareBackend)  # no link: the check comes before any packet
+    with pytest.raises(BackendError, match="latency_ticks=2"):
+        b.reset(Scene(mismatch=Mismatch(latency_ticks=2)))

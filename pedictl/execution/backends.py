@@ -20,6 +20,9 @@ def _hardware(**kw: Any) -> Backend:
 
 
 BACKENDS: dict[str, Callable[..., Backend]] = {"pybullet": _pybullet, "hardware": _hardware}
+#: The backends that simulate their world, so that a case's model mismatch (robots.mismatch) can be
+#: applied; a real robot is what it is (the emulator has its own mismatch options).
+SIMULATED = frozenset({"pybullet"})
 
 
 class UnknownBackend(KeyError):

@@ -237,6 +237,13 @@ def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
     except (BadOverride, BadParameterValue) as exc:
         raise CampaignError(str(exc)) from None
     changed = {k: v for k, v in params.items() if v != case.params[k]}
+    from pedictl.execution.backends import SIMULATED
+    from robots.mismatch import FIELDS as MISMATCH_FIELDS
+
+    departed = [k for k in MISMATCH_FIELDS if k in changed]
+    if departed and cell.backend not in SIMULATED:
+        raise CampaignError(f"{', '.join(departed)}: model mismatch is a simulator setting, not one of backend "
+                            f"{cell.backend} (on the robot emulator use emulate-robot --motor-strength, --mass-scale, ...)")
     if cell.backend not in engine_infos:
         # Built once here for its engine_info (part of the trial's identity) and kept for
         # the serial trials that follow (execute_task reuses it); a pool closes it first.
