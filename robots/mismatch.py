@@ -115,7 +115,7 @@ def from_faults(faults: Any) -> Mismatch:
                     noise_joint_rad=faults.noise_joint_rad, noise_joint_radps=faults.noise_joint_radps,
                     noise_imu_rad=faults.noise_imu_rad, noise_gyro_radps=faults.noise_gyro_radps,
                     noise_est_m=faults.noise_est_m, noise_est_mps=faults.noise_est_mps,
-                    imu_pitch_bias_rad=getattr(faults, "imu_pitch_bias_rad", 0.0))
+                    imu_pitch_bias_rad=faults.imu_pitch_bias_rad)
 
 
 def scale_robot_mass(engine: Any, body: int, scale: float) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
@@ -254,3 +253,30 @@ def test_the_hardware_backend_itself_refuses_a_non_nominal_scene() -> None:
     b = HardwareBackend.__new__(HardwareBackend)  # no link: the check comes before any packet
     with pytest.raises(BackendError, match="latency_ticks=2"):
         b.reset(Scene(mismatch=Mismatch(latency_ticks=2)))
+
+
+def test_the_emulator_hands_its_mismatch_to_the_world_and_updates_it_at_run_time() -> None:
+    import threading
+
+    from robots.minitaur.emulator import FaultConfig, RobotEmulator, set_faults
+
+    emu = RobotEmulator(faults=FaultConfig(motor_strength=0.7, mass_scale=1.2, imu_pitch_bias_rad=0.03),
+                        backend_factory=lambda: PybulletBackend(solver_iterations=10), lockstep=True)
+    try:
+        pb = emu.pb
+        assert pb._mismatch == Mismatch(motor_strength=0.7, robot_mass_scale=1.2, imu_pitch_bias_rad=0.03)
+        assert emu.obs.phi - emu.truth.phi == pytest.approx(0.03)
+        assert max(abs(t) for t in pb.apply([10.0] * 8)) == pytest.approx(0.7 * M.MAX_TORQUE_NM)
+        # SET_FAULTS: the motors at once (masses at the next scene reset).
+        stop: list[int] = []
+        server = threading.Thread(target=emu.serve, args=(lambda: bool(stop),), daemon=True)
+        server.start()
+        try:
+            set_faults(("127.0.0.1", emu.port), timeout_s=5.0, motor_strength=0.9)
+        finally:
+            stop.append(1)
+            server.join(5.0)
+        assert pb._mismatch.motor_strength == 0.9 and pb._mismatch.robot_mass_scale == 1.2
+        assert max(abs(t) for t in pb.apply([10.0] * 8)) == pytest.approx(0.9 * M.MAX_TORQUE_NM)
+    finally:
+        emu.close()

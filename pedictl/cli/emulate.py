@@ -91,6 +91,8 @@ _SCALE = _Finite(0.1, 10.0)
 @click.option("--noise-gyro-radps", type=_SD, default=0.0, show_default=True, help="Gyro noise sd [rad/s].")
 @click.option("--noise-est-m", type=_SD, default=0.0, show_default=True, help="State-estimate position noise sd [m].")
 @click.option("--noise-est-mps", type=_SD, default=0.0, show_default=True, help="State-estimate velocity noise sd [m/s].")
+@click.option("--imu-pitch-bias-rad", type=_Finite(-1.0, 1.0), default=0.0, show_default=True,
+              help="Model mismatch: constant offset of the IMU's pitch, nose-up positive [rad].")
 @click.option("--mocap-latency-ms", type=_MS, default=0.0, show_default=True, help="Motion-capture delay [ms].")
 @click.option("--mocap-noise-m", type=_SD, default=0.0, show_default=True, help="Motion-capture position noise sd [m].")
 @click.option("--mocap-noise-rad", type=_SD, default=0.0, show_default=True, help="Motion-capture angle noise sd [rad].")
@@ -124,7 +126,7 @@ _SCALE = _Finite(0.1, 10.0)
 def emulate_robot(port: int, host: str, seed: int, latency_ms: float, jitter_ms: float, loss: float,
                   corrupt: float, bursts: list[list[float]], noise_joint_rad: float, noise_joint_radps: float,
                   noise_imu_rad: float, noise_gyro_radps: float, noise_est_m: float, noise_est_mps: float,
-                  mocap_latency_ms: float, mocap_noise_m: float, mocap_noise_rad: float, mocap_hz: float,
+                  imu_pitch_bias_rad: float, mocap_latency_ms: float, mocap_noise_m: float, mocap_noise_rad: float, mocap_hz: float,
                   ground_friction: float | None, mass_scale: float, motor_strength: float,
                   object_mass_scale: float, tilt_limit_rad: float, watchdog_ms: float, off_after_ms: float,
                   solver_iterations: int, rate_hz: float, lockstep: bool, nice: int, verbose: bool) -> None:
@@ -140,7 +142,8 @@ def emulate_robot(port: int, host: str, seed: int, latency_ms: float, jitter_ms:
         faults = FaultConfig(latency_ms=latency_ms, jitter_ms=jitter_ms, loss=loss, corrupt=corrupt, bursts=bursts,
                              noise_joint_rad=noise_joint_rad, noise_joint_radps=noise_joint_radps,
                              noise_imu_rad=noise_imu_rad, noise_gyro_radps=noise_gyro_radps, noise_est_m=noise_est_m,
-                             noise_est_mps=noise_est_mps, mocap_latency_ms=mocap_latency_ms,
+                             noise_est_mps=noise_est_mps, imu_pitch_bias_rad=imu_pitch_bias_rad,
+                             mocap_latency_ms=mocap_latency_ms,
                              mocap_noise_m=mocap_noise_m, mocap_noise_rad=mocap_noise_rad, mocap_hz=mocap_hz,
                              ground_friction=ground_friction, mass_scale=mass_scale,
                              motor_strength=motor_strength, object_mass_scale=object_mass_scale)

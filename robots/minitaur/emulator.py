@@ -29,8 +29,11 @@ fault RNG is reseeded at each new session, so a trial's faults are a function of
 Injected faults (each a command-line option of ``pedictl emulate-robot``, recorded in the META
 stream and changeable at run time by the emulator-only SET_FAULTS message): one-way latency
 and jitter, loss, bursts (outages), corruption (both directions), sensor noise, model mismatch
-(ground friction, robot mass scale, motor strength, object mass scale), motion-capture latency
-and noise. Emulator-only: RESET_SCENE rebuilds the world (a real robot is placed by the
+(ground friction, robot mass scale, motor strength, object mass scale, IMU pitch bias),
+motion-capture latency and noise. The sensor noise, the bias and the mass and motor mismatch are
+the world's (:mod:`robots.mismatch`, the pybullet backend's ``Scene.mismatch``): the same physics
+as ``pedictl run --set motor_strength=...`` on pybullet, the noise drawn from the scene's noise
+seed (sent by the host with RESET_SCENE). Emulator-only: RESET_SCENE rebuilds the world (a real robot is placed by the
 operator); the world is then held at its reset pose until the first servo command after ARM.
 """
 
@@ -70,6 +73,7 @@ class FaultConfig:
     noise_gyro_radps: float = 0.0
     noise_est_m: float = 0.0         # state-estimate position / velocity noise sd
     noise_est_mps: float = 0.0
+    imu_pitch_bias_rad: float = 0.0  # constant offset of the IMU's pitch (nose-up positive) [rad]
     mocap_latency_ms: float = 0.0
     mocap_noise_m: float = 0.0
     mocap_noise_rad: float = 0.0
@@ -100,6 +104,8 @@ class FaultConfig:
             v = getattr(self, name)
             if not (0.1 <= v <= 10.0):
                 raise ValueError(f"{name} = {v!r} must be in [0.1, 10]")
+        if not (math.isfinite(self.imu_pitch_bias_rad) and abs(self.imu_pitch_bias_rad) <= 1.0):
+            raise ValueError(f"imu_pitch_bias_rad = {self.imu_pitch_bias_rad!r} must be in [-1, 1]")
         if self.ground_friction is not None and not (0.01 <= self.ground_friction <= 5.0):
             raise ValueError(f"ground_friction = {self.ground_friction!r} must be in [0.01, 5]")
         if not (1.0 <= self.mocap_hz <= 1000.0):
