@@ -14,6 +14,7 @@ from robots.minitaur import constants as C
 from robots.minitaur import kinematics as K
 from robots.minitaur import motor as M
 from robots.minitaur.pybullet_backend import PybulletBackend
+from robots.mismatch import FIELDS as MISMATCH_FIELDS
 
 HOP_CASES = ["hop-level", "hop-pitch", "hop-steep", "hop-high"]
 # Wall-clock channels differ run to run by nature; everything else must be identical.
@@ -133,12 +134,15 @@ def test_five_of_five(case) -> None:
 
 
 def test_catalog_targets_are_the_papers() -> None:
-    # A dismount case is the task mount -> dismount: its mount's targets are "mount.KEY", the mount cases'.
+    # A dismount case is the task mount -> dismount: its mount's targets are "mount.KEY", the mount cases';
+    # object, randomize and the model mismatch are the task's (one world), without the prefix.
     tasks = {n for n in CASES if n.startswith("dismount-")}
+    shared = ("object", "randomize", *MISMATCH_FIELDS)
     for n, mount in (("dismount-stool", "mount-stool-level"), ("dismount-low-cart", "mount-cart"),
                      ("dismount-high-cart", "mount-cart")):
-        assert {k: CASES[n].params[f"mount.{k}"] for k in CASES[mount].params if k not in ("object", "randomize")} \
-            == {k: v for k, v in CASES[mount].params.items() if k not in ("object", "randomize")}
+        assert {k: CASES[n].params[f"mount.{k}"] for k in CASES[mount].params if k not in shared} \
+            == {k: v for k, v in CASES[mount].params.items() if k not in shared}
+        assert all(k in CASES[n].params and f"mount.{k}" not in CASES[n].params for k in shared)
     t = {n: (c.params["xd_target_mps"], c.params["zd_target_mps"], c.params["phi_target_rad"])
          for n, c in CASES.items() if n not in tasks}
     assert t["hop-level"] == (0.65, 1.5, 0.0) and t["hop-pitch"] == (0.65, 1.5, 0.2)
