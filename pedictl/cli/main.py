@@ -279,6 +279,9 @@ def _execution_errors(err: Any) -> Iterator[None]:
     try:
         yield
     except KeyboardInterrupt:
+        from pedictl.execution import signals
+
+        signals.ignore_all()  # the run's end is recorded: nothing may cut the last line
         err.print("interrupted: finished trials are kept; the run is marked interrupted")
         sys.exit(EXIT_INTERRUPTED)
     except (StoreError, RunTakenOver) as exc:
@@ -443,14 +446,18 @@ def bench(n_trials: int, case_name: str, as_json: bool, process: bool = False, c
 
 
 def main() -> None:
-    """Console entry point. Ctrl-C anywhere (not only inside the trial loop: while opening
-    the database, building the world, importing) exits 130, never 1 (the gate's code)."""
+    """Console entry point. Ctrl-C, SIGTERM or SIGHUP anywhere (not only inside the trial loop:
+    while opening the database, building the world, importing) prints one line and exits 130,
+    never 1 (the gate's code) nor 143/129 (killed by the signal)."""
+    from pedictl.execution import signals
+
+    # SIGTERM and SIGHUP end a command as Ctrl-C does, from the first instruction on (opening
+    # the database, building the world), and only the first of several signals counts.
+    signals.install()
     try:
         cli.main(standalone_mode=False)
-    except click.exceptions.Abort:  # click's own spelling of a KeyboardInterrupt
-        click.echo("interrupted", err=True)
-        sys.exit(EXIT_INTERRUPTED)
-    except KeyboardInterrupt:
+    except (click.exceptions.Abort, KeyboardInterrupt):  # Abort: click's spelling of Ctrl-C
+        signals.ignore_all()  # on the way out: a later signal must not cut this line
         click.echo("interrupted", err=True)
         sys.exit(EXIT_INTERRUPTED)
     except click.ClickException as exc:

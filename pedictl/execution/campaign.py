@@ -21,7 +21,6 @@ import hashlib
 import importlib.metadata
 import json
 import secrets
-import signal
 import socket
 import subprocess
 import threading
@@ -30,6 +29,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from pedictl.execution import signals as _signals
 from pedictl.execution.backends import make_backend
 from pedictl.execution.catalog import get_case
 from pedictl.records import Outcome, RunInfo, RunStatus, TrialRecord
@@ -290,48 +290,10 @@ def _run_config(planned: Sequence[_PlannedCell], seed: int, seed_given: bool,
 # --------------------------------------------------------------------------- signals
 
 
-_deferred: list[int] = []  # signals received while a commit was shielded
-_shield_depth = 0
-
-
-def _on_signal(signum: int, _frame: Any) -> None:
-    if _shield_depth > 0:
-        _deferred.append(signum)
-        return
-    raise KeyboardInterrupt(signal.Signals(signum).name)
-
-
-@contextlib.contextmanager
-def interrupt_signals() -> Iterator[None]:
-    """SIGINT, SIGTERM and SIGHUP all end the run like Ctrl-C (a KeyboardInterrupt in the
-    main thread), so ``kill``, a closed terminal or a cluster's job stop mark the run
-    ``interrupted`` instead of leaving it ``running``. No-op outside the main thread."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    sigs = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
-    old = {s: signal.signal(s, _on_signal) for s in sigs}
-    try:
-        yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-
-
-@contextlib.contextmanager
-def shielded() -> Iterator[None]:
-    """Defer interrupting signals until the block ends (a commit, the run's end): a second
-    Ctrl-C must not cut the transaction that records what the first one kept."""
-    global _shield_depth
-    _shield_depth += 1
-    try:
-        yield
-    finally:
-        _shield_depth -= 1
-        if _shield_depth == 0 and _deferred:
-            signum = _deferred[0]
-            _deferred.clear()
-            raise KeyboardInterrupt(signal.Signals(signum).name)
+# The handlers live in pedictl.execution.signals (the CLI installs them at start-up); these
+# names stay importable from here.
+interrupt_signals = _signals.interrupt_signals
+shielded = _signals.shielded
 
 
 class _Heartbeat:
@@ -532,6 +494,7 @@ def execute(
         store.reopen_run(run_id)
     result = RunResult(run_id, RunStatus.RUNNING, [], [], skipped=plan.skipped)
     taken_over = False
+    _signals.rearm()  # a new run: the next signal interrupts it, whatever came before
 
     def commit(task: TrialTask, rec: TrialRecord) -> None:
         with shielded():
