@@ -459,6 +459,49 @@ def _create_at_head(conn: sa.Connection) -> None:
                  {"v": known_revisions()[0]})
 
 
+def _create_sqlite_file(path: Path, shown: str) -> None:
+    """Create a new SQLite database at ``path`` atomically: the schema is built at the head
+    revision in a temporary file in the same directory, synced, then linked into place (a
+    database another process created meanwhile is kept; an empty file is replaced). The
+    temporary file is removed whatever happens (an interrupt included)."""
+    import secrets
+
+    parent = path.parent if str(path.parent) else Path(".")
+    tmp = parent / f".{path.name}.pedictl-new-{os.getpid()}-{secrets.token_hex(4)}"
+    # WAL is set here (it is persistent in the header); closing the last connection
+    # checkpoints and removes the temporary file's -wal and -shm before the rename.
+    engine = _make_engine(URL.create("sqlite", database=str(tmp)), wal=True, query_only=False,
+                          probe=True, shown=shown)
+    try:
+        with _translate_errors(shown), engine.execution_options(pedictl_write=True).begin() as conn:
+            _create_at_head(conn)
+        engine.dispose()
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        try:
+            os.link(tmp, path)  # fails if the target exists: a concurrent creator's file is kept
+        except FileExistsError:
+            with contextlib.suppress(OSError):
+                if path.stat().st_size == 0:  # an empty file holds nothing: take its place
+                    os.replace(tmp, path)
+        except OSError:  # a file system without hard links
+            if not path.exists() or path.stat().st_size == 0:
+                os.replace(tmp, path)
+        with contextlib.suppress(OSError):
+            dir_fd = os.open(parent, os.O_RDONLY)
+            try:
+                os.fsync(dir_fd)  # the new name itself survives a power cut
+            finally:
+                os.close(dir_fd)
+    except OSError as exc:
+        raise DatabaseUnwritable(f"cannot create database {shown}: {exc.strerror or exc}") from None
+    finally:
+        engine.dispose()
+        for leftover in (tmp, *(Path(f"{tmp}-{x}") for x in ("journal", "wal", "shm"))):
+            with contextlib.suppress(FileNotFoundError):
+                leftover.unlink()
+
+
 def check_location(url_or_path: str | os.PathLike[str]) -> None:
     """Check, without creating or connecting to anything, that a writer could open
     ``url_or_path``: the URL parses, its driver is installed, a SQLite file's directory
@@ -519,6 +562,11 @@ class Store(ReadQueries):
         existing = not _is_sqlite_memory(url)
         if path is not None:
             existing = _precheck_sqlite_file(path, shown, create)
+            if create and not existing:
+                # Built beside the target and renamed into place: a signal or a crash while
+                # the schema is created leaves no database at all, never a stub without tables.
+                _create_sqlite_file(path, shown)
+                existing = True
         head, known = known_revisions()
         # Read commands on a file they may not write (or in a read-only directory) read it
         # through a read-only URI; SQLite would otherwise fail to make its -shm file.
