@@ -38,11 +38,34 @@ class ExecutorError(RuntimeError):
 WORKER_SETUP: list[str] = []
 
 
+PARENT_POLL_S = 0.5  # how often a worker checks that its coordinator is still alive [s]
+
+
+def _exit_with_parent(parent_pid: int, every_s: float = PARENT_POLL_S) -> None:
+    """Leave the process (at once, no clean-up) once ``parent_pid`` is no longer its parent:
+    the coordinator died without stopping the pool (kill -9, OOM killer), so nothing will
+    read this worker's results. Without this, the workers (and through their inherited pipe
+    the multiprocessing resource tracker) stayed alive, ~100 MB each, until their trial ended."""
+    import threading
+    import time
+
+    def watch() -> None:
+        while True:
+            time.sleep(every_s)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="pedictl-parent-watch", daemon=True).start()
+
+
 def _worker_init(setup: list[str], path: list[str]) -> None:
-    # The terminal's Ctrl-C reaches the whole process group: workers leave it to the
-    # coordinator, which cancels and terminates them, instead of dying mid-trial with a
-    # traceback each.
+    # The terminal's Ctrl-C (and a closed terminal's SIGHUP) reaches the whole process group:
+    # workers leave it to the coordinator, which cancels and terminates them, instead of dying
+    # mid-trial with a traceback each.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "SIGHUP"):
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    _exit_with_parent(os.getppid())
     run_worker_setup(setup, path)
 
 
