@@ -242,6 +242,7 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
         cells, name = spec.cells, spec.name
         seed = seed if _given(ctx, "seed") else spec.seed
         max_time_s = max_time_s if _given(ctx, "max_time_s") else spec.max_time_s
+        backend = _campaign_backend(campaign_file, cells, robot, yes)
     else:
         cells = [camp.Cell(case, n_trials, sets, backend)]
     # A resumed run takes its backend's options from the run itself.
@@ -251,6 +252,23 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
                       case=case, n_trials=n_trials, backend=backend, sets=sets, name=name,
                       campaign_file=campaign_file, resume=resume, robot=robot, yes=yes, gui=gui,
                       min_success=min_success)
+
+
+def _campaign_backend(campaign_file: str, cells: list[Any], robot: str | None, yes: bool) -> str:
+    """The backend whose options --robot/--yes/--gui give for a campaign file's cells: the
+    hardware backend when the file runs on it (then only on it: one robot's options cannot
+    apply to another backend's cells), else the simulator's. Exit 2 for what does not fit."""
+    used = sorted({c.backend for c in cells})
+    if "hardware" not in used:
+        return used[0] if len(used) == 1 else "pybullet"
+    if len(used) > 1:
+        others = ", ".join(b for b in used if b != "hardware")
+        raise BadInput(f"{campaign_file}: the hardware backend cannot share a campaign with {others} "
+                       f"(--robot and --yes are one robot's options); put its cells in a file of their own")
+    if robot is None:
+        raise BadInput(f"{campaign_file} runs on the hardware backend: give --robot udp://HOST:PORT "
+                       f"(and --yes where stdin is not a terminal)")
+    return "hardware"
 
 
 @contextlib.contextmanager

@@ -49,6 +49,7 @@ class RunRequest:
         if self.campaign_file:
             parts = ["pedictl", "run", "--campaign", self.campaign_file, "--seed", str(seed), "--db", self.db,
                      "--max-time", max_time]
+            parts += ["--robot", self.robot] * (self.robot is not None) + ["--yes"] * self.yes
         else:
             parts = ["pedictl", "run", self.case, "--trials", str(self.n_trials), "--seed", str(seed),
                      "--db", self.db, "--backend", self.backend, "--max-time", max_time]
