@@ -430,8 +430,11 @@ def bench(n_trials: int, case_name: str, as_json: bool, process: bool = False, c
 
         if process and campaign is not None:
             raise click.UsageError("--process and --campaign are two benchmarks; give one")
-        res = (bench_process.process_bench(case_name, n_trials=max(n_trials, 5)) if process
-               else bench_process.campaign_bench(campaign, jobs=jobs, trials=cell_trials))
+        if campaign is not None:
+            _check_campaign_file(campaign)
+        with _bench_children():
+            res = (bench_process.process_bench(case_name, n_trials=max(n_trials, 5)) if process
+                   else bench_process.campaign_bench(campaign, jobs=jobs, trials=cell_trials))
         if as_json:
             click.echo(json.dumps(res, indent=2))
         elif process:
@@ -461,6 +464,44 @@ def bench(n_trials: int, case_name: str, as_json: bool, process: bool = False, c
             f"(median of per-trial ratios {res['ratio_median_of_trials']:.2f}; "
             f"in CPU time {res['cpu_ratio_median_of_trials']:.2f})")
     c.print(f"  successes: {res['successes']}/{n_trials}")
+
+
+def _check_campaign_file(path: Path) -> None:
+    """A campaign file that does not load is refused (one line, exit 2) before any child runs."""
+    from pedictl.execution.campaign_file import CampaignFileError, load_campaign
+
+    try:
+        load_campaign(path)
+    except CampaignFileError as exc:
+        raise BadInput(str(exc)) from None
+
+
+@contextlib.contextmanager
+def _bench_children() -> Iterator[None]:
+    """The benchmarks' child processes and scratch files: a child that fails is reported in
+    one line (its own last line of stderr; exit 2 if it refused its input, else 3), and the
+    scratch directory it was given is removed then (kept after a success: its databases)."""
+    import shutil
+    import subprocess
+    import tempfile
+
+    scratch = tempfile.mkdtemp(prefix="pedictl-bench-")
+    saved, tempfile.tempdir = tempfile.tempdir, scratch  # the benchmarks' mkdtemp lands inside
+    try:
+        yield
+    except BaseException as exc:
+        tempfile.tempdir = saved
+        shutil.rmtree(scratch, ignore_errors=True)
+        if isinstance(exc, subprocess.CalledProcessError):
+            text = exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes) else (exc.stderr or "")
+            last = next((ln.strip() for ln in reversed(text.splitlines()) if ln.strip()), "")
+            last = last.removeprefix("Error: ")
+            what = " ".join(str(a) for a in exc.cmd[-8:]) if isinstance(exc.cmd, list) else str(exc.cmd)
+            msg = f"the benchmark's child process failed (exit {exc.returncode}): {last or what}"
+            raise (BadInput(msg) if exc.returncode == 2 else HarnessError(msg)) from None
+        raise
+    finally:
+        tempfile.tempdir = saved
 
 
 def main() -> None:
