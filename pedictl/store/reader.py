@@ -431,9 +431,9 @@ def _writable_sqlite_file(path: Path) -> bool:
 def _readonly_creator(path: Path, shown: str) -> Any:
     """A DBAPI connect function opening ``path`` read-only.
 
-    ``mode=ro`` reads a WAL database while its -shm file exists or can be made; in a
-    read-only directory with no -shm, only ``immutable=1`` opens it, which is safe when no
-    -wal file exists (nothing uncheckpointed, and no writer can start without making one)."""
+    Without a -wal file (nothing uncheckpointed, no writer) ``immutable=1``, which creates no
+    file; with one, ``mode=ro``, which reads the log through its -shm file (made if it can
+    be); in a read-only directory with no -shm, a -wal file holding data cannot be read."""
     import sqlite3
     import urllib.parse
 
@@ -441,6 +441,11 @@ def _readonly_creator(path: Path, shown: str) -> Any:
     wal = Path(f"{path}-wal")
 
     def creator() -> Any:
+        if not wal.exists():
+            # Nothing waits in a write-ahead log (and no writer has the file open: it would
+            # have made one). Read it as immutable, which makes no -wal or -shm: mode=ro would
+            # leave both behind, read-only like the file, in the way of its next writer.
+            return sqlite3.connect(base + "&immutable=1", uri=True, check_same_thread=False)
         con = sqlite3.connect(base, uri=True, check_same_thread=False)
         try:
             con.execute("SELECT count(*) FROM sqlite_master").fetchone()
@@ -818,9 +823,38 @@ class ReadQueries:
 # --------------------------------------------------------------------------- SQLite without SQLAlchemy
 
 
+DISK_NEARLY_FULL_BYTES = 1 << 20  # less free space than this [B] makes "disk I/O error" a full disk
+
+
+def disk_full_message(shown: str, msg: str) -> str | None:
+    """The one-line message for a database write that failed for want of disk space, or None.
+
+    SQLite says ``database or disk is full`` (SQLITE_FULL) when a page cannot be added, but
+    only ``disk I/O error`` when its -wal or -shm file cannot grow (ENOSPC on a WAL database):
+    that one is called a full disk when the database's file system has less than
+    :data:`DISK_NEARLY_FULL_BYTES` free."""
+    full = "database or disk is full" in msg or "no space left on device" in msg.lower()
+    if not full and "disk i/o error" not in msg.lower():
+        return None
+    where, free = "", None
+    if "://" not in shown and not shown.startswith("file:"):
+        parent = Path(shown).parent if str(Path(shown).parent) else Path(".")
+        with contextlib.suppress(OSError):
+            st = os.statvfs(parent)
+            free = st.f_bavail * st.f_frsize
+            where = f"; {free // 1024} KiB free in {parent}"
+    if not full and (free is None or free >= DISK_NEARLY_FULL_BYTES):
+        return None  # an I/O error with room to spare: not a full disk
+    return (f"cannot write database {shown}: the disk is full (SQLITE_FULL/ENOSPC{where}); "
+            f"free some space and run again (what is recorded is kept)")
+
+
 def _sqlite_error(shown: str, exc: BaseException) -> StoreError:
     """The one-line :class:`StoreError` for an sqlite3 error on database ``shown``."""
     msg = _one_line(exc)
+    full = disk_full_message(shown, msg)
+    if full:
+        return DatabaseError(full)
     if "file is not a database" in msg:
         return NotAPedictlDatabase(f"{shown} is not a pedictl database ({msg})")
     return DatabaseError(f"database {shown}: {msg}")

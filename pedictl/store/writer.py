@@ -86,6 +86,7 @@ from pedictl.store.reader import (  # noqa: F401  (re-exports)
     _writable_sqlite_file,
     check_ours,
     check_readable,
+    disk_full_message,
     identify,
     known_revisions,
     run_state,
@@ -853,6 +854,9 @@ def _translate_errors(shown: str) -> Iterator[None]:
             raise DatabaseError(f"database {shown}: {orig}") from None
         orig = getattr(exc, "orig", None)
         msg = _one_line(orig if orig is not None else exc)
+        full = disk_full_message(shown, msg)
+        if full:
+            raise DatabaseError(full) from exc
         if isinstance(exc, sa.exc.OperationalError) and any(h in msg for h in _READONLY_HINTS):
             raise DatabaseUnwritable(f"database {shown} is not writable: {msg}") from exc
         if isinstance(exc, sa.exc.DatabaseError) and "file is not a database" in msg:
