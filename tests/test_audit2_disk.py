@@ -31,7 +31,7 @@ def test_sqlite_full_while_saving_a_trial_says_the_disk_is_full(tmp_path: Path) 
         with pytest.raises(TrialNotSaved) as exc:
             s.save_trial(run_id, make_trial_record(index=999, n_ticks=3000))
     msg = str(exc.value)
-    assert f"cannot write database {db}: the disk is full (SQLITE_FULL/ENOSPC" in msg, msg
+    assert f"database {db}: the disk is full (SQLITE_FULL/ENOSPC" in msg, msg
     assert "\n" not in msg
     with Store.open(db, create=False) as s:
         assert len(s.list_trials()) == n  # nothing recorded was lost
@@ -51,7 +51,7 @@ def test_a_disk_io_error_on_a_full_file_system_says_the_disk_is_full(tmp_path: P
         with pytest.raises(DatabaseError) as exc, _translate_errors(shown):
             raise sa.exc.OperationalError("BEGIN IMMEDIATE", {}, sqlite3.OperationalError("disk I/O error"))
         err = exc.value
-    assert str(err).startswith(f"cannot write database {shown}: the disk is full")
+    assert str(err).startswith(f"database {shown}: the disk is full")
     assert f"12 KiB free in {tmp_path}" in str(err)
 
 

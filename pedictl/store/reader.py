@@ -845,7 +845,7 @@ def disk_full_message(shown: str, msg: str) -> str | None:
             where = f"; {free // 1024} KiB free in {parent}"
     if not full and (free is None or free >= DISK_NEARLY_FULL_BYTES):
         return None  # an I/O error with room to spare: not a full disk
-    return (f"cannot write database {shown}: the disk is full (SQLITE_FULL/ENOSPC{where}); "
+    return (f"database {shown}: the disk is full (SQLITE_FULL/ENOSPC{where}); "
             f"free some space and run again (what is recorded is kept)")
 
 
