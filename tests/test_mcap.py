@@ -123,7 +123,6 @@ def test_several_trials_refuse_what_cannot_hold_them(db, tmp_path):
     cases = [
         (["export", "1", "2", "--format", "mcap"], "give -o DIR"),  # stdout, one file per trial
         (["export", "1", "2", "--format", "mcap", "-o", str(a_file)], "is a file"),
-        (["export", "1", "2", "--format", "mcap", "-o", str(tmp_path / "no" / "d")], "does not exist"),
         (["export", "1", "2", "--format", "csv", "-o", str(tmp_path / "x.csv")], "CSV exports one trial"),
         (["export", "1", "--single-file", "-o", str(tmp_path / "x.csv")], "go with --format mcap"),
         (["export", "--format", "mcap", "-o", str(tmp_path / "d")], "name a TRIAL"),
@@ -133,6 +132,9 @@ def test_several_trials_refuse_what_cannot_hold_them(db, tmp_path):
     for args, text in cases:
         res = _run(*args, "--db", db)
         assert res.exit_code == 2 and text in res.stderr, (args, res.output)
+    # A directory that cannot be made is an output that cannot be written: exit 3, as for CSV.
+    res = _run("export", "1", "2", "--format", "mcap", "-o", str(tmp_path / "no" / "d"), "--db", db)
+    assert res.exit_code == 3 and "cannot write into" in res.stderr and "does not exist" in res.stderr
     assert a_file.read_bytes() == b"keep"
     assert not (tmp_path / "d").exists() and not (tmp_path / "x.csv").exists()
 

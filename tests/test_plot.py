@@ -274,8 +274,8 @@ def test_cli_unknown_case(db: dict[str, Any], tmp_path: Path) -> None:
 
 def test_cli_missing_output_dir(db: dict[str, Any], tmp_path: Path) -> None:
     r = invoke("hop-level", "-o", str(tmp_path / "nope" / "fig6.png"), "--db", str(db["path"]))
-    assert r.exit_code == 2
-    assert "does not exist" in one_line_error(r)
+    assert r.exit_code == 3  # an output that cannot be written, as for every -o
+    assert "cannot write" in one_line_error(r) and "does not exist" in one_line_error(r)
 
 
 def test_cli_bad_suffix_window_and_db(db: dict[str, Any], tmp_path: Path) -> None:

@@ -140,7 +140,7 @@ def test_errors_are_one_line_and_leave_no_file(mount_db: str, tmp_path: Path) ->
     cases = [
         (["render", "99", "-o", str(out)], 2, "no trial with id 99"),
         (["render", "1", "-o", str(tmp_path / "x.jpg")], 2, "unsupported output format '.jpg'"),
-        (["render", "1", "-o", str(tmp_path / "nope" / "x.png")], 2, "does not exist"),
+        (["render", "1", "-o", str(tmp_path / "nope" / "x.png")], 3, "does not exist"),
         (["render", "1", "-o", str(out), "--frames", "3", "--at", "0.1"], 2, "exclude each other"),
         (["render", "1", "-o", str(out), "--at", "99"], 2, "outside the trial"),
         (["render", "1", "-o", str(out), "--at", "soon"], 2, "not a time"),

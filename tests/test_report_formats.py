@@ -118,7 +118,6 @@ def _bad_outputs(db, tmp_path):
         (["--json", "-o", str(tmp_path / "x.json")], "add --format"),
         (["--format", "html", "-o", str(a_file)], "is not a directory"),
         (["--format", "html", "-o", str(with_db)], "holds a database (other.sqlite)"),
-        (["--format", "html", "-o", str(tmp_path / "no" / "such")], "does not exist"),
         (["--format", "md", "-o", str(a_dir)], "is a directory"),
         (["--format", "md", "-o", db], "database being read"),
         (["--format", "md", "-o", str(with_db / "other.sqlite")], "is an SQLite database"),

@@ -84,7 +84,8 @@ def compare_command(sel_a: tuple[str, ...], sel_b: tuple[str, ...], case: str | 
         if plot_file.suffix.lower() not in (".png", ".pdf", ".svg"):
             raise UsageProblem(f"--plot {str(plot_file)!r}: use a .png, .pdf or .svg file")
         if not plot_file.parent.is_dir():
-            raise UsageProblem(f"--plot: directory {str(plot_file.parent)!r} does not exist")
+            raise HarnessError(f"cannot write {str(plot_file)!r}: directory "
+                               f"{str(plot_file.parent)!r} does not exist")
     try:
         fa = compare_lib.parse_selection(sel_a, case)
         fb = compare_lib.parse_selection(sel_b, case)
@@ -174,7 +175,7 @@ def export_mcap_cli(db: str, trial_ids: list[int], out: object, run_id: int | No
                 raise UsageProblem(f"-o {name!r} is a file; several trials go into a directory "
                                    f"(or use --single-file)")
             if not d.parent.is_dir():
-                raise UsageProblem(f"-o {name!r}: directory {str(d.parent)!r} does not exist")
+                raise HarnessError(f"cannot write into {name!r}: directory {str(d.parent)!r} does not exist")
             for tid in ids:
                 refuse_database(d / f"trial_{tid}.mcap")
             try:

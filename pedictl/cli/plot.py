@@ -90,7 +90,8 @@ def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, dbs: tup
     except ValueError as exc:
         raise BadOutput(str(exc)) from None
     if not out.parent.is_dir():
-        raise BadOutput(f"output directory {str(out.parent)!r} does not exist")
+        # An output that cannot be written is the harness's error (exit 3), as for every -o.
+        raise HarnessError(f"cannot write {str(out)!r}: directory {str(out.parent)!r} does not exist")
     if not all(math.isfinite(v) for v in window_s):
         raise BadOutput(f"--window needs finite times [s], got {window_s[0]:g} {window_s[1]:g}")
     if window_s[0] >= window_s[1]:

@@ -101,7 +101,8 @@ def render_command(trial_id: int, out: Path, n_frames: int | None, at: tuple[str
         raise BadRender(f"unsupported output format {out.suffix or '(no suffix)'!r} of "
                         f"{str(out)!r}; use one of .{', .'.join(FORMATS)}")
     if not out.parent.is_dir():
-        raise BadRender(f"output directory {str(out.parent)!r} does not exist")
+        # An output that cannot be written is the harness's error (exit 3), as for every -o.
+        raise HarnessError(f"cannot write {str(out)!r}: directory {str(out.parent)!r} does not exist")
     from pedictl.analysis.export import OutputRefused, check_output
     from pedictl.store.writer import database_files
 

@@ -106,7 +106,7 @@ def check_output(db: str, fmt: str, out: str | None) -> None:
     p = Path(out)
     parent = p.resolve().parent
     if not parent.is_dir():
-        raise BadInput(f"-o {out!r}: directory {str(parent)!r} does not exist")
+        raise HarnessError(f"cannot write {out!r}: directory {str(parent)!r} does not exist")
     if fmt == "html":
         if p.exists() and not p.is_dir():
             raise BadInput(f"-o {out!r} exists and is not a directory; --format html writes "
