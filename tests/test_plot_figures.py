@@ -220,7 +220,9 @@ def test_plot_picks_the_figure_for_the_behavior(db: dict[str, Any], tmp_path: Pa
     assert r.exit_code == 2 and "unsupported output format '.gif'" in r.stderr
     r = run(plot_command, ["hop-level", "--figure", "8", "-o", str(tmp_path / "f.png"),
                            "--db", db_path])  # asked for: hop trials have no dismount segment
-    assert r.exit_code == 0 and "0 trial(s) drawn, 5 skipped" in r.stdout
+    # An empty figure is refused: exit 2, one line, no file.
+    assert r.exit_code == 2 and "no trial of hop-level has a dismount segment (Fig. 8)" in r.stderr, r.output
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "f.png").exists()
 
 
 # --------------------------------------------------------------------------- Fig. 10

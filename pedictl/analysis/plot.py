@@ -827,6 +827,15 @@ def plot_figure(store: Stores, cases: Sequence[str], out: Path, run_id: int | No
         return summary
     if figure == "8":
         dcs = load_dismount_cases(store, cases, run_id)
+        if not any(dc.traces for dc in dcs):
+            # An empty figure answers nothing: say why nothing can be drawn instead.
+            skipped = [sk for dc in dcs for sk in dc.skipped]
+            names = ", ".join(cases)
+            if all(sk.reason == "no dismount segment" for sk in skipped):
+                raise ValueError(f"no trial of {names} has a dismount segment (Fig. 8)")
+            reasons = sorted({sk.reason for sk in skipped})
+            raise ValueError(f"no trial of {names} can be drawn in Fig. 8: {len(skipped)} skipped "
+                             f"({'; '.join(reasons)})")
         fig = build_fig8(dcs)
         fig.savefig(out, format=fmt, dpi=150)
         skipped = [sk for dc in dcs for sk in dc.skipped]
