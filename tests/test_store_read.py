@@ -105,12 +105,27 @@ def test_sqlite_reader_raises_what_the_store_raises(db: Path, tmp_path: Path) ->
     sqlite3.connect(foreign).execute("CREATE TABLE x (a)").connection.commit()
     with pytest.raises(NotAPedictlDatabase, match="no alembic_version"):
         SqliteReader.open(foreign)
-    con = sqlite3.connect(db)
+    import sqlalchemy as sa
+    from alembic import command
+
+    from pedictl.store import writer as store_mod
+    from pedictl.store.reader import SchemaMismatch
+
+    old = tmp_path / "old.db"  # a database honestly at revision 0002
+    with store_mod.schema_dir() as d:
+        eng = sa.create_engine(f"sqlite:///{old}")
+        with eng.begin() as conn:
+            command.upgrade(store_mod._alembic_config(d, conn), "pedictl_0002")
+        eng.dispose()
+    with pytest.raises(SchemaOutdated):
+        SqliteReader.open(old)
+    con = sqlite3.connect(db)  # tables at head, labelled 0002: the label is wrong
     con.execute("UPDATE alembic_version SET version_num = 'pedictl_0002'")
     con.commit()
     con.close()
-    with pytest.raises(SchemaOutdated):
-        SqliteReader.open(db)
+    for opener in (SqliteReader.open, lambda p: Store.open(p, create=False)):
+        with pytest.raises(SchemaMismatch):
+            opener(db)
 
 
 def test_sqlite_reader_reports_a_corrupt_value_in_one_line(db: Path) -> None:

@@ -66,6 +66,11 @@ class SchemaOutdated(StoreError):
     """A read-only open found an older schema revision; a writable open would upgrade it."""
 
 
+class SchemaMismatch(StoreError):
+    """The database's version label (alembic_version) and its tables disagree: a migration
+    would fail half-way (``duplicate column name``) or reads would miss columns."""
+
+
 class DatabaseUnwritable(StoreError):
     """The database (or the directory that would hold it) cannot be created or written."""
 
@@ -506,6 +511,47 @@ def check_ours(identity: _Identity, shown: str, known: frozenset[str]) -> None:
         )
 
 
+#: What each revision adds, as (table, column) (column None: the table itself): how the
+#: tables tell which revision they are at, whatever alembic_version says.
+REVISION_MARKS: dict[str, tuple[tuple[str, str | None], ...]] = {
+    "pedictl_0002": (("runs", "pid"), ("runs", "heartbeat_at"), ("trials", "cell"), ("trials", "config_hash")),
+    "pedictl_0003": (("segments", None), ("transitions", "segment"), ("predictions", "segment")),
+}
+
+
+def check_schema_matches(identity: _Identity, shown: str, tables: set[str],
+                         columns: Callable[[str], set[str]]) -> None:
+    """Raise :class:`SchemaMismatch` when a pedictl database's tables are not at the revision
+    its label names: a later revision's tables or columns already there (an upgrade would fail
+    on them), or a revision's the label includes missing. ``columns(table)``: its column names."""
+    if identity.kind != "pedictl" or identity.revision not in _ordered_revisions():
+        return
+    order = _ordered_revisions()
+    label = order.index(identity.revision)
+    for rev, marks in REVISION_MARKS.items():
+        if rev not in order:
+            continue
+        have = [(t, c) for t, c in marks if (t in tables if c is None else t in tables and c in columns(t))]
+        later = order.index(rev) > label
+        if later and have:
+            t, c = have[0]
+            raise SchemaMismatch(
+                f"{shown}: its version label says schema revision {identity.revision!r} but its tables "
+                f"are already at {rev!r} or later ({t}{'.' + c if c else ''} exists); the label is wrong "
+                f"(fix alembic_version, e.g. to the revision the tables are at); nothing was changed")
+        if not later and len(have) < len(marks):
+            t, c = next(m for m in marks if m not in have)
+            raise SchemaMismatch(
+                f"{shown}: its version label says schema revision {identity.revision!r} but its tables "
+                f"lack {t}{'.' + c if c else ''} (added by {rev!r}); the label is wrong; nothing was changed")
+
+
+@functools.lru_cache(maxsize=1)
+def _ordered_revisions() -> list[str]:
+    """The shipped revisions, oldest first (ids sort in order: pedictl_0001, pedictl_0002, ...)."""
+    return sorted(known_revisions()[1])
+
+
 def check_readable(identity: _Identity, shown: str, known: frozenset[str]) -> None:
     """Raise what a read-only open of a database so identified must raise (nothing is written
     either way): not ours, an empty one, a newer or an older schema revision."""
@@ -897,6 +943,8 @@ class SqliteReader(ReadQueries):
                 tables = {n for (n,) in q("SELECT name FROM sqlite_master WHERE type = 'table' "
                                           "AND name NOT LIKE 'sqlite~_%' ESCAPE '~'")}
                 ident = identify(tables, lambda: [r for (r,) in q("SELECT version_num FROM alembic_version")], known)
+                check_schema_matches(ident, shown, tables,
+                                     lambda t: {row[1] for row in q(f'PRAGMA table_info("{t}")')})
             check_readable(ident, shown, known)
         except BaseException:
             con.close()

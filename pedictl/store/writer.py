@@ -66,6 +66,7 @@ from pedictl.store.reader import (  # noqa: F401  (re-exports)
     ReadQueries,
     RunNotFound,
     RunSummary,
+    SchemaMismatch,
     SchemaOutdated,
     SchemaTooNew,
     SqliteReader,
@@ -86,6 +87,7 @@ from pedictl.store.reader import (  # noqa: F401  (re-exports)
     _writable_sqlite_file,
     check_ours,
     check_readable,
+    check_schema_matches,
     disk_full_message,
     identify,
     known_revisions,
@@ -442,10 +444,16 @@ def _make_engine(url: URL, *, wal: bool, query_only: bool, probe: bool = False,
 
 
 
-def _identify(conn: sa.Connection, known: frozenset[str]) -> _Identity:
-    """Classify the database on ``conn`` (:func:`pedictl.store.reader.identify`), reading only."""
-    return identify(set(sa.inspect(conn).get_table_names()),
-                    lambda: [r for (r,) in conn.execute(sa.text("SELECT version_num FROM alembic_version"))], known)
+def _identify(conn: sa.Connection, known: frozenset[str], shown: str = "") -> _Identity:
+    """Classify the database on ``conn`` (:func:`pedictl.store.reader.identify`), reading only;
+    a pedictl database whose tables are not at its labelled revision raises SchemaMismatch."""
+    inspector = sa.inspect(conn)
+    tables = set(inspector.get_table_names())
+    identity = identify(tables, lambda: [r for (r,) in conn.execute(sa.text("SELECT version_num FROM alembic_version"))],
+                        known)
+    check_schema_matches(identity, shown or "the database", tables,
+                         lambda t: {c["name"] for c in inspector.get_columns(t)})
+    return identity
 
 
 def _create_at_head(conn: sa.Connection) -> None:
@@ -582,7 +590,7 @@ class Store(ReadQueries):
                                  readonly_file=ro_file)
             try:
                 with _translate_errors(shown), probe.connect() as conn:
-                    identity = _identify(conn, known)
+                    identity = _identify(conn, known, shown)
             finally:
                 probe.dispose()
         if not create:
@@ -616,7 +624,7 @@ class Store(ReadQueries):
         """
         with (_translate_errors(shown), schema_dir() as d,
               engine.execution_options(pedictl_write=True).begin() as conn):
-            identity = _identify(conn, known)  # again, under the lock
+            identity = _identify(conn, known, shown)  # again, under the lock
             if identity.kind == "foreign":
                 raise NotAPedictlDatabase(f"{shown} is not a pedictl database ({identity.detail})")
             if identity.kind == "pedictl" and identity.revision not in known:
@@ -625,7 +633,7 @@ class Store(ReadQueries):
             if conn.dialect.name == "postgresql":
                 # Serialise concurrent creators of one PostgreSQL database, like SQLite's lock.
                 conn.exec_driver_sql("SELECT pg_advisory_xact_lock(7220112911)")
-                identity = _identify(conn, known)  # a creator before us may have finished
+                identity = _identify(conn, known, shown)  # a creator before us may have finished
             if identity.kind == "empty":
                 _create_at_head(conn)
             elif identity.revision != known_revisions()[0]:
