@@ -242,6 +242,7 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
         cells, name = spec.cells, spec.name
         seed = seed if _given(ctx, "seed") else spec.seed
         max_time_s = max_time_s if _given(ctx, "max_time_s") else spec.max_time_s
+        backend = _campaign_backend(campaign_file, cells, robot, yes)
     else:
         cells = [camp.Cell(case, n_trials, sets, backend)]
     # A resumed run takes its backend's options from the run itself.
@@ -251,6 +252,23 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
                       case=case, n_trials=n_trials, backend=backend, sets=sets, name=name,
                       campaign_file=campaign_file, resume=resume, robot=robot, yes=yes, gui=gui,
                       min_success=min_success)
+
+
+def _campaign_backend(campaign_file: str, cells: list[Any], robot: str | None, yes: bool) -> str:
+    """The backend whose options --robot/--yes/--gui give for a campaign file's cells: the
+    hardware backend when the file runs on it (then only on it: one robot's options cannot
+    apply to another backend's cells), else the simulator's. Exit 2 for what does not fit."""
+    used = sorted({c.backend for c in cells})
+    if "hardware" not in used:
+        return used[0] if len(used) == 1 else "pybullet"
+    if len(used) > 1:
+        others = ", ".join(b for b in used if b != "hardware")
+        raise BadInput(f"{campaign_file}: the hardware backend cannot share a campaign with {others} "
+                       f"(--robot and --yes are one robot's options); put its cells in a file of their own")
+    if robot is None:
+        raise BadInput(f"{campaign_file} runs on the hardware backend: give --robot udp://HOST:PORT "
+                       f"(and --yes where stdin is not a terminal)")
+    return "hardware"
 
 
 @contextlib.contextmanager
@@ -279,6 +297,9 @@ def _execution_errors(err: Any) -> Iterator[None]:
     try:
         yield
     except KeyboardInterrupt:
+        from pedictl.execution import signals
+
+        signals.ignore_all()  # the run's end is recorded: nothing may cut the last line
         err.print("interrupted: finished trials are kept; the run is marked interrupted")
         sys.exit(EXIT_INTERRUPTED)
     except (StoreError, RunTakenOver) as exc:
@@ -414,8 +435,11 @@ def bench(n_trials: int, case_names: tuple[str, ...], as_json: bool, process: bo
         if len(case_names) > 1:
             raise click.UsageError("--process and --campaign take one --case")
         case_name = case_names[0]
-        res = (bench_process.process_bench(case_name, n_trials=max(n_trials, 5)) if process
-               else bench_process.campaign_bench(campaign, jobs=jobs, trials=cell_trials))
+        if campaign is not None:
+            _check_campaign_file(campaign)
+        with _bench_children():
+            res = (bench_process.process_bench(case_name, n_trials=max(n_trials, 5)) if process
+                   else bench_process.campaign_bench(campaign, jobs=jobs, trials=cell_trials))
         if as_json:
             click.echo(json.dumps(res, indent=2))
         elif process:
@@ -465,15 +489,57 @@ def _print_bench(c, res: dict) -> None:
     c.print(t)
 
 
+def _check_campaign_file(path: Path) -> None:
+    """A campaign file that does not load is refused (one line, exit 2) before any child runs."""
+    from pedictl.execution.campaign_file import CampaignFileError, load_campaign
+
+    try:
+        load_campaign(path)
+    except CampaignFileError as exc:
+        raise BadInput(str(exc)) from None
+
+
+@contextlib.contextmanager
+def _bench_children() -> Iterator[None]:
+    """The benchmarks' child processes and scratch files: a child that fails is reported in
+    one line (its own last line of stderr; exit 2 if it refused its input, else 3), and the
+    scratch directory it was given is removed then (kept after a success: its databases)."""
+    import shutil
+    import subprocess
+    import tempfile
+
+    scratch = tempfile.mkdtemp(prefix="pedictl-bench-")
+    saved, tempfile.tempdir = tempfile.tempdir, scratch  # the benchmarks' mkdtemp lands inside
+    try:
+        yield
+    except BaseException as exc:
+        tempfile.tempdir = saved
+        shutil.rmtree(scratch, ignore_errors=True)
+        if isinstance(exc, subprocess.CalledProcessError):
+            text = exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes) else (exc.stderr or "")
+            last = next((ln.strip() for ln in reversed(text.splitlines()) if ln.strip()), "")
+            last = last.removeprefix("Error: ")
+            what = " ".join(str(a) for a in exc.cmd[-8:]) if isinstance(exc.cmd, list) else str(exc.cmd)
+            msg = f"the benchmark's child process failed (exit {exc.returncode}): {last or what}"
+            raise (BadInput(msg) if exc.returncode == 2 else HarnessError(msg)) from None
+        raise
+    finally:
+        tempfile.tempdir = saved
+
+
 def main() -> None:
-    """Console entry point. Ctrl-C anywhere (not only inside the trial loop: while opening
-    the database, building the world, importing) exits 130, never 1 (the gate's code)."""
+    """Console entry point. Ctrl-C, SIGTERM or SIGHUP anywhere (not only inside the trial loop:
+    while opening the database, building the world, importing) prints one line and exits 130,
+    never 1 (the gate's code) nor 143/129 (killed by the signal)."""
+    from pedictl.execution import signals
+
+    # SIGTERM and SIGHUP end a command as Ctrl-C does, from the first instruction on (opening
+    # the database, building the world), and only the first of several signals counts.
+    signals.install()
     try:
         cli.main(standalone_mode=False)
-    except click.exceptions.Abort:  # click's own spelling of a KeyboardInterrupt
-        click.echo("interrupted", err=True)
-        sys.exit(EXIT_INTERRUPTED)
-    except KeyboardInterrupt:
+    except (click.exceptions.Abort, KeyboardInterrupt):  # Abort: click's spelling of Ctrl-C
+        signals.ignore_all()  # on the way out: a later signal must not cut this line
         click.echo("interrupted", err=True)
         sys.exit(EXIT_INTERRUPTED)
     except click.ClickException as exc:

@@ -66,6 +66,11 @@ class SchemaOutdated(StoreError):
     """A read-only open found an older schema revision; a writable open would upgrade it."""
 
 
+class SchemaMismatch(StoreError):
+    """The database's version label (alembic_version) and its tables disagree: a migration
+    would fail half-way (``duplicate column name``) or reads would miss columns."""
+
+
 class DatabaseUnwritable(StoreError):
     """The database (or the directory that would hold it) cannot be created or written."""
 
@@ -431,9 +436,9 @@ def _writable_sqlite_file(path: Path) -> bool:
 def _readonly_creator(path: Path, shown: str) -> Any:
     """A DBAPI connect function opening ``path`` read-only.
 
-    ``mode=ro`` reads a WAL database while its -shm file exists or can be made; in a
-    read-only directory with no -shm, only ``immutable=1`` opens it, which is safe when no
-    -wal file exists (nothing uncheckpointed, and no writer can start without making one)."""
+    Without a -wal file (nothing uncheckpointed, no writer) ``immutable=1``, which creates no
+    file; with one, ``mode=ro``, which reads the log through its -shm file (made if it can
+    be); in a read-only directory with no -shm, a -wal file holding data cannot be read."""
     import sqlite3
     import urllib.parse
 
@@ -441,6 +446,11 @@ def _readonly_creator(path: Path, shown: str) -> Any:
     wal = Path(f"{path}-wal")
 
     def creator() -> Any:
+        if not wal.exists():
+            # Nothing waits in a write-ahead log (and no writer has the file open: it would
+            # have made one). Read it as immutable, which makes no -wal or -shm: mode=ro would
+            # leave both behind, read-only like the file, in the way of its next writer.
+            return sqlite3.connect(base + "&immutable=1", uri=True, check_same_thread=False)
         con = sqlite3.connect(base, uri=True, check_same_thread=False)
         try:
             con.execute("SELECT count(*) FROM sqlite_master").fetchone()
@@ -499,6 +509,47 @@ def check_ours(identity: _Identity, shown: str, known: frozenset[str]) -> None:
             f"{shown} has schema revision {identity.revision!r}, unknown to this pedictl "
             f"(newest known {known_revisions()[0]!r}); upgrade pedictl to read it"
         )
+
+
+#: What each revision adds, as (table, column) (column None: the table itself): how the
+#: tables tell which revision they are at, whatever alembic_version says.
+REVISION_MARKS: dict[str, tuple[tuple[str, str | None], ...]] = {
+    "pedictl_0002": (("runs", "pid"), ("runs", "heartbeat_at"), ("trials", "cell"), ("trials", "config_hash")),
+    "pedictl_0003": (("segments", None), ("transitions", "segment"), ("predictions", "segment")),
+}
+
+
+def check_schema_matches(identity: _Identity, shown: str, tables: set[str],
+                         columns: Callable[[str], set[str]]) -> None:
+    """Raise :class:`SchemaMismatch` when a pedictl database's tables are not at the revision
+    its label names: a later revision's tables or columns already there (an upgrade would fail
+    on them), or a revision's the label includes missing. ``columns(table)``: its column names."""
+    if identity.kind != "pedictl" or identity.revision not in _ordered_revisions():
+        return
+    order = _ordered_revisions()
+    label = order.index(identity.revision)
+    for rev, marks in REVISION_MARKS.items():
+        if rev not in order:
+            continue
+        have = [(t, c) for t, c in marks if (t in tables if c is None else t in tables and c in columns(t))]
+        later = order.index(rev) > label
+        if later and have:
+            t, c = have[0]
+            raise SchemaMismatch(
+                f"{shown}: its version label says schema revision {identity.revision!r} but its tables "
+                f"are already at {rev!r} or later ({t}{'.' + c if c else ''} exists); the label is wrong "
+                f"(fix alembic_version, e.g. to the revision the tables are at); nothing was changed")
+        if not later and len(have) < len(marks):
+            t, c = next(m for m in marks if m not in have)
+            raise SchemaMismatch(
+                f"{shown}: its version label says schema revision {identity.revision!r} but its tables "
+                f"lack {t}{'.' + c if c else ''} (added by {rev!r}); the label is wrong; nothing was changed")
+
+
+@functools.lru_cache(maxsize=1)
+def _ordered_revisions() -> list[str]:
+    """The shipped revisions, oldest first (ids sort in order: pedictl_0001, pedictl_0002, ...)."""
+    return sorted(known_revisions()[1])
 
 
 def check_readable(identity: _Identity, shown: str, known: frozenset[str]) -> None:
@@ -818,9 +869,38 @@ class ReadQueries:
 # --------------------------------------------------------------------------- SQLite without SQLAlchemy
 
 
+DISK_NEARLY_FULL_BYTES = 1 << 20  # less free space than this [B] makes "disk I/O error" a full disk
+
+
+def disk_full_message(shown: str, msg: str) -> str | None:
+    """The one-line message for a database write that failed for want of disk space, or None.
+
+    SQLite says ``database or disk is full`` (SQLITE_FULL) when a page cannot be added, but
+    only ``disk I/O error`` when its -wal or -shm file cannot grow (ENOSPC on a WAL database):
+    that one is called a full disk when the database's file system has less than
+    :data:`DISK_NEARLY_FULL_BYTES` free."""
+    full = "database or disk is full" in msg or "no space left on device" in msg.lower()
+    if not full and "disk i/o error" not in msg.lower():
+        return None
+    where, free = "", None
+    if "://" not in shown and not shown.startswith("file:"):
+        parent = Path(shown).parent if str(Path(shown).parent) else Path(".")
+        with contextlib.suppress(OSError):
+            st = os.statvfs(parent)
+            free = st.f_bavail * st.f_frsize
+            where = f"; {free // 1024} KiB free in {parent}"
+    if not full and (free is None or free >= DISK_NEARLY_FULL_BYTES):
+        return None  # an I/O error with room to spare: not a full disk
+    return (f"database {shown}: the disk is full (SQLITE_FULL/ENOSPC{where}); "
+            f"free some space and run again (what is recorded is kept)")
+
+
 def _sqlite_error(shown: str, exc: BaseException) -> StoreError:
     """The one-line :class:`StoreError` for an sqlite3 error on database ``shown``."""
     msg = _one_line(exc)
+    full = disk_full_message(shown, msg)
+    if full:
+        return DatabaseError(full)
     if "file is not a database" in msg:
         return NotAPedictlDatabase(f"{shown} is not a pedictl database ({msg})")
     return DatabaseError(f"database {shown}: {msg}")
@@ -863,6 +943,8 @@ class SqliteReader(ReadQueries):
                 tables = {n for (n,) in q("SELECT name FROM sqlite_master WHERE type = 'table' "
                                           "AND name NOT LIKE 'sqlite~_%' ESCAPE '~'")}
                 ident = identify(tables, lambda: [r for (r,) in q("SELECT version_num FROM alembic_version")], known)
+                check_schema_matches(ident, shown, tables,
+                                     lambda t: {row[1] for row in q(f'PRAGMA table_info("{t}")')})
             check_readable(ident, shown, known)
         except BaseException:
             con.close()

@@ -66,6 +66,7 @@ from pedictl.store.reader import (  # noqa: F401  (re-exports)
     ReadQueries,
     RunNotFound,
     RunSummary,
+    SchemaMismatch,
     SchemaOutdated,
     SchemaTooNew,
     SqliteReader,
@@ -86,6 +87,8 @@ from pedictl.store.reader import (  # noqa: F401  (re-exports)
     _writable_sqlite_file,
     check_ours,
     check_readable,
+    check_schema_matches,
+    disk_full_message,
     identify,
     known_revisions,
     run_state,
@@ -441,10 +444,16 @@ def _make_engine(url: URL, *, wal: bool, query_only: bool, probe: bool = False,
 
 
 
-def _identify(conn: sa.Connection, known: frozenset[str]) -> _Identity:
-    """Classify the database on ``conn`` (:func:`pedictl.store.reader.identify`), reading only."""
-    return identify(set(sa.inspect(conn).get_table_names()),
-                    lambda: [r for (r,) in conn.execute(sa.text("SELECT version_num FROM alembic_version"))], known)
+def _identify(conn: sa.Connection, known: frozenset[str], shown: str = "") -> _Identity:
+    """Classify the database on ``conn`` (:func:`pedictl.store.reader.identify`), reading only;
+    a pedictl database whose tables are not at its labelled revision raises SchemaMismatch."""
+    inspector = sa.inspect(conn)
+    tables = set(inspector.get_table_names())
+    identity = identify(tables, lambda: [r for (r,) in conn.execute(sa.text("SELECT version_num FROM alembic_version"))],
+                        known)
+    check_schema_matches(identity, shown or "the database", tables,
+                         lambda t: {c["name"] for c in inspector.get_columns(t)})
+    return identity
 
 
 def _create_at_head(conn: sa.Connection) -> None:
@@ -457,6 +466,49 @@ def _create_at_head(conn: sa.Connection) -> None:
         version.create(conn)  # the table Alembic itself makes
     conn.execute(sa.text("INSERT INTO alembic_version (version_num) VALUES (:v)"),
                  {"v": known_revisions()[0]})
+
+
+def _create_sqlite_file(path: Path, shown: str) -> None:
+    """Create a new SQLite database at ``path`` atomically: the schema is built at the head
+    revision in a temporary file in the same directory, synced, then linked into place (a
+    database another process created meanwhile is kept; an empty file is replaced). The
+    temporary file is removed whatever happens (an interrupt included)."""
+    import secrets
+
+    parent = path.parent if str(path.parent) else Path(".")
+    tmp = parent / f".{path.name}.pedictl-new-{os.getpid()}-{secrets.token_hex(4)}"
+    # WAL is set here (it is persistent in the header); closing the last connection
+    # checkpoints and removes the temporary file's -wal and -shm before the rename.
+    engine = _make_engine(URL.create("sqlite", database=str(tmp)), wal=True, query_only=False,
+                          probe=True, shown=shown)
+    try:
+        with _translate_errors(shown), engine.execution_options(pedictl_write=True).begin() as conn:
+            _create_at_head(conn)
+        engine.dispose()
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        try:
+            os.link(tmp, path)  # fails if the target exists: a concurrent creator's file is kept
+        except FileExistsError:
+            with contextlib.suppress(OSError):
+                if path.stat().st_size == 0:  # an empty file holds nothing: take its place
+                    os.replace(tmp, path)
+        except OSError:  # a file system without hard links
+            if not path.exists() or path.stat().st_size == 0:
+                os.replace(tmp, path)
+        with contextlib.suppress(OSError):
+            dir_fd = os.open(parent, os.O_RDONLY)
+            try:
+                os.fsync(dir_fd)  # the new name itself survives a power cut
+            finally:
+                os.close(dir_fd)
+    except OSError as exc:
+        raise DatabaseUnwritable(f"cannot create database {shown}: {exc.strerror or exc}") from None
+    finally:
+        engine.dispose()
+        for leftover in (tmp, *(Path(f"{tmp}-{x}") for x in ("journal", "wal", "shm"))):
+            with contextlib.suppress(FileNotFoundError):
+                leftover.unlink()
 
 
 def check_location(url_or_path: str | os.PathLike[str]) -> None:
@@ -519,6 +571,11 @@ class Store(ReadQueries):
         existing = not _is_sqlite_memory(url)
         if path is not None:
             existing = _precheck_sqlite_file(path, shown, create)
+            if create and not existing:
+                # Built beside the target and renamed into place: a signal or a crash while
+                # the schema is created leaves no database at all, never a stub without tables.
+                _create_sqlite_file(path, shown)
+                existing = True
         head, known = known_revisions()
         # Read commands on a file they may not write (or in a read-only directory) read it
         # through a read-only URI; SQLite would otherwise fail to make its -shm file.
@@ -533,7 +590,7 @@ class Store(ReadQueries):
                                  readonly_file=ro_file)
             try:
                 with _translate_errors(shown), probe.connect() as conn:
-                    identity = _identify(conn, known)
+                    identity = _identify(conn, known, shown)
             finally:
                 probe.dispose()
         if not create:
@@ -567,7 +624,7 @@ class Store(ReadQueries):
         """
         with (_translate_errors(shown), schema_dir() as d,
               engine.execution_options(pedictl_write=True).begin() as conn):
-            identity = _identify(conn, known)  # again, under the lock
+            identity = _identify(conn, known, shown)  # again, under the lock
             if identity.kind == "foreign":
                 raise NotAPedictlDatabase(f"{shown} is not a pedictl database ({identity.detail})")
             if identity.kind == "pedictl" and identity.revision not in known:
@@ -576,7 +633,7 @@ class Store(ReadQueries):
             if conn.dialect.name == "postgresql":
                 # Serialise concurrent creators of one PostgreSQL database, like SQLite's lock.
                 conn.exec_driver_sql("SELECT pg_advisory_xact_lock(7220112911)")
-                identity = _identify(conn, known)  # a creator before us may have finished
+                identity = _identify(conn, known, shown)  # a creator before us may have finished
             if identity.kind == "empty":
                 _create_at_head(conn)
             elif identity.revision != known_revisions()[0]:
@@ -805,6 +862,9 @@ def _translate_errors(shown: str) -> Iterator[None]:
             raise DatabaseError(f"database {shown}: {orig}") from None
         orig = getattr(exc, "orig", None)
         msg = _one_line(orig if orig is not None else exc)
+        full = disk_full_message(shown, msg)
+        if full:
+            raise DatabaseError(full) from exc
         if isinstance(exc, sa.exc.OperationalError) and any(h in msg for h in _READONLY_HINTS):
             raise DatabaseUnwritable(f"database {shown} is not writable: {msg}") from exc
         if isinstance(exc, sa.exc.DatabaseError) and "file is not a database" in msg:
