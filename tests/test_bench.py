@@ -52,7 +52,7 @@ def test_a_profiled_trial_records_exactly_what_an_unprofiled_one_does() -> None:
     assert not prof.phases()["qp"].any()
 
 
-def test_bench_reports_every_phase_and_their_medians_fit_in_the_tick() -> None:
+def test_bench_reports_every_phase_and_each_median_fits_in_the_tick() -> None:
     res = bench_loop.run_bench(n_trials=1, case_name="hop-level")
     prof = res["profile"]
     assert prof["ticks"] == res["ticks"] - 1  # the trial's last tick has no step
@@ -60,7 +60,11 @@ def test_bench_reports_every_phase_and_their_medians_fit_in_the_tick() -> None:
     assert set(prof["phases"]) == set(PHASES) | {"tick"}
     for name, ph in prof["phases"].items():
         assert ph["p50_us"] >= 0 and ph["p99_us"] >= ph["p50_us"] and 0 <= ph["share"] <= 1, name
-    assert sum(prof["phases"][n]["p50_us"] for n in PHASES) <= prof["phases"]["tick"]["p50_us"] * (1 + 1e-9)
+    # Each phase is part of every tick, so each order statistic of a phase is at most the tick's
+    # (the sum of the phases' medians is not bounded by the tick's median, so that is not asserted).
+    for n in PHASES:
+        assert prof["phases"][n]["p50_us"] <= prof["phases"]["tick"]["p50_us"] * (1 + 1e-9), n
+        assert prof["phases"][n]["p99_us"] <= prof["phases"]["tick"]["p99_us"] * (1 + 1e-9), n
     assert sum(prof["phases"][n]["share"] for n in PHASES) == pytest.approx(1.0)
 
 
