@@ -447,6 +447,17 @@ def saturation_by_mode(v: TrialView, mode_names: Sequence[str], tol_nm: float = 
     return out
 
 
+def mode_durations(v: TrialView, modes: Sequence[str]) -> None:
+    """Each mode's duration [s] into ``v.metrics`` as ``<mode>_s``: from its entry (the trial's
+    start for the first mode, if never entered) to the entry of the next mode in ``modes``,
+    where that was reached."""
+    for a, b in zip(modes, modes[1:]):
+        ta, tb = v.transition(dst=a), v.transition(dst=b)
+        if tb is not None:
+            t0 = ta.t_s if ta is not None else float(v.t[0])
+            v.metrics[f"{a.lower()}_s"] = float(tb.t_s - t0)
+
+
 def ledge_touchdown_tick(v: TrialView, after_mode: str = "DSS") -> int | None:
     """The landing of the flight that follows ``after_mode``'s exit: the first tick anything of
     the robot touches after the COM's apex (toes leaving a ledge may brush it just after lift-off,

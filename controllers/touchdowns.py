@@ -1,4 +1,4 @@
-"""What the physics did after a take-off, set beside eqs. 6-7's prediction (judge side).
+"""What the physics did after a take-off, set beside the predictions of eqs. 6-7, 14 and 17 (judge side).
 
 The prediction recorded at guard (5) is completed with the actual hip x at each pair's first
 touchdown and the touchdown time; the same formula is evaluated again on the true state at
@@ -10,7 +10,9 @@ from __future__ import annotations
 import math
 from typing import Callable
 
-from controllers.criteria import TrialView, first
+import numpy as np
+
+from controllers.criteria import TrialView, dismount_landing_tick, first
 from controllers.hybrid import Tick
 from controllers.predictions import TouchdownEq67
 from controllers.records import PredictionRecord
@@ -73,4 +75,45 @@ def record_touchdown_predictions(v: TrialView, postures: Callable[[Tick], tuple[
             v.metrics[f"touchdown_pred_err{suffix}_m"] = float(err)
 
 
-__all__ = ["PredictionRecord", "record_touchdown_predictions", "state_at"]
+def record_eq14(v: TrialView) -> None:
+    """Fill eq. 14's predictions (R_SSG_DSG, recorded at SSG's exit) with the physics: the mean x
+    of the rear toe tips on the ground at the first tick after the dismount's landing at which a
+    rear toe touches; errors into ``v.metrics`` (``eq14_err_m``, ``eq14_err_printed_m`` for the
+    printed form: actual - predicted) [m]."""
+    i_land = dismount_landing_tick(v)
+    if i_land is None:
+        return
+    g = v.tips_ground
+    i_rear = first(g[1] | g[3], i_land)
+    if i_rear is None:
+        return
+    actual = float(np.mean([v.get(f"toe_x.{a}")[i_rear] for j, a in ((1, "RL"), (3, "RR")) if g[j][i_rear]]))
+    for pr in v.predictions:
+        if pr.name != "R_SSG_DSG":
+            continue
+        pr.actual = actual
+        key = "eq14_err_printed_m" if pr.quantity == "rear_toe_landing_x_eq14" else "eq14_err_m"
+        v.metrics[key] = float(actual - pr.predicted)
+
+
+def record_eq17(v: TrialView) -> None:
+    """Fill eq. 17's predictions (recorded at DSS's exit) with the physics: the first tick
+    after lift-off at which each pair's toe tips touch the ledge; errors into ``v.metrics``
+    (``eq17_err_t_rear_s``, ``eq17_err_t_front_s``: actual - predicted) [s]."""
+    leave = v.transition(src="DSS")
+    if leave is None or leave.dst != "A2":
+        return
+    i_lift = v.liftoff_after(v.tick_of(leave.t_s))
+    if i_lift is None:
+        return
+    o = v.tips_object
+    td = {"touchdown_t_rear": first(o[1] | o[3], i_lift), "touchdown_t_front": first(o[0] | o[2], i_lift)}
+    for pr in v.predictions:
+        if pr.name != "R_DSS_DSL" or pr.quantity not in td or td[pr.quantity] is None:
+            continue
+        pr.actual = float(v.t[td[pr.quantity]])
+        key = "rear" if pr.quantity.endswith("rear") else "front"
+        v.metrics[f"eq17_err_t_{key}_s"] = pr.actual - pr.predicted
+
+
+__all__ = ["PredictionRecord", "record_eq14", "record_eq17", "record_touchdown_predictions", "state_at"]

@@ -32,7 +32,7 @@ from controllers.behaviors.base import DeclaredBehavior, MismatchParams, param
 from controllers.commands import FRONT_LEGS, REAR_LEGS, Posture, pair_mid
 from controllers.criteria import (
     Criterion, DismountLandsUpright, DismountStillWithin, EndsBehindObject, FrontHipUnderLimit,
-    NoObjectContactAfterRelease, ObjectStillOnRelease, OnlyToeTipsTouch, TrialView, dismount_landing_tick,
+    NoObjectContactAfterRelease, ObjectStillOnRelease, OnlyToeTipsTouch, TrialView, mode_durations,
 )
 from controllers.guards import Apex, HeldStill, HipHeight, Liftoff, PitchRate, StrokeEnd, Timeout, ToesBeyond, Touchdown
 from controllers.hybrid import Mode, Region, Tick, Transition
@@ -43,6 +43,7 @@ from controllers.templates.landing import PairwiseLanding
 from controllers.templates.slot_hopper import PinnedToePush
 from controllers.templates.stance import StanceGains
 from controllers.templates.vertical_push import VerticalPush
+from controllers.touchdowns import record_eq14
 from robots.backend import Scene
 from robots.minitaur import constants as C
 
@@ -288,29 +289,10 @@ class Dismount(DeclaredBehavior):
                 EndsBehindObject(self.spec.near_outer_x_m), DismountLandsUpright(), DismountStillWithin()]
 
     def observe(self, v: TrialView) -> None:
-        """Eq. 14's errors (actual - predicted rear toe landing x, both forms) and the durations."""
-        i_land = dismount_landing_tick(v)
-        g = v.tips_ground
-        if i_land is not None:
-            i_rear = None
-            for i in range(i_land, v.n):
-                if g[1][i] or g[3][i]:
-                    i_rear = i
-                    break
-            if i_rear is not None:
-                xs = [v.get(f"toe_x.{a}")[i_rear] for j, a in ((1, "RL"), (3, "RR")) if g[j][i_rear]]
-                actual = float(np.mean(xs))
-                for pr in v.predictions:
-                    if pr.name != "R_SSG_DSG":
-                        continue
-                    pr.actual = actual
-                    key = "eq14_err_printed_m" if pr.quantity == "rear_toe_landing_x_eq14" else "eq14_err_m"
-                    v.metrics[key] = float(actual - pr.predicted)
-        for a, b in (("PRE", "DSS"), ("DSS", "SSG"), ("SSG", "A"), ("A", "LAND")):
-            ta, tb = v.transition(dst=a), v.transition(dst=b)
-            if tb is not None:
-                t0 = ta.t_s if ta is not None else float(v.t[0])
-                v.metrics[f"{a.lower()}_s"] = float(tb.t_s - t0)
+        """Eq. 14's errors (actual - predicted rear toe landing x, both forms), the durations and
+        the guards DSS and SSG left on."""
+        record_eq14(v)
+        mode_durations(v, ("PRE", "DSS", "SSG", "A", "LAND"))
         for src in ("DSS", "SSG"):
             tr = v.transition(src=src)
             if tr is not None:

@@ -36,7 +36,7 @@ from controllers.behaviors.takeoff import CROUCH_GAINS, TakeoffParams, object_sc
 from controllers.commands import FRONT_LEGS, REAR_LEGS, pair_mid
 from controllers.criteria import (
     Criterion, LedgeLandsUpright, LedgeStillWithin, ModeSequence, NoOverrun, OnlyToeTipsTouch, TakeoffInBasin,
-    ToesOnLedgeAtEnd, TrialView, first, ledge_touchdown_tick, saturation_by_mode,
+    ToesOnLedgeAtEnd, TrialView, ledge_touchdown_tick, saturation_by_mode,
 )
 from controllers.behaviors.leap_geometry import corner_clearance
 from controllers.guards import (
@@ -51,6 +51,7 @@ from controllers.templates.aim import AimToes, clamp, world_angle_to
 from controllers.templates.landing import Carry, ToeDamping
 from controllers.templates.slot_hopper import RearPush
 from controllers.templates.stance import HoldPosture, StanceGains, StancePD, StanceVelPD
+from controllers.touchdowns import record_eq17
 from robots.backend import Scene
 from robots.minitaur import constants as C
 
@@ -459,25 +460,6 @@ class Leap(DeclaredBehavior):
                 "departures": DEPARTURES}
 
 
-def record_eq17(v: TrialView) -> None:
-    """Fill eq. 17's predictions (recorded at DSS's exit) with the physics: the first tick
-    after lift-off at which each pair's toe tips touch the ledge; errors into ``v.metrics``
-    (``eq17_err_t_rear_s``, ``eq17_err_t_front_s``: actual - predicted) [s]."""
-    leave = v.transition(src="DSS")
-    if leave is None or leave.dst != "A2":
-        return
-    i_lift = v.liftoff_after(v.tick_of(leave.t_s))
-    if i_lift is None:
-        return
-    o = v.tips_object
-    td = {"touchdown_t_rear": first(o[1] | o[3], i_lift), "touchdown_t_front": first(o[0] | o[2], i_lift)}
-    for pr in v.predictions:
-        if pr.name != "R_DSS_DSL" or pr.quantity not in td or td[pr.quantity] is None:
-            continue
-        pr.actual = float(v.t[td[pr.quantity]])
-        key = "rear" if pr.quantity.endswith("rear") else "front"
-        v.metrics[f"eq17_err_t_{key}_s"] = pr.actual - pr.predicted
-
 #: The departures from the paper's graph and numbers a leap trial runs with (recorded with each
 #: trial as ``params.departures``, shown by ``pedictl show``), each with its reason. See the
 #: module docstring and docs/behaviors.md, "Leap".
@@ -519,4 +501,4 @@ DEPARTURES = [
     "control slid 20-30 cm along the top, off its far edge or ahead of the body",
 ]
 
-__all__ = ["DEPARTURES", "Leap", "LeapParams", "REQUIRED_SEQUENCE", "record_eq17"]
+__all__ = ["DEPARTURES", "Leap", "LeapParams", "REQUIRED_SEQUENCE"]
