@@ -207,12 +207,14 @@ def _mode_switch_times(csv_text: str, modes: list[str] | None = None) -> dict:
 def _sim_vs_emulator(tmp_path, case: str, n: int) -> dict:
     """n trials of ``case`` on pybullet and n on the hardware backend against an emulator with
     mismatch (motor strength -10 %, ground mu 0.45, latency 2 ms); ``compare --json`` of them,
-    checked against the transition times read back from every trial's exported CSV."""
+    checked against the transition times read back from every trial's exported CSV. The emulator
+    runs in lockstep, so its latency and the host's ticks are counted, not timed: a busy machine
+    gives the same trials (in real time it stalled the link into error trials, or failed a run)."""
     from hw_helpers import EmulatorProcess
 
     db = str(tmp_path / "t.db")
     assert _run("run", case, "--trials", str(n), "--db", db).exit_code == 0
-    emu = EmulatorProcess("--motor-strength", "0.9", "--ground-friction", "0.45", "--latency-ms", "2")
+    emu = EmulatorProcess("--lockstep", "--motor-strength", "0.9", "--ground-friction", "0.45", "--latency-ms", "2")
     try:
         res = _run("run", case, "--trials", str(n), "--db", db, "--backend", "hardware",
                    "--robot", emu.url, "--yes")
@@ -248,8 +250,7 @@ def _sim_vs_emulator(tmp_path, case: str, n: int) -> dict:
 
 @pytest.mark.slow
 def test_sim_against_the_emulated_robot_with_mismatch(tmp_path):
-    """Two hop-level trials per side (a loaded machine can stall the emulated link into an error
-    trial, which compare leaves out; a joint-limit trip is a failure and is compared): compare
+    """Two hop-level trials per side (a joint-limit trip is a failure and is compared): compare
     runs and its timing matches the exported CSVs."""
     out = _sim_vs_emulator(tmp_path, "hop-level", 2)
     z = next(r for r in out["channels"] if r["channel"] == "com_z" and r["mode"] == "all")
