@@ -60,6 +60,25 @@ def test_builtin_loads_and_pybullet_mass_matches(world, name: str) -> None:
     assert O.object_urdf_path(spec) == O.object_urdf_path(O.load_object(name))  # by content
 
 
+EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples" / "objects").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+def test_every_example_object_file_loads_and_builds(world, path: Path) -> None:
+    """The object files the docs point users at load, and their worlds build in pybullet."""
+    spec = O.load_object(str(path))
+    assert spec.name == path.stem and spec.kind in O.KINDS
+    obj = O.place_object(world, spec, 0.7)
+    assert obj.state().x == pytest.approx(0.7, abs=1e-6)
+
+
+def test_the_slippery_ledge_is_the_low_box_with_friction_04_on_its_top() -> None:
+    low, slip = O.load_object("low_box"), O.load_object(str(EXAMPLES[0].parent / "slippery_box.toml"))
+    assert slip.p("surface.lateral_friction") == 0.4 and low.p("surface.lateral_friction") == 0.8
+    for key in ("box.length_m", "box.width_m", "box.height_m"):
+        assert slip.p(key) == low.p(key), key
+
+
 @pytest.mark.parametrize("name", WHEELED)
 def test_only_the_wheels_touch_the_floor(world, name: str) -> None:
     spec = O.load_object(name)
