@@ -328,3 +328,22 @@ def test_count_unique_counts_each_key_once(db_path: Path) -> None:
     assert g1.counts == {Outcome.SUCCESS: 1, Outcome.FAILURE: 1} and g2.counts == {Outcome.SUCCESS: 1}
     assert g1.duplicates == 2 and g2.duplicates == 0
     assert g1.unfinished_runs == [] and g2.unfinished_runs == [3]  # the last run was never ended
+
+
+def test_a_live_robots_same_seed_trials_each_count_but_an_import_twice_counts_once(db_path: Path) -> None:
+    """On the robot the same seed gives a new physical trial: two same-seed hardware runs are
+    one configuration of four trials, not two and two duplicates. The same log imported twice
+    is the same data (its seed is the log's hash): counted once."""
+    with Store.open(db_path) as s:
+        for command in ("pedictl run hop-level --backend hardware --robot udp://r:1 --yes --seed 3",) * 2 + (
+                "pedictl import lab.csv --case hop-level --backend hardware",) * 2:
+            info = make_run_info(backend="hardware", seed=3)
+            info.command = command
+            rid = s.begin_run(info)
+            for i in range(2):
+                s.save_trial(rid, make_trial_record(backend="hardware", index=i, seed=10 + i),
+                             config_hash="live" if "run" in command else "log")
+            s.end_run(rid, RunStatus.COMPLETED, time.time())
+        live, log = s.count_unique()
+    assert live.config_hash == "live" and live.counts == {Outcome.SUCCESS: 4} and live.duplicates == 0
+    assert log.config_hash == "log" and log.counts == {Outcome.SUCCESS: 2} and log.duplicates == 2

@@ -27,7 +27,9 @@ Each trial is counted once
 A trial's identity is its key (case, configuration hash, seed, index). Re-running a case with
 the same seed records bit-identical copies of the same trials; counting them would shrink the
 interval without adding information (2 real trials shown as n = 4). Only the first saved
-trial of each key is counted; the others are reported as ``duplicates``. Trials of runs that
+trial of each key is counted; the others are reported as ``duplicates``. A trial run live on
+the robot is never a duplicate: its same-seed repeat is a new physical trial
+(:func:`pedictl.store.reader.repeatable`). Trials of runs that
 did not complete (running, abandoned, interrupted, failed) are counted, and named in
 ``unfinished_runs`` so the reader knows.
 

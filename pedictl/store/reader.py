@@ -202,6 +202,15 @@ def _pid_started_at(pid: int) -> float | None:
 _START_SLACK_S = 2.0
 
 
+def repeatable(backend: str, command: str | None) -> bool:
+    """Whether a later trial with the same key (case, configuration, seed, index) is the same
+    experiment again, counted once: on a simulated backend it is the bit-identical replay, and
+    an imported log's seed is its content's hash (the same log imported twice). A trial run live
+    on the robot (``run --backend hardware``) is not: the same seed there gives a new physical
+    trial, and every one counts."""
+    return backend != "hardware" or (command or "").startswith("pedictl import ")
+
+
 def run_state(status: RunStatus | str, host: str, pid: int | None, heartbeat_at: float | None,
               started_at: float, now: float | None = None) -> str:
     """The status to show for a run: its stored status, except that a ``running`` run whose
@@ -737,7 +746,7 @@ class ReadQueries:
         with self._read() as q:
             segs = self._segment_outcomes(q, conds, params)
             rows = q('SELECT t.id, t."case", t.backend, t.config_hash, t.seed, t.idx, t.outcome, t.run_id, '
-                     "r.status, r.host, r.pid, r.heartbeat_at, r.started_at "
+                     "r.status, r.host, r.pid, r.heartbeat_at, r.started_at, r.command "
                      f"FROM trials t JOIN runs r ON r.id = t.run_id{_where(conds)} ORDER BY t.id", params)
             self._count(rows, segs, groups, order)
         first: dict[tuple[Any, ...], int] = {}
@@ -753,8 +762,10 @@ class ReadQueries:
         run_states: dict[int, str] = {}
         # One pass in Python over narrow rows: ~10k trials in a few tens of ms, and the same
         # code on every database (no dialect-specific DISTINCT ON / window functions).
-        for tid, c, b, h, seed, idx, outcome, rid, status, host, pid, hb, started in rows:
-            key = (c, b, h, seed, idx)
+        for tid, c, b, h, seed, idx, outcome, rid, status, host, pid, hb, started, command in rows:
+            # A live robot's same-seed trials are new experiments, each counted; elsewhere the
+            # same key is the same trial again (see repeatable).
+            key = (c, b, h, seed, idx) if repeatable(b, command) else (c, b, h, "trial", tid)
             dup = key in seen
             seen.add(key)
             if rid not in run_states:
