@@ -151,6 +151,11 @@ class Dismount(DeclaredBehavior):
         self.plan = _Plan()
         super().__init__(params, driver)
 
+    def respec(self, spec: Any) -> None:
+        """Rebuild for object ``spec`` (the geometry the task's first behavior drew), as
+        ``Dismount(params, spec)`` plans it."""
+        self.__init__(self.p, spec, self.driver)  # type: ignore[misc]
+
     # -- geometry -------------------------------------------------------------------------------
     @property
     def front_hip_limit_m(self) -> float:

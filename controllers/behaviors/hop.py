@@ -16,6 +16,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from controllers.behaviors.base import DeclaredBehavior, param
+from controllers.behaviors.randomization import components, draw_lab
 from controllers.behaviors.takeoff import BASIN_KEYS, TakeoffParams, start_draws, takeoff_fragment
 from controllers.commands import FRONT_LEGS, REAR_LEGS
 from controllers.criteria import (
@@ -96,8 +97,15 @@ class Hop(DeclaredBehavior):
         record_touchdown_predictions(v, self.postures, 0.0, front_surface="ground")
 
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
-        draws = start_draws(self.p, rng)
-        return Scene(ground_friction=self.p.ground_friction, mismatch=self.p.mismatch(), **draws), draws
+        p = self.p
+        draws = start_draws(p, rng)
+        mismatch, ground_mu = p.mismatch(), p.ground_friction
+        if "lab" in components(p.randomize):  # no object: the only profile of a hop
+            mismatch, ground_mu, lab = draw_lab(mismatch, rng)
+            scene = Scene(ground_friction=ground_mu, mismatch=mismatch, **draws)
+            draws.update(lab)
+            return scene, draws
+        return Scene(ground_friction=ground_mu, mismatch=mismatch, **draws), draws
 
     def params(self) -> dict[str, Any]:
         return {**super().params(), "takeoff_mode": "DSG", "basin_guard": "G_DSG_A", "basin_keys": BASIN_KEYS}

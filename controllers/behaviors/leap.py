@@ -32,6 +32,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from controllers.behaviors.base import DeclaredBehavior, param
+from controllers.behaviors.randomization import components, least_ground_friction
 from controllers.behaviors.takeoff import CROUCH_GAINS, TakeoffParams, object_scene
 from controllers.commands import FRONT_LEGS, REAR_LEGS, pair_mid
 from controllers.criteria import (
@@ -153,7 +154,6 @@ class LeapParams(TakeoffParams):
     land_dphi: float = param(40.0, "gains", "LAND: pitch damping [N*m*s/rad]")
     landing_timeout_s: float = param(2.5, "settings")
     sense_error_m: float = param(0.005, "randomization", "+- error of the sensed ledge placement", bounds=(0.0, 0.05))
-    randomize: bool = param(False, "randomization")
     rand_object_dx_m: float = param(0.02, "randomization")
     rand_friction_lo: float = param(0.4, "randomization", bounds=(0.0, 3.0), lo_open=True)
     rand_friction_hi: float = param(0.8, "randomization", bounds=(0.0, 3.0), lo_open=True)
@@ -197,7 +197,7 @@ class Leap(DeclaredBehavior):
 
     def object_x_nominal(self) -> float:
         """World x of the box's centre: its face ``standoff_m`` ahead of the rear toes [m]."""
-        return self.rear_toe_start_x() + self.p.standoff_m - self.spec.near_edge_x_m
+        return self._x_nominal_for(self.spec)
 
     def l0_m(self) -> float:
         """Eq. 15's L0: the distance the front hip must travel to be over the edge [m]."""
@@ -207,16 +207,19 @@ class Leap(DeclaredBehavior):
     def friction_bounds(self) -> tuple[float, float]:
         """(ground, ledge): the QP's friction bound for toes on the floor and on the box's top.
 
-        ``mu`` capped by the least friction the case's world may have: with ``randomize`` the
-        draws' lower bound ``rand_friction_lo``, else the nominal ``ground_friction`` and the
-        object's ``surface.lateral_friction``. The controller never knows a trial's draw; a bound
+        ``mu`` capped by the least friction the case's world may have under its profile: with
+        ``placement`` the draws' lower bound ``rand_friction_lo`` (the ledge's too, unless
+        ``objects`` drew the box, whose friction the controller then knows as from a file), with
+        ``lab`` its ground range's, else the nominal ``ground_friction`` and the object's
+        ``surface.lateral_friction``. The controller never knows a trial's draw; a bound
         above the world's friction lets the QP ask for forces the toes cannot hold (at 0.6 on
         ground 0.42-0.51 the front toes slid back in DSG)."""
         p = self.p
-        if p.randomize:
-            lo_ground = lo_ledge = p.rand_friction_lo
-        else:
-            lo_ground, lo_ledge = p.ground_friction, float(self.spec.p("surface.lateral_friction"))
+        lo_ground = least_ground_friction(p)
+        comps = components(p.randomize)
+        lo_ledge = float(self.spec.p("surface.lateral_friction"))  # a drawn box's is known, as a file's
+        if "placement" in comps and "objects" not in comps:
+            lo_ledge = p.rand_friction_lo
         return min(p.mu, lo_ground), min(p.mu, lo_ledge)
 
     # -- targets chosen per tick ------------------------------------------------------------------
@@ -443,10 +446,20 @@ class Leap(DeclaredBehavior):
 
     # -- episode -------------------------------------------------------------------------------
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
-        scene, draws, x_sensed = object_scene(self.p, self.spec, self.object_x_nominal(), rng, movable=False,
-                                              start_leg_angle_rad=self.p.start_leg_angle_rad)
+        scene, draws, x_sensed, spec = object_scene(self.p, self.spec, self._x_nominal_for, rng, movable=False,
+                                                    start_leg_angle_rad=self.p.start_leg_angle_rad)
+        if spec is not self.spec:
+            self.respec(spec)
         self._edge_sensed = x_sensed + self.spec.near_edge_x_m
         return scene, draws
+
+    def _x_nominal_for(self, spec: Any) -> float:
+        """:meth:`object_x_nominal` for box ``spec`` [m]."""
+        return self.rear_toe_start_x() + self.p.standoff_m - spec.near_edge_x_m
+
+    def respec(self, spec: Any) -> None:
+        """Rebuild for box ``spec`` (a drawn geometry), as ``Leap(params, spec)`` plans it."""
+        self.__init__(self.p, spec, self.driver)  # type: ignore[misc]
 
     def reset(self, obs: Any) -> None:
         self.plan.edge_x = self._edge_sensed

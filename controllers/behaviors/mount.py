@@ -21,8 +21,9 @@ object and close a pre-grasp cage without pushing the object away.
 
 The controller plans with the object's geometry and its *sensed* placement (the paper's "sensed
 parameters {L_i}"): where the object really stands, read once before the trial with a sensing
-error (uniform, +-sense_error_m). With --randomize the placement varies by +-2 cm; the
-controller never knows the friction or the mass.
+error (uniform, +-sense_error_m). With --randomize (placement) the placement varies by +-2 cm;
+the controller never knows the friction or the mass. With --randomize objects it plans with the
+drawn geometry (controllers/behaviors/randomization.py).
 """
 
 from __future__ import annotations
@@ -109,9 +110,8 @@ class MountParams(TakeoffParams):
     landing_timeout_s: float = param(1.0, "settings")
     sense_error_m: float = param(0.005, "randomization", "+- error of the sensed object placement (drawn per trial)",
                                  bounds=(0.0, 0.05))
-    # --randomize: per-trial draws (uniform) of the world; the controller senses the placement
-    # (with sense_error_m), never the friction or the mass.
-    randomize: bool = param(False, "randomization")
+    # --randomize placement: per-trial draws (uniform) of the world; the controller senses the
+    # placement (with sense_error_m), never the friction or the mass.
     rand_object_dx_m: float = param(0.02, "randomization")
     rand_friction_lo: float = param(0.4, "randomization", bounds=(0.0, 3.0), lo_open=True)
     rand_friction_hi: float = param(0.8, "randomization", bounds=(0.0, 3.0), lo_open=True)
@@ -172,7 +172,7 @@ class Mount(DeclaredBehavior):
 
     def object_x_nominal(self) -> float:
         """World x of the object's centre for a robot starting at x = 0 [m]."""
-        return C.HIP_X_M + self.standoff_m
+        return self._x_nominal_for(self.spec)
 
     def _inner_face_x(self, y: float) -> float:
         """World x of the rim/lip's inner face at lateral offset y [m]."""
@@ -283,8 +283,20 @@ class Mount(DeclaredBehavior):
 
     # -- episode ---------------------------------------------------------------------------------
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
-        scene, draws, self._obj_x_sensed = object_scene(self.p, self.spec, self.object_x_nominal(), rng)
+        scene, draws, x_sensed, spec = object_scene(self.p, self.spec, self._x_nominal_for, rng)
+        if spec is not self.spec:
+            self.respec(spec)
+        self._obj_x_sensed = x_sensed
         return scene, draws
+
+    def _x_nominal_for(self, spec: Any) -> float:
+        """:meth:`object_x_nominal` for object ``spec`` [m]."""
+        return C.HIP_X_M + (self.p.approach_gap_m - spec.near_outer_x_m)  # as standoff_m, to the bit
+
+    def respec(self, spec: Any) -> None:
+        """Rebuild for object ``spec`` (a drawn geometry): everything planned from the object as
+        ``Mount(params, spec)`` plans it, as if a user's object file had given it."""
+        self.__init__(self.p, spec, self.driver, self.pgc)  # type: ignore[misc]
 
     def reset(self, obs: Any) -> None:
         self.obj_x = self._obj_x_sensed

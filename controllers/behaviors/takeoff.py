@@ -19,6 +19,7 @@ from typing import Any, Callable
 import numpy as np
 
 from controllers.behaviors.base import MismatchParams, param
+from controllers.behaviors.randomization import components, draw_lab, profile_name
 from controllers.guards import Basin, Liftoff, StrokeEnd, Timeout
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.templates.floating_torso import FloatingTorso, FTGains
@@ -58,6 +59,12 @@ class TakeoffParams(MismatchParams):
     perturb_pitch_rad: float = param(0.01, "randomization", bounds=(0.0, 0.3))
     perturb_yaw_rad: float = param(0.01, "randomization", bounds=(0.0, 0.5))
     perturb_extension_m: float = param(0.003, "randomization", bounds=(0.0, 0.02))
+    # The per-trial world draws (controllers.behaviors.randomization): none, placement, objects,
+    # lab or all; a case without an object takes none or lab.
+    randomize: str = param("none", "randomization", "randomization profile (--randomize [PROFILE])")
+
+    def __post_init__(self) -> None:
+        self.randomize = profile_name(self.randomize)  # the former boolean reads as before
 
     def ft_gains(self) -> FTGains:
         return FTGains(kp_phi=self.kp_phi, kd_phi=self.kd_phi, kp_x=self.kp_x)
@@ -85,32 +92,50 @@ def start_draws(p: TakeoffParams, rng: np.random.Generator) -> dict[str, float]:
     }
 
 
-def object_scene(p: Any, spec: Any, x_nominal_m: float, rng: np.random.Generator, movable: bool = True,
-                 **scene_kw: Any) -> tuple[Scene, dict[str, float], float]:
-    """A trial's world with one object: the start perturbation, and with ``p.randomize`` the
-    object's placement (+-rand_object_dx_m), ground and object friction and (``movable``) mass,
-    drawn in that order; then the controller's sensing error of the placement.
+def object_scene(p: Any, spec: Any, x_nominal: Callable[[Any], float], rng: np.random.Generator,
+                 movable: bool = True, **scene_kw: Any) -> tuple[Scene, dict[str, float], float, Any]:
+    """A trial's world with one object, drawn from ``rng`` in this order: the start
+    perturbation; with the ``placement`` component of ``p.randomize`` the object's placement
+    (+-rand_object_dx_m), ground and object friction and (``movable``) mass; the controller's
+    sensing error of the placement; with ``objects`` the object's geometry
+    (:func:`objects.variation.draw_object`); with ``lab`` the lab's mismatch
+    (:func:`controllers.behaviors.randomization.draw_lab`). ``x_nominal(spec)``: where the
+    object's centre stands for the robot at x = 0 [m] (it follows the drawn geometry).
 
-    Returns the scene, the draws (recorded) and the object's *sensed* x [m], which the controller
-    plans with (it never knows the friction or the mass)."""
+    Returns the scene, the draws (recorded), the object's *sensed* x [m], which the controller
+    plans with (it never knows the friction or the mass), and the spec the world is built from
+    (``spec`` itself unless ``objects`` drew a new one: the controller then plans with it)."""
+    comps = components(p.randomize)
     draws = start_draws(p, rng)
-    obj = SceneObject(spec, x_nominal_m)
     ground_mu = p.ground_friction
-    if p.randomize:
+    dx, mass, obj_mu = 0.0, 1.0, None
+    if "placement" in comps:
         dx = float(rng.uniform(-p.rand_object_dx_m, p.rand_object_dx_m))
         ground_mu = float(rng.uniform(p.rand_friction_lo, p.rand_friction_hi))
         obj_mu = float(rng.uniform(p.rand_friction_lo, p.rand_friction_hi))
         draws.update(object_dx_m=dx, ground_friction=ground_mu, object_friction=obj_mu)
-        mass = 1.0
         if movable:
             mass = float(rng.uniform(1.0 - p.rand_mass_frac, 1.0 + p.rand_mass_frac))
             draws["object_mass_scale"] = mass
-        obj = SceneObject(spec, obj.x_m + dx, mass_scale=mass, lateral_friction=obj_mu)
     err = float(rng.uniform(-p.sense_error_m, p.sense_error_m))
     draws["object_sense_error_m"] = err
+    if "objects" in comps:
+        from objects.variation import draw_object
+
+        spec, geometry = draw_object(spec, rng)
+        draws.update(geometry)
+        if obj_mu is not None:  # the drawn spec's friction is the world's (the later draw)
+            obj_mu = None
+            draws["object_friction"] = float(spec.p("surface.lateral_friction"))
+    mismatch = p.mismatch()
+    if "lab" in comps:
+        mismatch, ground_mu, lab = draw_lab(mismatch, rng)
+        draws.update(lab)
+    x_m = x_nominal(spec) + dx
+    obj = SceneObject(spec, x_m, mass_scale=mass, lateral_friction=obj_mu)
     start = {k: draws[k] for k in ("start_x_m", "start_pitch_rad", "start_yaw_rad", "start_extension_m")}
-    scene = Scene(ground_friction=ground_mu, objects=[obj], mismatch=p.mismatch(), **start, **scene_kw)
-    return scene, draws, obj.x_m + err
+    scene = Scene(ground_friction=ground_mu, objects=[obj], mismatch=mismatch, **start, **scene_kw)
+    return scene, draws, x_m + err, spec
 
 
 class _EntryHeight:

@@ -96,8 +96,14 @@ class Task(Behavior):
 
     # -- the episode --------------------------------------------------------------------------------
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
-        """The first behavior sets the world; the later ones start where it leaves the robot."""
-        return self.behaviors[0].scene(rng)
+        """The first behavior sets the world; the later ones start where it leaves the robot,
+        with the object it drew (``--randomize objects``: one object for the whole task)."""
+        out = self.behaviors[0].scene(rng)
+        spec = getattr(self.behaviors[0], "spec", None)
+        for b in self.behaviors[1:]:
+            if spec is not None and getattr(b, "spec", spec) is not spec:
+                b.respec(spec)  # type: ignore[attr-defined]
+        return out
 
     @property
     def engine_info(self) -> dict[str, Any]:  # type: ignore[override]

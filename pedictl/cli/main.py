@@ -131,8 +131,9 @@ def _parse_sets(overrides: tuple[str, ...]) -> dict[str, str]:
               help="Override a case parameter, e.g. --set ground_friction=0.8 (repeatable).")
 @click.option("--object-file", type=click.Path(dir_okay=False), default=None,
               help="A TOML file describing the object to mount (see README: Objects).")
-@click.option("--randomize", is_flag=True,
-              help="Per-trial draws of object placement, friction and mass (mount cases).")
+@click.option("--randomize", "randomize", is_flag=False, flag_value="placement", default=None, metavar="[PROFILE]",
+              help="Per-trial draws from the trial's seed: placement (alone: object placement, friction and "
+                   "mass), objects (its geometry), lab (motors, masses, latency, noise, ground friction), all.")
 @click.option("--campaign", "campaign_file", type=click.Path(dir_okay=False), default=None,
               metavar="FILE", help="Run a campaign file (TOML: cases x trials x overrides x backends).")
 @click.option("--resume", "resume", type=ID_TYPE, default=None, metavar="RUN",
@@ -147,7 +148,7 @@ def _parse_sets(overrides: tuple[str, ...]) -> dict[str, str]:
 @click.pass_context
 def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str, backend: str,
         robot: str | None, yes: bool, gui: bool, max_time_s: float, min_success: float | None, overrides: tuple[str, ...],
-        object_file: str | None, randomize: bool, campaign_file: str | None, resume: int | None,
+        object_file: str | None, randomize: str | None, campaign_file: str | None, resume: int | None,
         jobs: int, executor: str, scheduler: str | None, as_json: bool) -> None:
     """Run TRIALS trials of CASE (default hop-level) and record them in the database.
 
@@ -191,7 +192,7 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
 
 def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str, backend: str,
                robot: str | None, yes: bool, gui: bool, max_time_s: float, min_success: float | None,
-               overrides: tuple[str, ...], object_file: str | None, randomize: bool, campaign_file: str | None,
+               overrides: tuple[str, ...], object_file: str | None, randomize: str | None, campaign_file: str | None,
                resume: int | None, jobs: int, executor: str, scheduler: str | None) -> RunRequest:
     """``pedictl run``'s options checked against each other (usage errors, exit 2) and the
     database's location checked, before any work."""
@@ -225,12 +226,20 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
     if object_file is not None and "object" in sets:
         raise click.UsageError("--object-file and --set object=... both name the object; give one")
     the_case = CASES[case]
-    for flag, key, value in (("--object-file", "object", object_file), ("--randomize", "randomize", "true" if randomize else None)):
+    for flag, key, value in (("--object-file", "object", object_file), ("--randomize", "randomize", randomize)):
         if value is None:
             continue
         if key not in the_case.params:
             raise click.BadParameter(f"{case} takes no {flag}", param_hint=f"'{flag}'")
         sets[key] = value
+    if randomize is not None and not campaign_file:
+        from pedictl.execution.catalog import BadOverride
+
+        try:  # a bad profile name, or one the case cannot draw: one line, before any work
+            sets["randomize"] = the_case.resolve({"randomize": randomize})["randomize"]
+        except BadOverride as exc:
+            hint = f" (give the case before --randomize: pedictl run {randomize} --randomize)" if randomize in CASES else ""
+            raise BadInput(f"{exc}{hint}") from None
     name = None
     if campaign_file:
         from pedictl.execution.campaign_file import CampaignFileError, load_campaign

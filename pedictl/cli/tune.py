@@ -67,7 +67,8 @@ def _best(cands: list[CandidateResult], n: int = TOP) -> list[CandidateResult]:
               help="Run seed of every candidate (common random numbers) and of the sampler. Default: fresh.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="A fixed override (repeatable).")
 @click.option("--object-file", type=click.Path(dir_okay=False), default=None, help="As run --object-file.")
-@click.option("--randomize", is_flag=True, help="Per-trial draws of placement, friction and mass (as run).")
+@click.option("--randomize", "randomize", is_flag=False, flag_value="placement", default=None, metavar="[PROFILE]",
+              help="Per-trial draws: a randomization profile, as run --randomize (alone: placement).")
 @click.option("--sampler", type=click.Choice(["tpe", "cmaes", "random"]), default=None,
               help="Optuna's sampler (default tpe).")
 @click.option("--pruner", type=click.Choice(["median", "halving", "none"]), default=None,
@@ -91,7 +92,7 @@ def _best(cands: list[CandidateResult], n: int = TOP) -> list[CandidateResult]:
 @click.pass_context
 def tune_command(ctx: click.Context, case: str | None, params: tuple[str, ...], space_file: str | None,
                  candidates: int | None, seeds: int | None, confirm_n: int | None, confirm_seed: int | None,
-                 seed: int | None, overrides: tuple[str, ...], object_file: str | None, randomize: bool,
+                 seed: int | None, overrides: tuple[str, ...], object_file: str | None, randomize: str | None,
                  sampler: str | None, pruner: str | None, study: str | None, db: str, storage: str | None,
                  backend: str | None, max_time_s: float | None, jobs: int, executor: str, scheduler: str | None,
                  show_study: str | None, figure_path: str | None, as_json: bool) -> None:
@@ -183,7 +184,7 @@ def tune_command(ctx: click.Context, case: str | None, params: tuple[str, ...], 
 
 def _spec(ctx: click.Context, lib: Any, case: str | None, params: tuple[str, ...], space_file: str | None,
           candidates: int | None, seeds: int | None, confirm_n: int | None, confirm_seed: int | None,
-          seed: int | None, overrides: tuple[str, ...], object_file: str | None, randomize: bool,
+          seed: int | None, overrides: tuple[str, ...], object_file: str | None, randomize: str | None,
           sampler: str | None, pruner: str | None, study: str | None, backend: str | None,
           max_time_s: float | None) -> Any:
     space = [lib.parse_param(p) for p in params]
@@ -210,15 +211,22 @@ def _spec(ctx: click.Context, lib: Any, case: str | None, params: tuple[str, ...
         except UnknownCase as exc:
             raise lib.TuneError(str(exc)) from None
         for flag, key, value in (("--object-file", "object", object_file),
-                                 ("--randomize", "randomize", "true" if randomize else None)):
+                                 ("--randomize", "randomize", randomize)):
             if value is None:
                 continue
             if key not in the_case.params:
                 raise lib.TuneError(f"{case} takes no {flag}")
             sets[key] = value
+        if randomize is not None:
+            from pedictl.execution.catalog import BadOverride
+
+            try:  # a bad profile name, or one the case cannot draw
+                sets["randomize"] = the_case.resolve({"randomize": randomize})["randomize"]
+            except BadOverride as exc:
+                raise lib.TuneError(str(exc)) from None
     elif object_file or randomize:
         sets.update({"object": object_file} if object_file else {})
-        sets.update({"randomize": "true"} if randomize else {})
+        sets.update({"randomize": randomize} if randomize else {})
     return lib.TuneSpec(case=case, space=space, sets=sets, candidates=candidates, seeds=seeds, seed=seed,
                         confirm=confirm_n, confirm_seed=confirm_seed, sampler=sampler, pruner=pruner,
                         backend=backend, max_time_s=max_time_s, study=study)

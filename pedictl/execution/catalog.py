@@ -16,6 +16,7 @@ from controllers.behaviors.hop import Hop, HopParams
 from controllers.behaviors.mount import Mount, MountParams
 from controllers.behaviors.leap import Leap, LeapParams
 from controllers.behaviors.dismount import Dismount, DismountParams
+from controllers.behaviors.randomization import OBJECTLESS_PROFILES, PROFILES, UnknownProfile, profile_name
 from controllers.behaviors.task import Task
 from pedictl.execution.validate import bounds_of_params
 from robots.mismatch import FIELDS as MISMATCH_FIELDS
@@ -56,6 +57,8 @@ class Case:
     #: Optional parameters (declared with default None: "derived" or "the case's"): floats
     #: when set, ``none`` restores the derived value.
     optional: frozenset[str] = frozenset()
+    #: The randomization profiles the case takes (``randomize``; a case without an object: lab).
+    profiles: tuple[str, ...] = PROFILES
 
     def resolve(self, overrides: dict[str, str] | None = None) -> dict[str, Any]:
         """The case's parameters with ``overrides`` (text values, as typed) applied."""
@@ -66,6 +69,9 @@ class Case:
                                   "criteria are fixed per behavior version and cannot be set")
             if key not in out:
                 raise BadOverride(f"{self.name} has no parameter {key!r}; parameters: {', '.join(sorted(out))}")
+            if key == "randomize":
+                out[key] = self._profile(text)
+                continue
             optional = key in self.optional or out[key] is None
             kind = float if optional else type(out[key])
             try:
@@ -73,6 +79,18 @@ class Case:
             except ValueError:
                 raise BadOverride(f"{key}={text!r} is not a valid {kind.__name__}") from None
         return out
+
+
+    def _profile(self, text: Any) -> str:
+        """The randomization profile ``text`` names, if the case takes it (else BadOverride)."""
+        try:
+            name = profile_name(text)
+        except UnknownProfile as exc:
+            raise BadOverride(f"--randomize: {exc}") from None
+        if name not in self.profiles:
+            raise BadOverride(f"--randomize {name}: {self.name} has no object to randomize; "
+                              f"its profiles: {', '.join(p for p in self.profiles if p != 'none')}")
+        return name
 
 
 def _optional(params_cls: Any) -> frozenset[str]:
@@ -100,7 +118,8 @@ def _hop(name: str, description: str, **targets: float) -> Case:
     def make(overrides: dict[str, Any] | None = None) -> Behavior:
         return Hop(HopParams(**{**params, **(overrides or {})}))
 
-    return Case(name, description, make, params, hop_module.CRITERION_KEYS, bounds_of_params(HopParams), _optional(HopParams))
+    return Case(name, description, make, params, hop_module.CRITERION_KEYS, bounds_of_params(HopParams), _optional(HopParams),
+                OBJECTLESS_PROFILES)
 
 
 def _mount(name: str, description: str, object_name: str, **targets: float) -> Case:
@@ -145,14 +164,14 @@ def _dismount(name: str, description: str, object_name: str, kind: str, **target
     for k in ("randomize", *MISMATCH_FIELDS):
         mount_params.pop(k)
     params: dict[str, Any] = {**dataclasses.asdict(DismountParams(**targets)), "object": object_name,
-                              "randomize": False, **{f"mount.{k}": v for k, v in mount_params.items()}}
+                              "randomize": "none", **{f"mount.{k}": v for k, v in mount_params.items()}}
 
     def make(overrides: dict[str, Any] | None = None) -> Behavior:
         from objects import load_object
 
         merged = {**params, **(overrides or {})}
         spec = load_object(merged.pop("object"))
-        randomize = bool(merged.pop("randomize"))
+        randomize = merged.pop("randomize")
         mp = {k[len("mount."):]: merged.pop(k) for k in list(merged) if k.startswith("mount.")}
         mp.update({k: merged[k] for k in MISMATCH_FIELDS})  # the mount builds the task's world
         mount = Mount(MountParams(**mp, randomize=randomize), spec)

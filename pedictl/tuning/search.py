@@ -141,14 +141,14 @@ class SpaceFile:
     params: list[ParamRange]
     sets: dict[str, str]
     case: str | None = None
-    randomize: bool = False
+    randomize: str | None = None  # a randomization profile, as --randomize PROFILE
 
 
 def load_space(path: str | os.PathLike[str]) -> SpaceFile:
     """Read a space file::
 
         case = "mount-cart"               # optional: the case it is written for
-        randomize = true                  # optional: as --randomize
+        randomize = "lab"                 # optional: as --randomize lab (true: placement)
         [params]
         zd_target_mps = {lo = 1.3, hi = 1.9}
         hold_kp = {lo = 50, hi = 1000, log = true}
@@ -185,7 +185,18 @@ def load_space(path: str | os.PathLike[str]) -> SpaceFile:
     case = data.get("case")
     if case is not None and not isinstance(case, str):
         raise TuneError(f"--space {p}: case must be a string")
-    return SpaceFile(params, {k: _text(v) for k, v in sets.items()}, case, bool(data.get("randomize", False)))
+    randomize = data.get("randomize")
+    if randomize is not None:
+        from controllers.behaviors.randomization import UnknownProfile, profile_name
+
+        if not isinstance(randomize, (bool, str)):
+            raise TuneError(f"--space {p}: randomize must be a profile name or true")
+        try:
+            randomize = profile_name(randomize)
+        except UnknownProfile as exc:
+            raise TuneError(f"--space {p}: randomize: {exc}") from None
+        randomize = None if randomize == "none" else randomize
+    return SpaceFile(params, {k: _text(v) for k, v in sets.items()}, case, randomize)
 
 
 def _text(v: Any) -> str:
