@@ -258,3 +258,23 @@ def test_cli_records_the_profile_and_the_draws(tmp_path) -> None:
     engine = t.params["engine"]
     assert json.dumps(engine)  # the backend's record of the trial's world is kept
     assert dataclasses.asdict(scene.mismatch)["latency_ticks"] == draws["lab.latency_ticks"]
+
+
+@pytest.mark.parametrize("value, profile", [('"lab"', "lab"), ("true", "placement"), ('"all"', "all"), ("false", None)])
+def test_a_tune_space_file_names_its_profile(tmp_path, value, profile) -> None:
+    from pedictl.tuning.search import load_space
+
+    f = tmp_path / "space.toml"
+    f.write_text(f'case = "mount-cart"\nrandomize = {value}\n[params]\nhold_kp = {{lo = 50, hi = 500}}\n')
+    assert load_space(f).randomize == profile
+
+
+def test_a_tune_space_file_with_a_bad_profile_is_refused(tmp_path) -> None:
+    from pedictl.tuning.search import TuneError, load_space
+
+    f = tmp_path / "space.toml"
+    f.write_text('randomize = "lap"\n[params]\nhold_kp = {lo = 50, hi = 500}\n')
+    with pytest.raises(TuneError, match="'lap' is not a randomization profile"):
+        load_space(f)
+    res = _cli("tune", "hop-level", "--param", "kp_x=40:80", "--randomize", "objects", "--db", str(tmp_path / "t.db"))
+    assert res.exit_code == 2 and "hop-level has no object" in res.output
