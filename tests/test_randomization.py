@@ -278,3 +278,23 @@ def test_a_tune_space_file_with_a_bad_profile_is_refused(tmp_path) -> None:
         load_space(f)
     res = _cli("tune", "hop-level", "--param", "kp_x=40:80", "--randomize", "objects", "--db", str(tmp_path / "t.db"))
     assert res.exit_code == 2 and "hop-level has no object" in res.output
+
+
+def test_a_campaign_file_names_profiles_as_sets(tmp_path) -> None:
+    from pedictl.execution import campaign as camp
+    from pedictl.execution.campaign_file import load_campaign
+
+    f = tmp_path / "c.toml"
+    f.write_text('[[cells]]\ncases = ["mount-cart"]\nsets = [{randomize = "lab"}, {randomize = true}]\ntrials = 1\n')
+    spec = load_campaign(f)
+    plan = camp.prepare(spec.cells, 1010)
+    assert [p.params["randomize"] for p in plan.planned] == ["lab", "placement"]
+
+
+@pytest.mark.parametrize("profile", ["objects", "lab", "all"])
+def test_the_simulators_draws_are_refused_on_the_robot(profile) -> None:
+    from pedictl.execution import campaign as camp
+
+    with pytest.raises(camp.CampaignError, match="the simulator's, not backend hardware"):
+        camp.prepare([camp.Cell("mount-cart", 1, {"randomize": profile}, "hardware")], 1010,
+                     backend_options={"robot": "udp://127.0.0.1:9"})

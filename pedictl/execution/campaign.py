@@ -238,9 +238,16 @@ def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
         raise CampaignError(str(exc)) from None
     changed = {k: v for k, v in params.items() if v != case.params[k]}
     from pedictl.execution.backends import SIMULATED
+    from controllers.behaviors.randomization import components
     from robots.mismatch import FIELDS as MISMATCH_FIELDS
 
     departed = [k for k in MISMATCH_FIELDS if k in changed]
+    drawn = [c for c in components(params.get("randomize", "none")) if c in ("objects", "lab")]
+    if drawn and cell.backend not in SIMULATED:
+        # A real object cannot be redrawn, nor a real robot's motors: the simulator's draws only.
+        raise CampaignError(f"--randomize {params['randomize']}: the {' and '.join(drawn)} draws are the "
+                            f"simulator's, not backend {cell.backend}'s (on the robot emulator use emulate-robot "
+                            f"--motor-strength, --mass-scale, ...)")
     if departed and cell.backend not in SIMULATED:
         raise CampaignError(f"{', '.join(departed)}: model mismatch is a simulator setting, not one of backend "
                             f"{cell.backend} (on the robot emulator use emulate-robot --motor-strength, --mass-scale, ...)")
