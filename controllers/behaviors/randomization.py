@@ -96,7 +96,8 @@ def draw_lab(base: Mismatch, rng: np.random.Generator, control_dt_s: float = 0.0
              ) -> tuple[Mismatch, float, dict[str, float]]:
     """One trial's lab draws on top of the case's mismatch ``base``: scales multiply, latency
     ticks add, noise sds add in quadrature. Returns the mismatch, the ground friction and the
-    draws (recorded; the drawn values, before composing with ``base``)."""
+    draws (recorded; the drawn values, before composing with ``base``). The object's mass scale
+    is drawn in every case, so the stream is one; without an object it changes nothing."""
     lab = LAB
     motor = float(rng.uniform(*lab.motor_strength))
     mass = float(rng.uniform(*lab.robot_mass_scale))
