@@ -298,3 +298,15 @@ def test_the_simulators_draws_are_refused_on_the_robot(profile) -> None:
     with pytest.raises(camp.CampaignError, match="the simulator's, not backend hardware"):
         camp.prepare([camp.Cell("mount-cart", 1, {"randomize": profile}, "hardware")], 1010,
                      backend_options={"robot": "udp://127.0.0.1:9"})
+
+
+def test_the_former_booleans_configurations_keep_their_hash() -> None:
+    """``none`` and ``placement`` are hashed as the boolean was (a hop had no such key), so trial
+    keys, resumes and report rows recorded before profiles existed stay the same."""
+    from pedictl.execution import campaign as camp
+
+    cells = [camp.Cell("mount-cart", 1, {}, "pybullet"), camp.Cell("mount-cart", 1, {"randomize": "placement"}, "pybullet"),
+             camp.Cell("mount-cart", 1, {"randomize": "lab"}, "pybullet"), camp.Cell("hop-level", 1, {}, "pybullet"),
+             camp.Cell("hop-level", 1, {"randomize": "lab"}, "pybullet")]
+    shown = [p.trial_config["behavior_params"] for p in camp.prepare(cells, 1010).planned]
+    assert [s.get("randomize", "absent") for s in shown] == [False, True, "lab", "absent", "lab"]

@@ -264,7 +264,7 @@ def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
         # A wall-clock backend is one physical robot: two workers cannot both drive it.
         raise CampaignError(f"backend {cell.backend} advances with the wall clock (a real robot); "
                             f"it cannot run with --jobs or --executor")
-    shown = dict(params)
+    shown = _legacy_randomize(dict(params), case)
     if object_info is not None:
         # The content, not where the file is (recorded in object_info["source"]) nor where the
         # frozen copy happens to be: one object at two paths is one configuration.
@@ -276,6 +276,21 @@ def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
     }
     return _PlannedCell(cell, params, changed, object_info, engine_infos[cell.backend],
                         trial_config, config_hash(trial_config), first_idx)
+
+
+def _legacy_randomize(shown: dict[str, Any], case: Any) -> dict[str, Any]:
+    """The hashed parameters with the profiles the former boolean ``randomize`` meant written as it
+    was (``none`` False, ``placement`` True; a case without an object had no such key), so that
+    those configurations keep their hash: a trial's key, a run to resume and a report row stay
+    what they were before profiles existed (``placement`` trials are bit-identical to them)."""
+    legacy = {"none": False, "placement": True}
+    value = shown.get("randomize")
+    if value in legacy:
+        if "object" in case.params:
+            shown["randomize"] = legacy[value]
+        elif value == "none":
+            del shown["randomize"]
+    return shown
 
 
 def _run_config(planned: Sequence[_PlannedCell], seed: int, seed_given: bool,
