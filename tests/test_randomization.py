@@ -124,7 +124,10 @@ def test_the_ranges_corners_build() -> None:
         def uniform(self, lo, hi):
             return next(self.values)
 
-    for name in ("stool", "low_cart", "high_box"):
+    from pathlib import Path
+
+    examples = sorted(str(f) for f in (Path(__file__).resolve().parent.parent / "examples" / "objects").glob("*.toml"))
+    for name in ("stool", "low_cart", "high_box", *examples):  # a user's file is drawn around too
         spec = load_object(name)
         ranges = list(RANGES[spec.kind].values())
         for corner in itertools.product(*ranges):
