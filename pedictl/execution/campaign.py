@@ -238,9 +238,16 @@ def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
         raise CampaignError(str(exc)) from None
     changed = {k: v for k, v in params.items() if v != case.params[k]}
     from pedictl.execution.backends import SIMULATED
+    from controllers.behaviors.randomization import components
     from robots.mismatch import FIELDS as MISMATCH_FIELDS
 
     departed = [k for k in MISMATCH_FIELDS if k in changed]
+    drawn = [c for c in components(params.get("randomize", "none")) if c in ("objects", "lab")]
+    if drawn and cell.backend not in SIMULATED:
+        # A real object cannot be redrawn, nor a real robot's motors: the simulator's draws only.
+        raise CampaignError(f"--randomize {params['randomize']}: the {' and '.join(drawn)} draws are the "
+                            f"simulator's, not backend {cell.backend}'s (on the robot emulator use emulate-robot "
+                            f"--motor-strength, --mass-scale, ...)")
     if departed and cell.backend not in SIMULATED:
         raise CampaignError(f"{', '.join(departed)}: model mismatch is a simulator setting, not one of backend "
                             f"{cell.backend} (on the robot emulator use emulate-robot --motor-strength, --mass-scale, ...)")
@@ -257,7 +264,7 @@ def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
         # A wall-clock backend is one physical robot: two workers cannot both drive it.
         raise CampaignError(f"backend {cell.backend} advances with the wall clock (a real robot); "
                             f"it cannot run with --jobs or --executor")
-    shown = dict(params)
+    shown = _legacy_randomize(dict(params), case)
     if object_info is not None:
         # The content, not where the file is (recorded in object_info["source"]) nor where the
         # frozen copy happens to be: one object at two paths is one configuration.
@@ -269,6 +276,21 @@ def _plan_cell(cell: Cell, settings: TrialSettings, first_idx: int,
     }
     return _PlannedCell(cell, params, changed, object_info, engine_infos[cell.backend],
                         trial_config, config_hash(trial_config), first_idx)
+
+
+def _legacy_randomize(shown: dict[str, Any], case: Any) -> dict[str, Any]:
+    """The hashed parameters with the profiles the former boolean ``randomize`` meant written as it
+    was (``none`` False, ``placement`` True; a case without an object had no such key), so that
+    those configurations keep their hash: a trial's key, a run to resume and a report row stay
+    what they were before profiles existed (``placement`` trials are bit-identical to them)."""
+    legacy = {"none": False, "placement": True}
+    value = shown.get("randomize")
+    if value in legacy:
+        if "object" in case.params:
+            shown["randomize"] = legacy[value]
+        elif value == "none":
+            del shown["randomize"]
+    return shown
 
 
 def _run_config(planned: Sequence[_PlannedCell], seed: int, seed_given: bool,
