@@ -38,6 +38,7 @@ _base_pose = pybullet.getBasePositionAndOrientation
 _base_velocity = pybullet.getBaseVelocity
 _joint_states = pybullet.getJointStates
 _link_states = pybullet.getLinkStates
+_euler = pybullet.getEulerFromQuaternion
 _ZERO_LEGS = (0.0, 0.0, 0.0, 0.0)
 
 
@@ -159,6 +160,10 @@ class PybulletBackend(Backend):
                 C.KNEE_CONSTRAINT_POINT_RIGHT, C.KNEE_CONSTRAINT_POINT_LEFT,
             )
             pb.changeConstraint(cid, maxForce=self.knee_constraint_force_n)
+        # link index + 1 (the base is -1) -> its leg, for the contact loop (a tuple index is
+        # cheaper than a dict lookup, ~10 times a tick).
+        n_links = pb.getNumJoints(rob)
+        self._leg_of_link = tuple(self._lower_leg_of.get(i) for i in range(-1, n_links))
         self._mass_properties(links)
         free = self._motor_ids + [k for pair in self._knee_ids for k in pair]
         # Disable the default velocity motors once (a body id, not a joint id, goes first).
@@ -352,7 +357,7 @@ class PybulletBackend(Backend):
         # The client id passed positionally: pybullet parses keywords slower (~0.1 us a call).
         pos, orn = _base_pose(rob, cid)
         lin, ang = _base_velocity(rob, cid)
-        roll, pitch, yaw = pybullet.getEulerFromQuaternion(orn)
+        roll, pitch, yaw = _euler(orn)
         tr.x, tr.y, tr.z = pos
         tr.phi = -pitch  # pybullet's rotation about +y is nose-down
         tr.roll, tr.yaw = roll, yaw
@@ -402,16 +407,18 @@ class PybulletBackend(Backend):
         # The toe tips: the four lower links whose distal end is the toe, frames only.
         tip = C.TOE_IN_LOWER_LEG[2]
         tip2 = tip * 2.0  # the products below group as (tip * 2.0) * (...)
-        toes = tr.toe_pos
+        toes, est = tr.toe_pos, o.toe_pos
         # getLinkStates(body, links, computeLinkVelocity=0, computeForwardKinematics=1, client).
         for li, ls in enumerate(_link_states(rob, self._toe_links, 0, 1, cid)):
             (px, py, pz), (lx, ly, lz, lw) = ls[4], ls[5]
-            tp = toes[li]
-            # Link z axis (third column of the rotation matrix) times the tip offset.
-            tp[0] = px + tip2 * (lx * lz + lw * ly)
+            tp, ep = toes[li], est[li]
+            # Link z axis (third column of the rotation matrix) times the tip offset. The
+            # estimate's toes start as the truth's (in place: the controller holds these lists);
+            # _estimate adds its noise.
+            tp[0] = ep[0] = px + tip2 * (lx * lz + lw * ly)
             # +7.5 mm in y: midway between the leg's two lower links (its R and L tips).
-            tp[1] = py + tip2 * (ly * lz - lw * lx) + 0.0075
-            tp[2] = pz + tip * (1.0 - 2.0 * (lx * lx + ly * ly))
+            tp[1] = ep[1] = py + tip2 * (ly * lz - lw * lx) + 0.0075
+            tp[2] = ep[2] = pz + tip * (1.0 - 2.0 * (lx * lx + ly * ly))
         self._read_contacts()
         if self._obj_main is not None:
             (tr.obj_x, tr.obj_y, tr.obj_z, tr.obj_yaw, tr.obj_xd, tr.obj_yd,
@@ -434,25 +441,28 @@ class PybulletBackend(Backend):
         tip_ground_fn[:] = tip_object_fn[:] = tip_object_fx[:] = _ZERO_LEGS
         omask = gmask = 0
         zmax = 0.0
-        leg_of, plane, rob = self._lower_leg_of, self._plane, self._robot
+        leg_of, plane, rob = self._leg_of_link, self._plane, self._robot
         r2 = TOE_TIP_RADIUS_M * TOE_TIP_RADIUS_M
-        for c in self._get_contacts(bodyA=rob):
-            body = c[2]
+        # One query for every body the robot touches (the plane and each object: contact points
+        # once per pair). Each contact unpacked in one go: (flag, A, B, link A, link B, point on
+        # A, point on B, normal on B, distance, normal force, friction 1, its direction,
+        # friction 2, its direction). Classified in Python, not numpy: for the ~10 contacts of
+        # a tick, building the arrays alone costs more than this loop.
+        for _, _, body, link, _, pa, pb, nb, dist, fn, f1, d1, f2, d2 in self._get_contacts(bodyA=rob):
             if body == rob:
                 continue
-            fn = c[9]
             # Bullet also reports points a few mm apart (within its contact margin) with no
             # force: only touching points (penetrating, or carrying a force) are contacts.
-            if c[8] > 0.0 and fn <= 0.0:
+            if dist > 0.0 and fn <= 0.0:
                 continue
-            link = c[3]
-            li = leg_of.get(link)
-            at_tip = False
+            li = leg_of[link + 1]  # the base is link -1
             if li is not None:
                 sensed[li] = True
-                pa, tp = c[5], toes[li]
+                tp = toes[li]
                 dx, dy, dz = pa[0] - tp[0], pa[1] - tp[1], pa[2] - tp[2]
                 at_tip = dx * dx + dy * dy + dz * dz <= r2
+            else:
+                at_tip = False
             if body == plane:
                 if at_tip:
                     tip_ground[li] = True
@@ -460,7 +470,7 @@ class PybulletBackend(Backend):
                 else:
                     gmask |= 1 << (link if link >= 0 else 31)
             else:
-                z = c[6][2]
+                z = pb[2]
                 if z > zmax:
                     zmax = z
                 if at_tip:
@@ -468,7 +478,7 @@ class PybulletBackend(Backend):
                     tip_object_fn[li] += fn
                     # The force on the robot (body A) is fn n - f1 d1 - f2 d2 (n: contactNormalOnB);
                     # the toe puts its opposite on the object.
-                    tip_object_fx[li] -= fn * c[7][0] - c[10] * c[11][0] - c[12] * c[13][0]
+                    tip_object_fx[li] -= fn * nb[0] - f1 * d1[0] - f2 * d2[0]
                 else:
                     omask |= 1 << (link if link >= 0 else 31)
         tr.ground_links = gmask
@@ -481,8 +491,7 @@ class PybulletBackend(Backend):
         o.x, o.y, o.z, o.phi, o.roll, o.yaw = tr.x, tr.y, tr.z, tr.phi, tr.roll, tr.yaw
         o.xd, o.yd, o.zd = tr.xd, tr.yd, tr.zd
         o.phid, o.roll_rate, o.yaw_rate = tr.phid, tr.roll_rate, tr.yaw_rate
-        for t, e in zip(tr.toe_pos, o.toe_pos):
-            e[:] = t  # in place: the controller holds these lists
+        # The toes: copied from the truth's by read() as it computes them.
         if self._noise is None:
             return
         sp, sv, sa, sr = self.estimate_noise
