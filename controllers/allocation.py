@@ -284,6 +284,20 @@ def _flat(x: Any) -> Sequence[float]:
         return np.asarray(x, dtype=float).ravel().tolist()
 
 
+#: The last converted (mu, its floats, f_min, its floats, weights, regularisation, their
+#: floats) of :class:`_Scalars`, keyed by identity: the cache holds the object, so its id is
+#: never reused while cached. Only immutable values are cached (:func:`_frozen`: a list or an
+#: array could change under the same identity).
+_CONST_CACHE: list[Any] = [object(), None, object(), None, object(), object(), None]
+_NUMBER = (float, int)
+
+
+def _frozen(x: Any) -> bool:
+    """A float or int, or a tuple of them: a value that cannot change under its identity."""
+    t = type(x)
+    return t in _NUMBER or (t is tuple and all(type(v) in _NUMBER for v in x))
+
+
 class _Scalars:
     """The problem as plain Python floats (one conversion per tick).
 
@@ -309,19 +323,38 @@ class _Scalars:
         self.pxr, self.pzr = x if (type(x) is tuple or type(x) is list) and type(x[0]) is float else _flat(x)
         self.cf = bool(p.contact[0])
         self.cr = bool(p.contact[1])
-        mu = p.mu
-        if isinstance(mu, (int, float)):
-            self.muf = self.mur = float(mu)
+        # mu, f_min, the weights and the regularisation are the same objects tick after tick
+        # (a mode's constants): converted once and reused while they are (identity, so a
+        # reused value is exactly what the conversion gave).
+        cache = _CONST_CACHE
+        mu, fm, w, reg = p.mu, p.f_min, p.weights, p.regularisation
+        if mu is cache[0]:
+            self.muf, self.mur = cache[1]
         else:
-            self.muf, self.mur = float(mu[0]), float(mu[1])
-        fm = p.f_min
-        if isinstance(fm, (int, float)):
-            self.fminf = self.fminr = float(fm)
+            if isinstance(mu, (int, float)):
+                self.muf = self.mur = float(mu)
+            else:
+                self.muf, self.mur = float(mu[0]), float(mu[1])
+            if _frozen(mu):
+                cache[0], cache[1] = mu, (self.muf, self.mur)
+        if fm is cache[2]:
+            self.fminf, self.fminr = cache[3]
+        elif type(fm) is tuple and len(fm) == 2 and type(fm[0]) is float and type(fm[1]) is float:
+            self.fminf, self.fminr = fm  # a fresh (front, rear) of floats each tick (a ramp)
         else:
-            self.fminf, self.fminr = float(fm[0]), float(fm[1])
-        w = p.weights
-        self.wx, self.wz, self.wm = float(w[0]), float(w[1]), float(w[2])
-        self.lam = float(p.regularisation) * 0.5 * (self.wx + self.wz)
+            if isinstance(fm, (int, float)):
+                self.fminf = self.fminr = float(fm)
+            else:
+                self.fminf, self.fminr = float(fm[0]), float(fm[1])
+            if _frozen(fm):
+                cache[2], cache[3] = fm, (self.fminf, self.fminr)
+        if w is cache[4] and reg is cache[5]:
+            self.wx, self.wz, self.wm, self.lam = cache[6]
+        else:
+            self.wx, self.wz, self.wm = float(w[0]), float(w[1]), float(w[2])
+            self.lam = float(reg) * 0.5 * (self.wx + self.wz)
+            if _frozen(w) and _frozen(reg):
+                cache[4], cache[5], cache[6] = w, reg, (self.wx, self.wz, self.wm, self.lam)
         x = p.jt
         self.J = [0.5 * v for v in (x if type(x) is list and type(x[0]) is float else _flat(x))]
         x = p.tau_lo

@@ -29,6 +29,7 @@ _ALLOC_TO_OBS = (0, 2, 1, 3)
 _STANCE_LEGS = tuple((k, li, C.LEG_SIDE[li], 2 * li, 2 * li + 1) for k, li in enumerate(_ALLOC_TO_OBS))
 #: Posture (r [m], world angle [rad]) of a leg lifted during stance when none is given.
 DEFAULT_SWING = (0.20, 0.0)
+_NO_SINGLE = (None, None)  # no pair carried by one toe (no leg lifted in stance)
 
 
 @dataclasses.dataclass
@@ -169,7 +170,9 @@ class LegDriver:
         pf = (0.5 * (tp[0][0] + tp[2][0]) - o.x, 0.5 * (tp[0][2] + tp[2][2]) - o.z)
         pr = (0.5 * (tp[1][0] + tp[3][0]) - o.x, 0.5 * (tp[1][2] + tp[3][2]) - o.z)
         # A stepping leg's pair acts at its partner's toe (one lifted leg per pair at most).
-        single = [None, None]  # per pair (front, rear): the partner carrying it alone
+        single = _NO_SINGLE  # per pair (front, rear): the partner carrying it alone
+        if lifted:
+            single = [None, None]
         for li in lifted:
             pi = 0 if C.LEG_IS_FRONT[li] else 1
             partner = next(lj for lj in range(4) if lj != li and C.LEG_IS_FRONT[lj] == C.LEG_IS_FRONT[li])
@@ -233,7 +236,7 @@ class LegDriver:
         # A pair on one toe (side s, load F) rolls the body as a shift s F / 2 would; the other
         # pair shifts against it, as far as its own load allows.
         dz_pair = [dz, dz]
-        for pi in (0, 1):
+        for pi in (0, 1) if lifted else ():
             lj = single[pi]
             if lj is None:
                 continue

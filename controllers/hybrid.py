@@ -200,6 +200,7 @@ class HybridSystem:
 
     def _enter(self, mode: Mode, k: Tick) -> None:
         self.current = mode
+        self._edges = self.edges[mode.name]
         self.entered_at = k.t
         k.t_mode = 0.0
         k.landed[0] = k.landed[1] = False
@@ -222,7 +223,7 @@ class HybridSystem:
         c = o.toe_contact
         k.landed[0] = k.landed[0] or c[0] or c[2]
         k.landed[1] = k.landed[1] or c[1] or c[3]
-        edges = self.edges[self.current.name]
+        edges = self._edges  # the current mode's, looked up on entry
         for e in edges:
             if e.guard.fires(k):
                 state = self._snapshot(k)

@@ -67,6 +67,9 @@ class StancePD:
         self.gains, self.z, self.phi, self.x = gains, z, phi, x
         self.pairs, self.mu, self.f_min, self.yaw_pairs = pairs, mu, f_min, yaw_pairs
         self.on_reset = on_reset
+        # Resolved once, not per tick: which pairs stand, and whether f_min is a target.
+        self._both = pairs == "both"
+        self._f_min_of = f_min if callable(f_min) else None
 
     def reset(self, k: Tick) -> None:
         if self.on_reset is not None:
@@ -74,11 +77,14 @@ class StancePD:
 
     def command(self, k: Tick) -> Command:
         w = stance_wrench(k.s, self.gains, self.z(k), self.phi(k), self.x(k))
-        front, rear = (True, True) if self.pairs == "both" else (k.landed[0], k.landed[1])
-        f_min = self.f_min(k) if callable(self.f_min) else self.f_min
+        if self._both:
+            front = rear = True
+        else:
+            front, rear = k.landed
+        f_min = self.f_min if self._f_min_of is None else self._f_min_of(k)
         if not (front or rear):
             return Command()
-        return Command(stance=Stance(w, front, rear, self.mu, f_min, self.yaw_pairs))
+        return Command(Stance(w, front, rear, self.mu, f_min, self.yaw_pairs))
 
 
 class HoldPosture:
