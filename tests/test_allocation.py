@@ -457,3 +457,25 @@ def test_a_zero_friction_bound_pins_f_x_and_matches_the_qpsolvers_path() -> None
             assert np.allclose(a.f, b.f, atol=5e-3)
         fast += a.status is AllocationStatus.UNCONSTRAINED
     assert fast > 0
+
+
+def test_constants_reused_by_identity_never_go_stale() -> None:
+    """mu, f_min and the weights are converted once per object: the same tuple reused gives the
+    same answer as a fresh equal one, and a list changed in place between ticks is read anew."""
+    rng = np.random.default_rng(12)
+    base = random_problem(rng, contact=(True, True))
+    mu, fm, w = (0.3, 0.6), (5.0, 2.0), (1.0, 2.0, 10.0)
+    alloc = Allocator()
+    first = alloc.solve(dataclasses.replace(base, mu=mu, f_min=fm, weights=w)).forces
+    again = alloc.solve(dataclasses.replace(base, mu=mu, f_min=fm, weights=w)).forces
+    fresh = Allocator().solve(dataclasses.replace(base, mu=(0.3, 0.6), f_min=(5.0, 2.0),
+                                                  weights=(1.0, 2.0, 10.0))).forces
+    assert first == again == fresh
+    # A mutable list (never cached) changed in place: the second tick sees the new bound.
+    fm_list = [0.0, 0.0]
+    loose = alloc.solve(dataclasses.replace(base, f_min=fm_list)).forces
+    fm_list[0] = 60.0
+    tight = alloc.solve(dataclasses.replace(base, f_min=fm_list)).forces
+    fresh = Allocator().solve(dataclasses.replace(base, f_min=(60.0, 0.0))).forces
+    assert tight == pytest.approx(fresh, abs=1e-4)  # the solver's warm start differs
+    assert tight[1] >= 60.0 - 1e-6 and loose != tight
