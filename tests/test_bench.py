@@ -66,6 +66,9 @@ def test_bench_reports_every_phase_and_each_median_fits_in_the_tick() -> None:
         assert prof["phases"][n]["p50_us"] <= prof["phases"]["tick"]["p50_us"] * (1 + 1e-9), n
         assert prof["phases"][n]["p99_us"] <= prof["phases"]["tick"]["p99_us"] * (1 + 1e-9), n
     assert sum(prof["phases"][n]["share"] for n in PHASES) == pytest.approx(1.0)
+    # The peer loop ran beside it for as many ticks (pybullet ships pybullet_envs).
+    assert res["peer_steps_per_s"] > 0
+    assert res["loop_vs_peer"] == pytest.approx(res["loop_steps_per_s"] / res["peer_steps_per_s"])
 
 
 def _fake_bench(n_trials: int, case_name: str) -> dict:

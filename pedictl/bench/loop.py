@@ -8,13 +8,20 @@ torques instead lets the robot collapse onto its chassis, and the extra contacts
 "bare" world slower than the real loop.) The ratio of steps per second is the figure of merit (machines here are shared and noisy, so
 only ratios and medians measured in one run are quoted).
 
+The peer: right after the trials, pybullet_envs' own Minitaur stepped by the loop a user would
+write on it (:func:`pedictl.bench.process.plain_loop`, in a child process: its client prints on
+stdout) for the same number of ticks; its loop's steps per second against the trial loop's.
+
 The timed trials also carry a :class:`~pedictl.bench.profile.TickProfile`: each tick split into
 read / controller / QP / motor model / record / step (medians, p99 and shares in ``profile``).
 """
 
 from __future__ import annotations
 
+import re
 import statistics
+import subprocess
+import sys
 from typing import Any
 
 import numpy as np
@@ -26,10 +33,24 @@ from pedictl.execution.runner import run_trial, trial_seed
 from robots.minitaur.pybullet_backend import PybulletBackend
 
 
-def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]:
+def peer_rate(n_ticks: int) -> float | None:
+    """Steps per second of the pybullet_envs Minitaur loop over ``n_ticks`` ticks (its loop
+    only, timed inside its own process); None if it cannot run (e.g. pybullet_envs missing)."""
+    try:
+        out = subprocess.run([sys.executable, "-m", "pedictl.bench.process", "plain", str(n_ticks)],
+                             check=True, capture_output=True, text=True, timeout=600).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    m = re.search(r"([0-9.]+) steps/s", out)
+    return float(m.group(1)) if m else None
+
+
+def run_bench(n_trials: int = 3, case_name: str = "hop-level", peer: bool = True) -> dict[str, Any]:
     """Time ``n_trials`` trials of ``case_name`` (after one warm-up trial) against bare stepping
     of their replayed torques; rates in steps per second, tick figures in µs, and the per-phase
-    ``profile`` of the timed trials' ticks (:meth:`TickProfile.summary`)."""
+    ``profile`` of the timed trials' ticks (:meth:`TickProfile.summary`). With ``peer``, the
+    pybullet_envs loop's rate over as many ticks (``peer_steps_per_s``; None if it cannot run)
+    and the trial loop's rate over it (``loop_vs_peer``)."""
     case = get_case(case_name)
     profile = TickProfile()
     backend = PybulletBackend()
@@ -69,6 +90,7 @@ def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]
     bare = bare_steps / bare_wall
     all_ticks = np.concatenate(ticks)
     loop_rate = steps / wall
+    peer_s = peer_rate(steps) if peer else None
     return {
         "case": case_name, "trials": n_trials, "ticks": int(all_ticks.size), "successes": ok,
         "realtime_factor_median": statistics.median(rtf),
@@ -77,5 +99,6 @@ def run_bench(n_trials: int = 3, case_name: str = "hop-level") -> dict[str, Any]
         "loop_steps_per_s": loop_rate, "bare_steps_per_s": bare, "ratio": loop_rate / bare,
         "ratio_median_of_trials": statistics.median(ratios),
         "cpu_ratio_median_of_trials": statistics.median(cpu_ratios),
+        "peer_steps_per_s": peer_s, "loop_vs_peer": loop_rate / peer_s if peer_s else None,
         "profile": profile.summary(),
     }

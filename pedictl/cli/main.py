@@ -478,6 +478,9 @@ def _print_bench(c, res: dict) -> None:
             f"{res['bare_steps_per_s']:.0f} steps/s: ratio {res['ratio']:.2f} "
             f"(median of per-trial ratios {res['ratio_median_of_trials']:.2f}; "
             f"in CPU time {res['cpu_ratio_median_of_trials']:.2f})")
+    if res.get("peer_steps_per_s"):
+        c.print(f"  pybullet_envs Minitaur loop (same ticks, its own process): {res['peer_steps_per_s']:.0f} "
+                f"steps/s; the trial loop runs at {res['loop_vs_peer']:.2f} times its rate")
     c.print(f"  successes: {res['successes']}/{res['trials']}")
     prof = res["profile"]
     t = Table(title=f"  {res['case']}: a tick by phase ({prof['ticks']} ticks; QP on {prof['qp_ticks']}, "
