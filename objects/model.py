@@ -145,6 +145,12 @@ def _polygon_normals(sides: int) -> tuple[tuple[float, float], ...]:
     )
 
 
+@functools.lru_cache(maxsize=None)
+def _near_normals(sides: int) -> tuple[tuple[float, float], ...]:
+    """The normals of :func:`_polygon_normals` of the faces on the near side (c < 0), in order."""
+    return tuple((c, s) for c, s in _polygon_normals(sides) if c < -1e-12)
+
+
 @dataclasses.dataclass(frozen=True)
 class CageRegion:
     """Toe positions (object frame [m]) from which a squeezing cage holds the object.
@@ -171,9 +177,12 @@ class CageRegion:
             return self.x_min
         a = self.rim_apothem_m
         xf = -math.inf
-        for c, s in _polygon_normals(self.rim_sides):
-            if c < -1e-12:  # a face on the near side: x*c + y*s <= a  <=>  x >= (a - y*s)/c
-                xf = max(xf, (a - y * s) / c)
+        # The faces on the near side (x*c + y*s <= a  <=>  x >= (a - y*s)/c), taken as max()
+        # would (a NaN never replaces xf); read every control tick of the approach.
+        for c, s in _near_normals(self.rim_sides):
+            v = (a - y * s) / c
+            if v > xf:
+                xf = v
         return xf
 
     def contains(self, x: float, y: float, z: float) -> bool:
