@@ -1,5 +1,5 @@
-"""``python -m pedictl``."""
+"""``python -m pedictl``: the console entry point (signal handlers first, then the CLI)."""
 
-from pedictl.cli.main import main
+from pedictl.cli.entry import main
 
 main()
