@@ -126,11 +126,17 @@ def check_output(db: str, fmt: str, out: str | None) -> None:
 
 
 def _write_text(out: str, text: str) -> None:
-    """``text`` into ``out`` through a temporary file beside it, renamed into place."""
+    """``text`` into ``out`` through a temporary file beside it, renamed into place; a device
+    or pipe (/dev/null, /dev/stdout, a FIFO) is written directly, never replaced by a file."""
     from common.tempfiles import write_atomic
 
+    p = Path(out)
     try:
-        write_atomic(Path(out), text.encode("utf-8"))
+        if p.exists() and not p.is_file():
+            with open(p, "w", encoding="utf-8") as fh:
+                fh.write(text)
+            return
+        write_atomic(p, text.encode("utf-8"))
     except OSError as exc:
         raise HarnessError(f"cannot write {out!r}: {exc.strerror or exc}") from None
 

@@ -21,6 +21,7 @@ import os
 import re
 import socket
 import sqlite3
+import stat
 import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -409,6 +410,8 @@ def _precheck_sqlite_file(path: Path, shown: str, create: bool) -> bool:
         raise DatabaseUnwritable(f"cannot access database {shown}: {exc.strerror}") from None
     if path.is_dir():
         raise NotAPedictlDatabase(f"{shown} is not a pedictl database (it is a directory)")
+    if not stat.S_ISREG(st.st_mode):  # /dev/null, a FIFO: SQLite would see an empty database
+        raise NotAPedictlDatabase(f"{shown} is not a pedictl database (not a regular file)")
     if st.st_size == 0:
         if not create:
             raise NotAPedictlDatabase(f"{shown} is not a pedictl database (empty file)")

@@ -33,6 +33,7 @@ import json
 import math
 import os
 import socket
+import stat
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -468,6 +469,13 @@ def _create_at_head(conn: sa.Connection) -> None:
                  {"v": known_revisions()[0]})
 
 
+def _empty_regular_file(path: Path) -> bool:
+    """An empty regular file (never a device such as /dev/null, which is empty too and must
+    not be replaced)."""
+    st = path.stat()
+    return stat.S_ISREG(st.st_mode) and st.st_size == 0
+
+
 def _create_sqlite_file(path: Path, shown: str) -> None:
     """Create a new SQLite database at ``path`` atomically: the schema is built at the head
     revision in a temporary file in the same directory, synced, then linked into place (a
@@ -491,10 +499,10 @@ def _create_sqlite_file(path: Path, shown: str) -> None:
             os.link(tmp, path)  # fails if the target exists: a concurrent creator's file is kept
         except FileExistsError:
             with contextlib.suppress(OSError):
-                if path.stat().st_size == 0:  # an empty file holds nothing: take its place
+                if _empty_regular_file(path):  # an empty file holds nothing: take its place
                     os.replace(tmp, path)
         except OSError:  # a file system without hard links
-            if not path.exists() or path.stat().st_size == 0:
+            if not path.exists() or _empty_regular_file(path):
                 os.replace(tmp, path)
         with contextlib.suppress(OSError):
             dir_fd = os.open(parent, os.O_RDONLY)
