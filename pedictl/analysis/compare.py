@@ -130,6 +130,7 @@ def parse_selection(items: Iterable[str], case: str | None = None) -> dict[str, 
                                      + ", ".join(SELECTION_KEYS))
             if not value:
                 raise SelectionError(f"empty value in selection {item!r}")
+            _check_value(key, value, item)
             if key in given:
                 if key == "trial":
                     value = f"{out[key]},{value}"
@@ -139,6 +140,17 @@ def parse_selection(items: Iterable[str], case: str | None = None) -> dict[str, 
             given.add(key)
             out[key] = value
     return out
+
+
+def _check_value(key: str, value: str, item: str) -> None:
+    """Refuse a selection value that can match nothing for its form (not for its content)."""
+    if key in ("trial", "run"):
+        for v in value.replace(",", " ").split():
+            if not (v.isdigit() and int(v) >= 1):
+                raise SelectionError(f"selection {item!r}: {v!r} is not a {key} id (a whole number from 1)")
+    elif key == "outcome" and value not in {o.value for o in Outcome}:
+        raise SelectionError(f"selection {item!r}: outcome {value!r} is not one of "
+                             + ", ".join(o.value for o in Outcome))
 
 
 def select(store: Store, sel: dict[str, str], label: str) -> Side:

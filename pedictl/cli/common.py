@@ -132,12 +132,36 @@ def store_errors() -> Iterator[None]:
         raise
 
 
+def is_in_memory(db: str) -> bool:
+    """Whether ``--db`` names an in-memory SQLite database ('', ':memory:', 'sqlite://', ...).
+    A plain file path is answered without importing SQLAlchemy."""
+    from pedictl.store.connect import _is_file_path
+
+    if _is_file_path(db):
+        return False
+    from pedictl.store.writer import is_in_memory as of_url
+
+    with store_errors():
+        try:
+            return of_url(db)
+        except ValueError:  # not a URL: Store.open names what is wrong with it
+            return False
+
+
+def refuse_in_memory(db: str, why: str) -> None:
+    """Exit 2 for an in-memory ``--db``: a read would find nothing, a write would be lost."""
+    if is_in_memory(db):
+        raise BadInput(f"--db {db!r} is an in-memory database, which {why}; "
+                       f"give a file path or a server URL")
+
+
 @contextlib.contextmanager
 def open_readonly(db: str) -> Iterator[ReadQueries]:
     """The store at ``db`` (path or URL), opened without creating or writing anything (a file
     path through the standard library's sqlite3: no SQLAlchemy import, see pedictl.store.reader)."""
     from pedictl.store.connect import open_reader
 
+    refuse_in_memory(db, "holds no trials")
     with store_errors():
         store = open_reader(db)
         try:

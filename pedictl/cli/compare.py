@@ -24,6 +24,7 @@ from pedictl.cli.common import (
     HarnessError,
     _jsonable,
     open_readonly,
+    refuse_in_memory,
     store_errors,
 )
 
@@ -213,7 +214,7 @@ def import_command(file: str, case: str, backend: str, db: str, as_json: bool) -
     run, judged by CASE's criteria; a malformed file imports nothing (exit 2)."""
     from pedictl.execution.catalog import CASES
     from pedictl.analysis.importer import ImportFormatError, check_backend_label, import_csv
-    from pedictl.store.writer import Store
+    from pedictl.store.writer import check_location
 
     if case not in CASES:
         raise UsageProblem(f"unknown case {case!r}; cases: {', '.join(sorted(CASES))}")
@@ -221,14 +222,15 @@ def import_command(file: str, case: str, backend: str, db: str, as_json: bool) -
         check_backend_label(backend)
     except ValueError as exc:
         raise UsageProblem(str(exc)) from None
+    refuse_in_memory(db, "would lose every imported trial when pedictl exits")
     with store_errors():
-        store = Store.open(db, create=True)
+        check_location(db)  # a bad URL or directory: before the file is read
         try:
-            res = import_csv(store, file, case, backend)
+            # The database is opened (and created if absent) only to save the parsed and
+            # judged trials: a malformed file creates nothing.
+            res = import_csv(_OpenOnSave(db), file, case, backend)
         except ImportFormatError as exc:
             raise UsageProblem(str(exc)) from None
-        finally:
-            store.close()
     rows = [{"trial_id": tid, "index": r.index, "outcome": r.outcome.value, "reason": r.reason}
             for tid, r in zip(res.trial_ids, res.records)]
     if as_json:
@@ -238,6 +240,19 @@ def import_command(file: str, case: str, backend: str, db: str, as_json: bool) -
         click.echo(f"trial {r['trial_id']} ({case} #{r['index']}): {r['outcome']}"
                    + (f" — {r['reason']}" if r["reason"] else ""))
     click.echo(f"run {res.run_id}: imported {len(rows)} trial(s) into {db}", err=True)
+
+
+class _OpenOnSave:
+    """The store of ``import``, opened (created if absent) when the trials are saved."""
+
+    def __init__(self, db: str) -> None:
+        self.db = db
+
+    def save_run_atomic(self, *args: object, **kwargs: object) -> object:
+        from pedictl.store.writer import Store
+
+        with Store.open(self.db, create=True) as store:
+            return store.save_run_atomic(*args, **kwargs)
 
 
 COMMANDS.append(import_command)

@@ -160,7 +160,7 @@ def run(ctx: click.Context, case: str, n_trials: int, seed: int | None, db: str,
                          overrides, object_file, randomize, campaign_file, resume, jobs, executor, scheduler)
     err = _stderr_console()
     if request.resume is None:
-        with _planning_errors():
+        with _planning_errors(request.campaign_file):
             # Everything is checked (and the world built once) before the database is touched.
             run_plan = plan_run(request)
     with _planning_errors(), store_errors():
@@ -212,6 +212,10 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
         raise BadInput("--gui needs a display (DISPLAY is not set); run without --gui")
     if executor == "dask" and not scheduler:
         raise click.BadParameter("--executor dask needs --scheduler tcp://HOST:PORT", param_hint="'--scheduler'")
+    if scheduler is not None and executor != "dask":
+        raise click.UsageError("--scheduler goes with --executor dask (trials run on this machine otherwise)")
+    if campaign_file is not None and not campaign_file.strip():
+        raise BadInput("--campaign '': give the campaign file's path")
     case_opts = [n for n in ("case", "n_trials", "overrides", "object_file", "randomize", "max_time_s", "backend")
                  if _given(ctx, n)]
     if resume is not None and (case_opts or _given(ctx, "seed") or campaign_file):
@@ -272,19 +276,30 @@ def _campaign_backend(campaign_file: str, cells: list[Any], robot: str | None, y
 
 
 @contextlib.contextmanager
-def _planning_errors() -> Iterator[None]:
-    """Planning failures: a campaign that cannot run as asked is bad input (exit 2); a backend
-    that cannot be built, or any other failure, the harness's (exit 3)."""
+def _planning_errors(campaign_file: str | None = None) -> Iterator[None]:
+    """Planning failures: a campaign that cannot run as asked is bad input (exit 2, naming the
+    campaign file it came from); a backend that cannot be built, or any other failure, the
+    harness's (exit 3)."""
     from pedictl.execution.campaign import CampaignError
 
     try:
         yield
     except CampaignError as exc:
-        raise BadInput(str(exc)) from None
+        msg = str(exc)
+        if campaign_file and not msg.startswith(campaign_file):
+            msg = f"{campaign_file}: {msg}"
+        raise BadInput(msg) from None
     except (click.ClickException, KeyboardInterrupt):
         raise
     except Exception as exc:
-        raise HarnessError(f"{type(exc).__name__}: {exc}") from exc
+        raise HarnessError(_failure_text(exc)) from exc
+
+
+def _failure_text(exc: BaseException) -> str:
+    """One line for a failure: our own errors (a backend's, an executor's) say what is wrong
+    themselves; a foreign one is named by its type as well."""
+    own = type(exc).__module__.split(".")[0] in ("pedictl", "robots", "controllers", "objects", "common")
+    return str(exc) if own and str(exc) else f"{type(exc).__name__}: {exc}"
 
 
 @contextlib.contextmanager
@@ -307,7 +322,7 @@ def _execution_errors(err: Any) -> Iterator[None]:
     except click.ClickException:
         raise
     except Exception as exc:  # a harness or backend failure outside any trial
-        raise HarnessError(f"{type(exc).__name__}: {exc}") from exc
+        raise HarnessError(_failure_text(exc)) from exc
 
 
 def _execute_run(store: Any, run_plan: RunPlan, jobs: int, executor: str, scheduler: str | None,
@@ -427,6 +442,10 @@ def bench(n_trials: int, case_names: tuple[str, ...], as_json: bool, process: bo
     split into phases (or, with --process / --campaign, whole processes)."""
     from rich.console import Console
 
+    ctx = click.get_current_context()
+    for name, flag in (("jobs", "--jobs"), ("cell_trials", "--cell-trials")):
+        if campaign is None and _given(ctx, name):
+            raise click.UsageError(f"{flag} goes with --campaign FILE")
     if process or campaign is not None:
         from pedictl.bench import process as bench_process
 
@@ -551,6 +570,16 @@ def main() -> None:
         sys.exit(0)
     except OSError as exc:  # e.g. stdout on a full disk
         click.echo(f"Error: {exc.strerror or exc}", err=True)
+        sys.exit(3)
+    except Exception as exc:  # a bug of ours: still one line; PEDICTL_TRACEBACK=1 shows where
+        import os
+
+        if os.environ.get("PEDICTL_TRACEBACK"):
+            raise
+        signals.ignore_all()
+        first = (str(exc).splitlines() or [""])[0]
+        click.echo(f"Error: internal error, {type(exc).__name__}: {first} "
+                   f"(PEDICTL_TRACEBACK=1 shows where; please report it)", err=True)
         sys.exit(3)
 
 

@@ -397,6 +397,8 @@ def export_command(trial_ids: tuple[int, ...], fmt: str, out: str, run_id: int |
     from pedictl.analysis import export as export_lib
     from pedictl.store.connect import database_files
 
+    if not out.strip():
+        raise BadInput("-o '': give a file name (or - for stdout)")
     suffix = os.path.splitext(out)[1].lower() if out != "-" else ""
     if suffix in (".mcap", ".csv") and suffix != f".{fmt}":
         raise BadInput(f"-o {out!r} ends in {suffix} but the format is {fmt}; "

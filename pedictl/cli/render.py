@@ -13,6 +13,7 @@ cannot be written).
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -96,6 +97,11 @@ def render_command(trial_id: int, out: Path, n_frames: int | None, at: tuple[str
     times = _times(at)
     if n_frames is not None and times is not None:
         raise BadRender("--frames and --at exclude each other")
+    if n_frames is not None and n_frames < 1:
+        raise BadRender(f"--frames must be at least 1, got {n_frames}")
+    bad = [t for t in times or [] if not (math.isfinite(t) and t >= 0.0)]
+    if bad:
+        raise BadRender(f"--at {bad[0]:g}: trial times are finite and >= 0 s")
     suffix = out.suffix.lower().lstrip(".")
     if suffix not in FORMATS:
         raise BadRender(f"unsupported output format {out.suffix or '(no suffix)'!r} of "

@@ -101,9 +101,13 @@ def tune_command(ctx: click.Context, case: str | None, params: tuple[str, ...], 
     it); all candidates share the same trial seeds. Resume a study with --study NAME."""
     from pedictl.tuning import search as lib
 
+    for flag, value in (("--backend", backend), ("--storage", storage), ("--space", space_file),
+                        ("--study", study), ("--object-file", object_file), ("--show", show_study)):
+        if value is not None and not value.strip():
+            raise BadInput(f"{flag} '': empty (leave the option out for its default)")
     if show_study is not None:
-        others = [n for n in ("case", "params", "space_file", "candidates", "seeds", "overrides", "study")
-                  if _given(ctx, n) or (n == "case" and case)]
+        others = [n for n in ctx.params if n not in ("db", "storage", "figure_path", "as_json", "show_study")
+                  and (_given(ctx, n) or (n == "case" and case))]
         if others:
             raise click.UsageError("--show STUDY reads a study; give only --db, --storage, --figure, --json")
         _show(db, show_study, storage, figure_path, as_json)
@@ -112,6 +116,8 @@ def tune_command(ctx: click.Context, case: str | None, params: tuple[str, ...], 
         raise click.UsageError("--figure goes with --show STUDY")
     if executor == "dask" and not scheduler:
         raise click.BadParameter("--executor dask needs --scheduler tcp://HOST:PORT", param_hint="'--scheduler'")
+    if scheduler is not None and executor != "dask":
+        raise click.UsageError("--scheduler goes with --executor dask (candidates run on this machine otherwise)")
     err = stderr_console()
     try:
         spec = _spec(ctx, lib, case, params, space_file, candidates, seeds, confirm_n, confirm_seed, seed,

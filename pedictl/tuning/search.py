@@ -385,6 +385,31 @@ def _storage(url: str) -> Any:
     return storage
 
 
+def _check_journal_file(url: str) -> None:
+    """A plain path given as --storage is an Optuna journal that new studies are appended to:
+    refuse a directory, or a file that is not a journal (notes, a database), which Optuna would
+    write into (it reads a first line that is not a journal entry as a torn write)."""
+    if "://" in url:
+        return
+    path = Path(url)
+    if path.is_dir():
+        raise TuneError(f"--storage {url} is a directory; give a journal file or a database URL")
+    try:
+        if not path.exists() or path.stat().st_size == 0:
+            return
+        with open(path, "rb") as fh:
+            first = fh.readline(1 << 20)
+    except OSError as exc:
+        raise TuneError(f"--storage {url}: cannot read: {exc.strerror or exc}") from None
+    try:
+        entry = json.loads(first)
+    except ValueError:
+        entry = None
+    if not (isinstance(entry, dict) and "op_code" in entry):
+        raise TuneError(f"--storage {url} is not an Optuna journal file (its first line is not a journal "
+                        f"entry); refusing to write into it")
+
+
 def _study_exists(url: str, name: str) -> bool:
     """Whether study ``name`` exists, without creating a storage file that does not."""
     path = Path(url[len("sqlite:///"):]) if url.startswith("sqlite:///") else (Path(url) if "://" not in url else None)
@@ -456,6 +481,8 @@ def resolve_spec(spec: TuneSpec, db: str, storage: str | None = None) -> tuple[T
 
     spec = dataclasses.replace(spec, space=list(spec.space), sets=dict(spec.sets))
     url = storage or optuna_storage_url(db)
+    if storage is not None:
+        _check_journal_file(storage)
     stored: dict[str, Any] | None = None
     if spec.study is not None:
         if not spec.study.strip() or len(spec.study) > 200:
@@ -467,6 +494,8 @@ def resolve_spec(spec: TuneSpec, db: str, storage: str | None = None) -> tuple[T
             stored = attrs.get(ATTR)
             if stored is None:
                 raise TuneError(f"study {spec.study!r} in {url} was not made by pedictl tune")
+    elif storage is not None:
+        _study_exists(url, "")  # a storage that cannot be read is refused before anything is written
     if stored is not None:
         if spec.case is not None and spec.case != stored["case"]:
             raise TuneError(f"study {spec.study!r} belongs to case {stored['case']}, not {spec.case}")
