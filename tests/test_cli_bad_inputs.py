@@ -88,6 +88,14 @@ BAD_INPUTS: dict[str, list[tuple[str, int, str]]] = {
         ("--resume 1 --db notes.txt", HARNESS, "notes.txt is not a pedictl database"),
         ("--resume 1 hop-level --db r.db", USAGE, "--resume takes the run's own case"),
         ("--resume 1 --seed 3 --db r.db", USAGE, "--resume takes the run's own case"),
+        ("--resume 1 --robot udp://127.0.0.1:1 --db r.db", USAGE, "--resume takes the run's own case"),
+        ("--resume 1 --gui --db r.db", USAGE, "--resume takes the run's own case"),
+        ("--campaign hw.toml --db n.db", USAGE, "hw.toml runs on the hardware backend: give --robot"),
+        ("--campaign hw.toml --robot nope --yes --db n.db", USAGE, "must look like udp://HOST:PORT"),
+        ("--campaign hw.toml --robot udp://no-such-host.invalid:1 --yes --db n.db", HARNESS,
+         "robot host 'no-such-host.invalid' cannot be resolved"),
+        ("--campaign mixed.toml --robot udp://127.0.0.1:1 --yes --db n.db", USAGE,
+         "the hardware backend cannot share a campaign with pybullet"),
         ("hop-level --db ''", USAGE, "in-memory database"),
         ("hop-level --db :memory:", USAGE, "in-memory database"),
         ("hop-level --db sqlite://", USAGE, "in-memory database"),
@@ -387,6 +395,9 @@ def _write_workspace(root: Path) -> None:
     (root / "cells5.toml").write_text("cells = 5\n")
     (root / "casetype.toml").write_text('[[cells]]\ncase = 3\ntrials = 1\n')
     (root / "nocase.toml").write_text('[[cells]]\ncases = ["nope"]\ntrials = 1\n')
+    (root / "hw.toml").write_text('[[cells]]\ncases = ["hop-level"]\nbackends = ["hardware"]\ntrials = 1\n')
+    (root / "mixed.toml").write_text('[[cells]]\ncases = ["hop-level"]\nbackends = ["hardware", "pybullet"]\n'
+                                     'trials = 1\n')
     (root / "latin1.toml").write_bytes(b"name = \"caf\xe9\"\n")
     (root / "banana.toml").write_text('kind = "banana"\n')
     (root / "space.toml").write_text("[params]\nzz = 3\n")

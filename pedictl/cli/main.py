@@ -208,8 +208,6 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
             raise BadInput(f"--db {db!r} is an in-memory database: every trial would be lost "
                            f"when pedictl exits; give a file path or a server URL")
         check_location(db)  # a bad URL, a missing driver, an unwritable directory: before any work
-    if gui and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise BadInput("--gui needs a display (DISPLAY is not set); run without --gui")
     if executor == "dask" and not scheduler:
         raise click.BadParameter("--executor dask needs --scheduler tcp://HOST:PORT", param_hint="'--scheduler'")
     if scheduler is not None and executor != "dask":
@@ -218,9 +216,12 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
         raise BadInput("--campaign '': give the campaign file's path")
     case_opts = [n for n in ("case", "n_trials", "overrides", "object_file", "randomize", "max_time_s", "backend")
                  if _given(ctx, n)]
-    if resume is not None and (case_opts or _given(ctx, "seed") or campaign_file):
+    if resume is not None and (case_opts or _given(ctx, "seed") or campaign_file or robot is not None or gui):
+        # (a resumed run's backend options, --robot and --gui included, are the run's own)
         raise click.UsageError("--resume takes the run's own case, trials, seed and settings; "
                                "give only --db, --jobs, --executor, --scheduler, --min-success, --json")
+    if gui and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise BadInput("--gui needs a display (DISPLAY is not set); run without --gui")
     if campaign_file and case_opts and case_opts != ["max_time_s"]:
         raise click.UsageError("--campaign FILE defines its own cases, trials and overrides; "
                                "give only --seed, --max-time, --db, --jobs and the output options")
