@@ -82,11 +82,13 @@ def _catches(pid: int, sig: int) -> bool:
 
 
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs /proc (Linux)")
-@pytest.mark.parametrize("delay_s", [0.0, 0.01, 0.03, 0.08])
+@pytest.mark.parametrize("delay_s", [0.0, 0.01, 0.03, 0.08, 0.15, 0.25])
 @pytest.mark.parametrize("sig", SIGNALS, ids=[s.name for s in SIGNALS])
 def test_a_signal_right_after_the_handler_is_in_place_exits_130(tmp_path: Path, sig: int, delay_s: float) -> None:
     """From the entry point's first line on, at a few small delays (the early handler, its
-    hand-over to the CLI's handlers, the CLI's own), the answer is the same."""
+    hand-over to the CLI's handlers, the CLI's own), the answer is the same. (A
+    KeyboardInterrupt raised inside a third-party import was once swallowed there: the signal
+    was lost and the run went on to record its trial, exit 0.)"""
     out = tmp_path / "out"
     out.mkdir()
     db = out / "t.db"

@@ -9,6 +9,11 @@ library's ``signal`` only, so such a signal exits 130 with one line like any lat
 (:mod:`pedictl.execution.signals`). Importing this module installs nothing: only calling
 :func:`main` does, so ``import pedictl`` from Python leaves the caller's handlers alone.
 
+While the CLI is imported a signal is only recorded, and acted on once the imports are done:
+a KeyboardInterrupt raised inside a third-party module's import can be swallowed by its
+``except`` clauses (the signal then lost: the command ran to the end) or leave it half
+imported.
+
 What no Python program can cover is the interpreter's own start (tens of ms before the first
 line of this module runs): a signal then gets the operating system's default.
 """
@@ -21,6 +26,7 @@ import sys
 EXIT_INTERRUPTED = 130
 
 _caught: list[int] = []  # the first early signal; later ones are ignored
+_importing: list[bool] = [False]  # the CLI is being imported: record, do not raise
 
 
 def _signals() -> list[int]:
@@ -28,12 +34,13 @@ def _signals() -> list[int]:
 
 
 def _early(signum: int, _frame: object) -> None:
-    """Raise KeyboardInterrupt for the first signal while the CLI is imported; ignore the rest
-    (a burst must not cut the line that reports the first)."""
+    """The first signal: recorded while the CLI is imported, else KeyboardInterrupt; the rest
+    are ignored (a burst must not cut the line that reports the first)."""
     if _caught:
         return
     _caught.append(signum)
-    raise KeyboardInterrupt(signal.Signals(signum).name)
+    if not _importing[0]:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def _interrupted() -> None:
@@ -52,11 +59,16 @@ def _interrupted() -> None:
 
 def main() -> None:
     """``pedictl``: the signal handlers, then the CLI (:func:`pedictl.cli.main.main`)."""
+    _importing[0] = True
     for s in _signals():
         signal.signal(s, _early)
     try:
-        from pedictl.cli.main import main as cli_main
-
+        try:
+            from pedictl.cli.main import main as cli_main
+        finally:
+            _importing[0] = False  # from here the next signal raises at once
+        if _caught:
+            raise KeyboardInterrupt(signal.Signals(_caught[0]).name)  # one came while importing
         cli_main()  # replaces _early with pedictl.execution.signals' handlers first thing
     except KeyboardInterrupt:  # a signal before the CLI's own handlers were in place
         _interrupted()
