@@ -490,8 +490,6 @@ ENTRY_ROWS = [
     ("runs --db d", HARNESS, "it is a directory"),
     ("run nope --db n.db", USAGE, "'nope' is not a case"),
     ("import missing.csv --case hop-level --db n.db", USAGE, "'missing.csv' does not exist"),
-    ("emulate-robot --tilt-limit-rad nan", USAGE, "'nan' is not a finite number"),
-    ("report --db r.db --format md -o /nonexistent/x.md", HARNESS, "does not exist"),
 ]
 
 

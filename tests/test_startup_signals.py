@@ -105,8 +105,12 @@ def test_a_signal_right_after_the_handler_is_in_place_exits_130(tmp_path: Path, 
 
 
 def test_importing_pedictl_installs_no_handler() -> None:
-    code = ("import signal, pedictl, pedictl.cli.entry, pedictl.cli.main\n"
-            "print([signal.getsignal(s) is signal.SIG_DFL for s in (signal.SIGTERM, signal.SIGHUP)],"
-            " signal.getsignal(signal.SIGINT) is signal.default_int_handler)")
+    """The handlers before and after the imports are the same (whatever they are: one the
+    test process ignores is ignored in its child too)."""
+    code = ("import signal\n"
+            "sigs = [s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, 'SIGHUP', None)) if s]\n"
+            "before = [signal.getsignal(s) for s in sigs]\n"
+            "import pedictl, pedictl.cli.entry, pedictl.cli.main, pedictl.execution.signals\n"
+            "print([signal.getsignal(s) is h for s, h in zip(sigs, before)])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
-    assert out.stdout.strip() == "[True, True] True"
+    assert "False" not in out.stdout and "True" in out.stdout, out.stdout
