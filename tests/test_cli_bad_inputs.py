@@ -56,7 +56,7 @@ BAD_INPUTS: dict[str, list[tuple[str, int, str]]] = {
         ("mount-cart --object-file '' --db n.db", USAGE, "object: empty"),
         ("mount-cart --object-file banana.toml --set object=stool --db n.db", USAGE, "both name the object"),
         ("hop-level --object-file banana.toml --db n.db", USAGE, "hop-level takes no --object-file"),
-        ("hop-level --randomize --db n.db", USAGE, "hop-level takes no --randomize"),
+        ("hop-level --randomize --db n.db", USAGE, "hop-level has no object to randomize"),
         ("hop-level --backend nope --db n.db", USAGE, "'nope' is not a backend"),
         ("hop-level --backend '' --db n.db", USAGE, "'' is not a backend"),
         ("hop-level --backend hardware --db n.db", USAGE, "needs --robot udp://HOST:PORT"),
