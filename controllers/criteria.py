@@ -632,3 +632,119 @@ class DismountStillWithin(StillWithin):
 
     def touchdown(self, v: TrialView) -> int | None:
         return dismount_landing_tick(v)
+
+
+# -- pushing the held object (rearrangement) -------------------------------------------------------
+
+
+def along_heading(v: TrialView) -> tuple[np.ndarray, np.ndarray, float]:
+    """Per tick: the object's displacement from the segment's start along the robot's heading at
+    that start (the body's true yaw) and across it [m]; and that heading [rad]."""
+    h = float(v.get("yaw")[0])
+    dx, dy = v.get("obj_x") - v.get("obj_x")[0], v.get("obj_y") - v.get("obj_y")[0]
+    c, s = math.cos(h), math.sin(h)
+    return c * dx + s * dy, -s * dx + c * dy, h
+
+
+class ObjectPushedTo(Criterion):
+    """The object ends ``goal_m`` [m] along the robot's heading from where it was at the start,
+    within ``ALONG_TOL_M``; it never drifts more than ``LATERAL_M`` across the heading nor turns
+    more than ``TURN_RAD``. Records the displacement, its error (actual - goal), the drift and
+    the turn."""
+
+    name = "object_pushed_to"
+    ALONG_TOL_M = 0.05
+    LATERAL_M = 0.05
+    TURN_RAD = math.radians(10.0)
+
+    def __init__(self, goal_m: float) -> None:
+        self.goal_m = goal_m
+
+    def check(self, v: TrialView) -> list[str]:
+        along, across, _ = along_heading(v)
+        _, turn = object_shift(v)
+        err = float(along[-1] - self.goal_m)
+        v.metrics.update(push_goal_m=self.goal_m, push_along_m=float(along[-1]), push_err_m=err,
+                         push_abs_err_m=abs(err), push_lateral_max_m=float(np.abs(across).max()),
+                         push_turn_max_deg=math.degrees(float(turn.max())))
+        out = []
+        if abs(err) > self.ALONG_TOL_M:
+            out.append(f"the object moved {along[-1]:+.3f} m along the heading, {err * 100:+.1f} cm from the "
+                       f"goal {self.goal_m:+.3f} m (tolerance {self.ALONG_TOL_M * 100:.0f} cm)")
+        if np.abs(across).max() > self.LATERAL_M:
+            out.append(f"the object drifted {np.abs(across).max() * 100:.1f} cm across the heading "
+                       f"(limit {self.LATERAL_M * 100:.0f} cm)")
+        if turn.max() > self.TURN_RAD:
+            out.append(f"the object turned {math.degrees(turn.max()):.1f} deg (limit "
+                       f"{math.degrees(self.TURN_RAD):.0f} deg)")
+        return out
+
+
+class ObjectOnWheels(Criterion):
+    """The object stays on all its wheels: its height never departs more than ``HEIGHT_M`` from
+    the segment's start (a lifted wheel tilts it and moves its centre up or down)."""
+
+    name = "object_on_wheels"
+    HEIGHT_M = 0.01
+
+    def check(self, v: TrialView) -> list[str]:
+        dz = np.abs(v.get("obj_z").astype(float) - float(v.get("obj_z")[0]))
+        v.metrics["object_dz_max_m"] = float(dz.max())
+        if dz.max() > self.HEIGHT_M:
+            i = int(np.argmax(dz))
+            return [f"the object tilted off its wheels (its height changed {dz.max() * 100:.1f} cm, "
+                    f"t = {v.t[i]:.3f} s)"]
+        return []
+
+
+class ToesInCageThroughout(Criterion):
+    """Every tick both front toes are inside the object's cage region (``inside(toe, pose)``,
+    true toe positions and object pose) and each tip touches the object on at least
+    ``CONTACT_FRAC`` of the ticks (contacts chatter while the toes slide with the object)."""
+
+    name = "toes_in_cage_throughout"
+    CONTACT_FRAC = 0.9
+
+    def __init__(self, inside: Callable[[tuple[float, float, float], tuple[float, float, float, float]], bool]) -> None:
+        self.inside = inside
+
+    def check(self, v: TrialView) -> list[str]:
+        pose = np.stack([v.get(k).astype(float) for k in ("obj_x", "obj_y", "obj_z", "obj_yaw")], axis=1)
+        out = []
+        for j, a in ((0, "FL"), (2, "FR")):
+            toes = np.stack([v.get(f"toe_{c}.{a}").astype(float) for c in "xyz"], axis=1)
+            out_ticks = [i for i in range(v.n) if not self.inside(tuple(toes[i]), tuple(pose[i]))]
+            frac = float(v.tips_object[j].mean()) if v.n else 0.0
+            v.metrics[f"cage_out_ticks.{a}"] = float(len(out_ticks))
+            v.metrics[f"object_contact_frac.{a}"] = frac
+            if out_ticks:
+                out.append(f"the {a} toe left the object's cage ({len(out_ticks)} ticks, first at "
+                           f"t = {v.t[out_ticks[0]]:.3f} s)")
+            if frac < self.CONTACT_FRAC:
+                out.append(f"the {a} toe tip touched the object only {frac * 100:.0f} % of the time")
+        return out
+
+
+class UprightThroughout(Criterion):
+    """|pitch| < ``PITCH_RAD`` and |roll| < ``ROLL_RAD`` over the whole segment."""
+
+    name = "upright_throughout"
+    PITCH_RAD = 0.5
+    ROLL_RAD = 0.3
+
+    def check(self, v: TrialView) -> list[str]:
+        phi, roll = np.abs(v.get("phi")), np.abs(v.get("roll"))
+        v.metrics.update(pitch_max_rad=float(phi.max()), roll_max_rad=float(roll.max()))
+        if phi.max() >= self.PITCH_RAD or roll.max() >= self.ROLL_RAD:
+            return [f"the body was not upright (max |phi| {phi.max():.2f} rad, max |roll| {roll.max():.2f} rad)"]
+        return []
+
+
+def motor_work(v: TrialView) -> float:
+    """The motors' mechanical work over the record, sum of |tau * qd| dt [J] (recorded applied
+    torques and joint speeds; work the motors absorb counts too: it is paid for in current)."""
+    motors = [n.replace("motor_", "").replace("_joint", "") for n in C.MOTOR_NAMES]
+    if v.n < 2:
+        return 0.0
+    p = sum(np.abs(v.get(f"tau.{m}").astype(float) * v.get(f"qd.{m}").astype(float)) for m in motors)
+    return float(np.sum(p[:-1] * np.diff(v.t)))

@@ -413,3 +413,62 @@ class PairsTouching(Guard):
         if self.all_toes:  # every toe, not either of each pair
             return 1.0 if (c[0] and c[1] and c[2] and c[3]) else -1.0
         return 1.0 if ((c[0] or c[2]) and (c[1] or c[3])) else -1.0
+
+
+class Elapsed(Guard):
+    """``seconds(k)`` [s] have passed since the guard was reset (its mode's or its sub-mode's
+    entry): a timeout whose length is chosen on entry (e.g. a stroke's duration plus a settle),
+    or one that times a :class:`controllers.hybrid.Region`'s sub-mode rather than the mode."""
+
+    name = "elapsed"
+
+    def __init__(self, seconds: Callable[[Tick], float] | float, name: str = "elapsed") -> None:
+        super().__init__()
+        self.seconds = seconds if callable(seconds) else (lambda k, v=float(seconds): v)
+        self.name = name
+        self._t0 = 0.0
+
+    def reset(self, k: Tick) -> None:
+        super().reset(k)
+        self._t0 = k.t
+
+    def margin(self, k: Tick) -> float:
+        return (k.t - self._t0) - self.seconds(k)
+
+
+class LegTouchdown(Guard):
+    """Leg ``leg``'s toe senses contact, at least ``after_s`` [s] after the guard's reset (a
+    stepping toe put down; its partner is on the ground all along, so a pair's touchdown does
+    not tell)."""
+
+    name = "leg_touchdown"
+
+    def __init__(self, leg: int, after_s: float = 0.0, name: str = "leg_touchdown") -> None:
+        super().__init__()
+        self.leg, self.after_s, self.name = leg, after_s, name
+        self._t0 = 0.0
+
+    def reset(self, k: Tick) -> None:
+        super().reset(k)
+        self._t0 = k.t
+
+    def margin(self, k: Tick) -> float:
+        if k.t - self._t0 < self.after_s:
+            return -1.0
+        return 1.0 if k.o.toe_contact[self.leg] else -1.0
+
+
+class InPhase(Guard):
+    """A :class:`controllers.hybrid.Region` (leg sub-modes composed with the body's mode) is in
+    sub-mode ``phase``: e.g. a step's swing leg is down again, so the body's mode may end."""
+
+    name = "in_phase"
+
+    def __init__(self, region, phase: str, name: str = "in_phase") -> None:
+        super().__init__()
+        if phase not in region.phases:
+            raise ValueError(f"region {region.name!r} has no phase {phase!r}")
+        self.region, self.phase, self.name = region, phase, name
+
+    def margin(self, k: Tick) -> float:
+        return 1.0 if self.region.current == self.phase else -1.0

@@ -136,10 +136,11 @@ def test_five_of_five(case) -> None:
 def test_catalog_targets_are_the_papers() -> None:
     # A dismount case is the task mount -> dismount: its mount's targets are "mount.KEY", the mount cases';
     # object, randomize and the model mismatch are the task's (one world), without the prefix.
-    tasks = {n for n in CASES if n.startswith("dismount-")}
+    tasks = {n for n in CASES if n.startswith(("dismount-", "rearrange-"))}
     shared = ("object", "randomize", *MISMATCH_FIELDS)
     for n, mount in (("dismount-stool", "mount-stool-level"), ("dismount-low-cart", "mount-cart"),
-                     ("dismount-high-cart", "mount-cart")):
+                     ("dismount-high-cart", "mount-cart"), ("rearrange-stool", "mount-stool-level"),
+                     ("rearrange-low-cart", "mount-cart")):
         assert {k: CASES[n].params[f"mount.{k}"] for k in CASES[mount].params if k not in shared} \
             == {k: v for k, v in CASES[mount].params.items() if k not in shared}
         assert all(k in CASES[n].params and f"mount.{k}" not in CASES[n].params for k in shared)

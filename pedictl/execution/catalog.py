@@ -16,6 +16,7 @@ from controllers.behaviors.hop import Hop, HopParams
 from controllers.behaviors.mount import Mount, MountParams
 from controllers.behaviors.leap import Leap, LeapParams
 from controllers.behaviors.dismount import Dismount, DismountParams
+from controllers.behaviors.push import Push, PushParams
 from controllers.behaviors.task import Task
 from pedictl.execution.validate import bounds_of_params
 from robots.mismatch import FIELDS as MISMATCH_FIELDS
@@ -163,6 +164,38 @@ def _dismount(name: str, description: str, object_name: str, kind: str, **target
                 _optional(DismountParams) | {f"mount.{k}" for k in _optional(MountParams)})
 
 
+
+def _rearrange(name: str, description: str, object_name: str, kind: str, **dismount_targets: Any) -> Case:
+    """A rearrangement case: the task mount -> push -> dismount on one object, in one world. Its
+    parameters are ``object``, ``randomize`` and the model mismatch (the task's world), and each
+    behavior's own as ``mount.KEY``, ``push.KEY`` and ``dismount.KEY`` (``--set push.push_m=1.0``)."""
+    shared = ("randomize", *MISMATCH_FIELDS)
+    parts = {"mount": dataclasses.asdict(MountParams(**_MOUNT_FOR[kind])), "push": dataclasses.asdict(PushParams()),
+             "dismount": dataclasses.asdict(DismountParams(**dismount_targets))}
+    params: dict[str, Any] = {"object": object_name, "randomize": False, **{k: parts["mount"][k] for k in MISMATCH_FIELDS}}
+    for prefix, ps in parts.items():
+        params.update({f"{prefix}.{k}": v for k, v in ps.items() if k not in shared})
+
+    def make(overrides: dict[str, Any] | None = None) -> Behavior:
+        from objects import load_object
+
+        merged = {**params, **(overrides or {})}
+        spec = load_object(merged["object"])
+        world = {k: merged[k] for k in MISMATCH_FIELDS}
+        of = {prefix: {k[len(prefix) + 1:]: v for k, v in merged.items() if k.startswith(prefix + ".")}
+              for prefix in parts}
+        mount = Mount(MountParams(**of["mount"], **world, randomize=bool(merged["randomize"])), spec)
+        return Task(name, [mount, Push(PushParams(**of["push"], **world), spec),
+                           Dismount(DismountParams(**of["dismount"], **world), spec)])
+
+    bounds = {**bounds_of_params(MountParams, "mount."), **bounds_of_params(PushParams, "push."),
+              **bounds_of_params(DismountParams, "dismount.")}
+    bounds.update({k: b for k, b in bounds_of_params(PushParams).items() if k in MISMATCH_FIELDS})
+    optional = ({f"mount.{k}" for k in _optional(MountParams)} | {f"push.{k}" for k in _optional(PushParams)}
+                | {f"dismount.{k}" for k in _optional(DismountParams)})
+    return Case(name, description, make, params, mount_module.CRITERION_KEYS, bounds, frozenset(optional))
+
+
 CASES: dict[str, Case] = {
     c.name: c
     for c in (
@@ -237,6 +270,12 @@ CASES: dict[str, Case] = {
                   "low_cart", "cart", front_hip_limit_m=0.43),
         _dismount("dismount-high-cart", "mount the high cart, then release it and leap back (front hip under 0.55 m)",
                   "high_cart", "cart", front_hip_limit_m=0.55),
+        # Rearrangement (issue 22): the task mount -> push -> dismount; the push's gait is the
+        # prototype study's fast gait (docs/experiments/rearrange.md).
+        _rearrange("rearrange-stool", "mount the stool, push it 0.5 m along the heading, let it go there",
+                   "stool", "stool", front_hip_limit_m=0.35),
+        _rearrange("rearrange-low-cart", "mount the low cart, push it 0.5 m along the heading, let it go there",
+                   "low_cart", "cart", front_hip_limit_m=0.43),
     )
 }
 
