@@ -164,7 +164,7 @@ class PlotSummary:
     trials_skipped: int
     path: Path
     skipped: list[SkippedTrial] = dataclasses.field(default_factory=list)
-    figure: str = "6"  # the paper figure drawn: "6", "8" or "10"
+    figure: str = "6"  # the figure drawn: "6", "8", "10" or "push"
 
 
 # --------------------------------------------------------------------------- loading
@@ -771,14 +771,117 @@ def build_fig10(store: Stores, case: str | Sequence[str], run_id: int | None = N
     return fig
 
 
+# --------------------------------------------------------------------------- the push (rearrangement)
+
+PUSH_BEHAVIOR = "push"
+#: The push criterion's bands (controllers.criteria.ObjectPushedTo: +-5 cm along, 10 deg turn).
+PUSH_ALONG_TOL_M = 0.05
+PUSH_TURN_DEG = 10.0
+
+
+@dataclasses.dataclass
+class PushTrace:
+    """One trial's push segment: time from its start [s], the object's displacement along the
+    robot's heading at that start [m], its yaw change [deg], and the goal [m]."""
+
+    trial_id: int
+    idx: int
+    backend: str
+    outcome: Outcome
+    t: np.ndarray
+    along: np.ndarray
+    yaw_deg: np.ndarray
+    goal_m: float | None
+
+
+def push_segment(segments: Sequence[Any]) -> Any | None:
+    """The first of a trial's segments that is the push, or None."""
+    for seg in segments or []:
+        if PUSH_BEHAVIOR in (seg.behavior, seg.name):
+            return seg
+    return None
+
+
+def load_push_cases(store: Stores, cases: Sequence[str], run_id: int | None = None
+                    ) -> tuple[dict[str, list[PushTrace]], list[SkippedTrial]]:
+    """case -> the push segment of each of its trials (skipped: no push segment, not reached,
+    no trajectory). Raises :class:`NoTrialsForCase` for a case without trials."""
+    rows = case_rows(store, list(dict.fromkeys(cases)), run_id)
+    out: dict[str, list[PushTrace]] = {}
+    skipped: list[SkippedTrial] = []
+    for c in dict.fromkeys(cases):
+        out[c] = []
+        for st, row in rows[c]:
+            d = st.get_trial(row.id)
+            seg = push_segment(d.segments)
+            if seg is None or not (np.isfinite(seg.t0_s) and np.isfinite(seg.t1_s)):
+                skipped.append(SkippedTrial(row.id, c, "no push segment" if seg is None else f"push {seg.outcome}"))
+                continue
+            try:
+                traj = st.get_trajectory(row.id)
+            except NoTrajectory:
+                skipped.append(SkippedTrial(row.id, c, "no trajectory"))
+                continue
+            t = np.asarray(traj.get("t"), dtype=float)
+            keep = (t >= seg.t0_s - 1e-9) & (t <= seg.t1_s + 1e-9)
+            ox, oy, oyaw, yaw = (np.asarray(traj.get(n), dtype=float)[keep] for n in ("obj_x", "obj_y", "obj_yaw", "yaw"))
+            h = yaw[0]
+            along = np.cos(h) * (ox - ox[0]) + np.sin(h) * (oy - oy[0])
+            turn = np.degrees(np.remainder(oyaw - oyaw[0] + np.pi, 2 * np.pi) - np.pi)
+            goal = (seg.metrics or {}).get("push_goal_m", d.metrics.get(f"{seg.name}.push_goal_m"))
+            out[c].append(PushTrace(row.id, row.idx, row.backend, d.outcome, t[keep] - t[keep][0], along, turn,
+                                    None if goal is None else float(goal)))
+    return out, skipped
+
+
+def build_push_figure(traces: dict[str, list[PushTrace]], title: str | None = None) -> Figure:
+    """The push per repetition (pure): per case a row of two panels against time from the push's
+    start, the object's displacement along the heading with the goal band (goal +-5 cm) and its
+    yaw change with the +-10 deg band; robot trials solid, simulated ones dotted, unsuccessful
+    ones faded. Artists carry gids ``trace:<case>:<trial id>:along|yaw`` and ``goal:<case>``."""
+    n = len(traces)
+    fig = Figure(figsize=(10.0, 1.6 + 2.4 * n), layout="constrained")
+    axes = fig.subplots(n, 2, sharex=True, squeeze=False)
+    backends: set[str] = set()
+    for k, (case, trs) in enumerate(traces.items()):
+        color = FIG8_COLORS[k % len(FIG8_COLORS)]
+        ax_x, ax_y = axes[k]
+        for tr in trs:
+            backends.add(tr.backend)
+            ok = tr.outcome is Outcome.SUCCESS
+            kw = dict(ls=line_style(tr.backend), color=color, lw=1.1 if ok else 0.9, alpha=0.9 if ok else 0.35)
+            ax_x.plot(tr.t, tr.along, gid=f"trace:{case}:{tr.trial_id}:along", **kw)
+            ax_y.plot(tr.t, tr.yaw_deg, gid=f"trace:{case}:{tr.trial_id}:yaw", **kw)
+        for goal in sorted({tr.goal_m for tr in trs if tr.goal_m is not None}):
+            ax_x.axhspan(goal - PUSH_ALONG_TOL_M, goal + PUSH_ALONG_TOL_M, color=color, alpha=0.15,
+                         gid=f"goal:{case}")
+            ax_x.axhline(goal, color=color, lw=0.8, ls="--")
+        ax_y.axhspan(-PUSH_TURN_DEG, PUSH_TURN_DEG, color="grey", alpha=0.1)
+        n_ok = sum(tr.outcome is Outcome.SUCCESS for tr in trs)
+        ax_x.set_title(f"{case}: {len(trs)} trial(s), {n_ok} success(es)", fontsize=9, loc="left")
+        ax_x.set_ylabel("object x along heading [m]")
+        ax_y.set_ylabel("object yaw change [deg]")
+        for ax in (ax_x, ax_y):
+            ax.grid(True, lw=0.4, alpha=0.5)
+    for ax in axes[-1]:
+        ax.set_xlabel("time since the push's start [s]")
+    handles = [Patch(color="grey", alpha=0.3, label="goal ± 5 cm / yaw ± 10°")]
+    handles += backend_handles(backends, sim_color=FIG8_COLORS[0], robot_color=FIG8_COLORS[0])
+    fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=7.5, frameon=False)
+    fig.suptitle(title or "Push: the object's displacement and yaw per trial", fontsize=11)
+    return fig
+
+
 # --------------------------------------------------------------------------- which figure
 
-FIGURES = ("6", "8", "10")
+FIGURES = ("6", "8", "10", "push")
 
 
 def figure_for(params: dict[str, Any], segments: Sequence[Any] = ()) -> str:
-    """The paper figure a trial calls for: "8" for a task with a dismount segment, "10" for a
-    leap, "6" (take-off) otherwise (hop, mount)."""
+    """The figure a trial calls for: "push" for a task with a push segment (rearrangement),
+    "8" for a task with a dismount segment, "10" for a leap, "6" (take-off) otherwise."""
+    if PUSH_BEHAVIOR in (params.get("behaviors") or ()) and push_segment(segments) is not None:
+        return "push"
     if dismount_segment(segments) is not None:
         return "8"
     if params.get("behavior") == "leap":
@@ -841,6 +944,15 @@ def plot_figure(store: Stores, cases: Sequence[str], out: Path, run_id: int | No
         skipped = [sk for dc in dcs for sk in dc.skipped]
         return PlotSummary(cases=cases, trials_drawn=sum(len(dc.traces) for dc in dcs),
                            trials_skipped=len(skipped), path=out, skipped=skipped, figure="8")
+    if figure == "push":
+        traces, skipped = load_push_cases(store, cases, run_id)
+        drawn = sum(len(v) for v in traces.values())
+        if not drawn:
+            raise ValueError(f"no trial of {', '.join(cases)} has a push segment to draw "
+                             f"({len(skipped)} skipped: {'; '.join(sorted({sk.reason for sk in skipped}))})")
+        build_push_figure(traces).savefig(out, format=fmt, dpi=150)
+        return PlotSummary(cases=cases, trials_drawn=drawn, trials_skipped=len(skipped), path=out,
+                           skipped=skipped, figure="push")
     fig = build_fig10(store, cases, run_id=run_id)
     fig.savefig(out, format=fmt, dpi=150)
     drawn = sum(1 for ax in fig.get_axes() for ln in ax.lines

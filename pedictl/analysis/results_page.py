@@ -43,7 +43,8 @@ FIGURE_DPI = 100  # the figures' resolution on the page [dots per inch]
 #: The figure of each family, in page order; a family is the behavior (or task) of its cases.
 FIGURE_TITLES = {"6": "Fig. 6: take-off (pitch, ẋ, ż from the DSG entry)",
                  "8": "Fig. 8: dismount (the front hip's height and its limit)",
-                 "10": "Fig. 10: leap (ẋ, ż, φ, z; the DSG and DSS basins)"}
+                 "10": "Fig. 10: leap (ẋ, ż, φ, z; the DSG and DSS basins)",
+                 "push": "push: the object's displacement along the heading and its yaw (goal band)"}
 
 
 @dataclasses.dataclass
@@ -106,7 +107,7 @@ def case_families(store: ReadQueries, cases: Sequence[str],
         d = store.get_trial(found[0].id)
         params = d.params or {}
         out.setdefault((plot.figure_for(params, d.segments), _family(params)), []).append(case)
-    return dict(sorted(out.items(), key=lambda kv: (int(kv[0][0]), kv[0][1])))
+    return dict(sorted(out.items(), key=lambda kv: (int(kv[0][0]) if kv[0][0].isdigit() else 99, kv[0][1])))
 
 
 def figure_section(store: ReadQueries, figure: str, family: str, cases: Sequence[str],
@@ -124,6 +125,10 @@ def figure_section(store: ReadQueries, figure: str, family: str, cases: Sequence
         dcs = plot.load_dismount_cases([store], list(cases), run_id)
         drawn = sum(len(dc.traces) for dc in dcs)
         fig = plot.build_fig8(dcs) if drawn else None
+    elif figure == "push":
+        traces, _ = plot.load_push_cases([store], list(cases), run_id)
+        drawn = sum(len(v) for v in traces.values())
+        fig = plot.build_push_figure(traces) if drawn else None
     else:
         fig = plot.build_fig10([store], list(cases), run_id=run_id)
         drawn = sum(1 for ax in fig.get_axes() for ln in ax.lines

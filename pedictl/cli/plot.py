@@ -1,6 +1,7 @@
 """``pedictl plot``: the paper's figures of recorded cases, trials of every backend together
 (robot solid, simulation dotted): Fig. 6 (take-off: pitch, x_dot, z_dot; hop and mount cases),
-Fig. 8 (dismount: the front hip's height and its limit) and Fig. 10 (leap). The figure follows
+Fig. 8 (dismount: the front hip's height and its limit), Fig. 10 (leap) and the push's figure
+(rearrangement: the object's displacement and yaw against the goal band). The figure follows
 the cases' behavior (``--figure`` picks one).
 
 Read-only like the other read commands: the store is opened with ``create=False``, one
@@ -37,7 +38,7 @@ class _LazyPlot:
 
     FORMATS = ("png", "pdf", "svg")
     DEFAULT_WINDOW_S = (-0.05, 0.35)
-    FIGURES = ("6", "8", "10")
+    FIGURES = ("6", "8", "10", "push")
 
     def __getattr__(self, name: str):
         from pedictl.analysis import plot
@@ -69,9 +70,9 @@ class BadOutput(click.ClickException):
 @click.option("--window", "window_s", type=(float, float), metavar="T0 T1",
               default=plot_lib.DEFAULT_WINDOW_S, show_default=True,
               help="Fig. 6: time window [s] around the take-off mode entry.")
-@click.option("--figure", type=click.Choice(plot_lib.FIGURES), metavar="6|8|10",
-              help="The paper figure to draw (default: the one the cases' behavior calls for: "
-                   "6 take-off (hop, mount), 8 dismount, 10 leap).")
+@click.option("--figure", type=click.Choice(plot_lib.FIGURES), metavar="6|8|10|push",
+              help="The figure to draw (default: the one the cases' behavior calls for: "
+                   "6 take-off (hop, mount), 8 dismount, 10 leap, push rearrangement).")
 @click.option("--fig10", is_flag=True, help="The same as --figure 10.")
 def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, dbs: tuple[str, ...],
                  window_s: tuple[float, float], figure: str | None = None,
@@ -83,7 +84,9 @@ def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, dbs: tup
     take-off mode (DSG); shaded bands are each case's basin of guard (5), dots the exits from
     the mode, the cyan band spans them (--window). Fig. 8 (mount → dismount tasks): the front
     hip's height over the dismount, the case's limit of guard (13) in red. Fig. 10 (leap): ẋ,
-    ż, φ and z, the DSG and DSS basins, the modes' mean spans.
+    ż, φ and z, the DSG and DSS basins, the modes' mean spans. push (mount → push → dismount
+    tasks): the object's displacement along the heading and its yaw change over the push, the
+    goal band ± 5 cm and ± 10°.
     """
     try:
         plot_lib.output_format(out)
@@ -115,7 +118,7 @@ def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, dbs: tup
             raise HarnessError(f"cannot write {str(out)!r}: {exc.strerror or exc}") from None
     for s in summary.skipped:
         click.echo(f"skipped trial {s.trial_id} ({s.case}): {s.reason}", err=True)
-    fig_txt = "" if summary.figure == "6" else f" (Fig. {summary.figure})"
+    fig_txt = {"6": "", "push": " (push)"}.get(summary.figure, f" (Fig. {summary.figure})")
     click.echo(
         f"wrote {summary.path}: {', '.join(summary.cases)}{fig_txt}; {summary.trials_drawn} "
         f"trial(s) drawn, {summary.trials_skipped} skipped"
