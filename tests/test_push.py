@@ -270,3 +270,27 @@ def test_a_failed_push_leaves_the_dismount_not_reached() -> None:
     j = task.judge(v.traj, [], [], False)
     assert [s.outcome for s in task.segments] == ["success", "failure", NOT_REACHED]
     assert j.reason.startswith("push: ") and j.reason.endswith("dismount: not reached")
+
+
+def test_the_body_follows_the_front_toes_toward_the_set_distance() -> None:
+    b = _push(toes_ahead_m=0.175)
+    b._settle(_tick(x=0.25))  # toes 0.40: 0.15 ahead of the body at SETTLE
+    assert b.body_x(_tick()) == pytest.approx(0.40 - 0.15)
+    half = [[0.65, 0.1, 0.08], [0.0, 0.1, 0.0], [0.65, -0.1, 0.08], [0.0, -0.1, 0.0]]
+    assert b.body_x(_tick(toes=half)) == pytest.approx(0.65 - 0.1625)  # half-way: half-way to 0.175
+    done = [[0.95, 0.1, 0.08], [0.0, 0.1, 0.0], [0.95, -0.1, 0.08], [0.0, -0.1, 0.0]]
+    assert b.body_x(_tick(toes=done)) == pytest.approx(0.95 - 0.175)
+    keep = _push(toes_ahead_m=None)
+    keep._settle(_tick(x=0.25))
+    assert keep.body_x(_tick(toes=done)) == pytest.approx(0.95 - 0.15)
+
+
+def test_carry_stance_servoes_a_given_body_reference_with_the_ramps_feedforward() -> None:
+    gains = StanceGains(kz=200.0, dz=30.0, kx=60.0, dx=15.0)
+    tpl = CarryStance(TrapezoidRamp(lambda k: 0.16, 0.2, 0.5), gains, lambda k: 0.2, lambda k: 0.1, 0.35,
+                      0.0, 0.0, 8.0, x_ref=lambda k: 0.03, on_reset=lambda k: seen.append(k.t))
+    seen: list[float] = []
+    tpl.reset(_tick(t=0.0))
+    assert seen == [0.0]
+    fx = tpl.command(_tick(t=0.1)).stance.wrench[0]  # 0.1 s in: v* 0.05 m/s, a* 0.5 m/s^2
+    assert fx == pytest.approx(C.MASS_KG * (60.0 * 0.03 + 15.0 * 0.05 + 0.5))

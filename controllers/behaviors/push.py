@@ -5,20 +5,17 @@ robot's heading and stop it there (the rearrangement the paper's mount and dismo
     PUSH --stroke_done--> STEP_A;   PUSH --pushed_far--> STOP (1,2) --still / stop_timeout--> HELD
     (each STEP leaves on step_timeout too)
 
-* PUSH: the body on a trapezoidal x ramp (one stroke, at most ``stroke_m``, of what is still to
-  go), height and pitch held at SETTLE's; the front toes' ground reaction vertical (QP bound 0),
-  the rear toes carrying the horizontal force (bound ``mu``); the cage hold moves with the ramp
-  and its reaction is added to the body's forward force (CarryStance).
-* STEP_A / STEP_B: the body held, each rear leg in turn steps to ``rear_ahead_m`` ahead of its
-  hip on a three-leg stance, lifted, swung at ``step_clear_m``, lowered (SwingStep).
-* The distance is the controller's own: the front toes' travel (they move with the object).
-* Limit (prototype study): rear-toe friction; a stroke's acceleration should stay below
-  mu x rear load / (robot + object mass); 0.5 m/s^2 by default.
-
-A negative ``push_m`` drags the object back with the same gait mirrored (footholds behind the
-hips, strokes backward): docs/experiments/rearrange.md says how far that was measured.
-The object's position handed to the next behavior (:attr:`Push.obj_x`) is the mount's sensed x
-plus how far the front toes moved: the dismount plans from where the object now is.
+* PUSH: the cage hold drives the front toes (and the object) along a trapezoidal x ramp (one
+  stroke, at most ``stroke_m``, of what is left); its reaction is added to the body's forward
+  force, carried by the rear toes (QP bound ``mu``; front 0: vertical). The body follows the
+  front toes, from SETTLE's distance to ``toes_ahead_m`` (on its own ramp it outran a lagging
+  object), height and pitch held at SETTLE's (CarryStance). It ends once a ramp is over with
+  the toes at the goal (cutting a stroke short braked harder than rear friction holds).
+* STEP_A / STEP_B: the body held, each rear leg steps to ``rear_ahead_m`` ahead of its hip on a
+  three-leg stance: lifted, swung at ``step_clear_m``, lowered (SwingStep).
+* Distances are the controller's own: the front toes' travel. A negative ``push_m`` drags the
+  object back with the gait mirrored (docs/experiments/rearrange.md: how far it was measured).
+  :attr:`Push.obj_x`, handed to the dismount, is the mount's sensed x plus the toes' travel.
 """
 
 from __future__ import annotations
@@ -35,7 +32,7 @@ from controllers.criteria import (
     Criterion, ModeSequence, ObjectOnWheels, ObjectPushedTo, OnlyToeTipsTouch, ToesInCageThroughout, TrialView,
     UprightThroughout, along_heading, motor_work,
 )
-from controllers.guards import Elapsed, HeldStill, InPhase, Timeout, ToesBeyond
+from controllers.guards import All, Elapsed, HeldStill, InPhase, Timeout, ToesBeyond
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.templates.carry import CarryStance, SwingStep
 from controllers.templates.pregrasp_cage import toe_in_cage
@@ -58,6 +55,9 @@ class PushParams(MismatchParams):
     rear_ahead_m: float = param(0.06, "settings", "a stepping rear toe is placed this far ahead of its hip [m]",
                                 bounds=(-0.1, 0.15))
     step_clear_m: float = param(0.04, "settings", "swing clearance [m]", bounds=(0.01, 0.1))
+    toes_ahead_m: float | None = param(0.175, "settings", "the front toes this far ahead of the body at the end "
+                                       "(a nominal mount's, both objects), approached in proportion to the distance "
+                                       "pushed (None: as SETTLE found) [m]")
     mu: float = param(0.35, "gains", "QP friction bound at the rear toes (front: 0)", bounds=(0.0, 3.0), lo_open=True)
     f_min_front_n: float = param(10.0, "gains", "front pair's least normal force: keeps the toes in the cage [N]",
                                  bounds=(0.0, 60.0))
@@ -82,7 +82,7 @@ class _Plan:
     """What the controller plans with: where the front toes and the body were at the start."""
 
     def __init__(self) -> None:
-        self.obj_x0 = self.toe_x0 = self.toe_x = self.z = self.phi = 0.0
+        self.obj_x0 = self.toe_x0 = self.toe_x = self.z = self.phi = self.ahead0 = 0.0
 
 
 class Push(DeclaredBehavior):
@@ -113,21 +113,29 @@ class Push(DeclaredBehavior):
     def _settle(self, k: Tick) -> None:
         pl, tp = self.plan, k.o.toe_pos
         pl.toe_x0 = pl.toe_x = pair_mid(tp, front=True)
-        pl.z, pl.phi = k.s.z, k.s.phi
+        pl.z, pl.phi, pl.ahead0 = k.s.z, k.s.phi, pl.toe_x0 - k.s.x
+
+    def body_x(self, k: Tick) -> float:
+        """The body's x target [m]: behind the front toes by SETTLE's distance, moved toward
+        ``toes_ahead_m`` as the push progresses (the dismount's start then varies less)."""
+        p, pl = self.p, self.plan
+        xf = pair_mid(k.o.toe_pos, front=True)
+        if p.toes_ahead_m is None or p.push_m == 0.0:
+            return xf - pl.ahead0
+        u = min(max((xf - pl.toe_x0) / p.push_m, 0.0), 1.0)
+        return xf - (pl.ahead0 + u * (p.toes_ahead_m - pl.ahead0))
 
     def graph(self):
         p, pl, d = self.p, self.plan, self.direction
         gains = StanceGains(kz=p.kz, dz=p.dz, kx=p.kx, dx=p.dx, kphi=p.kphi, dphi=p.dphi)
         f_min = (p.f_min_front_n, self.driver.f_min_n)
 
-        def carry(length, step: SwingStep | None = None) -> CarryStance:
+        def carry(length, step: SwingStep | None = None, on_reset=None) -> CarryStance:
             return CarryStance(TrapezoidRamp(length, p.speed_mps, p.accel_mps2), gains, lambda k: pl.z,
-                               lambda k: pl.phi, p.mu, p.hold_kp, p.hold_kd, p.hold_max_n, f_min, step)
+                               lambda k: pl.phi, p.mu, p.hold_kp, p.hold_kd, p.hold_max_n, f_min, step,
+                               x_ref=self.body_x, on_reset=on_reset)
 
-        hold = carry(lambda k: 0.0)
-        settle = carry(lambda k: 0.0)
-        settle.reset = _chain(self._settle, settle.reset)
-        push = carry(self.stroke)
+        hold, settle, push = carry(lambda k: 0.0), carry(lambda k: 0.0, on_reset=self._settle), carry(self.stroke)
         step_a, step_b = (SwingStep(li, p.rear_ahead_m, p.step_clear_m, direction=d) for li in (1, 3))
         self.regions = (step_a.region, step_b.region)
         modes = [
@@ -144,8 +152,8 @@ class Push(DeclaredBehavior):
             Transition("STEP_A", "STEP_B", Timeout(p.step_timeout_s, "step_timeout")),
             Transition("STEP_B", "PUSH", InPhase(step_b.region, "DOWN", "step_done")),
             Transition("STEP_B", "PUSH", Timeout(p.step_timeout_s, "step_timeout")),
-            Transition("PUSH", "STOP", ToesBeyond(FRONT_LEGS, 0, lambda k: self.goal_x() - d * p.goal_tol_m,
-                                                  direction=d, name="pushed_far")),
+            Transition("PUSH", "STOP", All(Elapsed(lambda k: push.ramp.duration()), ToesBeyond(
+                FRONT_LEGS, 0, lambda k: self.goal_x() - d * p.goal_tol_m, direction=d), name="pushed_far")),
             Transition("PUSH", "STEP_A", Elapsed(lambda k: push.ramp.duration() + p.stroke_settle_s, "stroke_done")),
             Transition("STOP", "HELD", HeldStill(p.still_s, p.still_mps, name="still")),
             Transition("STOP", "HELD", Timeout(p.stop_timeout_s, "stop_timeout")),
@@ -187,14 +195,6 @@ class Push(DeclaredBehavior):
 
     def params(self) -> dict[str, Any]:
         return {**super().params(), "object": self.spec.to_dict(), "direction": self.direction}
-
-
-def _chain(*fns):
-    """One reset hook calling ``fns`` in order."""
-    def run(k: Tick) -> None:
-        for f in fns:
-            f(k)
-    return run
 
 
 __all__ = ["Push", "PushParams"]

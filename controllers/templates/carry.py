@@ -84,18 +84,23 @@ class SwingStep:
 
 class CarryStance:
     """Both pairs in stance carrying a caged object (see the module docstring): body x on
-    ``ramp``, height ``z(k)`` [m] and pitch ``phi(k)`` [rad] held; F_x = m (k_x (x* - x) +
+    ``ramp`` (or at ``x_ref(k)`` [m], e.g. a set distance behind the front toes, the ramp's
+    velocity and acceleration fed forward: the body then follows the object, however it lags
+    the ramp), height ``z(k)`` [m] and pitch ``phi(k)`` [rad] held; F_x = m (k_x (x* - x) +
     d_x (v* - xd) + a*) + the cage hold's push, F_z = m (g + k_z (z* - z) - d_z zd), the pitch
     P-D; QP friction bounds (0, ``mu``), minimum normal forces ``f_min`` (front, rear) [N]. The cage
     hold: per front toe f = clip(kp (x0 + s* - x) + kd (v* - xd_toe), +-``hold_max_n``) on the
-    object [N/m, N*s/m, N]. With ``step`` a rear leg steps meanwhile (three-leg stance)."""
+    object [N/m, N*s/m, N]. With ``step`` a rear leg steps meanwhile (three-leg stance).
+    ``on_reset`` runs first on the mode's entry."""
 
     name = "carry_stance"
 
     def __init__(self, ramp: TrapezoidRamp, gains: StanceGains, z: Callable[[Tick], float],
                  phi: Callable[[Tick], float], mu: float, hold_kp: float, hold_kd: float, hold_max_n: float,
-                 f_min: tuple[float, float] | None = None, step: SwingStep | None = None) -> None:
+                 f_min: tuple[float, float] | None = None, step: SwingStep | None = None,
+                 x_ref: Callable[[Tick], float] | None = None, on_reset: Callable[[Tick], None] | None = None) -> None:
         self.ramp, self.gains, self.z, self.phi, self.mu = ramp, gains, z, phi, mu
+        self.x_ref, self.on_reset = x_ref, on_reset
         self.hold_kp, self.hold_kd, self.hold_max_n = hold_kp, hold_kd, hold_max_n
         self.f_min = f_min
         self.step = step
@@ -105,6 +110,8 @@ class CarryStance:
         self.push_n = 0.0  # the cage hold's total push on the object this tick [N]
 
     def reset(self, k: Tick) -> None:
+        if self.on_reset is not None:  # first: the targets may read what it takes
+            self.on_reset(k)
         self.ramp.reset(k)
         tp = k.o.toe_pos
         self._x0 = {li: tp[li][0] for li in FRONT_LEGS}
@@ -132,7 +139,8 @@ class CarryStance:
         s, g, m = k.s, self.gains, C.MASS_KG
         s_off, v, a = self.ramp.at(k)
         toe_fx = self._hold(k, s_off, v)
-        fx = m * (g.kx * (self.ramp.x0 + s_off - s.x) + g.dx * (v - s.xd) + a) + self.push_n
+        x_t = self.ramp.x0 + s_off if self.x_ref is None else self.x_ref(k)
+        fx = m * (g.kx * (x_t - s.x) + g.dx * (v - s.xd) + a) + self.push_n
         fz = max(m * (G + g.kz * (self.z(k) - s.z) - g.dz * s.zd), 0.0)
         w = (fx, fz, pitch_moment(s, g.kphi, g.dphi, self.phi(k)))
         if self.step is None:
