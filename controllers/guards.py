@@ -472,3 +472,17 @@ class InPhase(Guard):
 
     def margin(self, k: Tick) -> float:
         return 1.0 if self.region.current == self.phase else -1.0
+
+
+class Tilted(Guard):
+    """The body has tipped: |roll| > ``roll_rad`` or |pitch| > ``pitch_rad`` [rad] (e.g. a push
+    that lost its footing ends rather than stepping on)."""
+
+    name = "tilted"
+
+    def __init__(self, roll_rad: float, pitch_rad: float, name: str = "tilted") -> None:
+        super().__init__()
+        self.roll_rad, self.pitch_rad, self.name = roll_rad, pitch_rad, name
+
+    def margin(self, k: Tick) -> float:
+        return max(abs(k.o.roll) - self.roll_rad, abs(k.s.phi) - self.pitch_rad)

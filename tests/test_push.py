@@ -221,14 +221,14 @@ def test_strokes_cover_what_is_left_and_the_handover_carries_the_travel() -> Non
     b.take_over(SimpleNamespace(obj_x=0.70))
     b._settle(_tick())
     assert b.goal_x() == pytest.approx(0.9)
-    assert b.stroke(_tick()) == pytest.approx(0.16)
+    assert b.stroke(_tick()) == pytest.approx(b.p.stroke_m)
     toes = [[0.85, 0.1, 0.08], [0.0, 0.1, 0.0], [0.85, -0.1, 0.08], [0.0, -0.1, 0.0]]
     assert b.stroke(_tick(toes=toes)) == pytest.approx(0.05)
     b.plan.toe_x = 0.85
     assert b.obj_x == pytest.approx(0.70 + 0.45)  # the dismount plans from where the object now is
     back = _push(push_m=-0.3)
     back._settle(_tick())
-    assert back.direction == -1 and back.stroke(_tick()) == pytest.approx(-0.16)
+    assert back.direction == -1 and back.stroke(_tick()) == pytest.approx(-back.p.stroke_m)
 
 
 def test_the_graph_is_declared_on_the_library() -> None:
@@ -294,3 +294,16 @@ def test_carry_stance_servoes_a_given_body_reference_with_the_ramps_feedforward(
     assert seen == [0.0]
     fx = tpl.command(_tick(t=0.1)).stance.wrench[0]  # 0.1 s in: v* 0.05 m/s, a* 0.5 m/s^2
     assert fx == pytest.approx(C.MASS_KG * (60.0 * 0.03 + 15.0 * 0.05 + 0.5))
+
+
+def test_tilted_fires_past_either_limit() -> None:
+    from controllers.guards import Tilted
+
+    g = Tilted(0.3, 0.5)
+    k = _tick()
+    k.o.roll = 0.1
+    assert not g.fires(k)
+    k.o.roll = -0.31
+    assert g.fires(k)
+    k.o.roll, k.s.phi = 0.0, 0.55
+    assert g.fires(k)

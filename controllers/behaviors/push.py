@@ -3,7 +3,7 @@ robot's heading and stop it there (the rearrangement the paper's mount and dismo
 
     SETTLE (1,2) --settled--> STEP_A (RL lifted) --step_done--> STEP_B (RR lifted) --step_done--> PUSH (1,2)
     PUSH --stroke_done--> STEP_A;   PUSH --pushed_far--> STOP (1,2) --still / stop_timeout--> HELD
-    (each STEP leaves on step_timeout too)
+    (each STEP leaves on step_timeout too; every mode but STOP on tipped to HELD, judged)
 
 * PUSH: the cage hold drives the front toes (and the object) along a trapezoidal x ramp (one
   stroke, at most ``stroke_m``, of what is left); its reaction is added to the body's forward
@@ -21,7 +21,6 @@ robot's heading and stop it there (the rearrangement the paper's mount and dismo
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Sequence
 
 import numpy as np
@@ -32,7 +31,7 @@ from controllers.criteria import (
     Criterion, ModeSequence, ObjectOnWheels, ObjectPushedTo, OnlyToeTipsTouch, ToesInCageThroughout, TrialView,
     UprightThroughout, along_heading, motor_work,
 )
-from controllers.guards import All, Elapsed, HeldStill, InPhase, Timeout, ToesBeyond
+from controllers.guards import All, Elapsed, HeldStill, InPhase, Tilted, Timeout, ToesBeyond
 from controllers.hybrid import Mode, Tick, Transition
 from controllers.templates.carry import CarryStance, SwingStep
 from controllers.templates.pregrasp_cage import toe_in_cage
@@ -46,9 +45,9 @@ class PushParams(MismatchParams):
     """Targets, gains and settings of one push (SI units). The mismatch block is the task's."""
 
     push_m: float = param(0.5, "targets", "distance along the heading; < 0 drags back [m]", bounds=(-1.5, 1.5))
-    stroke_m: float = param(0.16, "settings", "body travel per stroke [m]", bounds=(0.02, 0.25))
+    stroke_m: float = param(0.12, "settings", "travel per stroke [m]", bounds=(0.02, 0.25))
     speed_mps: float = param(0.2, "targets", "stroke's top speed [m/s]", bounds=(0.01, 0.4))
-    accel_mps2: float = param(0.5, "targets", "stroke's acceleration (<= mu x rear load / total mass) [m/s^2]",
+    accel_mps2: float = param(0.35, "targets", "stroke's acceleration (<= mu x rear load / total mass) [m/s^2]",
                               bounds=(0.05, 2.0))
     goal_tol_m: float = param(0.01, "settings", "stop once the front toes are this close to the goal [m]",
                               bounds=(0.0, 0.05))
@@ -108,7 +107,7 @@ class Push(DeclaredBehavior):
     def stroke(self, k: Tick) -> float:
         """The next stroke's signed length [m]: at most stroke_m of what is left to go."""
         left = self.goal_x() - pair_mid(k.o.toe_pos, front=True)
-        return math.copysign(min(abs(left), self.p.stroke_m), left)
+        return max(-self.p.stroke_m, min(self.p.stroke_m, left))
 
     def _settle(self, k: Tick) -> None:
         pl, tp = self.plan, k.o.toe_pos
@@ -138,6 +137,7 @@ class Push(DeclaredBehavior):
         hold, settle, push = carry(lambda k: 0.0), carry(lambda k: 0.0, on_reset=self._settle), carry(self.stroke)
         step_a, step_b = (SwingStep(li, p.rear_ahead_m, p.step_clear_m, direction=d) for li in (1, 3))
         self.regions = (step_a.region, step_b.region)
+        tipped = Tilted(0.3, 0.5, "tipped")  # the upright criterion's limits: end, to be judged
         modes = [
             Mode("SETTLE", "(1,2)", [settle], description="hold the grasp; take the height, pitch and toes' start"),
             Mode("STEP_A", "(1,2)", [carry(lambda k: 0.0, step_a)], description="RL steps (three-leg stance)"),
@@ -157,7 +157,7 @@ class Push(DeclaredBehavior):
             Transition("PUSH", "STEP_A", Elapsed(lambda k: push.ramp.duration() + p.stroke_settle_s, "stroke_done")),
             Transition("STOP", "HELD", HeldStill(p.still_s, p.still_mps, name="still")),
             Transition("STOP", "HELD", Timeout(p.stop_timeout_s, "stop_timeout")),
-        ]
+        ] + [Transition(m, "HELD", tipped) for m in ("SETTLE", "STEP_A", "STEP_B", "PUSH")]
         return modes, edges, "SETTLE"
 
     def criteria(self) -> Sequence[Criterion]:
