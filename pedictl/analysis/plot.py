@@ -858,7 +858,7 @@ def build_push_figure(traces: dict[str, list[PushTrace]], title: str | None = No
             ax_x.axhline(goal, color=color, lw=0.8, ls="--")
         ax_y.axhspan(-PUSH_TURN_DEG, PUSH_TURN_DEG, color="grey", alpha=0.1)
         n_ok = sum(tr.outcome is Outcome.SUCCESS for tr in trs)
-        ax_x.set_title(f"{case}: {len(trs)} trial(s), {n_ok} success(es)", fontsize=9, loc="left")
+        ax_x.set_title(f"{case}: {len(trs)} trial(s), {n_ok} task success(es)", fontsize=9, loc="left")
         ax_x.set_ylabel("object x along heading [m]")
         ax_y.set_ylabel("object yaw change [deg]")
         for ax in (ax_x, ax_y):
