@@ -25,6 +25,10 @@ FRESH: dict[str, tuple[int, int]] = {
     "dismount-high-cart": (50 + 47, 120),
     "leap-low-box": (59 + 60, 120),
     "leap-high-box": (56 + 54, 120),
+    # The rearrangement tasks: 20 trials on run seed 1003 (no tuning used it), commit e008482,
+    # docs/experiments/rearrange.md; fewer trials than the others, so a lower floor.
+    "rearrange-stool": (16, 20),
+    "rearrange-low-cart": (19, 20),
 }
 
 
