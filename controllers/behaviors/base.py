@@ -120,6 +120,12 @@ class Behavior(abc.ABC):
         """The behavior reached a terminal mode."""
         return self.system.done
 
+    def respec(self, spec: Any) -> None:
+        """Rebuild for object ``spec`` (the geometry a task's first behavior drew, ``--randomize
+        objects``): everything planned from the object, as ``Behavior(params, spec)`` plans it.
+        For behaviors built as ``(params, spec, driver)``; others override it."""
+        self.__init__(self.p, spec, self.driver)  # type: ignore[call-arg]
+
     def extra_channels(self) -> list[tuple[str, str]]:
         """(name, unit) of behavior-specific channels recorded each tick."""
         return []

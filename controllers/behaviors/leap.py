@@ -457,10 +457,6 @@ class Leap(DeclaredBehavior):
         """:meth:`object_x_nominal` for box ``spec`` [m]."""
         return self.rear_toe_start_x() + self.p.standoff_m - spec.near_edge_x_m
 
-    def respec(self, spec: Any) -> None:
-        """Rebuild for box ``spec`` (a drawn geometry), as ``Leap(params, spec)`` plans it."""
-        self.__init__(self.p, spec, self.driver)  # type: ignore[misc]
-
     def reset(self, obs: Any) -> None:
         self.plan.edge_x = self._edge_sensed
         DeclaredBehavior.reset(self, obs)
