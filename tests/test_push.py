@@ -307,3 +307,31 @@ def test_tilted_fires_past_either_limit() -> None:
     assert g.fires(k)
     k.o.roll, k.s.phi = 0.0, 0.55
     assert g.fires(k)
+
+
+def test_a_rearrangement_runs_with_its_own_time_limit_unless_one_is_given(tmp_path, monkeypatch) -> None:
+    """A rearrangement trial runs ~15 s: its case's 30 s limit is the run's default (the other
+    cases keep 6 s), in a one-case run and in a campaign file that gives none."""
+    from click.testing import CliRunner
+
+    from pedictl.cli.main import _parse_run, cli
+    from pedictl.execution.catalog import default_max_time
+
+    assert default_max_time(["rearrange-stool"]) == 30.0 and default_max_time(["hop-level"]) == 6.0
+    assert default_max_time(["hop-level", "rearrange-low-cart"]) == 30.0
+    seen = {}
+
+    def capture(ctx, *args, **kw):
+        req = _parse_run(ctx, *args, **kw)
+        seen["limit"] = req.settings.max_time_s
+        raise SystemExit(0)
+
+    import pedictl.cli.main as main_mod
+
+    monkeypatch.setattr(main_mod, "_parse_run", capture)
+    camp_file = tmp_path / "c.toml"
+    camp_file.write_text('name = "c"\ntrials = 1\n[[cells]]\ncases = ["hop-level", "rearrange-stool"]\n')
+    for args, limit in ((["rearrange-stool"], 30.0), (["hop-level"], 6.0), (["rearrange-stool", "--max-time", "9"], 9.0),
+                        (["--campaign", str(camp_file)], 30.0)):
+        CliRunner().invoke(cli, ["run", *args, "--db", str(tmp_path / "t.db")])
+        assert seen.pop("limit") == limit, args

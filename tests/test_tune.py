@@ -318,7 +318,7 @@ def test_an_unreachable_scheduler_is_exit_3_and_leaves_no_study(tmp_path: Path, 
     res = tune(db, *SPACE, "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1", "--study", "none")
     assert res.exit_code == 3, res.output
     assert "Dask scheduler" in res.stderr and "Traceback" not in res.output
-    assert runs_of(db) == [] and "no study" in tune(db, "--show", "none", case=None).stderr
+    assert runs_of(db) == [] and "no study" in invoke("tune", "--show", "none", "--db", str(db)).stderr
 
 
 @pytest.mark.slow

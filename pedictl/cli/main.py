@@ -123,8 +123,9 @@ def _parse_sets(overrides: tuple[str, ...]) -> dict[str, str]:
               help="--backend hardware: the robot bridge or emulator, udp://HOST:PORT.")
 @click.option("--yes", is_flag=True, help="--backend hardware: arm the motors without asking.")
 @click.option("--gui", is_flag=True, help="Show the pybullet GUI (needs a screen; runs in real time).")
-@click.option("--max-time", "max_time_s", type=FiniteFloat(0.1, MAX_TIME_S), default=6.0, show_default=True,
-              help="Per-trial limit of simulated time [s]; reaching it truncates the trial.")
+@click.option("--max-time", "max_time_s", type=FiniteFloat(0.1, MAX_TIME_S), default=6.0,
+              help="Per-trial limit of simulated time [s]; reaching it truncates the trial (default: the "
+                   "case's, 6 s; a rearrangement's 30 s).")
 @click.option("--min-success", type=Fraction(), default=None,
               help="Exit 1 unless at least this fraction of the judged trials succeeded.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
@@ -199,7 +200,7 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
     import os
 
     from pedictl.execution import campaign as camp
-    from pedictl.execution.catalog import CASES
+    from pedictl.execution.catalog import CASES, default_max_time
     from pedictl.execution.run_plan import RunRequest
     from pedictl.execution.runner import TrialSettings
     from pedictl.store.writer import check_location, is_in_memory
@@ -255,10 +256,13 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
             raise BadInput(str(exc)) from None
         cells, name = spec.cells, spec.name
         seed = seed if _given(ctx, "seed") else spec.seed
-        max_time_s = max_time_s if _given(ctx, "max_time_s") else spec.max_time_s
+        if not _given(ctx, "max_time_s"):
+            max_time_s = spec.max_time_s if spec.max_time_given else default_max_time([c.case for c in cells])
         backend = _campaign_backend(campaign_file, cells, robot, yes)
     else:
         cells = [camp.Cell(case, n_trials, sets, backend)]
+        if not _given(ctx, "max_time_s"):
+            max_time_s = default_max_time([case])
     # A resumed run takes its backend's options from the run itself.
     backend_options = backend_options_for_run(backend, robot, yes, gui) if resume is None else {}
     return RunRequest(cells=cells, seed=seed, settings=TrialSettings(max_time_s=max_time_s),

@@ -79,7 +79,7 @@ def _best(cands: list[CandidateResult], n: int = TOP) -> list[CandidateResult]:
               help="Optuna storage URL (default: beside --db, e.g. trials.optuna.db).")
 @click.option("--backend", default=None, help="Where trials run (default pybullet).")
 @click.option("--max-time", "max_time_s", type=FiniteFloat(0.1, MAX_TIME_S), default=None,
-              help="Per-trial limit of simulated time [s] (default 6).")
+              help="Per-trial limit of simulated time [s] (default: the case's, as run; 6 s, a rearrangement's 30 s).")
 @click.option("--jobs", "-j", type=click.IntRange(min=1, max=256), default=1, show_default=True,
               help="Candidates evaluated at once, in worker processes.")
 @click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True)

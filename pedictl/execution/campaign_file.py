@@ -52,6 +52,9 @@ class CampaignSpec:
     seed: int | None
     max_time_s: float
     source: Path
+    #: Whether the file gives ``max_time_s`` (else the limit is the default, and a run takes its
+    #: cases' own: :func:`pedictl.execution.catalog.default_max_time`).
+    max_time_given: bool = True
 
     @property
     def n_trials(self) -> int:
@@ -152,4 +155,4 @@ def load_campaign(path: str | Path, default_max_time_s: float = 6.0) -> Campaign
             seen[ident] = f"in cells[{k}]"
             cells.append(Cell(case, n, overrides, backend))
     return CampaignSpec(name.strip(), str(raw.get("description", "")), cells, seed,
-                        float(max_time), p)
+                        float(max_time), p, "max_time_s" in raw)

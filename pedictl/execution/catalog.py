@@ -7,7 +7,7 @@ fixes the behavior and its targets. Targets are the paper's (section 4) where it
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from controllers.behaviors.base import Behavior
 from controllers.behaviors import hop as hop_module
@@ -60,6 +60,9 @@ class Case:
     optional: frozenset[str] = frozenset()
     #: The randomization profiles the case takes (``randomize``; a case without an object: lab).
     profiles: tuple[str, ...] = PROFILES
+    #: The per-trial limit of simulated time [s] a run of the case takes unless given one: a
+    #: trial that reaches it is truncated (a rearrangement task runs for ~15 s).
+    max_time_s: float = 6.0
 
     def resolve(self, overrides: dict[str, str] | None = None) -> dict[str, Any]:
         """The case's parameters with ``overrides`` (text values, as typed) applied."""
@@ -212,7 +215,9 @@ def _rearrange(name: str, description: str, object_name: str, kind: str, **dismo
     bounds.update({k: b for k, b in bounds_of_params(PushParams).items() if k in MISMATCH_FIELDS})
     optional = ({f"mount.{k}" for k in _optional(MountParams)} | {f"push.{k}" for k in _optional(PushParams)}
                 | {f"dismount.{k}" for k in _optional(DismountParams)})
-    return Case(name, description, make, params, mount_module.CRITERION_KEYS, bounds, frozenset(optional))
+    # 30 s: a 0.5 m push takes ~7 s at ~0.08 m/s and the whole task ~15 s; a 1.5 m push ~27 s.
+    return Case(name, description, make, params, mount_module.CRITERION_KEYS, bounds, frozenset(optional),
+                max_time_s=30.0)
 
 
 CASES: dict[str, Case] = {
@@ -297,6 +302,11 @@ CASES: dict[str, Case] = {
                    "low_cart", "cart", front_hip_limit_m=0.43),
     )
 }
+
+
+def default_max_time(cases: Sequence[str]) -> float:
+    """The per-trial limit [s] of a run of ``cases`` when none is given: the largest of theirs."""
+    return max((CASES[c].max_time_s for c in cases if c in CASES), default=6.0)
 
 
 def get_case(name: str) -> Case:

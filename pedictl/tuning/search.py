@@ -537,7 +537,10 @@ def resolve_spec(spec: TuneSpec, db: str, storage: str | None = None) -> tuple[T
         spec.seeds = DEFAULT_SEEDS if spec.seeds is None else spec.seeds
         spec.seed = fresh_seed() if spec.seed is None else spec.seed
         spec.backend = spec.backend or "pybullet"
-        spec.max_time_s = 6.0 if spec.max_time_s is None else spec.max_time_s
+        if spec.max_time_s is None:  # the case's own limit, as run takes it
+            from pedictl.execution.catalog import default_max_time
+
+            spec.max_time_s = default_max_time([spec.case])
     spec.candidates = 32 if spec.candidates is None else spec.candidates
     spec.confirm = DEFAULT_CONFIRM if spec.confirm is None else spec.confirm
     spec.sampler = spec.sampler or "tpe"
