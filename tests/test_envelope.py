@@ -18,8 +18,11 @@ from pedictl.store.writer import RunStatus
 NOMINAL = {"motor_strength": 1.0, "ground_friction": 1.0, "latency_ticks": 0.0, "robot_mass_scale": 1.0}
 
 
+STOOL = {"source": "stool", "sha256": "s"}
+
+
 def _run(s: Store, outcomes: list[Outcome], overrides: dict, seed: int, backend: str = "pybullet",
-         obj: dict | None = None, command: str | None = None) -> None:
+         obj: dict | None = STOOL, command: str | None = None) -> None:
     info = make_run_info(backend=backend, seed=seed)
     info.config = {**info.config, "overrides": overrides, "object": obj}
     if command:
@@ -44,11 +47,11 @@ def test_trials_land_on_their_axis_and_level_and_the_rest_is_left_out(tmp_path: 
         _run(s, [S, S], {"motor_strength": 0.9, "latency_ticks": 2}, 5)  # two axes: left out
         _run(s, [S, S], {"zd_target_mps": 1.7}, 6)                      # another experiment
         _run(s, [S], {"randomize": True}, 7)
-        _run(s, [S], {}, 8, obj={"sha256": "abc"})                       # another object
+        _run(s, [S], {}, 8, obj={"source": "my_stool.toml", "sha256": "abc"})  # another object
         _run(s, [S, S, S, F], {}, 1)                                    # the same trials again
         _run(s, [F, F], {"motor_strength": 0.7}, 9, backend="hardware",
              command="pedictl run hop-level --backend hardware")         # another backend
-        env = E.load_envelope(s, "hop-level", NOMINAL)
+        env = E.load_envelope(s, "hop-level", NOMINAL, default_object="stool")
     ms = {lv.value: (lv.successes, lv.n) for lv in env.axes["motor_strength"]}
     assert ms == {0.7: (1, 4), 0.9: (4, 4), 1.0: (3, 4)}
     assert {lv.value: (lv.successes, lv.n) for lv in env.axes["latency_ticks"]} == {0.0: (3, 4), 4.0: (2, 3)}
@@ -88,14 +91,34 @@ def test_the_figure_has_a_panel_per_axis_with_the_cases_curves(tmp_path: Path) -
     with Store.open(tmp_path / "t.db") as s:
         _run(s, [S, S, F], {}, 1)
         _run(s, [F, F, F], {"motor_strength": 0.7}, 2)
-        env = E.load_envelope(s, "hop-level", NOMINAL)
+        env = E.load_envelope(s, "hop-level", NOMINAL, default_object="stool")
     fig = E.build_envelope_figure([env])
     axes = fig.get_axes()
     assert len(axes) == 4
     assert [ax.get_xlabel() for ax in axes] == [a[1] for a in E.AXES]
     # motor strength: the case's two levels drawn (an errorbar line with two points)
-    ys = [list(ln.get_ydata()) for ln in axes[0].lines if len(ln.get_xdata()) == 2]
+    ys = [list(ln.get_ydata()) for ln in axes[0].lines if ln.get_marker() == "o"]
     assert ys and ys[0] == pytest.approx([0.0, 2 / 3])
     out = tmp_path / "env.png"
     E.write_envelope_figure([env], out, "png")
     assert out.stat().st_size > 10_000
+
+
+def test_plot_envelope_writes_the_figure_and_prints_each_axis(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from pedictl.cli.main import cli
+
+    db = tmp_path / "t.db"
+    with Store.open(db) as s:
+        _run(s, [S, S, S, S, S], {}, 1, obj=None)  # a hop: no object
+        _run(s, [S, F, F, F, F], {"motor_strength": 0.8}, 2, obj=None)
+    out = tmp_path / "env.png"
+    res = CliRunner().invoke(cli, ["plot", "hop-level", "--figure", "envelope", "--db", str(db), "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "hop-level motor_strength: below 80 % at 0.8 (levels 0.8, 1; 1/5, 5/5)" in res.stdout
+    assert "hop-level latency_ticks: holds at every level (levels 0; 5/5)" in res.stdout
+    assert out.stat().st_size > 10_000
+    two = CliRunner().invoke(cli, ["plot", "hop-level", "--figure", "envelope", "--db", str(db), "--db", str(db),
+                                   "--run", "1", "-o", str(out)])
+    assert two.exit_code == 2 and "one database" in two.stderr

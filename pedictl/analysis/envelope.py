@@ -90,22 +90,22 @@ def case_nominal(params: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def trial_overrides(run_config: dict[str, Any], cell: int) -> tuple[dict[str, Any], bool]:
-    """The parameters a trial's cell changed from its case's defaults, and whether it ran on
-    another object than the case's (an object file or ``--set object=``)."""
+def trial_overrides(run_config: dict[str, Any], cell: int) -> tuple[dict[str, Any], str | None]:
+    """The parameters a trial's cell changed from its case's defaults, and where its object
+    came from (a catalog name or a user's file; None without an object)."""
     cells = run_config.get("cells") or []
-    if 0 <= cell < len(cells):
-        c = cells[cell]
-        return dict(c.get("overrides") or {}), c.get("object") is not None
-    return dict(run_config.get("overrides") or {}), run_config.get("object") is not None
+    c = cells[cell] if 0 <= cell < len(cells) else run_config
+    obj = c.get("object") or {}
+    return dict(c.get("overrides") or {}), obj.get("source")
 
 
-def load_envelope(store: Any, case: str, nominal: dict[str, float], backend: str = "pybullet") -> Envelope:
+def load_envelope(store: Any, case: str, nominal: dict[str, float], backend: str = "pybullet",
+                  default_object: str | None = None) -> Envelope:
     """The envelope of ``case`` on ``backend`` from the trials in ``store`` (a
     :class:`pedictl.store.writer.Store`), whatever runs and campaigns recorded them.
 
     ``nominal``: the case's nominal value of each axis (:func:`case_nominal` of its catalog
-    parameters). A trial is on axis A's curve when its cell changed A alone (at its level), and
+    parameters); ``default_object``: the case's own object (its catalog name). A trial is on axis A's curve when its cell changed A alone (at its level), and
     on every curve, at the nominal level, when it changed none; a trial whose cell changed any
     other parameter (randomization, targets, another mismatch setting) or ran on another object
     is another experiment and is left out."""
@@ -130,7 +130,8 @@ def load_envelope(store: Any, case: str, nominal: dict[str, float], backend: str
             leave("duplicate")
             continue
         seen.add(key)
-        overrides, other_object = trial_overrides(run.config or {}, t.cell)
+        overrides, source = trial_overrides(run.config or {}, t.cell)
+        other_object = source is not None and source != default_object
         set_axes = {axis_of(k): v for k, v in overrides.items() if axis_of(k) is not None}
         others = sorted(k for k in overrides if axis_of(k) is None)
         if other_object or others:
@@ -198,7 +199,7 @@ def build_envelope_figure(envs: Sequence[Envelope]) -> Figure:
         if not any(env.axes[key] for env in envs):
             ax.text(0.5, 0.5, "no trials on this axis", ha="center", va="center", transform=ax.transAxes)
         elif ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7, loc="lower left")
+            ax.legend(fontsize=7, loc="best")
     fig.suptitle("Robustness envelopes: success against each mismatch axis alone (95 % Wilson; "
                  f"red: {BREAKDOWN_RATE:.0%})")
     fig.tight_layout()

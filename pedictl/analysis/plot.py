@@ -164,7 +164,9 @@ class PlotSummary:
     trials_skipped: int
     path: Path
     skipped: list[SkippedTrial] = dataclasses.field(default_factory=list)
-    figure: str = "6"  # the figure drawn: "6", "8", "10" or "push"
+    figure: str = "6"  # the figure drawn: "6", "8", "10", "push" or "envelope"
+    #: ``envelope``: per case, one row per mismatch axis (pedictl.analysis.envelope.envelope_rows)
+    envelope_rows: dict[str, list[dict[str, Any]]] = dataclasses.field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------- loading
@@ -874,7 +876,7 @@ def build_push_figure(traces: dict[str, list[PushTrace]], title: str | None = No
 
 # --------------------------------------------------------------------------- which figure
 
-FIGURES = ("6", "8", "10", "push")
+FIGURES = ("6", "8", "10", "push", "envelope")
 
 
 def figure_for(params: dict[str, Any], segments: Sequence[Any] = ()) -> str:
@@ -903,11 +905,36 @@ def figures_of_cases(store: Stores, cases: Sequence[str],
     return out
 
 
+def _plot_envelope(store: Stores, cases: Sequence[str], out: Path, fmt: str,
+                   run_id: int | None) -> PlotSummary:
+    """The robustness envelope of each case (pedictl.analysis.envelope) from one store."""
+    from pedictl.analysis import envelope as env_lib
+    from pedictl.execution.catalog import CASES
+
+    stores = _store_list(store)
+    if len(stores) != 1 or run_id is not None:
+        raise ValueError("the envelope is read from one database, from every run in it: give one --db, no --run")
+    case_rows(stores, cases)  # NoTrialsForCase for a case without trials
+    envs = []
+    for c in cases:
+        nominal = env_lib.case_nominal(CASES[c].params) if c in CASES else {a[0]: a[3] for a in env_lib.AXES}
+        default_object = CASES[c].params.get("object") if c in CASES else None
+        envs.append(env_lib.load_envelope(stores[0], c, nominal, default_object=default_object))
+    if not any(e.n_used for e in envs):
+        why = "; ".join(f"{e.case}: {', '.join(f'{n} {k}' for k, n in e.left_out.items()) or 'none'}" for e in envs)
+        raise ValueError(f"no trial of {', '.join(cases)} is on a mismatch axis (left out: {why})")
+    env_lib.write_envelope_figure(envs, out, fmt)
+    skipped = sum(sum(e.left_out.values()) for e in envs)
+    return PlotSummary(cases=list(cases), trials_drawn=sum(e.n_used for e in envs), trials_skipped=skipped,
+                       path=out, figure="envelope", envelope_rows={e.case: env_lib.envelope_rows(e) for e in envs})
+
+
 def plot_figure(store: Stores, cases: Sequence[str], out: Path, run_id: int | None = None,
                 window_s: tuple[float, float] = DEFAULT_WINDOW_S,
                 figure: str | None = None) -> PlotSummary:
-    """Write the paper figure the cases call for (or ``figure``: "6", "8" or "10") to ``out``,
-    from the trials of one store or several.
+    """Write the paper figure the cases call for (or ``figure``: "6", "8", "10", "push", or
+    "envelope": success against each mismatch axis alone) to ``out``, from the trials of one
+    store or several.
 
     Cases that call for different figures are refused (ValueError naming them). Raises what
     :func:`plot_case` raises."""
@@ -944,6 +971,8 @@ def plot_figure(store: Stores, cases: Sequence[str], out: Path, run_id: int | No
         skipped = [sk for dc in dcs for sk in dc.skipped]
         return PlotSummary(cases=cases, trials_drawn=sum(len(dc.traces) for dc in dcs),
                            trials_skipped=len(skipped), path=out, skipped=skipped, figure="8")
+    if figure == "envelope":
+        return _plot_envelope(store, cases, out, fmt, run_id)
     if figure == "push":
         traces, skipped = load_push_cases(store, cases, run_id)
         drawn = sum(len(v) for v in traces.values())

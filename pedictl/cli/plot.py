@@ -38,7 +38,7 @@ class _LazyPlot:
 
     FORMATS = ("png", "pdf", "svg")
     DEFAULT_WINDOW_S = (-0.05, 0.35)
-    FIGURES = ("6", "8", "10", "push")
+    FIGURES = ("6", "8", "10", "push", "envelope")
 
     def __getattr__(self, name: str):
         from pedictl.analysis import plot
@@ -70,9 +70,10 @@ class BadOutput(click.ClickException):
 @click.option("--window", "window_s", type=(float, float), metavar="T0 T1",
               default=plot_lib.DEFAULT_WINDOW_S, show_default=True,
               help="Fig. 6: time window [s] around the take-off mode entry.")
-@click.option("--figure", type=click.Choice(plot_lib.FIGURES), metavar="6|8|10|push",
+@click.option("--figure", type=click.Choice(plot_lib.FIGURES), metavar="6|8|10|push|envelope",
               help="The figure to draw (default: the one the cases' behavior calls for: "
-                   "6 take-off (hop, mount), 8 dismount, 10 leap, push rearrangement).")
+                   "6 take-off (hop, mount), 8 dismount, 10 leap, push rearrangement); envelope: "
+                   "success against each mismatch axis alone (campaigns/envelopes.toml).")
 @click.option("--fig10", is_flag=True, help="The same as --figure 10.")
 def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, dbs: tuple[str, ...],
                  window_s: tuple[float, float], figure: str | None = None,
@@ -86,7 +87,9 @@ def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, dbs: tup
     hip's height over the dismount, the case's limit of guard (13) in red. Fig. 10 (leap): ẋ,
     ż, φ and z, the DSG and DSS basins, the modes' mean spans. push (mount → push → dismount
     tasks): the object's displacement along the heading and its yaw change over the push, the
-    goal band ± 5 cm and ± 10°.
+    goal band ± 5 cm and ± 10°. envelope: each case's success rate against each mismatch axis
+    alone (motor strength, ground friction, latency, robot mass; 95 % Wilson), from every run in
+    the database, and per axis the level at which it falls below 80 %.
     """
     try:
         plot_lib.output_format(out)
@@ -118,7 +121,13 @@ def plot_command(cases: tuple[str, ...], run_id: int | None, out: Path, dbs: tup
             raise HarnessError(f"cannot write {str(out)!r}: {exc.strerror or exc}") from None
     for s in summary.skipped:
         click.echo(f"skipped trial {s.trial_id} ({s.case}): {s.reason}", err=True)
-    fig_txt = {"6": "", "push": " (push)"}.get(summary.figure, f" (Fig. {summary.figure})")
+    fig_txt = {"6": "", "push": " (push)", "envelope": " (envelope)"}.get(summary.figure, f" (Fig. {summary.figure})")
+    for case, rows in summary.envelope_rows.items():
+        for r in rows:
+            if r["levels"]:
+                held = "holds at every level" if r["breakdown"] is None else f"below 80 % at {r['breakdown']:g}"
+                click.echo(f"{case} {r['axis']}: {held} (levels {', '.join(f'{v:g}' for v in r['levels'])}; "
+                           f"{', '.join(f'{s}/{n}' for s, n in zip(r['successes'], r['n']))})")
     click.echo(
         f"wrote {summary.path}: {', '.join(summary.cases)}{fig_txt}; {summary.trials_drawn} "
         f"trial(s) drawn, {summary.trials_skipped} skipped"
