@@ -42,7 +42,10 @@ def _args(db: Path) -> list[str]:
 
 def _finish(proc: subprocess.Popen, db: Path) -> None:
     _, err = proc.communicate(timeout=120)
-    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("import time:")]
+    # pybullet's own banner (printed by its C module when imported, in every run) is not ours:
+    # a signal during that import is now delivered once the import is done, after the banner.
+    lines = [ln for ln in err.splitlines()
+             if ln.strip() and not ln.startswith(("import time:", "pybullet build time:"))]
     assert proc.returncode == 130, (proc.returncode, err[-2000:])
     assert "Traceback" not in err, err[-2000:]
     assert lines == ["interrupted"], lines
@@ -114,3 +117,28 @@ def test_importing_pedictl_installs_no_handler() -> None:
             "print([signal.getsignal(s) is h for s, h in zip(sigs, before)])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert "False" not in out.stdout and "True" in out.stdout, out.stdout
+
+
+def test_a_signal_inside_an_import_is_delivered_once_the_import_is_done(tmp_path: Path) -> None:
+    """A KeyboardInterrupt raised inside a module's import can leave a C extension half
+    initialised or be swallowed there: the handler waits for the import to end, then raises."""
+    mod = tmp_path / "slow_import_mod.py"
+    mod.write_text("import os, signal, time\n"
+                   "os.kill(os.getpid(), signal.SIGTERM)\n"
+                   "t0 = time.monotonic()\n"
+                   "while time.monotonic() - t0 < 0.05:\n"
+                   "    pass\n"
+                   "DONE = True\n")
+    code = ("import sys\n"
+            f"sys.path.insert(0, {str(tmp_path)!r})\n"
+            "from pedictl.execution import signals\n"
+            "signals.install()\n"
+            "try:\n"
+            "    import slow_import_mod\n"
+            "    while True:\n"
+            "        pass\n"
+            "except KeyboardInterrupt as exc:\n"
+            "    print('interrupted after the import:', slow_import_mod.DONE, exc)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "interrupted after the import: True SIGTERM"

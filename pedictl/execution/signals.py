@@ -35,12 +35,45 @@ def _interrupt(signum: int) -> None:
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
-def on_signal(signum: int, _frame: Any) -> None:
-    """The handler: raise KeyboardInterrupt once; defer inside :func:`shielded`; then ignore."""
-    if _interrupted:
+def _importing(frame: Any) -> bool:
+    """Whether ``frame`` runs inside an import (a module's body under importlib): a
+    KeyboardInterrupt raised there can leave a C extension half initialised ("ImportError:
+    initialization failed") or be swallowed by the module's own ``except`` clauses."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+#: How often a signal that arrived inside an import is tried again [s].
+RETRY_S = 0.005
+_pending: list[int] = []  # a signal that arrived inside an import, waiting for it to end
+_alarm_before: list[Any] = []
+
+
+def _retry(_signum: int, frame: Any) -> None:
+    """SIGALRM while a signal waits for an import to end: deliver it once the import is done."""
+    if _importing(frame):
+        signal.setitimer(signal.ITIMER_REAL, RETRY_S)
+        return
+    signal.signal(signal.SIGALRM, _alarm_before.pop() if _alarm_before else signal.SIG_DFL)
+    signum = _pending.pop()
+    on_signal(signum, frame)
+
+
+def on_signal(signum: int, frame: Any) -> None:
+    """The handler: raise KeyboardInterrupt once; defer inside :func:`shielded` and inside an
+    import (tried again every 5 ms until it is done); then ignore."""
+    if _interrupted or _pending:
         return  # the first interruption is being handled: let its clean-up finish
     if _shield_depth > 0:
         _deferred.append(signum)
+        return
+    if frame is not None and hasattr(signal, "setitimer") and _importing(frame):
+        _pending.append(signum)
+        _alarm_before.append(signal.signal(signal.SIGALRM, _retry))
+        signal.setitimer(signal.ITIMER_REAL, RETRY_S)
         return
     _interrupt(signum)
 
@@ -51,6 +84,7 @@ def rearm() -> None:
     global _interrupted
     _interrupted = False
     _deferred.clear()
+    _pending.clear()
 
 
 def install() -> None:
