@@ -312,8 +312,9 @@ def test_candidates_on_a_dask_cluster(tmp_path: Path, fake_world) -> None:
     assert [(r.n_saved, r.status.value) for r in search] == [(2, "completed")] * 3
 
 
-def test_an_unreachable_scheduler_is_exit_3_and_leaves_no_study(tmp_path: Path, fake_world) -> None:
+def test_an_unreachable_scheduler_is_exit_3_and_leaves_no_study(tmp_path: Path, fake_world, monkeypatch) -> None:
     pytest.importorskip("distributed")
+    monkeypatch.setenv("PEDICTL_DASK_CONNECT_TIMEOUT_S", "1")  # not the 10 s a cluster coming up gets
     db = tmp_path / "t.db"
     res = tune(db, *SPACE, "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1", "--study", "none")
     assert res.exit_code == 3, res.output
