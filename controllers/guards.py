@@ -220,20 +220,41 @@ class ToesBeyond(Guard):
 
 class HeldStill(Guard):
     """The body has been still (speed < ``speed_mps``) with the given legs in contact for
-    ``seconds``; the margin is the time held beyond that [s]."""
+    ``seconds``; the margin is the time held beyond that [s].
+
+    ``filter_s`` > 0: the observed body velocity is low-passed first (first order, that time
+    constant [s]), so that sensor noise on the estimate does not keep a still body "moving"
+    (1 cm/s of noise on each component exceeds 3 cm/s within a second); 0 reads it raw."""
 
     name = "held_still"
 
     def __init__(self, seconds: float, speed_mps: float, legs: tuple[int, ...] = (0, 1, 2, 3),
-                 pairs: bool = False, name: str = "held_still") -> None:
+                 pairs: bool = False, name: str = "held_still", filter_s: float = 0.0) -> None:
         super().__init__()
         self.seconds, self.speed_mps, self.legs, self.pairs = seconds, speed_mps, legs, pairs
-        self.name = name
+        self.name, self.filter_s = name, filter_s
         self._since: float | None = None
+        self._v: tuple[float, float, float] | None = None  # the filtered velocity [m/s]
+        self._t = 0.0
 
     def reset(self, k: Tick) -> None:
         super().reset(k)
         self._since = None
+        self._v = None
+
+    def _speed(self, k: Tick) -> float:
+        o = k.o
+        if self.filter_s <= 0.0:
+            return math.sqrt(o.xd * o.xd + o.yd * o.yd + o.zd * o.zd)
+        if self._v is None:
+            self._v = (o.xd, o.yd, o.zd)
+        else:
+            a = (k.t - self._t) / (self.filter_s + (k.t - self._t))
+            vx, vy, vz = self._v
+            self._v = (vx + a * (o.xd - vx), vy + a * (o.yd - vy), vz + a * (o.zd - vz))
+        self._t = k.t
+        vx, vy, vz = self._v
+        return math.sqrt(vx * vx + vy * vy + vz * vz)
 
     def margin(self, k: Tick) -> float:
         o = k.o
@@ -242,7 +263,7 @@ class HeldStill(Guard):
             touching = (c[0] or c[2]) and (c[1] or c[3])
         else:
             touching = all(c[li] for li in self.legs)
-        if math.sqrt(o.xd * o.xd + o.yd * o.yd + o.zd * o.zd) < self.speed_mps and touching:
+        if self._speed(k) < self.speed_mps and touching:
             if self._since is None:
                 self._since = k.t
             return (k.t - self._since) - self.seconds

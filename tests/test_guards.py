@@ -98,6 +98,27 @@ def test_held_still_needs_the_time_the_speed_and_the_contacts() -> None:
     assert g.margin(tick(t=2.5, contact=front, xd=0.05)) < 0  # moving
 
 
+def test_held_still_with_a_filter_sees_through_velocity_noise_but_not_through_motion() -> None:
+    """1 cm/s of noise on each component of a still body's observed velocity: raw, the speed
+    crosses 3 cm/s within the second and the hold never completes; low-passed at 50 ms it does.
+    A real 5 cm/s drift still reads as moving after the filter's settling."""
+    import numpy as np
+
+    rng = np.random.default_rng(3)
+    front = (True, False, True, False)
+    raw, filtered = HeldStill(1.0, 0.03, legs=(0, 2)), HeldStill(1.0, 0.03, legs=(0, 2), filter_s=0.05)
+    best_raw = best_filtered = -1.0
+    for i in range(1500):
+        v = rng.normal(0.0, 0.01, 3)
+        k = tick(t=i * 1e-3, contact=front, xd=float(v[0]), zd=float(v[2]))
+        k.o.yd = float(v[1])
+        best_raw, best_filtered = max(best_raw, raw.margin(k)), max(best_filtered, filtered.margin(k))
+    assert best_raw < 0.0 < best_filtered
+    moving = HeldStill(1.0, 0.03, legs=(0, 2), filter_s=0.05)
+    margins = [moving.margin(tick(t=i * 1e-3, contact=front, xd=0.05)) for i in range(1500)]
+    assert max(margins) < 0.0
+
+
 def test_apex_eq13_on_the_front_hip() -> None:
     # The front hip's vertical velocity: zd + d cos(phi) phid.
     assert Apex().margin(tick(zd=0.5, phid=0.0)) == pytest.approx(-0.5)

@@ -105,6 +105,8 @@ class MountParams(TakeoffParams):
     dss_settle_s: float = param(0.3, "settings", "the COM target follows the toes this long after the grasp closes")
     held_body_speed_mps: float = param(0.03, "settings", "body 'still' for the grasp_held guard")
     held_s: float = param(1.0, "settings", "how long still before grasp_held")
+    held_filter_s: float = param(0.05, "settings", "grasp_held's low-pass of the observed body velocity (sensor "
+                                 "noise; 0: raw) [s]", bounds=(0.0, 1.0))
     grasp_timeout_s: float = param(3.0, "settings", "DSS without a held grasp ends here (judged a failure)")
     flight_timeout_s: float = param(0.8, "settings")
     landing_timeout_s: float = param(1.0, "settings")
@@ -258,7 +260,8 @@ class Mount(DeclaredBehavior):
             Transition("TD_REAR", "HELD", Timeout(p.landing_timeout_s, "landing_timeout")),
             Transition("TD_FRONT", "DSS", Touchdown("rear", armed_clear_m=None, name="rear_touchdown")),
             Transition("TD_FRONT", "HELD", Timeout(p.landing_timeout_s, "landing_timeout")),
-            Transition("DSS", "HELD", HeldStill(p.held_s, p.held_body_speed_mps, legs=FRONT_LEGS, name="grasp_held")),
+            Transition("DSS", "HELD", HeldStill(p.held_s, p.held_body_speed_mps, legs=FRONT_LEGS,
+                                                name="grasp_held", filter_s=p.held_filter_s)),
             Transition("DSS", "HELD", Timeout(p.grasp_timeout_s, "grasp_timeout")),
         ]
         return modes, edges, "CROUCH"
