@@ -18,7 +18,7 @@ from pybullet_helpers import backend  # noqa: F401  (the module's world: a fixtu
 CASES = ["rearrange-stool", "rearrange-low-cart"]
 #: Task successes of 5 nominal trials asserted: the stool's dismount after a push moves it over
 #: 3 cm in about one trial in five (a front lower link drags it in the dismount's DSS; seed 7 and
-#: seed 0: 4/5 each, docs/experiments/rearrange.md). Issue 22 asks 5/5; the push's own segment
+#: seed 0: 4/5 each, docs/experiments/rearrange.md); the target is 5/5. The push's own segment
 #: is held to 5/5 below.
 NOMINAL_FLOOR = {"rearrange-stool": 4, "rearrange-low-cart": 5}
 #: A 1.0 m push takes ~16 s of simulated time in all.

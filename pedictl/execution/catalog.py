@@ -294,7 +294,7 @@ CASES: dict[str, Case] = {
                   "low_cart", "cart", front_hip_limit_m=0.43),
         _dismount("dismount-high-cart", "mount the high cart, then release it and leap back (front hip under 0.55 m)",
                   "high_cart", "cart", front_hip_limit_m=0.55),
-        # Rearrangement (issue 22): the task mount -> push -> dismount; the push's gait is the
+        # Rearrangement: the task mount -> push -> dismount; the push's gait is the
         # prototype study's fast gait (docs/experiments/rearrange.md).
         _rearrange("rearrange-stool", "mount the stool, push it 0.5 m along the heading, let it go there",
                    "stool", "stool", front_hip_limit_m=0.35),
