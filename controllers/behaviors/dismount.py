@@ -13,7 +13,7 @@ alone with eq. 9's force (PinnedToePush) until the front hip's apex (13) or, a d
 pitch-rate guard, the front legs' region RISE -> FOLD; A flies with eq. 14's landing recorded,
 the front legs' region LEAD -> SWING; LAND/STAND land pair by pair (PairwiseLanding). Each
 mode, parameter and departure, with its reason and measured effect: docs/behaviors.md,
-"Dismount"; the departures are also recorded with every trial (:data:`DEPARTURES`).
+"Dismount"; the departures are also recorded with every trial (controllers/behaviors/departures.py).
 
 The controller plans with the object's *sensed* placement handed over by the mount
 (:meth:`Dismount.take_over`); nothing is teleported: a dismount runs only after a mount, in a
@@ -28,6 +28,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from controllers.behaviors import departures
 from controllers.behaviors.base import DeclaredBehavior, MismatchParams, param
 from controllers.commands import FRONT_LEGS, REAR_LEGS, Posture, pair_mid
 from controllers.criteria import (
@@ -309,24 +310,7 @@ class Dismount(DeclaredBehavior):
     def params(self) -> dict[str, Any]:
         return {**super().params(), "object": self.spec.to_dict(), "front_hip_limit_m": self.front_hip_limit_m,
                 "hip_decel_mps2_used": self.hip_decel(), "L2": self.spec.max_height_m,
-                "departures": DEPARTURES}
+                "departures": departures.DISMOUNT}
 
 
-#: Departures from the paper, recorded with every trial (docs/behaviors.md gives the reasons).
-DEPARTURES = {
-    "PRE": "a crouch mode before DSS: body lowered and the front hip moved ahead of the front toes",
-    "DSS_four_legs": "DSS pushes with all four legs (front GRF vertical, eq. 8), not the front legs alone",
-    "SSG_pitch_rate_guard": "SSG also leaves on phid <= -ssg_pitch_rate_radps, before guard (13)",
-    "front_legs_back": "front legs swung behind the hips in flight until clear of the object",
-    "LAND_hold": "airborne leg of a landed pair holds its posture; x target frozen once four toes are down",
-    "PRE_rear_step": "a rear toe far from its place (7.8 cm ahead of the rear hip at the crouch) steps there "
-                     "on a three-leg stance before the push",
-    "front_over_lip": "in flight the front toes are first led back over the rim/lip top in leg space",
-    "LAND_per_leg": "a leg of a landed pair not touching for 20 ms holds its posture, its partner carrying the pair",
-    "eq12_reading": "zd_f <= sqrt(2 a (limit - z_f)); a = hip_decel_mps2 (10 m/s^2), not eq. 11's -zdd_f "
-                    "(with eq. 11's value the stool's hip peaked at the limit)",
-    "friction": "QP friction bound 0.38 and eq. 9's mu 0.4: randomized ground friction goes down to 0.4",
-    "eq14_reading": "rear toe at x_hip + r sin(theta) + xd0 t, t from eq. 7 with zd0",
-}
-
-__all__ = ["DEPARTURES", "Dismount", "DismountParams", "hip_limit"]
+__all__ = ["Dismount", "DismountParams", "hip_limit"]

@@ -17,7 +17,7 @@ recirculated; TD1 and DSS0 are added modes (a pair landing alone carries a share
 DSS its stroke); DSS is FT toward (xd*, zd*) with phi* from its onset pitch, guard (5) with eq.
 17 recorded; A2 and LAND/STAND land on the top. Each mode, parameter and departure, with its
 reason and measured effect: docs/behaviors.md, "Leap"; the departures are recorded with every
-trial (:data:`DEPARTURES`, shown by ``pedictl show``).
+trial (controllers/behaviors/departures.py, shown by ``pedictl show``).
 
 Every trial records the corner clearance (:mod:`controllers.behaviors.leap_geometry`): how far
 the chassis, motors and legs pass from the box's near top edge [m].
@@ -31,6 +31,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from controllers.behaviors import departures
 from controllers.behaviors.base import DeclaredBehavior, param
 from controllers.behaviors.randomization import components, least_ground_friction
 from controllers.behaviors.takeoff import CROUCH_GAINS, TakeoffParams, object_scene
@@ -466,48 +467,7 @@ class Leap(DeclaredBehavior):
                 "L": {"L0": self.l0_m(), "L1": self.plan.l1, "L2": self.length_m},
                 "object_x_nominal_m": self.object_x_nominal(), "takeoff_mode": "DSS", "basin_guard": "G_DSS_A2",
                 "basin_keys": LEAP_BASIN_KEYS,
-                "departures": DEPARTURES}
+                "departures": departures.LEAP}
 
 
-#: The departures from the paper's graph and numbers a leap trial runs with (recorded with each
-#: trial as ``params.departures``, shown by ``pedictl show``), each with its reason. See the
-#: module docstring and docs/behaviors.md, "Leap".
-DEPARTURES = [
-    "start 0.55/0.67 m rear toe to face (paper 0.45 m): the crouched front knee stands 7-12 cm ahead "
-    "of the hip and strikes the face from 0.45 m",
-    "guard (15) kept but not the way out of DSG: DSG also hands over on the front legs' stroke end, which "
-    "always fires first (15 needs 5.7 J/kg on the low box; DSG has gained ~2.3 J/kg when the front stroke ends)",
-    "SSG kept as a contact mode but without the paper's rear push (ssg_push off): the push along the toe-COM "
-    "line lies outside the friction cone and pitches the body nose-down; SSG lasts 5-8 ms and ends on "
-    "rear_liftoff, never on guard (16) (the front hip is still ~0.2 m behind the edge)",
-    "A1 is a real ~0.25-0.36 s flight with the rear legs recirculated toward a foothold behind the face "
-    "(the paper integrates a short A1 into R_SSG,DSS)",
-    "TD1 added: the first pair down carries half the weight until the other lands",
-    "DSG pitch target ramps at 5 rad/s from 0.07 s (dsg_pitch_ramp_*) so that both pairs "
-    "land together after A1",
-    "DSS0 added, a crouch between the A1 landing and DSS (not in Fig. 5): it absorbs the ~-0.9 m/s "
-    "touchdown and gives DSS its stroke; pitch held (capped at dss0_phi_max_rad) to keep the chassis off the corner "
-    "(high box: the pitch at which both pairs are dss0_r_m long)",
-    "DSS also leaves on its stroke end or an early lift-off (guard (5) is what a success must reach)",
-    "the QP's friction bound is mu capped by the world's least friction: rand_friction_lo (0.4) with "
-    "--randomize, else the nominal ground and box friction; the low box runs at 0.4 always (hop and mount 0.5)",
-    "leap-low-box: DSS phi* steps -0.1 rad and ramps at -1 rad/s (about the paper's -0.2 at lift-off): with "
-    "the step alone the rear pair lands first and the body pivots nose-down over it; front legs 0.24 m in A2; "
-    "DSS zdd* 18 m/s^2 (16 ran one seed in five out of rear stroke)",
-    "leap-high-box: DSS phi* ramps at -1 rad/s from the onset pitch, no step (the paper's -0.2 step failed every "
-    "trial of the prototype study; held, 9/10 landed tilted past 0.5 rad); DSG zdd* 26 m/s^2; DSS0 crouches both "
-    "pairs to 0.14 m at the equal-leg pitch (~0.87 rad) keeping 0.8 m/s forward, with the first pair down carrying "
-    "0.6 mg and DSS0's friction bound 0.3; DSS zdd* 20 m/s^2 and stroke to r 0.29 m; A2 rear legs land at +0.3 rad",
-    "leap-high-box: guard (5) fires once zd reaches zd* - 0.05 m/s, inside the basin (the lexicon's hand-over "
-    "aims at the centre): at the centre 9 of 13 randomized failures ran DSS out of stroke within 0.05 m/s of zd*",
-    "leap-high-box: A1's rear foothold moves with the body (0.26 m behind the face when the body is 0.24 m behind "
-    "it): with the foothold fixed to the edge a first leap that landed forward left a long rear leg and DSS ran out "
-    "of stroke (every DSS onset forward of 12 cm behind the edge failed)",
-    "leap-high-box: DSG's friction bound 0.37 (front toes 0.35), below the world's least (0.4): DSG asks for "
-    "more forward force than friction allows, so its toes run at the bound; at 0.4 on ground friction 0.41-0.50 "
-    "the front toes slid back 5-17 cm and the first leap lost its pitch rate",
-    "LAND damps each landed toe's own fore-aft velocity (10 N*s/m, after the QP): a lightly loaded toe under force "
-    "control slid 20-30 cm along the top, off its far edge or ahead of the body",
-]
-
-__all__ = ["DEPARTURES", "Leap", "LeapParams", "REQUIRED_SEQUENCE"]
+__all__ = ["Leap", "LeapParams", "REQUIRED_SEQUENCE"]
