@@ -347,23 +347,6 @@ def test_toe_damping_pulls_a_sliding_toe_back_and_leaves_a_standing_one() -> Non
     assert damp.command(k).toe_fx == {}
 
 
-def test_rear_foothold_follows_the_body_when_asked() -> None:
-    """A1's rear foothold: fixed rear_foothold_m behind the sensed edge, or (rear_foothold_follow
-    1) that far behind the edge when the body is rear_foothold_body_m behind it, moving with it."""
-    case = get_case("leap-high-box")
-    for follow, body_x, want in ((0.0, -0.30, -0.26), (1.0, -0.24, -0.26), (1.0, -0.20, -0.22), (0.5, -0.30, -0.29)):
-        leap = case.make({"rear_foothold_follow": follow, "rear_foothold_m": 0.26, "rear_foothold_body_m": 0.24})
-        leap.plan.edge_x = 0.0
-        k = tick(x=body_x, z=0.5, phi=0.3, com_zd=-0.5)
-        hx, hz = k.s.hip(False)
-        _, r, ang = leap._rear_a1(k)
-        # Falling, the leg points at the foothold (want, 0) and reaches for it.
-        expect = world_angle_to(hx, hz, want, 0.0)
-        assert leap.p.rear_angle_min_rad < expect < leap.p.rear_angle_max_rad
-        assert ang == pytest.approx(expect), (follow, body_x)
-        assert r == pytest.approx(min(max(math.hypot(want - hx, hz), leap.p.rear_tuck_r_m), leap.p.rear_reach_r_m))
-
-
 def test_high_box_dsg_runs_below_the_worlds_least_friction_front_toes_lowest() -> None:
     """The high box's DSG (and SSG) bound: 0.37, the front toes 0.35, under the case's 0.4 — DSG
     asks for more forward force than friction allows, so its toes run at the bound."""

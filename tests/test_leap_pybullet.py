@@ -133,7 +133,7 @@ def test_corner_clearance_outline_agrees_with_pybullet_collision_shapes(backend,
     pb, rob, cid = backend.client(), backend.robot_id(), backend.client().client_id
     box = backend.placed[0].body_id
     edge = pb.getBasePositionAndOrientation(box)[0][0] - behavior.length_m / 2.0
-    l1 = behavior.plan.l1
+    l1 = behavior.ledge.top_m
     dx, dz, phi, front, rear = _CORNER_POSES[pose]
     x, z = edge + dx, l1 + dz
     c, s = math.cos(phi), math.sin(phi)

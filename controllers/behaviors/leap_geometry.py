@@ -134,4 +134,22 @@ def corner_clearance(v, corner_x: np.ndarray, corner_z: float, start: int, legs_
             "corner_clearance_t_s": float(v.t[start + k])}
 
 
-__all__ = ["MOTOR_CHANNELS", "chassis_distance", "corner_clearance", "corner_clearance_parts", "lower_link_clearance"]
+def ledge_metrics(v, near_edge_x_m: float, top_m: float, last_stance: str = "DSS") -> dict[str, float]:
+    """A leap's metrics against the box, from the record ``v`` (a :class:`controllers.criteria.TrialView`)
+    [m]: ``rear_toes_min_x_from_edge_end_m``, where the rear toes end from the near edge (< 0: behind
+    it), and from DSG's entry on :func:`corner_clearance`, the legs until the landing on the ledge
+    after ``last_stance`` (their toes then stand on the top by design). ``near_edge_x_m``: the near
+    edge's x from the box's centre (recorded as ``obj_x``) [m]."""
+    from controllers.criteria import ledge_touchdown_tick
+
+    edge = v.get("obj_x") + near_edge_x_m
+    rear_toes = np.minimum(v.get("toe_x.RL"), v.get("toe_x.RR"))
+    out = {"rear_toes_min_x_from_edge_end_m": float(rear_toes[-1] - edge[-1])}
+    enter = v.transition(dst="DSG")
+    if enter is not None:
+        out.update(corner_clearance(v, edge, top_m, v.tick_of(enter.t_s), ledge_touchdown_tick(v, last_stance)))
+    return out
+
+
+__all__ = ["MOTOR_CHANNELS", "chassis_distance", "corner_clearance", "corner_clearance_parts", "ledge_metrics",
+           "lower_link_clearance"]

@@ -126,5 +126,17 @@ def least_ground_friction(p: Any) -> float:
     return p.ground_friction
 
 
+def least_object_friction(p: Any, spec: Any) -> float:
+    """The least friction the object's surface may have under the case's profile: with
+    ``placement`` the draws' lower bound ``rand_friction_lo``, unless ``objects`` drew the object
+    (its friction then known to the controller, as from a file); else the spec's
+    ``surface.lateral_friction``. With :func:`least_ground_friction` it caps the QP's friction
+    bound: a bound above the world's friction lets the QP ask for forces the toes cannot hold."""
+    comps = components(p.randomize)
+    if "placement" in comps and "objects" not in comps:
+        return p.rand_friction_lo
+    return float(spec.p("surface.lateral_friction"))
+
+
 __all__ = ["COMPONENTS", "LAB", "LabRanges", "OBJECTLESS_PROFILES", "PROFILES", "UnknownProfile", "components",
-           "draw_lab", "least_ground_friction", "profile_name"]
+           "draw_lab", "least_ground_friction", "least_object_friction", "profile_name"]
