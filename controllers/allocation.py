@@ -298,6 +298,14 @@ def _frozen(x: Any) -> bool:
     return t in _NUMBER or (t is tuple and all(type(v) in _NUMBER for v in x))
 
 
+def _front_rear(x: Any) -> tuple[float, float]:
+    """A per-pair value given as one number (both pairs) or as (front, rear), as two floats."""
+    if isinstance(x, (int, float)):
+        v = float(x)
+        return v, v
+    return float(x[0]), float(x[1])
+
+
 class _Scalars:
     """The problem as plain Python floats (one conversion per tick).
 
@@ -331,10 +339,7 @@ class _Scalars:
         if mu is cache[0]:
             self.muf, self.mur = cache[1]
         else:
-            if isinstance(mu, (int, float)):
-                self.muf = self.mur = float(mu)
-            else:
-                self.muf, self.mur = float(mu[0]), float(mu[1])
+            self.muf, self.mur = _front_rear(mu)
             if _frozen(mu):
                 cache[0], cache[1] = mu, (self.muf, self.mur)
         if fm is cache[2]:
@@ -342,10 +347,7 @@ class _Scalars:
         elif type(fm) is tuple and len(fm) == 2 and type(fm[0]) is float and type(fm[1]) is float:
             self.fminf, self.fminr = fm  # a fresh (front, rear) of floats each tick (a ramp)
         else:
-            if isinstance(fm, (int, float)):
-                self.fminf = self.fminr = float(fm)
-            else:
-                self.fminf, self.fminr = float(fm[0]), float(fm[1])
+            self.fminf, self.fminr = _front_rear(fm)
             if _frozen(fm):
                 cache[2], cache[3] = fm, (self.fminf, self.fminr)
         if w is cache[4] and reg is cache[5]:
@@ -410,6 +412,28 @@ _BUF_LEN = 16 + 4 + 48 + 12 + 12 + 4 + 4
 _PACK = struct.Struct(f"{_BUF_LEN}d")
 
 
+def _pair_bounds(contact: bool, mu: float, f_min: float, ox: float, oz: float, J: Sequence[float],
+                 lo: Sequence[float], hi: Sequence[float], m: int) -> tuple[tuple, tuple, tuple, tuple]:
+    """One virtual leg's bounds in delta = f - (ox, oz): its six constraint rows' lower and upper
+    bounds (two friction rows, its four motor rows from row ``m``: 0 front, 4 rear) and its
+    (f_x, f_z) box. An air leg's force is fixed at 0 (o is 0 there too), so its rows read 0."""
+    inf = _INF
+    if not contact:
+        x = (-ox, -oz)
+        return (_AIR_LO,) * 6, (inf,) * 6, x, x
+    a, b = ox + mu * oz, ox - mu * oz
+    j = 2 * m
+    g0, g1, g2, g3 = (J[j] * ox + J[j + 1] * oz, J[j + 2] * ox + J[j + 3] * oz,
+                      J[j + 4] * ox + J[j + 5] * oz, J[j + 6] * ox + J[j + 7] * oz)
+    rl = (-a, -inf, lo[m] - g0, lo[m + 1] - g1, lo[m + 2] - g2, lo[m + 3] - g3)
+    ru = (inf, -b, hi[m] - g0, hi[m + 1] - g1, hi[m + 2] - g2, hi[m + 3] - g3)
+    xl, xu = (-inf, f_min - oz), (inf, inf)
+    if mu == 0.0:  # f_x pinned by its bounds: friction rows would be a degenerate equality
+        rl, ru = (_AIR_LO, _AIR_LO) + rl[2:], (inf, inf) + ru[2:]
+        xl, xu = (-ox, xl[1]), (-ox, xu[1])
+    return rl, ru, xl, xu
+
+
 def _fill(s: _Scalars, q: _QPBuffers, o: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> None:
     """Write the QP of ``s`` into the buffers ``q``.
 
@@ -437,35 +461,9 @@ def _fill(s: _Scalars, q: _QPBuffers, o: Sequence[float] = (0.0, 0.0, 0.0, 0.0))
     wFx, wFz, wM = wx * s.Fx, wz * s.Fz, wm * s.M
     J = s.J
     muf, mur = s.muf, s.mur
-    lo, hi, inf = s.lo, s.hi, _INF
-    if s.cf:
-        a, b = o0 + muf * o1, o0 - muf * o1
-        g4, g5, g6, g7 = (J[0] * o0 + J[1] * o1, J[2] * o0 + J[3] * o1,
-                          J[4] * o0 + J[5] * o1, J[6] * o0 + J[7] * o1)
-        fl = (-a, -inf, lo[0] - g4, lo[1] - g5, lo[2] - g6, lo[3] - g7)
-        fu = (inf, -b, hi[0] - g4, hi[1] - g5, hi[2] - g6, hi[3] - g7)
-        fxl, fxu = (-inf, s.fminf - o1), (inf, inf)
-        if muf == 0.0:  # f_x pinned by its bounds: friction rows would be a degenerate equality
-            fl, fu = (_AIR_LO, _AIR_LO) + fl[2:], (inf, inf) + fu[2:]
-            fxl, fxu = (-o0, fxl[1]), (-o0, fxu[1])
-    else:  # air leg: its force fixed at 0 (o is 0 there too), so its rows read 0
-        fl = (_AIR_LO,) * 6
-        fu = (inf,) * 6
-        fxl = fxu = (-o0, -o1)
-    if s.cr:
-        a, b = o2 + mur * o3, o2 - mur * o3
-        g8, g9, g10, g11 = (J[8] * o2 + J[9] * o3, J[10] * o2 + J[11] * o3,
-                            J[12] * o2 + J[13] * o3, J[14] * o2 + J[15] * o3)
-        rl = (-a, -inf, lo[4] - g8, lo[5] - g9, lo[6] - g10, lo[7] - g11)
-        ru = (inf, -b, hi[4] - g8, hi[5] - g9, hi[6] - g10, hi[7] - g11)
-        rxl, rxu = (-inf, s.fminr - o3), (inf, inf)
-        if mur == 0.0:
-            rl, ru = (_AIR_LO, _AIR_LO) + rl[2:], (inf, inf) + ru[2:]
-            rxl, rxu = (-o2, rxl[1]), (-o2, rxu[1])
-    else:
-        rl = (_AIR_LO,) * 6
-        ru = (inf,) * 6
-        rxl = rxu = (-o2, -o3)
+    lo, hi = s.lo, s.hi
+    fl, fu, fxl, fxu = _pair_bounds(s.cf, muf, s.fminf, o0, o1, J, lo, hi, 0)
+    rl, ru, rxl, rxu = _pair_bounds(s.cr, mur, s.fminr, o2, o3, J, lo, hi, 4)
     _PACK.pack_into(
         q.mem, 0,
         # P, column-major (symmetric)

@@ -254,11 +254,25 @@ class _AfterTakeoff(Criterion):
 
     no_touchdown = "no flight with every toe clear of the ground, or no touchdown after it"
 
+    #: A trial without that touchdown fails this criterion with ``no_touchdown`` (else it passes:
+    #: another criterion of the behavior names the missing touchdown).
+    names_missing_touchdown = True
+
     def __init__(self, takeoff_mode: str = "DSG") -> None:
         self.takeoff_mode = takeoff_mode
 
     def touchdown(self, v: TrialView) -> int | None:
         return touchdown_tick(v, self.takeoff_mode)
+
+    def check(self, v: TrialView) -> list[str]:
+        i_td = self.touchdown(v)
+        if i_td is None:
+            return [self.no_touchdown] if self.names_missing_touchdown else []
+        return self.check_from(v, i_td)
+
+    def check_from(self, v: TrialView, i_td: int) -> list[str]:
+        """The reasons it failed, judged from the touchdown at tick ``i_td``."""
+        raise NotImplementedError
 
 
 class LandsUpright(_AfterTakeoff):
@@ -268,10 +282,7 @@ class LandsUpright(_AfterTakeoff):
     PITCH_RAD = 0.5
     ROLL_RAD = 0.3
 
-    def check(self, v: TrialView) -> list[str]:
-        i_td = self.touchdown(v)
-        if i_td is None:
-            return [self.no_touchdown]
+    def check_from(self, v: TrialView, i_td: int) -> list[str]:
         v.metrics["touchdown_t_s"] = float(v.t[i_td])
         lift = v.transition(src=self.takeoff_mode)
         i_lift = v.liftoff_after(v.tick_of(lift.t_s)) if lift else None
@@ -287,13 +298,11 @@ class StillWithin(_AfterTakeoff):
     """The body is still (speed < 0.05 m/s, staying so to the end) within 2 s of touchdown."""
 
     name = "still_within"
+    names_missing_touchdown = False  # LandsUpright names it
     SPEED_MPS = 0.05
     WITHIN_S = 2.0
 
-    def check(self, v: TrialView) -> list[str]:
-        i_td = self.touchdown(v)
-        if i_td is None:
-            return []  # LandsUpright names the missing touchdown
+    def check_from(self, v: TrialView, i_td: int) -> list[str]:
         speed = np.sqrt(v.get("xd") ** 2 + v.get("yd") ** 2 + v.get("zd") ** 2)
         moving = np.flatnonzero(speed[i_td:] >= self.SPEED_MPS)
         i_still = i_td + (int(moving[-1]) + 1 if moving.size else 0)

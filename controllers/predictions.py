@@ -54,21 +54,26 @@ class Prediction:
         raise NotImplementedError
 
 
-class TouchdownEq67(Prediction):
-    """R_DSG,DSS (eqs. 6-7): each hip's x at its pair's touchdown and the touchdown time, for
-    legs held at (r, world angle) and the front landing surface at L1. ``postures(k)`` returns
-    (r_f, theta_af, r_r, theta_ar) at the crossing."""
-
-    name = "R_DSG_DSS"
+class _FlightPrediction(Prediction):
+    """A flight's touchdowns for legs held at (r, world angle) and the front landing surface at
+    L1 [m]: ``postures(k)`` returns (r_f, theta_af, r_r, theta_ar) at the crossing [m, rad]."""
 
     def __init__(self, postures: Callable[[Tick], tuple[float, float, float, float]], l1_m: float) -> None:
         self.postures, self.l1_m = postures, l1_m
 
+    def _start(self, k: Tick) -> tuple[tuple[float, float, float, float], tuple[float, float], tuple[float, float]]:
+        """(the postures, the rear hip's (x, z), the front hip's) at the crossing [m, rad]."""
+        return self.postures(k), k.s.hip(False), k.s.hip(True)
+
+
+class TouchdownEq67(_FlightPrediction):
+    """R_DSG,DSS (eqs. 6-7): each hip's x at its pair's touchdown and the touchdown time."""
+
+    name = "R_DSG_DSS"
+
     def predict(self, k: Tick) -> list[PredictionRecord]:
         s = k.s
-        r_f, th_f, r_r, th_r = self.postures(k)
-        xr0, zr0 = s.hip(False)
-        xf0, zf0 = s.hip(True)
+        (r_f, th_f, r_r, th_r), (xr0, zr0), (xf0, zf0) = self._start(k)
         # The templates' state is the COM: it carries the body over in flight.
         t_r, t_f = touchdown_times(s.com_zd, zr0, zf0, r_r, th_r, r_f, th_f, self.l1_m)
         return [
@@ -96,19 +101,14 @@ class RearLandingEq14(Prediction):
                 PredictionRecord(self.name, k.t, "rear_toe_landing_x", "m", kept, None)]
 
 
-class TouchdownEq17(Prediction):
+class TouchdownEq17(_FlightPrediction):
     """R_DSS,DSL (eq. 17): touchdown times of both pairs onto a ledge of height L1 [m]."""
 
     name = "R_DSS_DSL"
 
-    def __init__(self, postures: Callable[[Tick], tuple[float, float, float, float]], l1_m: float) -> None:
-        self.postures, self.l1_m = postures, l1_m
-
     def predict(self, k: Tick) -> list[PredictionRecord]:
         s = k.s
-        r_f, th_f, r_r, th_r = self.postures(k)
-        _, zr0 = s.hip(False)
-        _, zf0 = s.hip(True)
+        (r_f, th_f, r_r, th_r), (_, zr0), (_, zf0) = self._start(k)
         t_r = fall_time(s.com_zd, zr0, r_r, th_r, self.l1_m)
         t_f = fall_time(s.com_zd, zf0, r_f, th_f, self.l1_m)
         return [PredictionRecord(self.name, k.t, "touchdown_t_rear", "s", k.t + t_r, None),
