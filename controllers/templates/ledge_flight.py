@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Callable
 
 from controllers.commands import FRONT_LEGS, REAR_LEGS
 from controllers.guards import ToesBeyond
@@ -92,7 +93,8 @@ class Recirculate:
     ``angle_range_rad``), ``tuck_r_m`` long while the COM rises, then reaching for it (the
     hip-foothold distance, between ``tuck_r_m`` and ``reach_r_m``) [m, rad]."""
 
-    def __init__(self, foothold_x, angle_range_rad: tuple[float, float], tuck_r_m: float, reach_r_m: float) -> None:
+    def __init__(self, foothold_x: Callable[[Tick], float], angle_range_rad: tuple[float, float], tuck_r_m: float,
+                 reach_r_m: float) -> None:
         self.foothold_x, self.angle_range_rad = foothold_x, angle_range_rad
         self.tuck_r_m, self.reach_r_m = tuck_r_m, reach_r_m
 
