@@ -35,3 +35,79 @@ def test_basin_margin_is_positive_only_inside_every_band() -> None:
     assert basin_margin(0.2, 0.65, 1.39, *args) < 0
     assert basin_margin(0.26, 0.65, 1.5, *args) < 0
     assert basin_margin(0.2, 0.5, 1.5, *args) < 0
+
+
+# -- the take-off's margin options (each off by default) --------------------------------------------
+
+def _tick(t: float = 0.0, **state: float):
+    from controllers.hybrid import Tick
+    from robots.backend import Observation
+    from robots.sagittal import SagittalState
+
+    s = SagittalState()
+    for k, v in state.items():
+        setattr(s, k, v)
+    return Tick(o=Observation(), s=s, t=t)
+
+
+def test_the_options_off_give_eq4_and_a_stance_without_a_torque_margin() -> None:
+    from controllers.templates.floating_torso import FloatingTorso
+
+    ft = FloatingTorso(lambda k: (0.0, 0.65, 13.0), FTGains())
+    k = _tick(0.4, com_xd=0.1, com_zd=0.3, phi=0.01, phid=0.2)
+    ft.reset(_tick(0.3, com_zd=0.0))
+    st = ft.command(k).stance
+    assert st.wrench == ft_wrench(0.01, 0.2, 0.1, 0.0, 0.65, 13.0, FTGains())
+    assert st.tau_frac is None and st.mu is None
+
+
+def test_fx_cone_clamps_the_forward_force_to_the_friction_bound_times_fz() -> None:
+    from controllers.templates.floating_torso import FloatingTorso
+
+    ft = FloatingTorso(lambda k: (0.0, 0.65, 13.0), FTGains(), mu=0.3, fx_cone=0.3, tau_frac=0.9)
+    st = ft.command(_tick(com_xd=0.0)).stance  # eq. 4 asks 60 * 0.65 * m = 234 N forward
+    fz = MASS_KG * (GRAVITY_MPS2 + 13.0)
+    assert st.wrench[1] == pytest.approx(fz) and st.wrench[0] == pytest.approx(0.3 * fz)
+    assert ft.command(_tick(com_xd=2.0)).stance.wrench[0] == pytest.approx(-0.3 * fz)
+    assert ft.command(_tick(com_xd=0.64)).stance.wrench[0] == pytest.approx(60.0 * 0.01 * MASS_KG)
+    assert st.tau_frac == 0.9 and st.mu == 0.3
+
+
+def test_kz_closes_the_constant_acceleration_on_the_vertical_speed_from_the_mode_entry() -> None:
+    from controllers.templates.floating_torso import FloatingTorso
+
+    ft = FloatingTorso(lambda k: (0.0, 0.65, 13.0), FTGains(), kz=30.0)
+    ft.reset(_tick(0.4, com_zd=0.05))
+    on_ref = ft.command(_tick(0.5, com_xd=0.65, com_zd=0.05 + 1.3)).stance.wrench
+    assert on_ref[1] == pytest.approx(MASS_KG * (GRAVITY_MPS2 + 13.0))
+    lagging = ft.command(_tick(0.5, com_xd=0.65, com_zd=1.25)).stance.wrench  # 0.1 m/s behind
+    assert lagging[1] == pytest.approx(MASS_KG * (GRAVITY_MPS2 + 13.0 + 30.0 * 0.1))
+
+
+def _standing_obs(r: float = 0.13):
+    from robots.backend import Observation
+    from robots.minitaur import constants as C
+    from robots.minitaur import kinematics as K
+
+    o = Observation(z=r)
+    for li in range(4):
+        o.q[2 * li], o.q[2 * li + 1] = K.motor_angles(r, 0.0, C.LEG_SIDE[li])
+        x = C.HIP_X_M if C.LEG_IS_FRONT[li] else -C.HIP_X_M
+        o.toe_pos[li][:] = [x, C.LEG_SIDE[li] * C.HIP_Y_M, 0.0]
+    return o
+
+
+@pytest.mark.parametrize("frac", [None, 0.8, 0.5])
+def test_the_drivers_qp_keeps_the_stance_torques_within_the_fraction_of_the_cap(frac) -> None:
+    """A wrench beyond what the motors give: the QP's torques reach the cap, or, with a
+    fraction, that fraction of it and no more (the torque margin)."""
+    from controllers.anchor import LegDriver
+    from controllers.commands import Command, Stance
+    from robots.minitaur import motor as M
+
+    o = _standing_obs()
+    tau = LegDriver().execute(Command(stance=Stance((0.0, 900.0, 0.0), tau_frac=frac)), o)
+    peak = max(abs(t) for t in tau)
+    cap = M.MAX_TORQUE_NM * (1.0 if frac is None else frac)
+    assert peak == pytest.approx(cap, rel=0.02)  # roll/yaw shifts are zero: the body is level
+    assert peak <= cap * (1 + 1e-6)

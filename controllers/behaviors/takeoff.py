@@ -50,6 +50,15 @@ class TakeoffParams(MismatchParams):
     kd_phi: float = param(140.0, "gains", "eq. 4 pitch D [1/s]")
     kp_x: float = param(60.0, "gains", "eq. 4 horizontal-velocity P [1/s]")
     mu: float = param(0.5, "gains", "the QP's friction bound", bounds=(0.0, 3.0), lo_open=True)
+    # A margin kept in DSG (each off by default: eq. 4 as written). The friction bound below the
+    # least ground the behavior promises; the QP's torques below the cap; z_ddot* closed on zd.
+    takeoff_mu: float | None = param(None, "gains", "DSG's friction bound (None: mu) [-]", bounds=(0.0, 3.0),
+                                     lo_open=True)
+    takeoff_torque_frac: float | None = param(None, "gains", "DSG's QP torque bounds at this fraction of the "
+                                              "motor model's (None: all of it) [-]", bounds=(0.1, 1.0))
+    takeoff_kz: float = param(0.0, "gains", "DSG's vertical-speed feedback on eq. 4's z_ddot* [1/s] (0: none)",
+                              bounds=(0.0, 200.0))
+    takeoff_fx_cone: bool = param(False, "gains", "DSG asks for F_x within its friction bound times F_z")
     # pybullet silently ignores a friction that is not positive: refused instead.
     ground_friction: float = param(1.0, "settings", "the world's toe-ground friction", bounds=(0.0, 3.0), lo_open=True)
     crouch_extension_m: float = param(0.117, "settings", bounds=(C.R_MIN_M, C.R_USABLE_MAX_M))
@@ -156,7 +165,10 @@ def takeoff_fragment(p: TakeoffParams, next_mode: str, prediction: Any = None,
     z0 = _EntryHeight()
     crouch = StancePD(CROUCH_GAINS, z=lambda k: z0.z, phi=lambda k: 0.0, on_reset=z0.reset)
     xd = xd_target or (lambda: p.xd_target_mps)
-    ft = FloatingTorso(lambda k: (p.phi_target_rad, xd(), p.zdd_target_mps2), p.ft_gains())
+    mu = p.takeoff_mu
+    ft = FloatingTorso(lambda k: (p.phi_target_rad, xd(), p.zdd_target_mps2), p.ft_gains(), mu=mu,
+                       tau_frac=p.takeoff_torque_frac, kz=p.takeoff_kz,
+                       fx_cone=((p.mu if mu is None else mu) if p.takeoff_fx_cone else None))
     modes = [
         Mode("CROUCH", "(1,1)", [crouch], description="settle on the ground, crouched"),
         Mode("DSG", "(1,1)", [ft], description="double-stance leap, eq. 4 (FT)"),

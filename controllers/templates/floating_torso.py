@@ -55,18 +55,42 @@ class FloatingTorso:
     """The FT template as a command: eq. 4's wrench for the pairs in stance.
 
     ``targets(k)`` -> (phi* [rad], xd* [m/s], zdd* [m/s^2]); the velocity servoed is the COM's
-    (the template's point mass is the COM; the base runs ahead of it while the legs extend)."""
+    (the template's point mass is the COM; the base runs ahead of it while the legs extend).
+
+    Optional, each off by default (eq. 4 as written, bit for bit):
+
+    * ``tau_frac``: the QP's torque bounds at this fraction of the motor model's (a margin);
+    * ``kz`` [1/s]: eq. 4's constant z_ddot* closed on the vertical speed, u_z = zdd* +
+      kz (zd_ref - zd) with zd_ref rising at zdd* from its value at the mode's entry: a motor
+      weaker than the model's, or a heavier body, is met by asking more of the margin, not by
+      running out of stroke at a lower acceleration;
+    * ``fx_cone`` [-]: F_x clamped to +-fx_cone F_z, the friction cone the QP will enforce, so
+      that the QP is not asked for more forward force than it may give (it would buy it with
+      extra F_z, i.e. a larger z_ddot than the template's).
+    """
 
     name = "FT"
 
     def __init__(self, targets, gains: FTGains, front: bool = True, rear: bool = True, mu=None,
-                 f_min=None) -> None:
+                 f_min=None, tau_frac: float | None = None, kz: float = 0.0,
+                 fx_cone: float | None = None) -> None:
         self.targets, self.gains = targets, gains
         self.front, self.rear, self.mu, self.f_min = front, rear, mu, f_min
+        self.tau_frac, self.kz, self.fx_cone = tau_frac, kz, fx_cone
+        self._t0 = self._zd0 = 0.0  # the mode's entry: time [s] and vertical speed [m/s]
+
+    def reset(self, k) -> None:
+        self._t0, self._zd0 = k.t, k.s.com_zd
 
     def command(self, k):
 
         s = k.s
         phi_t, xd_t, zdd_t = self.targets(k)
+        if self.kz:
+            zd_ref = self._zd0 + zdd_t * (k.t - self._t0)
+            zdd_t = zdd_t + self.kz * (zd_ref - s.com_zd)
         w = ft_wrench(s.phi, s.phid, s.com_xd, phi_t, xd_t, zdd_t, self.gains)
-        return Command(stance=Stance(w, self.front, self.rear, self.mu, self.f_min))
+        if self.fx_cone is not None:
+            cap = self.fx_cone * w[1]
+            w = (max(-cap, min(cap, w[0])), w[1], w[2])
+        return Command(stance=Stance(w, self.front, self.rear, self.mu, self.f_min, tau_frac=self.tau_frac))
