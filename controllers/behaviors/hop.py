@@ -40,6 +40,18 @@ CRITERION_KEYS = {"upright_pitch_rad": "lands_upright", "upright_roll_rad": "lan
 class HopParams(TakeoffParams):
     """Targets and settings of one hop case (SI units)."""
 
+    # The take-off's margin (docs/experiments/emulator-mismatch.md). The friction bound below the
+    # least ground a trial may have (lab: 0.45): at 0.5, 0.4 or 0.35 on ground of 0.45 the rear
+    # toes slid back 3-6 cm and DSG ran out of stroke. F_x asked within that bound, so the QP does
+    # not buy forward force with extra F_z; the constant z_ddot* closed on the vertical speed, so a
+    # weaker motor draws on the margin the QP's torque cap leaves (DSG peaks at 0.88 of the cap
+    # nominally) instead of running out of stroke.
+    takeoff_mu: float | None = param(0.3, "gains", "DSG's friction bound (None: mu) [-]", bounds=(0.0, 3.0),
+                                     lo_open=True)
+    takeoff_kz: float = param(30.0, "gains", "DSG's vertical-speed feedback on eq. 4's z_ddot* [1/s] (0: none)",
+                              bounds=(0.0, 200.0))
+    takeoff_fx_cone: bool = param(True, "gains", "DSG asks for F_x within its friction bound times F_z")
+
     flight_extension_m: float = param(0.20, "settings", bounds=(C.R_MIN_M, C.R_USABLE_MAX_M))
     flight_angle_front_rad: float = param(0.05, "settings", "world frame, toe forward positive")
     flight_angle_rear_rad: float = param(0.05, "settings")

@@ -230,9 +230,10 @@ CASES: dict[str, Case] = {
         _hop("hop-steep", "DSG leap to (0.65 m/s, 1.6 m/s, +0.2 rad) and land (the cart's take-off)",
              xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2),
         # z_ddot* = 15 m/s^2: the stroke (crouch 0.117 m to ~0.29 m) is too short for
-        # z_dot* = 2.0 m/s at the default 13 m/s^2.
+        # z_dot* = 2.0 m/s at the default 13 m/s^2. DSG's friction bound 0.4 (the hops' 0.3 is too
+        # little forward force for 1.1 m/s within the stroke: 0/5 nominal, xd 0.16 m/s short).
         _hop("hop-high", "DSG leap to (1.1 m/s, 2.0 m/s, 0) and land (the leap's hardest take-off)",
-             xd_target_mps=1.1, zd_target_mps=2.0, phi_target_rad=0.0, zdd_target_mps2=16.0),
+             xd_target_mps=1.1, zd_target_mps=2.0, phi_target_rad=0.0, zdd_target_mps2=16.0, takeoff_mu=0.4),
         _mount("mount-stool-level", "leap the front toes into the stool's basin, (0.65 m/s, 1.5 m/s, 0)",
                "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.0),
         _mount("mount-stool-pitch", "leap into the stool's basin, (0.65 m/s, 1.5 m/s, +0.2 rad)",
