@@ -111,3 +111,22 @@ def test_the_drivers_qp_keeps_the_stance_torques_within_the_fraction_of_the_cap(
     cap = M.MAX_TORQUE_NM * (1.0 if frac is None else frac)
     assert peak == pytest.approx(cap, rel=0.02)  # roll/yaw shifts are zero: the body is level
     assert peak <= cap * (1 + 1e-6)
+
+
+def _dsg_template(case: str):
+    from pedictl.execution.catalog import CASES
+
+    (ft,) = CASES[case].make().system.modes["DSG"].templates
+    return ft
+
+
+@pytest.mark.parametrize("case, mu", [("hop-level", 0.3), ("hop-pitch", 0.3), ("hop-high", 0.4)])
+def test_the_hops_declare_the_take_off_margin(case: str, mu: float) -> None:
+    ft = _dsg_template(case)
+    assert (ft.mu, ft.fx_cone, ft.kz, ft.tau_frac) == (mu, mu, 30.0, None)
+
+
+@pytest.mark.parametrize("case", ["mount-stool-level", "mount-cart"])
+def test_the_mounts_take_off_is_eq4_as_written(case: str) -> None:
+    ft = _dsg_template(case)
+    assert (ft.mu, ft.fx_cone, ft.kz, ft.tau_frac) == (None, None, 0.0, None)
