@@ -41,9 +41,9 @@ class HopParams(TakeoffParams):
     """Targets and settings of one hop case (SI units)."""
 
     # The take-off's margin (docs/experiments/emulator-mismatch.md). The friction bound below the
-    # least ground a trial may have (lab: 0.45): at 0.5, 0.4 or 0.35 on ground of 0.45 the rear
-    # toes slid back 3-6 cm and DSG ran out of stroke. F_x asked within that bound, so the QP does
-    # not buy forward force with extra F_z; the constant z_ddot* closed on the vertical speed, so a
+    # least ground a trial may have (lab: 0.45): at 0.5 on ground of 0.45 the rear toes slid back
+    # 6 cm and DSG ran out of stroke; at 0.4 and 0.35 1-4 of 5 still did. F_x asked within that
+    # bound, so the QP does not buy forward force with extra F_z; z_ddot* closed on the vertical speed, so a
     # weaker motor draws on the margin the QP's torque cap leaves (DSG peaks at 0.88 of the cap
     # nominally) instead of running out of stroke.
     takeoff_mu: float | None = param(0.3, "gains", "DSG's friction bound (None: mu) [-]", bounds=(0.0, 3.0),
