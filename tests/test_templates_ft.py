@@ -126,7 +126,12 @@ def test_the_hops_declare_the_take_off_margin(case: str, mu: float) -> None:
     assert (ft.mu, ft.fx_cone, ft.kz, ft.tau_frac) == (mu, mu, 30.0, None)
 
 
-@pytest.mark.parametrize("case", ["mount-stool-level", "mount-cart"])
-def test_the_mounts_take_off_is_eq4_as_written(case: str) -> None:
+@pytest.mark.parametrize("case", ["mount-stool-pitch", "mount-cart"])
+def test_the_pitched_mounts_take_off_is_eq4_as_written(case: str) -> None:
     ft = _dsg_template(case)
     assert (ft.mu, ft.fx_cone, ft.kz, ft.tau_frac) == (None, None, 0.0, None)
+
+
+def test_the_level_mount_declares_the_hops_margin() -> None:
+    ft = _dsg_template("mount-stool-level")
+    assert (ft.mu, ft.fx_cone, ft.kz, ft.tau_frac) == (0.3, 0.3, 30.0, None)

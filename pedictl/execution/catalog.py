@@ -234,8 +234,14 @@ CASES: dict[str, Case] = {
         # little forward force for 1.1 m/s within the stroke: 0/5 nominal, xd 0.16 m/s short).
         _hop("hop-high", "DSG leap to (1.1 m/s, 2.0 m/s, 0) and land (the leap's hardest take-off)",
              xd_target_mps=1.1, zd_target_mps=2.0, phi_target_rad=0.0, zdd_target_mps2=16.0, takeoff_mu=0.4),
+        # The hop's DSG margin (friction bound 0.3, F_x within it, z_ddot* closed on zd) and a stiffer
+        # landing height P-D (200/s^2, 25/s: with 10 % weaker motors the body sagged onto the rim):
+        # under motors 0.9, ground 0.45 and 4 ticks 5/5 against 0/5 (tuning seed 402, pybullet; the
+        # DSG alone 1/5), docs/experiments/emulator-mismatch.md. Not on the pitched mounts: their
+        # front shins then touch the object (mount-stool-pitch 1/5, mount-cart 0/5 nominal).
         _mount("mount-stool-level", "leap the front toes into the stool's basin, (0.65 m/s, 1.5 m/s, 0)",
-               "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.0),
+               "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.0,
+               takeoff_mu=0.3, takeoff_fx_cone=True, takeoff_kz=30.0, land_kz=200.0, land_dz=25.0),
         _mount("mount-stool-pitch", "leap into the stool's basin, (0.65 m/s, 1.5 m/s, +0.2 rad)",
                "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.2),
         _mount("mount-cart", "leap over the low cart's lip onto its shelf, (0.65 m/s, 1.6 m/s, +0.2 rad)",
