@@ -14,6 +14,7 @@ from click.testing import CliRunner
 
 from pedictl.cli.main import cli
 from pedictl.store.writer import Store
+from recorded import copy_recorded
 
 MOCAP = ["x", "y", "z", "phi", "roll", "yaw", "xd", "yd", "zd", "phid", "roll_rate", "yaw_rate",
          "com_x", "com_z", "com_xd", "com_zd"]
@@ -26,10 +27,10 @@ def _run(*args: str):
 
 @pytest.fixture(scope="module")
 def source(tmp_path_factory):
-    """One real hop-level trial on pybullet, and its trajectory and transitions."""
+    """One real hop-level trial on pybullet (``pedictl run hop-level --trials 1 --seed 3``, the
+    session's, copied), and its trajectory and transitions."""
     d = tmp_path_factory.mktemp("imp")
-    db = str(d / "src.db")
-    assert _run("run", "hop-level", "--trials", "1", "--db", db).exit_code == 0
+    db = str(copy_recorded(tmp_path_factory, "hop-level-seed-3", d / "src.db"))
     with Store.open(db, create=False) as store:
         return {"db": db, "dir": d, "traj": store.get_trajectory(1), "detail": store.get_trial(1)}
 

@@ -14,6 +14,7 @@ from pedictl.analysis import mcap_export as M
 from pedictl.cli.main import cli
 from pedictl.records import RunStatus
 from pedictl.store.writer import Store
+from recorded import copy_recorded
 
 
 def _run(*args: str):
@@ -161,9 +162,9 @@ def test_a_bad_trial_leaves_no_file(db, tmp_path):
     assert not out.exists()
 
 
-def test_a_real_mount_trial_exports_and_reads_back(tmp_path):
-    db = str(tmp_path / "m.db")
-    assert _run("run", "mount-stool-level", "--trials", "1", "--db", db).exit_code == 0
+def test_a_real_mount_trial_exports_and_reads_back(tmp_path, tmp_path_factory):
+    # ``pedictl run mount-stool-level --trials 1``'s database (the session's, copied).
+    db = str(copy_recorded(tmp_path_factory, "mount-stool-level", tmp_path / "m.db"))
     out = tmp_path / "mount.mcap"
     assert _run("export", "1", "--format", "mcap", "-o", str(out), "--db", db).exit_code == 0
     topics, meta = M.read_mcap(out)

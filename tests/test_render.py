@@ -16,6 +16,7 @@ from pedictl.cli import render as cli_render
 from pedictl.analysis import render as R
 from pedictl.cli.main import cli
 from pedictl.store.writer import Store
+from recorded import copy_recorded
 
 W, H = 160, 120
 
@@ -26,10 +27,8 @@ def _run(*args: str):
 
 @pytest.fixture(scope="module")
 def mount_db(tmp_path_factory: pytest.TempPathFactory) -> str:
-    db = str(tmp_path_factory.mktemp("render") / "m.db")
-    res = _run("run", "mount-stool-level", "--trials", "1", "--db", db)
-    assert res.exit_code == 0, res.output
-    return db
+    """``pedictl run mount-stool-level --trials 1``'s database (the session's, copied)."""
+    return str(copy_recorded(tmp_path_factory, "mount-stool-level", tmp_path_factory.mktemp("render") / "m.db"))
 
 
 def _tiles(path: Path, n: int, columns: int) -> list[np.ndarray]:

@@ -20,6 +20,7 @@ from factories import make_run_info, make_trial_record
 from pedictl.cli.main import cli
 from pedictl.records import Outcome, RunStatus
 from pedictl.store.writer import Store
+from recorded import copy_recorded
 
 
 def _run(*args: str):
@@ -28,9 +29,8 @@ def _run(*args: str):
 
 @pytest.fixture(scope="module")
 def db(tmp_path_factory: pytest.TempPathFactory) -> str:
-    path = str(tmp_path_factory.mktemp("page") / "t.db")
-    res = _run("run", "hop-level", "--trials", "1", "--seed", "3", "--db", path)
-    assert res.exit_code == 0, res.output
+    # ``pedictl run hop-level --trials 1 --seed 3``'s database (the session's, copied), and fake trials.
+    path = str(copy_recorded(tmp_path_factory, "hop-level-seed-3", tmp_path_factory.mktemp("page") / "t.db"))
     with Store.open(path) as store:
         rid = store.begin_run(make_run_info("push", "fake", seed=11, n_trials=3))
         for i, oc in enumerate([Outcome.SUCCESS, Outcome.FAILURE, Outcome.SUCCESS]):
