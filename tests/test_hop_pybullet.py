@@ -9,7 +9,7 @@ import pytest
 from controllers.behaviors.hop import Hop, HopParams
 from pedictl.execution.catalog import CASES, get_case
 from pedictl.records import Outcome
-from pedictl.execution.runner import run_trial, trial_seed
+from pedictl.execution.runner import TrialSettings, run_trial, trial_seed
 from robots.minitaur import constants as C
 from robots.minitaur import kinematics as K
 from robots.minitaur import motor as M
@@ -168,7 +168,8 @@ def test_two_kilohertz_physics_under_one_kilohertz_control() -> None:
 
 def test_ground_friction_reaches_the_world(backend) -> None:
     hop = get_case("hop-level").make({"ground_friction": 0.7})
-    rec = run_trial(backend, hop, "hop-level", 0, trial_seed(0, 0))
+    # The plane's friction is set at reset: a few ticks show it (the whole hop adds nothing here).
+    rec = run_trial(backend, hop, "hop-level", 0, trial_seed(0, 0), TrialSettings(max_time_s=0.05))
     assert rec.params["settings"]["ground_friction"] == 0.7
     dyn = backend.client().getDynamicsInfo(backend._plane, -1)
     assert dyn[1] == pytest.approx(0.7)  # lateral friction of the plane

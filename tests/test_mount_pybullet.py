@@ -59,7 +59,8 @@ def test_randomize_draws_are_reproducible_recorded_and_in_range() -> None:
 
 
 def test_randomized_draws_reach_the_world(backend) -> None:
-    rec = _trial(backend, "mount-stool-level", i=1, seed=5, randomize=True)
+    # The draws are placed at reset: the first ticks hold them (a whole trial adds nothing here).
+    rec = _trial(backend, "mount-stool-level", i=1, seed=5, max_time_s=0.05, randomize=True)
     d = rec.params["draws"]
     x0 = rec.trajectory.get("obj_x")[0]
     assert x0 == pytest.approx(rec.params["object_x_nominal_m"] + d["object_dx_m"], abs=1e-6)
