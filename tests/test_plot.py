@@ -179,7 +179,10 @@ def test_png_written(db: dict[str, Any], tmp_path: Path) -> None:
     assert rgb.std() > 0.05  # not blank
     # the cyan band and the case colours are present
     assert np.any(np.all(np.abs(rgb - [0.65, 1.0, 1.0]) < 0.15, axis=1))
-    assert len(np.unique((rgb * 255).astype(np.uint8), axis=0)) > 50
+    # Distinct colours: each 8-bit RGB triple packed into one integer (np.unique over rows,
+    # axis=0, counts the same but sorts the image's pixels as records, seconds slower).
+    rgb8 = (rgb * 255).astype(np.uint8).astype(np.uint32)
+    assert len(np.unique((rgb8[:, 0] << 16) | (rgb8[:, 1] << 8) | rgb8[:, 2])) > 50
 
 
 @pytest.mark.parametrize("suffix, magic", [(".pdf", b"%PDF"), (".svg", b"<?xml")])
