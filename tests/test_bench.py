@@ -53,7 +53,8 @@ def test_a_profiled_trial_records_exactly_what_an_unprofiled_one_does() -> None:
 
 
 def test_bench_reports_every_phase_and_each_median_fits_in_the_tick() -> None:
-    res = bench_loop.run_bench(n_trials=1, case_name="hop-level")
+    # No warm-up trial: it only steadies the rates, which no test asserts.
+    res = bench_loop.run_bench(n_trials=1, case_name="hop-level", warmup=False)
     prof = res["profile"]
     assert prof["ticks"] == res["ticks"] - 1  # the trial's last tick has no step
     assert prof["qp_ticks"] > 0  # a hop stands on the QP before take-off

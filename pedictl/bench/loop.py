@@ -45,12 +45,14 @@ def peer_rate(n_ticks: int) -> float | None:
     return float(m.group(1)) if m else None
 
 
-def run_bench(n_trials: int = 3, case_name: str = "hop-level", peer: bool = True) -> dict[str, Any]:
+def run_bench(n_trials: int = 3, case_name: str = "hop-level", peer: bool = True,
+              warmup: bool = True) -> dict[str, Any]:
     """Time ``n_trials`` trials of ``case_name`` (after one warm-up trial) against bare stepping
     of their replayed torques; rates in steps per second, tick figures in µs, and the per-phase
     ``profile`` of the timed trials' ticks (:meth:`TickProfile.summary`). With ``peer``, the
     pybullet_envs loop's rate over as many ticks (``peer_steps_per_s``; None if it cannot run)
-    and the trial loop's rate over it (``loop_vs_peer``)."""
+    and the trial loop's rate over it (``loop_vs_peer``). ``warmup`` False skips the uncounted
+    first trial (what is profiled stays the same; its rates then include the cold start)."""
     case = get_case(case_name)
     profile = TickProfile()
     backend = PybulletBackend()
@@ -62,7 +64,8 @@ def run_bench(n_trials: int = 3, case_name: str = "hop-level", peer: bool = True
         cpu_ratios: list[float] = []
         # One warm-up trial first, not counted: the first trial of a process runs ~1.7x
         # slower (first solver set-up, imports finishing, cold caches).
-        run_trial(backend, case.make(), case.name, -1, trial_seed(0, n_trials))
+        if warmup:
+            run_trial(backend, case.make(), case.name, -1, trial_seed(0, n_trials))
         for i in range(n_trials):
             seed = trial_seed(0, i)
             rec = run_trial(backend, case.make(), case.name, i, seed, profile=profile)
