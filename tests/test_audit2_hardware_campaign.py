@@ -18,14 +18,16 @@ def _run(*args: str):
     return CliRunner().invoke(cli, list(args), catch_exceptions=False)
 
 
-def _campaign(tmp_path: Path, backends: str) -> Path:
+def _campaign(tmp_path: Path, backends: str, head: str = "") -> Path:
     f = tmp_path / "hw.toml"
-    f.write_text(f'name = "hw"\nseed = 3\ntrials = 1\n[[cells]]\ncase = "hop-level"\nbackends = {backends}\n')
+    f.write_text(f'name = "hw"\nseed = 3\ntrials = 1\n{head}[[cells]]\ncase = "hop-level"\nbackends = {backends}\n')
     return f
 
 
 def test_a_hardware_campaign_runs_with_robot_and_yes(tmp_path: Path) -> None:
-    f = _campaign(tmp_path, '["hardware"]')
+    # 0.3 s of the hop (its crouch on the link) shows the options reached the backend; the
+    # outcome is not what is tested here.
+    f = _campaign(tmp_path, '["hardware"]', "max_time_s = 0.3\n")
     emu = EmulatorProcess("--lockstep")
     try:
         db = tmp_path / "t.db"

@@ -26,8 +26,11 @@ def test_a_hop_runs_on_the_emulated_robot_and_records_the_link(tmp_path, clock):
     emu = EmulatorProcess(*(["--lockstep"] if clock == "lockstep" else []))
     try:
         db = tmp_path / "t.db"
+        # In real time the trial's ticks take wall-clock time: 0.5 s of the hop records the link
+        # as well as the whole hop would (its outcome is not asserted there).
+        short = ["--max-time", "0.5"] if clock == "realtime" else []
         res = _run("run", "hop-level", "--trials", "1", "--backend", "hardware", "--robot", emu.url, "--yes",
-                   "--db", str(db), "--json")
+                   "--db", str(db), "--json", *short)
         assert res.exit_code == 0, res.output
         with Store.open(db, create=False) as store:
             run = store.list_runs()[0]
