@@ -33,6 +33,9 @@ from robots.minitaur.hardware_backend import HardwareBackend
 
 from hw_helpers import ROOT, EmulatorProcess, RawHost, hold
 
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("hardware_faults")
+
 
 @pytest.fixture(scope="module")
 def emu():

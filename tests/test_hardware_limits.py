@@ -21,6 +21,9 @@ from robots.minitaur.hardware_backend import HardwareBackend
 
 from hw_helpers import EmulatorProcess, RawHost
 
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("hardware_limits")
+
 NAN, INF = math.nan, math.inf
 
 

@@ -16,6 +16,9 @@ from robots.minitaur import motor as M
 from robots.minitaur.pybullet_backend import PybulletBackend
 from robots.mismatch import FIELDS as MISMATCH_FIELDS
 
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("hop_pybullet")
+
 HOP_CASES = ["hop-level", "hop-pitch", "hop-steep", "hop-high"]
 # Wall-clock channels differ run to run by nature; everything else must be identical.
 TIMING_CHANNELS = {"tick_compute", "qp_time"}

@@ -16,6 +16,9 @@ from pedictl.cli.main import cli
 from pedictl.store.writer import Store
 from recorded import copy_recorded
 
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("import")
+
 MOCAP = ["x", "y", "z", "phi", "roll", "yaw", "xd", "yd", "zd", "phid", "roll_rate", "yaw_rate",
          "com_x", "com_z", "com_xd", "com_zd"]
 LEGS = ("FL", "RL", "FR", "RR")

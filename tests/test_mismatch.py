@@ -17,6 +17,9 @@ from robots.minitaur import motor as M
 from robots.minitaur.pybullet_backend import PybulletBackend
 from robots.mismatch import FIELDS, Mismatch, from_faults
 
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("mismatch")
+
 
 @pytest.fixture(scope="module")
 def backend():

@@ -18,6 +18,9 @@ from robots.minitaur.pybullet_backend import PybulletBackend
 from pybullet_helpers import backend  # noqa: F401  (the module's world: a fixture)
 from pybullet_helpers import case_trial as _trial
 
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("mount_pybullet")
+
 MOUNT_CASES = ["mount-stool-level", "mount-stool-pitch", "mount-cart"]
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "objects"
 

@@ -14,6 +14,9 @@ import objects as O
 from objects.model import PARAMETERS
 from robots.minitaur.pybullet_backend import Engine
 
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("objects")
+
 WHEELED = ("stool", "low_cart", "high_cart")
 DT_S = 1e-3
 

@@ -34,6 +34,9 @@ from pedictl.records import (  # noqa: E402
 )
 from pedictl.store.writer import Store  # noqa: E402
 
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("plot")
+
 T_SETTLE = 0.4  # CROUCH -> DSG [s]
 HOP_PARAMS = {"behavior": "hop", "eps_phi_rad": 0.05, "eps_x_mps": 0.1, "eps_z_mps": 0.1}
 

@@ -41,6 +41,9 @@ from pedictl.records import (  # noqa: E402
 from pedictl.store.writer import Store  # noqa: E402
 from test_plot import hop_like  # noqa: E402
 
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("plot_figures")
+
 HIP_D_M = 0.21  # Minitaur's hip offset from the base origin (robots/minitaur/constants.py)
 SEG = (0.6, 1.3)  # the dismount segment's span [s]
 LIMITS = {"dismount-stool": 0.35, "dismount-cart": 0.43}

@@ -18,6 +18,9 @@ from pedictl.cli.main import cli
 from pedictl.store.writer import Store
 from recorded import copy_recorded
 
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("render")
+
 W, H = 160, 120
 
 

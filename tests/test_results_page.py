@@ -22,6 +22,9 @@ from pedictl.records import Outcome, RunStatus
 from pedictl.store.writer import Store
 from recorded import copy_recorded
 
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("results_page")
+
 
 def _run(*args: str):
     return CliRunner().invoke(cli, list(args), catch_exceptions=False)
