@@ -9,6 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from pedictl.cli.main import cli
+from pedictl.execution import backends
 from pedictl.records import RunStatus
 from pedictl.store.writer import Store
 
@@ -117,7 +118,10 @@ def test_hardware_options_bad_usage_exits_2(tmp_path, args, needle):
     assert res.exit_code == 2 and needle in res.output, res.output
 
 
-def test_no_robot_answering_is_a_backend_error_exit_3(tmp_path):
+def test_no_robot_answering_is_a_backend_error_exit_3(tmp_path, monkeypatch):
+    # The real backend, waiting 0.3 s for an answer instead of 2 s (what a test waits is idle time).
+    real = backends.BACKENDS["hardware"]
+    monkeypatch.setitem(backends.BACKENDS, "hardware", lambda **kw: real(**{"connect_timeout_s": 0.3, **kw}))
     res = _run("run", "hop-level", "--backend", "hardware", "--robot", "udp://127.0.0.1:9", "--yes",
                "--db", str(tmp_path / "t.db"))
     assert res.exit_code == 3 and "no answer from udp://127.0.0.1:9" in res.output

@@ -69,7 +69,9 @@ def test_same_seed_same_trial_bit_for_bit(backend, level_trial) -> None:
 
 
 def test_another_seed_perturbs_the_start(backend, level_trial) -> None:
-    other = run_trial(backend, get_case("hop-level").make(), "hop-level", 1, trial_seed(0, 1))
+    # The start is drawn at reset: the first ticks of trial 1 show it (its hop adds nothing here).
+    other = run_trial(backend, get_case("hop-level").make(), "hop-level", 1, trial_seed(0, 1),
+                      TrialSettings(max_time_s=0.05))
     assert other.params["draws"] != level_trial.params["draws"]
     assert other.trajectory.get("x")[0] != level_trial.trajectory.get("x")[0]
 
