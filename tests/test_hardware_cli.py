@@ -9,6 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from pedictl.cli.main import cli
+from pedictl.execution import backends
 from pedictl.records import RunStatus
 from pedictl.store.writer import Store
 
@@ -26,8 +27,11 @@ def test_a_hop_runs_on_the_emulated_robot_and_records_the_link(tmp_path, clock):
     emu = EmulatorProcess(*(["--lockstep"] if clock == "lockstep" else []))
     try:
         db = tmp_path / "t.db"
+        # In real time the trial's ticks take wall-clock time: 0.5 s of the hop records the link
+        # as well as the whole hop would (its outcome is not asserted there).
+        short = ["--max-time", "0.5"] if clock == "realtime" else []
         res = _run("run", "hop-level", "--trials", "1", "--backend", "hardware", "--robot", emu.url, "--yes",
-                   "--db", str(db), "--json")
+                   "--db", str(db), "--json", *short)
         assert res.exit_code == 0, res.output
         with Store.open(db, create=False) as store:
             run = store.list_runs()[0]
@@ -114,7 +118,10 @@ def test_hardware_options_bad_usage_exits_2(tmp_path, args, needle):
     assert res.exit_code == 2 and needle in res.output, res.output
 
 
-def test_no_robot_answering_is_a_backend_error_exit_3(tmp_path):
+def test_no_robot_answering_is_a_backend_error_exit_3(tmp_path, monkeypatch):
+    # The real backend, waiting 0.3 s for an answer instead of 2 s (what a test waits is idle time).
+    real = backends.BACKENDS["hardware"]
+    monkeypatch.setitem(backends.BACKENDS, "hardware", lambda **kw: real(**{"connect_timeout_s": 0.3, **kw}))
     res = _run("run", "hop-level", "--backend", "hardware", "--robot", "udp://127.0.0.1:9", "--yes",
                "--db", str(tmp_path / "t.db"))
     assert res.exit_code == 3 and "no answer from udp://127.0.0.1:9" in res.output

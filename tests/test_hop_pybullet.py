@@ -9,12 +9,15 @@ import pytest
 from controllers.behaviors.hop import Hop, HopParams
 from pedictl.execution.catalog import CASES, get_case
 from pedictl.records import Outcome
-from pedictl.execution.runner import run_trial, trial_seed
+from pedictl.execution.runner import TrialSettings, run_trial, trial_seed
 from robots.minitaur import constants as C
 from robots.minitaur import kinematics as K
 from robots.minitaur import motor as M
 from robots.minitaur.pybullet_backend import PybulletBackend
 from robots.mismatch import FIELDS as MISMATCH_FIELDS
+
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("hop_pybullet")
 
 HOP_CASES = ["hop-level", "hop-pitch", "hop-steep", "hop-high"]
 # Wall-clock channels differ run to run by nature; everything else must be identical.
@@ -66,7 +69,9 @@ def test_same_seed_same_trial_bit_for_bit(backend, level_trial) -> None:
 
 
 def test_another_seed_perturbs_the_start(backend, level_trial) -> None:
-    other = run_trial(backend, get_case("hop-level").make(), "hop-level", 1, trial_seed(0, 1))
+    # The start is drawn at reset: the first ticks of trial 1 show it (its hop adds nothing here).
+    other = run_trial(backend, get_case("hop-level").make(), "hop-level", 1, trial_seed(0, 1),
+                      TrialSettings(max_time_s=0.05))
     assert other.params["draws"] != level_trial.params["draws"]
     assert other.trajectory.get("x")[0] != level_trial.trajectory.get("x")[0]
 
@@ -174,7 +179,8 @@ def test_two_kilohertz_physics_under_one_kilohertz_control() -> None:
 
 def test_ground_friction_reaches_the_world(backend) -> None:
     hop = get_case("hop-level").make({"ground_friction": 0.7})
-    rec = run_trial(backend, hop, "hop-level", 0, trial_seed(0, 0))
+    # The plane's friction is set at reset: a few ticks show it (the whole hop adds nothing here).
+    rec = run_trial(backend, hop, "hop-level", 0, trial_seed(0, 0), TrialSettings(max_time_s=0.05))
     assert rec.params["settings"]["ground_friction"] == 0.7
     dyn = backend.client().getDynamicsInfo(backend._plane, -1)
     assert dyn[1] == pytest.approx(0.7)  # lateral friction of the plane

@@ -16,6 +16,10 @@ from pedictl.cli import render as cli_render
 from pedictl.analysis import render as R
 from pedictl.cli.main import cli
 from pedictl.store.writer import Store
+from recorded import copy_recorded
+
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("render")
 
 W, H = 160, 120
 
@@ -26,10 +30,8 @@ def _run(*args: str):
 
 @pytest.fixture(scope="module")
 def mount_db(tmp_path_factory: pytest.TempPathFactory) -> str:
-    db = str(tmp_path_factory.mktemp("render") / "m.db")
-    res = _run("run", "mount-stool-level", "--trials", "1", "--db", db)
-    assert res.exit_code == 0, res.output
-    return db
+    """``pedictl run mount-stool-level --trials 1``'s database (the session's, copied)."""
+    return str(copy_recorded(tmp_path_factory, "mount-stool-level", tmp_path_factory.mktemp("render") / "m.db"))
 
 
 def _tiles(path: Path, n: int, columns: int) -> list[np.ndarray]:

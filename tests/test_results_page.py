@@ -20,6 +20,10 @@ from factories import make_run_info, make_trial_record
 from pedictl.cli.main import cli
 from pedictl.records import Outcome, RunStatus
 from pedictl.store.writer import Store
+from recorded import copy_recorded
+
+# One xdist worker runs the module (pyproject.toml: --dist loadgroup): its module-scoped world once.
+pytestmark = pytest.mark.xdist_group("results_page")
 
 
 def _run(*args: str):
@@ -28,9 +32,8 @@ def _run(*args: str):
 
 @pytest.fixture(scope="module")
 def db(tmp_path_factory: pytest.TempPathFactory) -> str:
-    path = str(tmp_path_factory.mktemp("page") / "t.db")
-    res = _run("run", "hop-level", "--trials", "1", "--seed", "3", "--db", path)
-    assert res.exit_code == 0, res.output
+    # ``pedictl run hop-level --trials 1 --seed 3``'s database (the session's, copied), and fake trials.
+    path = str(copy_recorded(tmp_path_factory, "hop-level-seed-3", tmp_path_factory.mktemp("page") / "t.db"))
     with Store.open(path) as store:
         rid = store.begin_run(make_run_info("push", "fake", seed=11, n_trials=3))
         for i, oc in enumerate([Outcome.SUCCESS, Outcome.FAILURE, Outcome.SUCCESS]):
