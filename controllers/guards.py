@@ -316,6 +316,16 @@ def hip_height_bound(z_f: float, limit_m: float, decel_mps2: float) -> float:
     return math.sqrt(2.0 * decel_mps2 * max(limit_m - z_f, 0.0))
 
 
+#: What the upper shanks rise above the hip (paper section 4.2) [m].
+SHANK_ABOVE_HIP_M = 0.10
+
+
+def hip_limit(max_height_m: float, margin_m: float) -> float:
+    """Guard (12)'s front hip limit [m] for an object of top height L2 = ``max_height_m`` [m]:
+    L2 less what the upper shanks rise above the hip (0.1 m, section 4.2) less ``margin_m`` [m]."""
+    return max_height_m - SHANK_ABOVE_HIP_M - margin_m
+
+
 class HipHeight(Guard):
     """Eq. 12: leave when the front hip rises as fast as the height limit allows, margin
     zd_f - sqrt(2 a (limit - z_f)) [m/s] (``decel_mps2`` a: the front hip's deceleration in the

@@ -8,14 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from controllers.behaviors.dismount import Dismount, DismountParams, hip_limit
+from controllers.behaviors.dismount import Dismount, DismountParams
 from controllers.anchor import LegDriver
 from controllers.templates.slot_hopper import PinnedToePush, ssg_toe_force
 from controllers.criteria import (
     DismountLandsUpright, DismountStillWithin, EndsBehindObject, FrontHipUnderLimit, NoObjectContactAfterRelease,
     ObjectStillOnRelease, OnlyToeTipsTouch, TrialView, dismount_landing_tick, front_release_tick, judge,
 )
-from controllers.guards import Apex, HipHeight, PitchRate, hip_height_bound
+from controllers.guards import Apex, HipHeight, PitchRate, hip_height_bound, hip_limit
 from controllers.hybrid import Tick
 from controllers.predictions import RearLandingEq14, fall_time, rear_landing_x, rear_landing_x_eq14
 from controllers.records import Channel, Outcome, Trajectory, TransitionRecord

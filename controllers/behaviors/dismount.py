@@ -6,60 +6,42 @@ object's upper shelf / seat, without dragging the object.
     SSG --G_apex (13) [R_SSG_DSG, eq. 14] / G_pitch_rate [eq. 14] / rear_liftoff [eq. 14] / ssg_timeout--> A (0,0)
     A --touchdown--> LAND (1,1) --still--> STAND;   A --flight_timeout--> END;   LAND --landing_timeout--> STAND
 
-Modes: PRE (a departure) ramps the crouch the push starts from, stepping a misplaced rear toe
-(RampedCrouch); DSS pushes on four legs, the front ground reaction vertical (VerticalPush,
-eq. 8) until guard (12) reads zd_f <= sqrt(2 a (limit - z_f)); SSG pushes on the rear pair
-alone with eq. 9's force (PinnedToePush) until the front hip's apex (13) or, a departure, the
-pitch-rate guard, the front legs' region RISE -> FOLD; A flies with eq. 14's landing recorded,
-the front legs' region LEAD -> SWING; LAND/STAND land pair by pair (PairwiseLanding). Each
-mode, parameter and departure, with its reason and measured effect: docs/behaviors.md,
-"Dismount"; the departures are also recorded with every trial (controllers/behaviors/departures.py).
+PRE (a departure) crouches to the push's start, stepping a misplaced rear toe; DSS pushes on four
+legs, the front GRF vertical (eq. 8), until guard (12); SSG pushes on the rear pair (eq. 9) while
+the front toes rise over the rim/lip and fold (region ``ssg_front``); A flies, the front legs led
+back behind the object's face (region ``a_front``); LAND/STAND land pair by pair. Each mode,
+parameter and departure with its reason and measured effect: docs/behaviors.md, "Dismount"; the
+departures are recorded with every trial (controllers/behaviors/departures.py).
 
 The controller plans with the object's *sensed* placement handed over by the mount
-(:meth:`Dismount.take_over`); nothing is teleported: a dismount runs only after a mount, in a
-task (controllers/behaviors/task.py).
+(:meth:`Dismount.take_over`); nothing is teleported: a dismount runs only after a mount, in a task.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Sequence
 
 import numpy as np
 
 from controllers.behaviors import departures
 from controllers.behaviors.base import DeclaredBehavior, MismatchParams, param
-from controllers.commands import FRONT_LEGS, REAR_LEGS, Posture, pair_mid
+from controllers.commands import FRONT_LEGS, REAR_LEGS, Posture
 from controllers.criteria import (
     Criterion, DismountLandsUpright, DismountStillWithin, EndsBehindObject, FrontHipUnderLimit,
     NoObjectContactAfterRelease, ObjectStillOnRelease, OnlyToeTipsTouch, TrialView, mode_durations,
 )
-from controllers.guards import Apex, HeldStill, HipHeight, Liftoff, PitchRate, StrokeEnd, Timeout, ToesBeyond, Touchdown
-from controllers.hybrid import Mode, Region, Tick, Transition
+from controllers.guards import Apex, HeldStill, HipHeight, Liftoff, PitchRate, StrokeEnd, Timeout, Touchdown, hip_limit
+from controllers.hybrid import Mode, Transition
 from controllers.predictions import RearLandingEq14
-from controllers.templates.aim import AimToes, clamp
-from controllers.templates.crouch import RampedCrouch, RearStep
+from controllers.templates.clear_object import BackBehindFace, RiseThenFold, SwingShortThenExtend
+from controllers.templates.crouch import CrouchBehindToes, RampedCrouch, RearStep
 from controllers.templates.landing import PairwiseLanding
 from controllers.templates.slot_hopper import PinnedToePush
-from controllers.templates.stance import StanceGains
+from controllers.templates.stance import HoldPosture, StanceGains
 from controllers.templates.vertical_push import VerticalPush
 from controllers.touchdowns import record_eq14
 from robots.backend import Scene
-from robots.minitaur import constants as C
-
-
-#: What the upper shanks rise above the hip (paper section 4.2) [m].
-SHANK_ABOVE_HIP_M = 0.10
-
-
-def hip_limit(max_height_m: float, margin_m: float) -> float:
-    """The front hip's height limit [m]: L2 less what the upper shanks rise above the hip
-    (0.1 m, section 4.2) less a margin."""
-    return max_height_m - SHANK_ABOVE_HIP_M - margin_m
-
-
-# -- parameters -----------------------------------------------------------------------------------
 
 
 @dataclasses.dataclass
@@ -130,18 +112,6 @@ class DismountParams(MismatchParams):
     landing_timeout_s: float = param(2.5, "settings")
 
 
-class _Plan:
-    """What the controller plans with: the sensed object's placement (handed over by the
-    mount); where the front toes stood at SSG's entry."""
-
-    def __init__(self) -> None:
-        self.obj_x = 0.0
-        self.front_toe_x = 0.0
-
-
-# -- the behavior -------------------------------------------------------------------------------------
-
-
 class Dismount(DeclaredBehavior):
     """Release a held object and leap back to the ground behind it (Fig. 4)."""
 
@@ -149,10 +119,9 @@ class Dismount(DeclaredBehavior):
 
     def __init__(self, params: DismountParams, spec: Any, driver: Any = None) -> None:
         self.spec = spec
-        self.plan = _Plan()
+        self.obj_x = 0.0  # the object's sensed x, handed over by the mount [m]
         super().__init__(params, driver)
 
-    # -- geometry -------------------------------------------------------------------------------
     @property
     def front_hip_limit_m(self) -> float:
         """Guard (12)'s front hip limit [m] (the case's, or L2 - 0.10 - margin)."""
@@ -161,120 +130,49 @@ class Dismount(DeclaredBehavior):
             return p.front_hip_limit_m
         return hip_limit(self.spec.max_height_m, p.hip_limit_margin_m)
 
-    def outer_face_x(self) -> float:
-        """World x of the rim/lip's near outer face (sensed placement) [m]."""
-        return self.plan.obj_x + self.spec.near_outer_x_m
-
-    def hip_decel(self) -> float:
-        """Guard (12)'s a [m/s^2] (a departure: eq. 11's -zdd_f, kappa = mu and the rear leg at
-        its landing angle, is about g, which lets the hip climb to the limit: docs/behaviors.md)."""
-        return self.p.hip_decel_mps2
-
-    def rear_posture(self, k: Tick) -> tuple[float, float]:
-        """Eq. 14's rear leg in flight: (r_r [m], theta_a,r [rad])."""
-        return self.p.rear_land_r_m, self.p.rear_land_angle_rad
-
-    def pre_targets(self, k: Tick) -> tuple[float, float, float]:
-        """PRE's crouch, chosen on entry: body (x*, z*) [m] and each rear toe's place x [m].
-        The front hip pre_hip_ahead_m ahead of the front toes: x = xf + ahead - d cos(phi); but
-        the rear toes no more than pre_rear_ahead_max_m ahead of the rear hip (a mount that
-        landed its rear toes far forward would have them under the body, pushing it nose-up).
-        A rear toe's place: pre_rear_toe_ahead_m ahead of the rear hip at the crouch (pitch
-        held, so the hip's offset is d cos(phi))."""
-        p, tp = self.p, k.o.toe_pos
-        xf, xr = pair_mid(tp, front=True), pair_mid(tp, front=False)
-        dc = C.HIP_X_M * math.cos(k.s.phi)
-        x_pre = max(xf + p.pre_hip_ahead_m - dc, xr - p.pre_rear_ahead_max_m + dc)
-        return x_pre, k.s.z - p.pre_drop_m, x_pre - dc + p.pre_rear_toe_ahead_m
-
-    # -- leg targets -----------------------------------------------------------------------------
-    def _front_ssg(self, k: Tick):
-        """SSG's front toes: straight up over the rim/lip (RISE), then folded back (FOLD)."""
-        p = self.p
-        if self.ssg_front.advance(k) == "RISE":
-            return ("point", self.plan.front_toe_x, self.spec.clear_height_m + p.front_rise_m + 0.01, 0.10, 0.28)
-        return ("posture", p.front_fold_r_m, p.front_back_angle_rad)
-
-    def _front_a(self, k: Tick):
-        """A's front toes: led back over the rim/lip top in leg space while over the object
-        (LEAD: a point above it and behind its outer face, so the leg keeps its height while it
-        swings back), then behind the hips and forward only as far as the face allows (SWING)."""
-        p = self.p
-        s = k.s
-        if self.a_front.advance(k) == "LEAD":
-            face = self.outer_face_x()
-            return ("point", face - p.front_over_back_m, self.spec.clear_height_m + p.front_rise_m + 0.02, 0.10, 0.22)
-        hx, _ = s.hip(True)
-        hxd, _ = s.hip_velocity(True)
-        hx_ahead = max(hx, hx + hxd * p.front_lookahead_s)
-        room = self.outer_face_x() - p.front_clear_m - hx_ahead  # how far ahead of the hip the leg may reach
-        r = p.front_back_r_m
-        if room <= 0.0:  # the hip itself is not yet clear of the face: the whole leg stays behind it
-            return ("posture", r, p.front_back_angle_rad)
-        ang = clamp(math.asin(clamp(room / r, -1.0, 1.0)), p.front_back_angle_rad, p.front_land_angle_rad)
-        if ang >= p.front_land_angle_rad - 1e-9:
-            return ("posture", p.front_land_r_m, p.front_land_angle_rad)
-        return ("posture", r, ang)
-
-    def _rear_a(self, k: Tick):
-        p = self.p
-        if abs(k.s.theta_a_r - p.rear_land_angle_rad) > 0.15:
-            return ("posture", p.rear_swing_r_m, p.rear_land_angle_rad)
-        return ("posture", p.rear_land_r_m, p.rear_land_angle_rad)
-
-    # -- the declaration -------------------------------------------------------------------------------
     def graph(self):
-        p, pl = self.p, self.plan
-
-        self.ssg_front = Region("ssg_front", ("RISE", "FOLD"), [
-            ("RISE", "FOLD", ToesBeyond(FRONT_LEGS, 2, lambda k: self.spec.clear_height_m + p.front_rise_m - 0.005,
-                                        name="front_toes_over_top"))])
-        self.a_front = Region("a_front", ("LEAD", "SWING"), [
-            ("LEAD", "SWING", ToesBeyond(FRONT_LEGS, 0, lambda k: self.outer_face_x() - p.front_over_back_m + 0.01,
-                                         direction=-1, name="front_toes_behind_face"))])
-        self.regions = (self.ssg_front, self.a_front)
-
-        def ssg_reset(k: Tick) -> None:
-            pl.front_toe_x = pair_mid(k.o.toe_pos, front=True)
-            self.ssg_front.enter(k)
-
-        eq14 = RearLandingEq14(self.rear_posture)
-        front_ssg = AimToes(FRONT_LEGS, self._front_ssg, unless_landed=False, on_reset=ssg_reset)
-        pre = RampedCrouch(self.pre_targets, p.pre_ramp_s, StanceGains(kz=200.0, dz=30.0, kx=p.pre_kx, dx=p.pre_dx,
-                                                                       kphi=400.0, dphi=40.0), p.mu,
+        p, top = self.p, self.spec.clear_height_m  # the rim/lip top [m]
+        pre = RampedCrouch(CrouchBehindToes(p.pre_drop_m, p.pre_hip_ahead_m, p.pre_rear_ahead_max_m,
+                                            p.pre_rear_toe_ahead_m), p.pre_ramp_s,
+                           StanceGains(kz=200.0, dz=30.0, kx=p.pre_kx, dx=p.pre_dx, kphi=400.0, dphi=40.0), p.mu,
                            RearStep(p.pre_step_tol_m, p.pre_step_t0_s, p.pre_step_lift_s, p.pre_step_max_s,
                                     p.pre_step_up_m))
         push = VerticalPush(p.dss_ax_mps2, p.dss_az_mps2, p.dss_phi_max_rad, p.dss_phi_rate_radps,
                             p.dss_kphi, p.dss_dphi, p.mu)
+        front_ssg = RiseThenFold(FRONT_LEGS, top + p.front_rise_m, Posture(p.front_fold_r_m, p.front_back_angle_rad))
+        front_a = BackBehindFace(FRONT_LEGS, lambda: self.obj_x + self.spec.near_outer_x_m, p.front_over_back_m,
+                                 top + p.front_rise_m + 0.02, Posture(p.front_back_r_m, p.front_back_angle_rad),
+                                 Posture(p.front_land_r_m, p.front_land_angle_rad), p.front_clear_m,
+                                 p.front_lookahead_s)
+        rear_land = Posture(p.rear_land_r_m, p.rear_land_angle_rad)
+        rear_a = SwingShortThenExtend(REAR_LEGS, rear_land, p.rear_swing_r_m)
+        self.regions = (front_ssg.region, front_a.region)
 
-        def landing() -> PairwiseLanding:
-            return PairwiseLanding(Posture(p.front_land_r_m, p.front_land_angle_rad),
-                                   Posture(p.rear_land_r_m, p.rear_land_angle_rad), p.land_height_m,
-                                   StanceGains(kz=p.land_kz, dz=p.land_dz, dx=p.land_kd_x, kphi=400.0, dphi=40.0),
-                                   p.mu, p.land_hold_s, p.land_lost_s, p.land_leg_lost_s)
+        land = PairwiseLanding(Posture(p.front_land_r_m, p.front_land_angle_rad), rear_land, p.land_height_m,
+                               StanceGains(kz=p.land_kz, dz=p.land_dz, dx=p.land_kd_x, kphi=400.0, dphi=40.0),
+                               p.mu, p.land_hold_s, p.land_lost_s, p.land_leg_lost_s)  # reset on each mode's entry
 
         modes = [
             Mode("PRE", "(1,2)", [pre], description="departure: crouch to the push's start, front GRF vertical"),
             Mode("DSS", "(1,2)", [push], description="four-leg push, front GRF vertical (eq. 8)"),
             Mode("SSG", "(1,0)", [PinnedToePush(p.ssg_ux_n, p.ssg_mu), front_ssg],
                  description="rear stance, eqs. 9-10; front toes up over the rim/lip, then folded back"),
-            Mode("A", "(0,0)", [AimToes(FRONT_LEGS, self._front_a, unless_landed=False, on_reset=self.a_front.enter),
-                                AimToes(REAR_LEGS, self._rear_a, unless_landed=False)],
+            Mode("A", "(0,0)", [front_a, rear_a],
                  description="flight: front legs behind the hips until clear of the object"),
-            Mode("LAND", "(1,1)", [landing()], description="DSG: land behind the object and damp"),
-            Mode("STAND", "(1,1)", [landing()], terminal=True, description="standing behind the object"),
-            Mode("END", "(-)", [AimToes((0, 1, 2, 3), lambda k: ("posture", 0.18, 0.0), unless_landed=False)],
-                 terminal=True, description="a timeout ended the behavior (judged by the criteria)"),
+            Mode("LAND", "(1,1)", [land], description="DSG: land behind the object and damp"),
+            Mode("STAND", "(1,1)", [land], terminal=True, description="standing behind the object"),
+            Mode("END", "(-)", [HoldPosture((0, 1, 2, 3), 0.18, 0.0)], terminal=True,
+                 description="a timeout ended the behavior (judged by the criteria)"),
         ]
-        pitch = PitchRate(p.ssg_pitch_rate_radps).named("G_pitch_rate")
+        eq14 = RearLandingEq14(lambda k: (p.rear_land_r_m, p.rear_land_angle_rad))
         edges = [
             Transition("PRE", "DSS", Timeout(p.pre_ramp_s + p.pre_hold_s, "pre_done")),
-            Transition("DSS", "SSG", HipHeight(self.front_hip_limit_m, self.hip_decel())),
+            Transition("DSS", "SSG", HipHeight(self.front_hip_limit_m, p.hip_decel_mps2)),
             Transition("DSS", "SSG", StrokeEnd(p.front_stroke_m, FRONT_LEGS).named("front_stroke_end")),
             Transition("DSS", "SSG", Liftoff(after_s=0.02, name="front_liftoff", legs=FRONT_LEGS, debounce=3)),
             Transition("DSS", "SSG", Timeout(p.dss_timeout_s, "dss_timeout")),
             Transition("SSG", "A", Apex(), eq14),
-            Transition("SSG", "A", pitch, eq14),
+            Transition("SSG", "A", PitchRate(p.ssg_pitch_rate_radps).named("G_pitch_rate"), eq14),
             Transition("SSG", "A", Liftoff(name="rear_liftoff"), eq14),
             Transition("SSG", "A", Timeout(p.ssg_timeout_s, "ssg_timeout"), eq14),
             Transition("A", "LAND", Touchdown("any", name="touchdown")),
@@ -299,18 +197,17 @@ class Dismount(DeclaredBehavior):
             if tr is not None:
                 v.metrics[f"{src.lower()}_exit_{tr.guard}"] = 1.0
 
-    # -- episode ---------------------------------------------------------------------------------
     def take_over(self, prev: Any) -> None:
         """Start from the behavior before (a mount): its sensed object placement."""
-        self.plan.obj_x = float(getattr(prev, "obj_x", self.plan.obj_x))
+        self.obj_x = float(getattr(prev, "obj_x", self.obj_x))
 
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
         raise NotImplementedError("a dismount starts from a mount's held grasp: run it in a task (mount -> dismount)")
 
     def params(self) -> dict[str, Any]:
         return {**super().params(), "object": self.spec.to_dict(), "front_hip_limit_m": self.front_hip_limit_m,
-                "hip_decel_mps2_used": self.hip_decel(), "L2": self.spec.max_height_m,
+                "hip_decel_mps2_used": self.p.hip_decel_mps2, "L2": self.spec.max_height_m,
                 "departures": departures.DISMOUNT}
 
 
-__all__ = ["Dismount", "DismountParams", "hip_limit"]
+__all__ = ["Dismount", "DismountParams"]

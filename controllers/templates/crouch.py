@@ -1,6 +1,7 @@
 """A crouch ramped in stance, with the rear toes stepped to their places on the way (the
 dismount's PRE, a departure from the paper's Fig. 4: the push needs a crouch to start from and
-the mount may have left a rear toe far from where the push wants it).
+the mount may have left a rear toe far from where the push wants it), and the rule that picks
+that crouch for a push back off an object held by the front toes (:class:`CrouchBehindToes`).
 """
 
 from __future__ import annotations
@@ -9,10 +10,11 @@ import dataclasses
 import math
 from typing import Callable
 
-from controllers.commands import REAR_LEGS, Command, Posture, Stance
+from controllers.commands import REAR_LEGS, Command, Posture, Stance, pair_mid
 from controllers.hybrid import Tick
 from controllers.templates.aim import clamp
 from controllers.templates.stance import StanceGains, stance_wrench
+from robots.minitaur import constants as C
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,6 +29,29 @@ class RearStep:
     lift_s: float
     max_s: float
     up_m: float
+
+
+@dataclasses.dataclass(frozen=True)
+class CrouchBehindToes:
+    """:class:`RampedCrouch`'s targets, chosen on entry from where the toes stand: the body
+    lowered ``drop_m`` [m] and moved so that the front hip is ``hip_ahead_m`` [m] ahead of the
+    front toes (< 0: behind; x = x_f + ahead - d cos(phi), the pitch held) -- but the rear toes
+    no more than ``rear_ahead_max_m`` [m] ahead of the rear hip (a mount that landed its rear
+    toes far forward would have them under the body, pushing it nose-up). Each rear toe's place:
+    ``rear_toe_ahead_m`` [m] ahead of the rear hip at the crouch."""
+
+    drop_m: float
+    hip_ahead_m: float
+    rear_ahead_max_m: float
+    rear_toe_ahead_m: float
+
+    def __call__(self, k: Tick) -> tuple[float, float, float]:
+        """Body (x*, z*) [m] and the rear toes' place x [m]."""
+        tp = k.o.toe_pos
+        xf, xr = pair_mid(tp, front=True), pair_mid(tp, front=False)
+        dc = C.HIP_X_M * math.cos(k.s.phi)
+        x_pre = max(xf + self.hip_ahead_m - dc, xr - self.rear_ahead_max_m + dc)
+        return x_pre, k.s.z - self.drop_m, x_pre - dc + self.rear_toe_ahead_m
 
 
 class RampedCrouch:
@@ -88,4 +113,4 @@ class RampedCrouch:
         return Command(stance=Stance(w, True, True, mu=(0.0, self.mu), yaw_pairs=(False, True)))
 
 
-__all__ = ["RampedCrouch", "RearStep"]
+__all__ = ["CrouchBehindToes", "RampedCrouch", "RearStep"]
