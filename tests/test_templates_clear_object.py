@@ -46,6 +46,28 @@ def test_rise_then_fold_rises_from_where_the_toes_stood_then_folds_once_both_are
     assert t.region.edges["RISE"][0][1].name == "front_toes_over_top"
 
 
+def test_rise_then_fold_with_a_lead_leads_the_toes_back_over_the_top_before_folding() -> None:
+    behind = [0.36]
+    t = RiseThenFold(FRONT_LEGS, 0.11, Posture(0.13, -1.3), lead=(lambda: behind[0], 0.13))
+    k = tick({0: (0.40, 0.08), 2: (0.42, 0.08)}, x=0.2, z=0.25)
+    t.reset(k)
+    assert t.region.phases == ["RISE", "LEAD", "FOLD"]
+    assert t.target(k)[0] == "point" and t.region.current == "RISE"
+    for li in FRONT_LEGS:  # over the top, still ahead of x = 0.36 + 1 cm: led back in leg space
+        k.o.toe_pos[li][:] = [0.40, 0.0, 0.12]
+    assert t.target(k) == ("point", 0.36, 0.13, 0.10, 0.22) and t.region.current == "LEAD"
+    assert isinstance(t.command(k).legs[0], LegPD)
+    behind[0] = 0.30  # read each tick
+    assert t.target(k)[1] == 0.30
+    for li in FRONT_LEGS:
+        k.o.toe_pos[li][:] = [0.305, 0.0, 0.12]
+    assert t.target(k) == ("posture", 0.13, -1.3) and t.region.current == "FOLD"
+    # Toes already behind when they clear the top: RISE -> LEAD -> FOLD on one tick.
+    t.reset(tick({0: (0.20, 0.08), 2: (0.20, 0.08)}))
+    k2 = tick({0: (0.20, 0.12), 2: (0.20, 0.12)})
+    assert t.target(k2) == ("posture", 0.13, -1.3)
+
+
 def face_template(face: list[float]) -> BackBehindFace:
     return BackBehindFace(FRONT_LEGS, lambda: face[0], over_back_m=0.04, over_z_m=0.13,
                           back=Posture(0.22, -1.3), land=Posture(0.20, 0.4), clear_m=0.04, lookahead_s=0.03)

@@ -13,7 +13,8 @@ DISMOUNT = {
     "LAND_hold": "airborne leg of a landed pair holds its posture; x target frozen once four toes are down",
     "PRE_rear_step": "a rear toe far from its place (7.8 cm ahead of the rear hip at the crouch) steps there "
                      "on a three-leg stance before the push",
-    "front_over_lip": "in flight the front toes are first led back over the rim/lip top in leg space",
+    "front_over_lip": "in SSG (once over the rim/lip top) and in flight the front toes are led back over the top "
+                      "in leg space before the legs fold",
     "LAND_per_leg": "a leg of a landed pair not touching for 20 ms holds its posture, its partner carrying the pair",
     "eq12_reading": "zd_f <= sqrt(2 a (limit - z_f)); a = hip_decel_mps2 (10 m/s^2), not eq. 11's -zdd_f "
                     "(with eq. 11's value the stool's hip peaked at the limit)",

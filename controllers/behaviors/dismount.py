@@ -130,6 +130,10 @@ class Dismount(DeclaredBehavior):
             return p.front_hip_limit_m
         return hip_limit(self.spec.max_height_m, p.hip_limit_margin_m)
 
+    def face_x(self) -> float:
+        """World x of the rim/lip's near outer face, from the sensed placement [m]."""
+        return self.obj_x + self.spec.near_outer_x_m
+
     def graph(self):
         p, top = self.p, self.spec.clear_height_m  # the rim/lip top [m]
         pre = RampedCrouch(CrouchBehindToes(p.pre_drop_m, p.pre_hip_ahead_m, p.pre_rear_ahead_max_m,
@@ -139,8 +143,9 @@ class Dismount(DeclaredBehavior):
                                     p.pre_step_up_m))
         push = VerticalPush(p.dss_ax_mps2, p.dss_az_mps2, p.dss_phi_max_rad, p.dss_phi_rate_radps,
                             p.dss_kphi, p.dss_dphi, p.mu)
-        front_ssg = RiseThenFold(FRONT_LEGS, top + p.front_rise_m, Posture(p.front_fold_r_m, p.front_back_angle_rad))
-        front_a = BackBehindFace(FRONT_LEGS, lambda: self.obj_x + self.spec.near_outer_x_m, p.front_over_back_m,
+        front_ssg = RiseThenFold(FRONT_LEGS, top + p.front_rise_m, Posture(p.front_fold_r_m, p.front_back_angle_rad),
+                                 lead=(lambda: self.face_x() - p.front_over_back_m, top + p.front_rise_m + 0.02))
+        front_a = BackBehindFace(FRONT_LEGS, self.face_x, p.front_over_back_m,
                                  top + p.front_rise_m + 0.02, Posture(p.front_back_r_m, p.front_back_angle_rad),
                                  Posture(p.front_land_r_m, p.front_land_angle_rad), p.front_clear_m,
                                  p.front_lookahead_s)

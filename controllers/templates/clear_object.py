@@ -2,7 +2,8 @@
 Fig. 4, with its departures) front legs in SSG and A, and its rear legs' swing in A.
 
 * :class:`RiseThenFold`: the toes go straight up from where they stood until they are over the
-  object's top (RISE), then the legs fold back (FOLD): the front toes leaving a rim or lip.
+  object's top (RISE), are led back over it in leg space while still ahead of a given x (LEAD,
+  optional), then the legs fold back (FOLD): the front toes leaving a rim or lip.
 * :class:`BackBehindFace`: the toes are led back over the top in leg space while still over the
   object (LEAD: a point above it behind its near outer face, so that a leg keeps its height
   while it swings back; a joint-space fold dipped a toe onto the object at torque saturation),
@@ -33,17 +34,26 @@ def _pair(legs: tuple[int, ...]) -> str:
 class RiseThenFold(AimToes):
     """RISE: the toes of ``legs`` (a pair, alike) aimed straight up, at the x their pair's
     midpoint had on the mode's entry, to ``rise_z_m`` + 1 cm (PGC leg-space P-D, extension
-    0.10 m to ``r_max_m``); FOLD, once every toe is above ``rise_z_m`` - 5 mm: the posture
-    ``fold`` (extension [m], world angle [rad]). Heights are world z [m]."""
+    0.10 m to ``r_max_m``) until every toe is above ``rise_z_m`` - 5 mm. With ``lead`` =
+    (x(), z): LEAD, the toes led back over the top in leg space, aimed at (x(), z) (extension
+    0.10-0.22 m), until every toe is 1 cm behind x() [m] (at once if they already are). FOLD:
+    the posture ``fold`` (extension [m], world angle [rad]). Heights are world z [m].
+
+    Without LEAD, a fold begun while the toes are still over the object swings them back in
+    joint space, and at torque saturation a lagging leg's toe dips onto it."""
 
     name = "rise_then_fold"
 
     def __init__(self, legs: tuple[int, ...], rise_z_m: float, fold: Posture, r_max_m: float = 0.28,
-                 region: str = "ssg_front") -> None:
-        self.legs, self.rise_z_m, self.fold, self.r_max_m = legs, rise_z_m, fold, r_max_m
+                 region: str = "ssg_front", lead: tuple[Callable[[], float], float] | None = None) -> None:
+        self.legs, self.rise_z_m, self.fold, self.r_max_m, self.lead = legs, rise_z_m, fold, r_max_m, lead
         self.x = 0.0  # the toes' x on entry [m]
-        self.region = Region(region, ("RISE", "FOLD"), [
-            ("RISE", "FOLD", ToesBeyond(legs, 2, lambda k: rise_z_m - 0.005, name=f"{_pair(legs)}_toes_over_top"))])
+        over = ToesBeyond(legs, 2, lambda k: rise_z_m - 0.005, name=f"{_pair(legs)}_toes_over_top")
+        if lead is None:
+            self.region = Region(region, ("RISE", "FOLD"), [("RISE", "FOLD", over)])
+        else:
+            behind = ToesBeyond(legs, 0, lambda k: lead[0]() + 0.01, direction=-1, name=f"{_pair(legs)}_toes_behind")
+            self.region = Region(region, ("RISE", "LEAD", "FOLD"), [("RISE", "LEAD", over), ("LEAD", "FOLD", behind)])
         super().__init__(legs, self.target, unless_landed=False, on_reset=self._enter)
 
     def _enter(self, k: Tick) -> None:
@@ -52,9 +62,13 @@ class RiseThenFold(AimToes):
 
     def target(self, k: Tick) -> LegTarget:
         """The pair's target in the current sub-mode (advancing it first)."""
-        if self.region.advance(k) == "RISE":
+        ph = self.region.advance(k)
+        if ph == "RISE":
             return ("point", self.x, self.rise_z_m + 0.01, 0.10, self.r_max_m)
+        if ph == "LEAD":
+            return ("point", self.lead[0](), self.lead[1], 0.10, 0.22)
         return ("posture", self.fold.r, self.fold.theta_a)
+
 
 class BackBehindFace(AimToes):
     """A front pair in flight leaving an object whose near outer face is at world x
