@@ -253,3 +253,30 @@ def test_the_criteria_thresholds_are_class_constants() -> None:
     names = {c.name for c in Dismount(DismountParams(), load_object("stool")).criteria()}
     assert names == {"front_hip_under_limit", "object_undisturbed", "no_object_contact_after_release",
                      "only_toe_tips_touch", "ends_behind_object", "lands_upright", "still_within"}
+
+
+def test_landing_damps_the_toes_of_legs_in_stance_only() -> None:
+    """LAND's toe damping (PairwiseLanding with a ToeDamping): the fore-aft force goes to the
+    toes of the legs in stance, not to a pair still holding its flight posture."""
+    from controllers.commands import Posture
+    from controllers.templates.landing import PairwiseLanding, ToeDamping
+    from controllers.templates.stance import StanceGains
+
+    land = PairwiseLanding(Posture(0.2, 0.0), Posture(0.2, -0.3), 0.18, StanceGains(), 0.38, 0.05, 0.02, 0.02,
+                           ToeDamping(10.0))
+    k = tick(z=0.2)
+    k.t = 1.0
+    land.reset(k)
+    k.o.toe_contact[:] = [True, False, True, False]  # the front pair down, the rear one in the air
+    k.landed = [True, True]  # both pairs have touched something since the mode began (ToeDamping damps both)
+    assert land.command(k).toe_fx == {}  # no previous toe position yet
+    k.t += 0.001
+    for li in range(4):
+        k.o.toe_pos[li][0] += 0.001  # every toe slides forward at 1 m/s
+    cmd = land.command(k)
+    assert cmd.stance is not None and cmd.stance.pairs() == (True, False)
+    assert cmd.toe_fx == {0: pytest.approx(10.0), 2: pytest.approx(10.0)}
+    assert set(cmd.legs) == {1, 3}  # the rear pair holds its posture, undamped
+    plain = PairwiseLanding(Posture(0.2, 0.0), Posture(0.2, -0.3), 0.18, StanceGains(), 0.38, 0.05, 0.02, 0.02)
+    plain.reset(k)
+    assert plain.command(k).toe_fx == {}

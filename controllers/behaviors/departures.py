@@ -16,6 +16,8 @@ DISMOUNT = {
     "front_over_lip": "in SSG (once over the rim/lip top) and in flight the front toes are led back over the top "
                       "in leg space before the legs fold",
     "LAND_per_leg": "a leg of a landed pair not touching for 20 ms holds its posture, its partner carrying the pair",
+    "LAND_toe_damping": "each stance toe's fore-aft velocity damped after the QP (10 N*s/m): a lightly loaded toe "
+                        "slid under the body at low friction and the robot rolled over",
     "eq12_reading": "zd_f <= sqrt(2 a (limit - z_f)); a = hip_decel_mps2 (10 m/s^2), not eq. 11's -zdd_f "
                     "(with eq. 11's value the stool's hip peaked at the limit)",
     "friction": "QP friction bound 0.38 and eq. 9's mu 0.4: randomized ground friction goes down to 0.4",

@@ -36,7 +36,7 @@ from controllers.hybrid import Mode, Transition
 from controllers.predictions import RearLandingEq14
 from controllers.templates.clear_object import BackBehindFace, RiseThenFold, SwingShortThenExtend
 from controllers.templates.crouch import CrouchBehindToes, RampedCrouch, RearStep
-from controllers.templates.landing import PairwiseLanding
+from controllers.templates.landing import PairwiseLanding, ToeDamping
 from controllers.templates.slot_hopper import PinnedToePush
 from controllers.templates.stance import HoldPosture, StanceGains
 from controllers.templates.vertical_push import VerticalPush
@@ -107,6 +107,8 @@ class DismountParams(MismatchParams):
     land_kz: float = param(150.0, "gains", "[1/s^2]")
     land_dz: float = param(25.0, "gains", "[1/s]")
     land_kd_x: float = param(20.0, "gains", "[1/s]")
+    land_toe_damping_nspm: float = param(10.0, "gains", "each landed toe's fore-aft velocity damped after the QP "
+                                         "(templates.landing.ToeDamping) [N*s/m]", bounds=(0.0, 100.0))
     still_mps: float = param(0.05, "settings")
     still_s: float = param(0.1, "settings")
     landing_timeout_s: float = param(2.5, "settings")
@@ -155,7 +157,8 @@ class Dismount(DeclaredBehavior):
 
         land = PairwiseLanding(Posture(p.front_land_r_m, p.front_land_angle_rad), rear_land, p.land_height_m,
                                StanceGains(kz=p.land_kz, dz=p.land_dz, dx=p.land_kd_x, kphi=400.0, dphi=40.0),
-                               p.mu, p.land_hold_s, p.land_lost_s, p.land_leg_lost_s)  # reset on each mode's entry
+                               p.mu, p.land_hold_s, p.land_lost_s, p.land_leg_lost_s,
+                               ToeDamping(p.land_toe_damping_nspm))  # reset on each mode's entry
 
         modes = [
             Mode("PRE", "(1,2)", [pre], description="departure: crouch to the push's start, front GRF vertical"),

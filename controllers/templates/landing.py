@@ -42,12 +42,16 @@ class PairwiseLanding:
     """LAND: per pair, stance once both of its toes have touched (or ``hold_s`` after its first
     toe did; until then the pair holds its flight posture, so an airborne leg cannot swing into
     the object under force control). While one pair is down it carries half the weight, no
-    braking; once all four toes are down, the stance P-D to ``z`` [m], pitch 0, x frozen there."""
+    braking; once all four toes are down, the stance P-D to ``z`` [m], pitch 0, x frozen there.
+    ``toe_damping`` (optional): its fore-aft forces are added at the toes of the legs in stance
+    (not at a lifted leg, nor at a pair still holding its posture)."""
 
     name = "pairwise_landing"
 
     def __init__(self, front_posture: Posture, rear_posture: Posture, z_m: float, gains: StanceGains,
-                 mu: float, hold_s: float, lost_s: float, leg_lost_s: float) -> None:
+                 mu: float, hold_s: float, lost_s: float, leg_lost_s: float,
+                 toe_damping: "ToeDamping | None" = None) -> None:
+        self.toe_damping = toe_damping
         self.postures = (front_posture, rear_posture)
         self.z_m, self.gains, self.mu = z_m, gains, mu
         self.hold_s, self.lost_s, self.leg_lost_s = hold_s, lost_s, leg_lost_s
@@ -58,6 +62,8 @@ class PairwiseLanding:
         self.leg_last = [-math.inf] * 4
 
     def reset(self, k: Tick) -> None:
+        if self.toe_damping is not None:
+            self.toe_damping.reset(k)
         self.first = [math.inf, math.inf]
         self.x_freeze = None
         self.touched = [False] * 4
@@ -65,6 +71,7 @@ class PairwiseLanding:
         self.leg_last = [-math.inf] * 4
 
     def command(self, k: Tick) -> Command:
+        damp = self.toe_damping.command(k).toe_fx if self.toe_damping is not None else {}  # every tick: its history
         c = k.o.toe_contact
         for li in range(4):
             self.touched[li] = self.touched[li] or c[li]
@@ -104,7 +111,9 @@ class PairwiseLanding:
         g = self.gains
         gains = StanceGains(kz=g.kz, dz=g.dz, kx=0.0, dx=g.dx if frozen else 0.0, kphi=g.kphi, dphi=g.dphi)
         w = stance_wrench(k.s, gains, self.z_m, 0.0, self.x_freeze)
-        return Command(stance=Stance(w, in_stance[0], in_stance[1], mu=self.mu, lifted=tuple(lifted)), legs=legs_cmd)
+        toe_fx = {li: fx for li, fx in damp.items() if in_stance[0 if C.LEG_IS_FRONT[li] else 1] and li not in lifted}
+        return Command(stance=Stance(w, in_stance[0], in_stance[1], mu=self.mu, lifted=tuple(lifted)), legs=legs_cmd,
+                       toe_fx=toe_fx)
 
 
 class ToeDamping:
