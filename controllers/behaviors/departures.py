@@ -6,7 +6,7 @@ from __future__ import annotations
 
 #: Departures from the paper, recorded with every trial (docs/behaviors.md gives the reasons).
 DISMOUNT = {
-    "PRE": "a crouch mode before DSS: body lowered and the front hip moved ahead of the front toes",
+    "PRE": "a crouch mode before DSS: body lowered and the front hip moved back over the front toes",
     "DSS_four_legs": "DSS pushes with all four legs (front GRF vertical, eq. 8), not the front legs alone",
     "SSG_pitch_rate_guard": "SSG also leaves on phid <= -ssg_pitch_rate_radps, before guard (13)",
     "front_legs_back": "front legs swung behind the hips in flight until clear of the object",

@@ -57,7 +57,7 @@ class DismountParams(MismatchParams):
     pre_ramp_s: float = param(0.4, "settings")
     pre_hold_s: float = param(0.2, "settings")
     pre_drop_m: float = param(0.04, "settings", "body lowered this much [m]")
-    pre_hip_ahead_m: float = param(-0.02, "settings", "front hip this far ahead of the front toes (< 0: behind) [m]")
+    pre_hip_ahead_m: float = param(0.0, "settings", "front hip this far ahead of the front toes (< 0: behind) [m]")
     pre_rear_ahead_max_m: float = param(0.10, "settings", "rear toes at most this far ahead of the rear hip [m]")
     pre_rear_toe_ahead_m: float = param(0.078, "settings", "rear step: each rear toe placed this far ahead of the "
                                         "rear hip at the crouch [m]")
