@@ -65,7 +65,7 @@ def test_randomized_twenty(backend, case) -> None:
     assert n_ok >= floor_for(case, 20), [r.reason for r in recs if r.outcome is not Outcome.SUCCESS]
     # Every trial that reached the dismount records its front hip's margin under guard (12)'s
     # limit, every success kept it positive, and a negative one fails its trial by name. (A
-    # randomized campaign is about 80 % on fresh seeds: a hip over its limit is one of its
+    # randomized campaign is 85-93 % on fresh seeds: a hip over its limit is one of its
     # failures, counted by the floor above, not excluded.)
     reached = [r for r in recs if "dismount.front_hip_margin_m" in r.metrics]
     assert len(reached) >= floor_for(case, 20)
