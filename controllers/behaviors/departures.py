@@ -6,15 +6,18 @@ from __future__ import annotations
 
 #: Departures from the paper, recorded with every trial (docs/behaviors.md gives the reasons).
 DISMOUNT = {
-    "PRE": "a crouch mode before DSS: body lowered and the front hip moved ahead of the front toes",
+    "PRE": "a crouch mode before DSS: body lowered and the front hip moved back over the front toes",
     "DSS_four_legs": "DSS pushes with all four legs (front GRF vertical, eq. 8), not the front legs alone",
     "SSG_pitch_rate_guard": "SSG also leaves on phid <= -ssg_pitch_rate_radps, before guard (13)",
     "front_legs_back": "front legs swung behind the hips in flight until clear of the object",
     "LAND_hold": "airborne leg of a landed pair holds its posture; x target frozen once four toes are down",
     "PRE_rear_step": "a rear toe far from its place (7.8 cm ahead of the rear hip at the crouch) steps there "
                      "on a three-leg stance before the push",
-    "front_over_lip": "in flight the front toes are first led back over the rim/lip top in leg space",
+    "front_over_lip": "in SSG (once over the rim/lip top) and in flight the front toes are led back over the top "
+                      "in leg space before the legs fold",
     "LAND_per_leg": "a leg of a landed pair not touching for 20 ms holds its posture, its partner carrying the pair",
+    "LAND_toe_damping": "each stance toe's fore-aft velocity damped after the QP (10 N*s/m): a lightly loaded toe "
+                        "slid under the body at low friction and the robot rolled over",
     "eq12_reading": "zd_f <= sqrt(2 a (limit - z_f)); a = hip_decel_mps2 (10 m/s^2), not eq. 11's -zdd_f "
                     "(with eq. 11's value the stool's hip peaked at the limit)",
     "friction": "QP friction bound 0.38 and eq. 9's mu 0.4: randomized ground friction goes down to 0.4",
