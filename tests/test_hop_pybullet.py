@@ -143,17 +143,11 @@ def test_catalog_targets_are_the_papers() -> None:
     # object, randomize and the model mismatch are the task's (one world), without the prefix.
     tasks = {n for n in CASES if n.startswith(("dismount-", "rearrange-"))}
     shared = ("object", "randomize", *MISMATCH_FIELDS)
-    # mount-stool-level alone keeps the take-off margin and the stiffer landing (the tasks' stool
-    # mount runs as before): those keys, and only those, differ.
-    level_only = {"takeoff_mu": (0.3, None), "takeoff_fx_cone": (True, False), "takeoff_kz": (30.0, 0.0),
-                  "land_kz": (200.0, 100.0), "land_dz": (25.0, 16.0)}
     for n, mount in (("dismount-stool", "mount-stool-level"), ("dismount-low-cart", "mount-cart"),
                      ("dismount-high-cart", "mount-cart"), ("rearrange-stool", "mount-stool-level"),
                      ("rearrange-low-cart", "mount-cart")):
-        skip = level_only if mount == "mount-stool-level" else {}
-        assert {k: CASES[n].params[f"mount.{k}"] for k in CASES[mount].params if k not in shared and k not in skip} \
-            == {k: v for k, v in CASES[mount].params.items() if k not in shared and k not in skip}
-        assert all((CASES[mount].params[k], CASES[n].params[f"mount.{k}"]) == v for k, v in skip.items())
+        assert {k: CASES[n].params[f"mount.{k}"] for k in CASES[mount].params if k not in shared} \
+            == {k: v for k, v in CASES[mount].params.items() if k not in shared}
         assert all(k in CASES[n].params and f"mount.{k}" not in CASES[n].params for k in shared)
     t = {n: (c.params["xd_target_mps"], c.params["zd_target_mps"], c.params["phi_target_rad"])
          for n, c in CASES.items() if n not in tasks}

@@ -154,7 +154,11 @@ def _leap(name: str, description: str, object_name: str, **targets: Any) -> Case
 
 #: The mount the dismount tasks start with, per object kind: the catalog's own mount cases' targets.
 _MOUNT_FOR = {
-    "stool": dict(xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.0),
+    # The level mount's DSG margin and stiffer landing (see mount-stool-level below): on fresh seed
+    # 1320, dismount-stool --randomize 57/60 with it against 51/60 on each of 1300 and 1301 without
+    # (docs/experiments/dismount-robustness.md).
+    "stool": dict(xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.0, takeoff_mu=0.3,
+                  takeoff_fx_cone=True, takeoff_kz=30.0, land_kz=200.0, land_dz=25.0),
     "cart": dict(xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2, zdd_target_mps2=14.0,
                  approach_gap_m=0.185, cage_inset_m=0.045),
 }
