@@ -16,11 +16,9 @@ from campaign_floors import floor_for
 from pybullet_helpers import backend  # noqa: F401  (the module's world: a fixture)
 
 CASES = ["rearrange-stool", "rearrange-low-cart"]
-#: Task successes of 5 nominal trials asserted: the stool's dismount after a push moves it over
-#: 3 cm in about one trial in five (a front lower link drags it in the dismount's DSS; seed 7 and
-#: seed 0: 4/5 each, docs/experiments/rearrange.md); the target is 5/5. The push's own segment
-#: is held to 5/5 below.
-NOMINAL_FLOOR = {"rearrange-stool": 4, "rearrange-low-cart": 5}
+#: Task successes of 5 nominal trials asserted: the target, 5/5 each (the stool's was 4/5 until
+#: the dismount's PRE put the front hip over the front toes: docs/experiments/rearrange.md).
+NOMINAL_FLOOR = {"rearrange-stool": 5, "rearrange-low-cart": 5}
 #: A 1.0 m push takes ~16 s of simulated time in all.
 MAX_TIME_S = 25.0
 
