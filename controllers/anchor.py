@@ -114,8 +114,7 @@ class LegDriver:
         ``wrench`` (commanded), ``f`` (allocated), ``contact`` (the QP's pairs), ``last``."""
         st = cmd.stance
         if st is not None:
-            self._stance(o, st.wrench, st.front, st.rear, st.mu, st.f_min, st.yaw_pairs, legs, st.lifted,
-                         st.tau_frac)
+            self._stance(o, st.wrench, st.front, st.rear, st.mu, st.f_min, st.yaw_pairs, legs, st.lifted)
             front, rear = st.front, st.rear
         else:
             self.wrench = (0.0, 0.0, 0.0)
@@ -161,13 +160,11 @@ class LegDriver:
         yaw_pairs: tuple[bool, bool],
         legs: Any,
         lifted: tuple[int, ...] = (),
-        tau_frac: float | None = None,
     ) -> AllocationResult:
         """Fill ``self.tau`` of the stance legs so they produce ``wrench`` (F_x, F_z, M nose-up).
 
         ``legs`` (a robots.sagittal.SagittalState refreshed from ``o``) lends its per-leg r,
-        dr/dq and the sin and cos of theta + phi so they are not computed twice. ``tau_frac``:
-        the QP's torque bounds at that fraction of the motor model's (None: all of it)."""
+        dr/dq and the sin and cos of theta + phi so they are not computed twice."""
         phi = o.phi
         tp = o.toe_pos
         pf = (0.5 * (tp[0][0] + tp[2][0]) - o.x, 0.5 * (tp[0][2] + tp[2][2]) - o.z)
@@ -213,10 +210,6 @@ class LegDriver:
                 lo[2 * k + 1], hi[2 * k + 1] = -t_max, t_max
             else:
                 lo[2 * k + 1], hi[2 * k + 1] = bounds(w)
-        if tau_frac is not None:  # a margin below what the (nominal) motor model allows
-            for j in range(8):
-                lo[j] *= tau_frac
-                hi[j] *= tau_frac
         prob = AllocationProblem(
             wrench=wrench, p_front=pf, p_rear=pr, contact=(contact_front, contact_rear),
             jt=self._jt, tau_lo=self._lo, tau_hi=self._hi,

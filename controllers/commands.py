@@ -41,9 +41,7 @@ class Stance:
     fore-aft shift that holds yaw (not toes on a rolling object: the shift would turn it).
     lifted: legs of a pair in stance that are stepping (they follow their leg command): the
     pair's whole force goes to the partner toe, and the other pair shifts its load left/right
-    against the roll that makes (a three-leg stance).
-    tau_frac: the QP's motor torque bounds at this fraction of what the motor model allows
-    (None: all of it), a torque margin kept for what the model does not know."""
+    against the roll that makes (a three-leg stance)."""
 
     wrench: tuple[float, float, float]
     front: bool = True
@@ -52,7 +50,6 @@ class Stance:
     f_min: float | tuple[float, float] | None = None
     yaw_pairs: tuple[bool, bool] = (True, True)
     lifted: tuple[int, ...] = ()
-    tau_frac: float | None = None
 
     def pairs(self) -> tuple[bool, bool]:
         return self.front, self.rear

@@ -22,6 +22,7 @@ import numpy as np
 
 from controllers.records import BASIN_STATE_KEYS, Outcome, PredictionRecord, TransitionRecord, Trajectory
 from robots.minitaur import constants as C
+from robots.minitaur.motor import MAX_TORQUE_NM
 
 G = C.GRAVITY_MPS2
 
@@ -758,6 +759,12 @@ class UprightThroughout(Criterion):
         if phi.max() >= self.PITCH_RAD or roll.max() >= self.ROLL_RAD:
             return [f"the body was not upright (max |phi| {phi.max():.2f} rad, max |roll| {roll.max():.2f} rad)"]
         return []
+
+
+def peak_torque_frac(traj: Any) -> float:
+    """The largest |applied torque| of any motor over a record, as a fraction of the motor's cap [-]."""
+    taus = np.stack([traj.get(n) for n in traj.names() if n.startswith("tau.")]).astype(float)
+    return float(np.abs(taus).max() / MAX_TORQUE_NM)
 
 
 def motor_work(v: TrialView) -> float:

@@ -58,19 +58,19 @@ def test_the_options_off_give_eq4_and_a_stance_without_a_torque_margin() -> None
     ft.reset(_tick(0.3, com_zd=0.0))
     st = ft.command(k).stance
     assert st.wrench == ft_wrench(0.01, 0.2, 0.1, 0.0, 0.65, 13.0, FTGains())
-    assert st.tau_frac is None and st.mu is None
+    assert st.mu is None and st.f_min is None
 
 
 def test_fx_cone_clamps_the_forward_force_to_the_friction_bound_times_fz() -> None:
     from controllers.templates.floating_torso import FloatingTorso
 
-    ft = FloatingTorso(lambda k: (0.0, 0.65, 13.0), FTGains(), mu=0.3, fx_cone=0.3, tau_frac=0.9)
+    ft = FloatingTorso(lambda k: (0.0, 0.65, 13.0), FTGains(), mu=0.3, fx_cone=0.3)
     st = ft.command(_tick(com_xd=0.0)).stance  # eq. 4 asks 60 * 0.65 * m = 234 N forward
     fz = MASS_KG * (GRAVITY_MPS2 + 13.0)
     assert st.wrench[1] == pytest.approx(fz) and st.wrench[0] == pytest.approx(0.3 * fz)
     assert ft.command(_tick(com_xd=2.0)).stance.wrench[0] == pytest.approx(-0.3 * fz)
     assert ft.command(_tick(com_xd=0.64)).stance.wrench[0] == pytest.approx(60.0 * 0.01 * MASS_KG)
-    assert st.tau_frac == 0.9 and st.mu == 0.3
+    assert st.mu == 0.3
 
 
 def test_kz_closes_the_constant_acceleration_on_the_vertical_speed_from_the_mode_entry() -> None:
@@ -97,20 +97,17 @@ def _standing_obs(r: float = 0.13):
     return o
 
 
-@pytest.mark.parametrize("frac", [None, 0.8, 0.5])
-def test_the_drivers_qp_keeps_the_stance_torques_within_the_fraction_of_the_cap(frac) -> None:
-    """A wrench beyond what the motors give: the QP's torques reach the cap, or, with a
-    fraction, that fraction of it and no more (the torque margin)."""
+def test_the_drivers_qp_keeps_the_stance_torques_within_the_cap() -> None:
+    """A wrench beyond what the motors give: the QP's torques reach the cap and no more."""
     from controllers.anchor import LegDriver
     from controllers.commands import Command, Stance
     from robots.minitaur import motor as M
 
     o = _standing_obs()
-    tau = LegDriver().execute(Command(stance=Stance((0.0, 900.0, 0.0), tau_frac=frac)), o)
+    tau = LegDriver().execute(Command(stance=Stance((0.0, 900.0, 0.0))), o)
     peak = max(abs(t) for t in tau)
-    cap = M.MAX_TORQUE_NM * (1.0 if frac is None else frac)
-    assert peak == pytest.approx(cap, rel=0.02)  # roll/yaw shifts are zero: the body is level
-    assert peak <= cap * (1 + 1e-6)
+    assert peak == pytest.approx(M.MAX_TORQUE_NM, rel=0.02)  # roll/yaw shifts are zero: the body is level
+    assert peak <= M.MAX_TORQUE_NM * (1 + 1e-6)
 
 
 def _dsg_template(case: str):
@@ -123,15 +120,15 @@ def _dsg_template(case: str):
 @pytest.mark.parametrize("case, mu", [("hop-level", 0.3), ("hop-pitch", 0.3), ("hop-high", 0.4)])
 def test_the_hops_declare_the_take_off_margin(case: str, mu: float) -> None:
     ft = _dsg_template(case)
-    assert (ft.mu, ft.fx_cone, ft.kz, ft.tau_frac) == (mu, mu, 30.0, None)
+    assert (ft.mu, ft.fx_cone, ft.kz) == (mu, mu, 30.0)
 
 
 @pytest.mark.parametrize("case", ["mount-stool-pitch", "mount-cart"])
 def test_the_pitched_mounts_take_off_is_eq4_as_written(case: str) -> None:
     ft = _dsg_template(case)
-    assert (ft.mu, ft.fx_cone, ft.kz, ft.tau_frac) == (None, None, 0.0, None)
+    assert (ft.mu, ft.fx_cone, ft.kz) == (None, None, 0.0)
 
 
 def test_the_level_mount_declares_the_hops_margin() -> None:
     ft = _dsg_template("mount-stool-level")
-    assert (ft.mu, ft.fx_cone, ft.kz, ft.tau_frac) == (0.3, 0.3, 30.0, None)
+    assert (ft.mu, ft.fx_cone, ft.kz) == (0.3, 0.3, 30.0)

@@ -29,7 +29,7 @@ from controllers.behaviors.base import DeclaredBehavior, MismatchParams, param
 from controllers.commands import FRONT_LEGS, pair_mid
 from controllers.criteria import (
     Criterion, ModeSequence, ObjectOnWheels, ObjectPushedTo, OnlyToeTipsTouch, ToesInCageThroughout, TrialView,
-    UprightThroughout, along_heading, motor_work,
+    UprightThroughout, along_heading, motor_work, peak_torque_frac,
 )
 from controllers.guards import All, Elapsed, HeldStill, InPhase, Tilted, Timeout, ToesBeyond
 from controllers.hybrid import Mode, Tick, Transition
@@ -177,8 +177,7 @@ class Push(DeclaredBehavior):
         v.metrics["motor_work_J"] = work
         if abs(along[-1]) > 1e-3:
             v.metrics["energy_per_m_Jpm"] = work / abs(float(along[-1]))
-        taus = np.stack([v.get(n) for n in v.traj.names() if n.startswith("tau.")]).astype(float)
-        v.metrics["peak_torque_frac"] = float(np.abs(taus).max() / 3.5)
+        v.metrics["peak_torque_frac"] = peak_torque_frac(v.traj)
         v.metrics["strokes"] = float(sum(1 for tr in v.transitions if tr.dst == "PUSH"))
         v.metrics["segment_s"] = float(v.t[-1] - v.t[0])
 

@@ -51,11 +51,9 @@ class TakeoffParams(MismatchParams):
     kp_x: float = param(60.0, "gains", "eq. 4 horizontal-velocity P [1/s]")
     mu: float = param(0.5, "gains", "the QP's friction bound", bounds=(0.0, 3.0), lo_open=True)
     # A margin kept in DSG (each off by default: eq. 4 as written). The friction bound below the
-    # least ground the behavior promises; the QP's torques below the cap; z_ddot* closed on zd.
+    # least ground the behavior promises; z_ddot* closed on zd; F_x within the friction cone.
     takeoff_mu: float | None = param(None, "gains", "DSG's friction bound (None: mu) [-]", bounds=(0.0, 3.0),
                                      lo_open=True)
-    takeoff_torque_frac: float | None = param(None, "gains", "DSG's QP torque bounds at this fraction of the "
-                                              "motor model's (None: all of it) [-]", bounds=(0.1, 1.0))
     takeoff_kz: float = param(0.0, "gains", "DSG's vertical-speed feedback on eq. 4's z_ddot* [1/s] (0: none)",
                               bounds=(0.0, 200.0))
     takeoff_fx_cone: bool = param(False, "gains", "DSG asks for F_x within its friction bound times F_z")
@@ -167,7 +165,7 @@ def takeoff_fragment(p: TakeoffParams, next_mode: str, prediction: Any = None,
     xd = xd_target or (lambda: p.xd_target_mps)
     mu = p.takeoff_mu
     ft = FloatingTorso(lambda k: (p.phi_target_rad, xd(), p.zdd_target_mps2), p.ft_gains(), mu=mu,
-                       tau_frac=p.takeoff_torque_frac, kz=p.takeoff_kz,
+                       kz=p.takeoff_kz,
                        fx_cone=((p.mu if mu is None else mu) if p.takeoff_fx_cone else None))
     modes = [
         Mode("CROUCH", "(1,1)", [crouch], description="settle on the ground, crouched"),

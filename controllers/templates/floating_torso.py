@@ -59,7 +59,6 @@ class FloatingTorso:
 
     Optional, each off by default (eq. 4 as written, bit for bit):
 
-    * ``tau_frac``: the QP's torque bounds at this fraction of the motor model's (a margin);
     * ``kz`` [1/s]: eq. 4's constant z_ddot* closed on the vertical speed, u_z = zdd* +
       kz (zd_ref - zd) with zd_ref rising at zdd* from its value at the mode's entry: a motor
       weaker than the model's, or a heavier body, is met by asking more of the margin, not by
@@ -72,11 +71,11 @@ class FloatingTorso:
     name = "FT"
 
     def __init__(self, targets, gains: FTGains, front: bool = True, rear: bool = True, mu=None,
-                 f_min=None, tau_frac: float | None = None, kz: float = 0.0,
+                 f_min=None, kz: float = 0.0,
                  fx_cone: float | None = None) -> None:
         self.targets, self.gains = targets, gains
         self.front, self.rear, self.mu, self.f_min = front, rear, mu, f_min
-        self.tau_frac, self.kz, self.fx_cone = tau_frac, kz, fx_cone
+        self.kz, self.fx_cone = kz, fx_cone
         self._t0 = self._zd0 = 0.0  # the mode's entry: time [s] and vertical speed [m/s]
 
     def reset(self, k) -> None:
@@ -93,4 +92,4 @@ class FloatingTorso:
         if self.fx_cone is not None:
             cap = self.fx_cone * w[1]
             w = (max(-cap, min(cap, w[0])), w[1], w[2])
-        return Command(stance=Stance(w, self.front, self.rear, self.mu, self.f_min, tau_frac=self.tau_frac))
+        return Command(stance=Stance(w, self.front, self.rear, self.mu, self.f_min))

@@ -17,6 +17,7 @@ from typing import Protocol
 import numpy as np
 
 from controllers.behaviors.base import Behavior
+from controllers.criteria import peak_torque_frac
 from pedictl.execution.recorder import Recorder
 from pedictl.records import Outcome, TrialRecord
 from robots.backend import Backend, BackendError, OperatorStop, SafetyStop
@@ -193,8 +194,7 @@ def loop_metrics(traj, loop_s: float) -> dict[str, float]:
     out["tick_max_us"] = float(tick.max() * 1e6)
     out["loop_s"] = float(loop_s)
     out["realtime_factor"] = float(len(traj) * 0.001 / loop_s) if loop_s > 0 else float("nan")
-    taus = np.stack([traj.get(n) for n in traj.names() if n.startswith("tau.")]).astype(float)
-    out["peak_torque_frac"] = float(np.abs(taus).max() / 3.5)
+    out["peak_torque_frac"] = peak_torque_frac(traj)
     status = traj.get("qp_status")
     qp_ticks = status > 0
     out["qp_ticks"] = float(qp_ticks.sum())
