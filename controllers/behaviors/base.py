@@ -21,39 +21,15 @@ import numpy as np
 from controllers.anchor import LegDriver
 from controllers.criteria import Criterion, Judgement, TrialView, judge
 from controllers.hybrid import HybridSystem, Mode, Region, Tick, Transition
+from controllers.params import GROUPS, declared_bounds, grouped_params, param
 from controllers.records import PredictionRecord, SegmentRecord, TransitionRecord, Trajectory
 from robots.backend import Observation, Scene
 from robots.mismatch import FIELDS as MISMATCH_FIELDS, Mismatch
 from robots.sagittal import SagittalState
 
-__all__ = ["Behavior", "DeclaredBehavior", "Judgement", "MismatchParams", "declared_bounds", "param", "grouped_params"]
-
-#: Parameter groups of a behavior's parameter dataclass (field metadata "group"); "mismatch":
-#: how the simulated robot departs from the model the controller was designed on.
-GROUPS = ("targets", "gains", "settings", "randomization", "mismatch")
-
-
-def param(default: Any, group: str, doc: str = "", *, bounds: tuple[float, float] | None = None,
-          lo_open: bool = False) -> Any:
-    """A behavior parameter's dataclass field, declared once: its group (targets, gains,
-    settings, randomization), its meaning (``doc``, the unit in brackets or in the name's
-    suffix) and, where physics or the machine gives one, the closed interval of values a robot
-    can be run with (``bounds``, in the parameter's unit; ``lo_open`` excludes the low end).
-    ``--set`` and campaign overrides are checked against it (pedictl.execution.validate; a
-    parameter without bounds gets its unit suffix's). Success criteria are not parameters:
-    they live in the criteria objects."""
-    if group not in GROUPS:
-        raise ValueError(f"unknown parameter group {group!r}")
-    if bounds is not None and not bounds[0] <= bounds[1]:
-        raise ValueError(f"bounds {bounds} are empty")
-    return dataclasses.field(default=default, metadata={"group": group, "doc": doc, "bounds": bounds,
-                                                        "lo_open": lo_open})
-
-
-def declared_bounds(params_cls: Any) -> dict[str, tuple[float, float, bool]]:
-    """{name: (lo, hi, lo_open)} of the parameters of ``params_cls`` that declare bounds."""
-    return {f.name: (*f.metadata["bounds"], f.metadata["lo_open"])
-            for f in dataclasses.fields(params_cls) if f.metadata.get("bounds") is not None}
+# param, declared_bounds, grouped_params and GROUPS live in controllers.params; re-exported here for the behaviors.
+__all__ = ["GROUPS", "Behavior", "DeclaredBehavior", "Judgement", "MismatchParams", "declared_bounds", "grouped_params",
+           "param"]
 
 
 @dataclasses.dataclass
@@ -80,14 +56,6 @@ class MismatchParams:
     def mismatch(self) -> Mismatch:
         """The block as the backend's :class:`robots.mismatch.Mismatch` (``Scene.mismatch``)."""
         return Mismatch(**{k: getattr(self, k) for k in MISMATCH_FIELDS})
-
-
-def grouped_params(p: Any) -> dict[str, dict[str, Any]]:
-    """A parameter dataclass as {group: {name: value}} (fields without a group go to settings)."""
-    out: dict[str, dict[str, Any]] = {g: {} for g in GROUPS}
-    for f in dataclasses.fields(p):
-        out[f.metadata.get("group", "settings")][f.name] = getattr(p, f.name)
-    return out
 
 
 class Behavior(abc.ABC):

@@ -28,7 +28,7 @@ from controllers.behaviors import departures
 from controllers.behaviors.base import DeclaredBehavior, param
 from controllers.behaviors.leap_geometry import ledge_metrics
 from controllers.behaviors.randomization import least_ground_friction, least_object_friction
-from controllers.behaviors.takeoff import CROUCH_GAINS, TakeoffParams, object_scene
+from controllers.behaviors.takeoff import TakeoffParams, crouch_mode, object_scene
 from controllers.commands import FRONT_LEGS, REAR_LEGS
 from controllers.criteria import (
     Criterion, LedgeLandsUpright, LedgeStillWithin, ModeSequence, NoOverrun, OnlyToeTipsTouch, TakeoffInBasin,
@@ -41,12 +41,14 @@ from controllers.hybrid import Mode, Transition
 from controllers.predictions import TouchdownEq17
 from controllers.records import BASIN_STATE_KEYS, TransitionRecord
 from controllers.templates.aim import AimToes
-from controllers.templates.ledge_crouch import EqualLegCrouch
-from controllers.templates.ledge_flight import FootholdBehindEdge, OverTheEdge, Recirculate, SensedLedge, TuckUntilPast
-from controllers.templates.landing import Carry, ToeDamping
+from controllers.templates.ledge_crouch import EqualLegCrouchParams
+from controllers.templates.ledge_flight import (
+    FrontOverEdgeParams, LedgeLandingPostureParams, RearRecirculateParams, SensedLedge,
+)
+from controllers.templates.landing import Carry, LedgeStandParams
 from controllers.templates.pitch_ramp import PitchRampFT
 from controllers.templates.slot_hopper import RearPush
-from controllers.templates.stance import HoldPosture, StanceGains, StancePD
+from controllers.templates.stance import HoldPosture
 from controllers.touchdowns import record_eq17
 from robots.backend import Scene
 from robots.minitaur import constants as C
@@ -61,7 +63,8 @@ LEAP_BASIN_KEYS = {"xd": ["targets.dss_xd_target_mps", "targets.eps_x_mps"],
 
 
 @dataclasses.dataclass
-class LeapParams(TakeoffParams):
+class LeapParams(TakeoffParams, FrontOverEdgeParams, RearRecirculateParams, EqualLegCrouchParams,
+                 LedgeLandingPostureParams, LedgeStandParams):
     """Targets, gains and settings of one leap case (SI units); the DSG fields of :class:`TakeoffParams`
     are the first leap's. Why a case sets what it does: the catalog's comments, docs/behaviors.md "Leap"."""
 
@@ -69,44 +72,21 @@ class LeapParams(TakeoffParams):
     start_leg_angle_rad: float = param(0.5, "settings", "all legs toe-forward at the start (world) [rad]")
     # DSG (first leap) and its guards.
     front_stroke_m: float = param(0.27, "settings", "DSG ends when a front leg is this long [m]")
-    dsg_pitch_ramp_start_s: float = param(-1.0, "gains", "from this time into DSG phi* ramps (< 0: off) [s]")
+    dsg_pitch_ramp_start_s: float | None = param(None, "gains", "from this time into DSG phi* ramps (None: no ramp) [s]")
     dsg_pitch_ramp_radps: float = param(5.0, "gains", "the ramp's rate [rad/s]")
     ssg_ux_mps2: float = param(5.0, "targets", "eq. 15's u_x: SSG's horizontal acceleration [m/s^2]")
     energy_zdd_f_mps2: float = param(G, "targets", "eq. 15's lower bound of the front hip's vertical accel [m/s^2]")
     ssg_timeout_s: float = param(0.15, "settings")
     ssg_push: bool = param(True, "settings", "SSG pushes with the rear pair (eq. 15's u_x); off: the rear legs "
                            "recirculate as in A1 and the rear toes roll off with the pitch-up")
-    # A1: front toes over the edge (templates.ledge_flight.OverTheEdge), rear toes recirculated.
-    front_tuck_r_m: float = param(0.12, "settings")
-    front_tuck_angle_rad: float = param(-0.6, "settings", "world [rad]")
-    front_over_m: float = param(0.04, "settings", "front toes this high above L1 crossing the edge [m]")
-    front_rise_m: float = param(0.03, "settings", "tucked until the front toes are this far above L1 [m]")
-    front_land_dx_m: float = param(0.18, "settings", "front toes land this far past the edge [m]")
-    front_past_m: float = param(0.02, "settings", "descend once the toes are this far past the edge [m]")
-    front_hover_m: float = param(-0.03, "settings", "aim this far above L1 while descending [m]")
-    front_hover_until_rear: bool = param(False, "settings", "descending, 2 cm above L1 until the rear pair is down")
-    rear_foothold_m: float = param(0.27, "settings", "rear toes aim this far behind the face [m]")
-    rear_foothold_follow: float = param(0.0, "settings", "the foothold moves this fraction of how far the body is "
-                                        "ahead of rear_foothold_body_m behind the edge (0: fixed to the edge) [-]")
-    rear_foothold_body_m: float = param(0.24, "settings", "the body's x behind the edge where the foothold is "
-                                        "rear_foothold_m behind it [m]")
-    rear_angle_min_rad: float = param(-0.3, "settings")
-    rear_angle_max_rad: float = param(0.6, "settings")
-    rear_tuck_r_m: float = param(0.12, "settings")
-    rear_reach_r_m: float = param(0.22, "settings", "rear leg extension limit reaching for the foothold [m]")
+    # A1 and TD1: the front toes over the edge, the rear recirculated (FrontOverEdgeParams, RearRecirculateParams).
     carry_share: float = param(0.5, "gains", "the first pair down carries this share of the weight")
     a1_timeout_s: float = param(0.5, "settings")
     td1_timeout_s: float = param(0.4, "settings")
-    # DSS0 (departure): a short crouch before DSS (templates.ledge_crouch.EqualLegCrouch).
+    # DSS0 (departure): a short crouch before DSS (EqualLegCrouchParams).
     dss0_s: float = param(0.1, "settings")
     dss0_touch_ticks: int = param(5, "settings", "DSS0 ends once both pairs have touched this many ticks in a row")
     dss0_timeout_s: float = param(0.3, "settings")
-    dss0_z_m: float = param(0.22, "settings", "body height target of the DSS0 crouch [m]")
-    dss0_xd_mps: float = param(0.3, "settings")
-    dss0_equal_legs: bool = param(True, "settings", "DSS0 targets the pitch at which both pairs are equally long "
-                                  "and the height at which they are dss0_r_m long (else: dss0_z_m, pitch held)")
-    dss0_r_m: float = param(0.13, "settings", "both pairs' extension at the end of DSS0 [m]")
-    dss0_phi_max_rad: float = param(1.0, "settings", "DSS0's pitch target at most this [rad]")
     # Per-mode friction bounds below the case's QP bound, where a mode's toes run at the cone.
     dss0_mu: float | None = param(None, "gains", "DSS0's friction bound at most this (None: the case's) [-]")
     dsg_mu: float | None = param(None, "gains", "DSG's (and SSG's) friction bound at most this (None: the case's) [-]")
@@ -119,23 +99,9 @@ class LeapParams(TakeoffParams):
     dss_zdd_target_mps2: float = param(16.0, "targets")
     dss_stroke_m: float = param(0.28, "settings")
     dss_timeout_s: float = param(0.4, "settings")
-    # A2 and the landing.
-    a2_rear_tuck_r_m: float = param(0.10, "settings")
-    a2_rear_tuck_angle_rad: float = param(0.0, "settings")
-    a2_rear_past_m: float = param(0.03, "settings", "rear toes this far past the edge before reaching down [m]")
-    a2_rear_land_r_m: float = param(0.20, "settings")
-    a2_rear_land_angle_rad: float = param(0.1, "settings")
-    a2_front_r_m: float = param(0.18, "settings")
-    a2_front_angle_rad: float = param(0.0, "settings")
+    # A2 (its postures: LedgeLandingPostureParams) and the landing (LedgeStandParams).
     a2_timeout_s: float = param(0.8, "settings")
     a2_min_flight_s: float = param(0.06, "settings", "A2's touchdown counts after this long [s]")
-    land_height_m: float = param(0.18, "targets", "stand this high above the ledge's top [m]")
-    land_kd_x: float = param(25.0, "gains", "[1/s]")
-    land_f_min_n: float = param(2.0, "gains", "LAND: least normal force of each landed pair [N]")
-    land_toe_damping_nspm: float = param(10.0, "gains", "LAND: fore-aft damping of each landed toe (0: off) [N*s/m]")
-    land_toe_fmax_n: float = param(20.0, "gains", "LAND: the toe damping's force at most this [N]")
-    land_kphi: float = param(400.0, "gains", "LAND: pitch stiffness [N*m/rad]")
-    land_dphi: float = param(40.0, "gains", "LAND: pitch damping [N*m*s/rad]")
     landing_timeout_s: float = param(2.5, "settings")
     sense_error_m: float = param(0.005, "randomization", "+- error of the sensed ledge placement", bounds=(0.0, 0.05))
     rand_object_dx_m: float = param(0.02, "randomization")
@@ -178,38 +144,22 @@ class Leap(DeclaredBehavior):
         dss0_mu = on_ledge if p.dss0_mu is None else (min(mu_l, p.dss0_mu), min(mu_g, p.dss0_mu))
         mu_dsg = mu_g if p.dsg_mu is None else min(mu_g, p.dsg_mu)
         dsg_mu = mu_dsg if p.dsg_mu_front is None else (min(mu_dsg, p.dsg_mu_front), mu_dsg)
-        z0 = {"z": 0.0}
-        crouch = StancePD(CROUCH_GAINS, z=lambda k: z0["z"], phi=lambda k: 0.0, on_reset=lambda k: z0.update(z=k.s.z))
-        ramp_s = p.dsg_pitch_ramp_start_s if p.dsg_pitch_ramp_start_s >= 0.0 else None
         dsg = PitchRampFT(p.phi_target_rad, p.xd_target_mps, p.zdd_target_mps2, p.ft_gains(), p.dsg_pitch_ramp_radps,
-                          ramp_s, mu=dsg_mu)
+                          p.dsg_pitch_ramp_start_s, mu=dsg_mu)
         self.dss = PitchRampFT(p.dss_phi_offset_rad, p.dss_xd_target_mps, p.dss_zdd_target_mps2, p.ft_gains(),
                                p.dss_pitch_rate_radps, from_entry=True, mu=on_ledge)
-        front = OverTheEdge(ledge, p.front_tuck_r_m, p.front_tuck_angle_rad, p.front_rise_m, p.front_over_m,
-                            p.front_past_m, p.front_land_dx_m, p.front_hover_m, p.front_hover_until_rear, p.front_stroke_m)
+        self.energy = Energy(l1, self.l0_m(), p.ssg_ux_mps2, p.energy_zdd_f_mps2)  # guard (15)
+        front, rear, rear_a2 = p.over_the_edge(ledge, p.front_stroke_m), p.recirculate(ledge), p.rear_tuck_until_past(ledge)
         self.regions = (front.region,)
-        rear = Recirculate(FootholdBehindEdge(ledge, p.rear_foothold_m, p.rear_foothold_follow, p.rear_foothold_body_m),
-                           (p.rear_angle_min_rad, p.rear_angle_max_rad), p.rear_tuck_r_m, p.rear_reach_r_m)
         rear_a1 = AimToes(REAR_LEGS, rear, unless_landed=False)
         front_tuck = HoldPosture(FRONT_LEGS, p.front_tuck_r_m, p.front_tuck_angle_rad)
         ssg = [RearPush(p.ssg_ux_mps2, mu_dsg), front_tuck] if p.ssg_push else [rear_a1, front_tuck]
-        dss0 = EqualLegCrouch(p.dss0_z_m, p.dss0_xd_mps, p.dss0_phi_max_rad, p.dss0_r_m if p.dss0_equal_legs else None,
-                              mu=dss0_mu)
-        rear_a2 = TuckUntilPast(ledge, REAR_LEGS, p.a2_rear_past_m, (p.a2_rear_tuck_r_m, p.a2_rear_tuck_angle_rad),
-                                (p.a2_rear_land_r_m, p.a2_rear_land_angle_rad))
-        # Eq. 17's leg postures in A2 (r_f, theta_af, r_r, theta_ar): the rear legs' the one they land with.
-        a2_postures = (p.a2_front_r_m, p.a2_front_angle_rad, p.a2_rear_land_r_m, p.a2_rear_land_angle_rad)
-        eq17 = TouchdownEq17(lambda k: a2_postures, l1)
-        land_gains = StanceGains(kz=100.0, dz=16.0, kx=0.0, dx=p.land_kd_x, kphi=p.land_kphi, dphi=p.land_dphi)
+        eq17 = TouchdownEq17(lambda k: p.landing_postures(), l1)
         front_a2 = HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad)
-        land = [StancePD(land_gains, z=lambda k: l1 + p.land_height_m, phi=lambda k: 0.0, pairs="landed", mu=mu_l,
-                         f_min=p.land_f_min_n),
-                HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad, unless_landed=True),
+        land = [*p.ledge_stand(l1, mu_l), HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad, unless_landed=True),
                 AimToes(REAR_LEGS, rear_a2)]
-        if p.land_toe_damping_nspm > 0.0:
-            land.append(ToeDamping(p.land_toe_damping_nspm, p.land_toe_fmax_n))
         modes = [
-            Mode("CROUCH", "(1,1)", [crouch], description="settle on the ground, crouched"),
+            crouch_mode(),
             Mode("DSG", "(1,1)", [dsg], description="energy injection, FT (eq. 4); guard (15) or the front stroke's end"),
             Mode("SSG", "(1,0)", ssg, description="rear stance, pushing the front hip over the edge" if p.ssg_push
                  else "departure: rear stance without the push, the rear legs recirculating, until they leave"),
@@ -217,7 +167,7 @@ class Leap(DeclaredBehavior):
                  description="first flight: front toes over the edge, rear recirculated"),
             Mode("TD1", "(1,2)", [Carry(p.carry_share, on_ledge), AimToes(FRONT_LEGS, front), AimToes(REAR_LEGS, rear)],
                  description="departure (added): first pair down carries half the weight until the other lands"),
-            Mode("DSS0", "(1,2)", [dss0], description="departure (added): 0.1 s crouch before DSS"),
+            Mode("DSS0", "(1,2)", [p.equal_leg_crouch(dss0_mu)], description="departure (added): 0.1 s crouch before DSS"),
             Mode("DSS", "(1,2)", [self.dss], description="pitch-stable double-stance leap, FT, phi* from the onset pitch"),
             Mode("A2", "(0,0)", [front_a2, AimToes(REAR_LEGS, rear_a2, unless_landed=False)],
                  description="second flight onto the ledge"),
@@ -228,7 +178,7 @@ class Leap(DeclaredBehavior):
         ]
         edges = [
             Transition("CROUCH", "DSG", Timeout(p.settle_s, "settled")),
-            Transition("DSG", "SSG", Energy(l1, self.l0_m(), p.ssg_ux_mps2, p.energy_zdd_f_mps2)),
+            Transition("DSG", "SSG", self.energy),
             Transition("DSG", "SSG", StrokeEnd(p.front_stroke_m, FRONT_LEGS).named("front_stroke_end")),
             Transition("DSG", "A1", Liftoff(after_s=0.02, name="early_liftoff")),
             Transition("SSG", "A1", PastX(lambda k: ledge.edge_x)),
@@ -277,7 +227,7 @@ class Leap(DeclaredBehavior):
                 TakeoffInBasin("DSS", "G_DSS_A2", self.p.basin_eps()), OnlyToeTipsTouch()]
 
     def observe(self, v: TrialView) -> None:
-        m, p, l1 = v.metrics, self.p, self.ledge.top_m
+        m, l1 = v.metrics, self.ledge.top_m
         for mode, frac in saturation_by_mode(v, self.system.mode_names).items():
             m[f"saturation_frac.{mode}"] = frac
         leave_dsg = v.transition(src="DSG")
@@ -287,7 +237,7 @@ class Leap(DeclaredBehavior):
         if ssg:
             m["ssg_s"] = float(ssg[0].t_s - v.transition(dst="SSG").t_s)
             m["ssg_exit_past_x"] = float(ssg[0].guard == "G_past_x")
-        m["energy_required_jpkg"] = float(Energy(l1, self.l0_m(), p.ssg_ux_mps2, p.energy_zdd_f_mps2).required)
+        m["energy_required_jpkg"] = float(self.energy.required)
         record_eq17(v)
         m.update(ledge_metrics(v, self.spec.near_edge_x_m, l1))
 

@@ -155,20 +155,25 @@ class _EntryHeight:
         self.z = k.s.z
 
 
+def crouch_mode() -> Mode:
+    """CROUCH (1,1): the stance P-D holding the body at its entry height, level."""
+    z0 = _EntryHeight()
+    crouch = StancePD(CROUCH_GAINS, z=lambda k: z0.z, phi=lambda k: 0.0, on_reset=z0.reset)
+    return Mode("CROUCH", "(1,1)", [crouch], description="settle on the ground, crouched")
+
+
 def takeoff_fragment(p: TakeoffParams, next_mode: str, prediction: Any = None,
                      xd_target: Callable[[], float] | None = None) -> tuple[list[Mode], list[Transition]]:
     """CROUCH and DSG, with DSG's three ways out into ``next_mode``; ``prediction`` rides on
     guard (5)'s edge; ``xd_target()`` [m/s] replaces the fixed xd* when the behavior chooses it
     per trial (e.g. from the sensed object placement)."""
-    z0 = _EntryHeight()
-    crouch = StancePD(CROUCH_GAINS, z=lambda k: z0.z, phi=lambda k: 0.0, on_reset=z0.reset)
     xd = xd_target or (lambda: p.xd_target_mps)
     mu = p.takeoff_mu
     ft = FloatingTorso(lambda k: (p.phi_target_rad, xd(), p.zdd_target_mps2), p.ft_gains(), mu=mu,
                        kz=p.takeoff_kz,
                        fx_cone=((p.mu if mu is None else mu) if p.takeoff_fx_cone else None))
     modes = [
-        Mode("CROUCH", "(1,1)", [crouch], description="settle on the ground, crouched"),
+        crouch_mode(),
         Mode("DSG", "(1,1)", [ft], description="double-stance leap, eq. 4 (FT)"),
     ]
     edges = [

@@ -6,16 +6,20 @@
   while its partner carries the pair, x braked once all four toes are down (the dismount's LAND).
 * :class:`ToeDamping`: the toes of the landed pairs resist sliding fore-aft (a lightly loaded
   toe under force control otherwise slides freely along the top: the leap's LAND).
+* :class:`LedgeStandParams`: the parameters (``land_*``) of a stance on a ledge's top, the landed
+  pairs under a stance PD and toe damping (the leap's LAND and STAND), and the method that builds it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from controllers.commands import FRONT_LEGS, REAR_LEGS, Command, Posture, Stance
 from controllers.hybrid import Tick
+from controllers.params import param
 from controllers.templates.aim import clamp
-from controllers.templates.stance import StanceGains, stance_wrench
+from controllers.templates.stance import StanceGains, StancePD, stance_wrench
 from robots.minitaur import constants as C
 
 G = C.GRAVITY_MPS2
@@ -147,4 +151,27 @@ class ToeDamping:
         return Command(toe_fx=out) if out else Command()
 
 
-__all__ = ["Carry", "PairwiseLanding", "ToeDamping"]
+@dataclasses.dataclass
+class LedgeStandParams:
+    """A stance on a ledge's top after a landing: the landed pairs under a stance PD (height above
+    the top, pitch level, x damped) with a least normal force each, and :class:`ToeDamping`."""
+
+    land_height_m: float = param(0.18, "targets", "stand this high above the ledge's top [m]")
+    land_kd_x: float = param(25.0, "gains", "[1/s]")
+    land_f_min_n: float = param(2.0, "gains", "LAND: least normal force of each landed pair [N]")
+    land_toe_damping_nspm: float = param(10.0, "gains", "LAND: fore-aft damping of each landed toe (0: off) [N*s/m]")
+    land_toe_fmax_n: float = param(20.0, "gains", "LAND: the toe damping's force at most this [N]")
+    land_kphi: float = param(400.0, "gains", "LAND: pitch stiffness [N*m/rad]")
+    land_dphi: float = param(40.0, "gains", "LAND: pitch damping [N*m*s/rad]")
+
+    def ledge_stand(self, top_m: float, mu: float) -> list:
+        """The stance templates on a top ``top_m`` high [m], QP friction bound ``mu``."""
+        gains = StanceGains(kz=100.0, dz=16.0, kx=0.0, dx=self.land_kd_x, kphi=self.land_kphi, dphi=self.land_dphi)
+        out: list = [StancePD(gains, z=lambda k: top_m + self.land_height_m, phi=lambda k: 0.0, pairs="landed", mu=mu,
+                              f_min=self.land_f_min_n)]
+        if self.land_toe_damping_nspm > 0.0:
+            out.append(ToeDamping(self.land_toe_damping_nspm, self.land_toe_fmax_n))
+        return out
+
+
+__all__ = ["Carry", "LedgeStandParams", "PairwiseLanding", "ToeDamping"]

@@ -4,14 +4,18 @@ a departure from the paper's Fig. 5 that gives the second leap its stroke).
 :class:`EqualLegCrouch` chooses its targets on entry: the pitch at which both pairs' legs are
 equally long and the height at which they are ``equal_r_m`` long (:func:`equal_leg_pose`), or the
 entry pitch held at a fixed height; both pairs then stand under :class:`StanceVelPD`'s law.
+Its parameters (``dss0_*``, the leap's name for the mode) are declared here in
+:class:`EqualLegCrouchParams`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from controllers.commands import pair_mid
 from controllers.hybrid import Tick
+from controllers.params import param
 from controllers.templates.aim import clamp
 from controllers.templates.stance import StanceVelPD
 from robots.minitaur import constants as C
@@ -47,4 +51,21 @@ class EqualLegCrouch(StanceVelPD):
         self.phi_t = min(self.phi_t, self.phi_max_rad)
 
 
-__all__ = ["EqualLegCrouch", "equal_leg_pose"]
+@dataclasses.dataclass
+class EqualLegCrouchParams:
+    """The crouch on two levels (:class:`EqualLegCrouch`, the leap's DSS0)."""
+
+    dss0_z_m: float = param(0.22, "settings", "body height target of the DSS0 crouch [m]")
+    dss0_xd_mps: float = param(0.3, "settings")
+    dss0_equal_legs: bool = param(True, "settings", "DSS0 targets the pitch at which both pairs are equally long "
+                                  "and the height at which they are dss0_r_m long (else: dss0_z_m, pitch held)")
+    dss0_r_m: float = param(0.13, "settings", "both pairs' extension at the end of DSS0 [m]")
+    dss0_phi_max_rad: float = param(1.0, "settings", "DSS0's pitch target at most this [rad]")
+
+    def equal_leg_crouch(self, mu: float | tuple[float, float] | None = None) -> EqualLegCrouch:
+        """The crouch, QP friction bound ``mu`` (one or (front, rear))."""
+        return EqualLegCrouch(self.dss0_z_m, self.dss0_xd_mps, self.dss0_phi_max_rad,
+                              self.dss0_r_m if self.dss0_equal_legs else None, mu=mu)
+
+
+__all__ = ["EqualLegCrouch", "EqualLegCrouchParams", "equal_leg_pose"]

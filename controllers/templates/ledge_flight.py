@@ -11,6 +11,8 @@
   posture it lands with.
 
 Each reads the ledge as the controller sensed it (:class:`SensedLedge`), set once per trial.
+Their parameters are declared here, once, as blocks a behavior's parameters inherit (the flat
+``--set`` names: ``front_*``, ``rear_*``, ``a2_*``), each with the method that builds its piece.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import Callable
 from controllers.commands import FRONT_LEGS, REAR_LEGS
 from controllers.guards import ToesBeyond
 from controllers.hybrid import Region, Tick
+from controllers.params import param
 from controllers.templates.aim import LegTarget, clamp, world_angle_to
 
 
@@ -123,4 +126,70 @@ class TuckUntilPast:
         return self.land if min(tp[a][0], tp[b][0]) > self.ledge.edge_x + self.past_m else self.tuck
 
 
-__all__ = ["FootholdBehindEdge", "OverTheEdge", "Recirculate", "SensedLedge", "TuckUntilPast"]
+@dataclasses.dataclass
+class FrontOverEdgeParams:
+    """The front toes' flight over the edge (:class:`OverTheEdge`)."""
+
+    front_tuck_r_m: float = param(0.12, "settings")
+    front_tuck_angle_rad: float = param(-0.6, "settings", "world [rad]")
+    front_over_m: float = param(0.04, "settings", "front toes this high above L1 crossing the edge [m]")
+    front_rise_m: float = param(0.03, "settings", "tucked until the front toes are this far above L1 [m]")
+    front_land_dx_m: float = param(0.18, "settings", "front toes land this far past the edge [m]")
+    front_past_m: float = param(0.02, "settings", "descend once the toes are this far past the edge [m]")
+    front_hover_m: float = param(-0.03, "settings", "aim this far above L1 while descending [m]")
+    front_hover_until_rear: bool = param(False, "settings", "descending, 2 cm above L1 until the rear pair is down")
+
+    def over_the_edge(self, ledge: SensedLedge, r_max_m: float) -> OverTheEdge:
+        """The front toes' target, legs at most ``r_max_m`` long [m]."""
+        return OverTheEdge(ledge, self.front_tuck_r_m, self.front_tuck_angle_rad, self.front_rise_m, self.front_over_m,
+                           self.front_past_m, self.front_land_dx_m, self.front_hover_m, self.front_hover_until_rear,
+                           r_max_m)
+
+
+@dataclasses.dataclass
+class RearRecirculateParams:
+    """The rear legs recirculated toward a foothold behind the edge (:class:`Recirculate`,
+    :class:`FootholdBehindEdge`)."""
+
+    rear_foothold_m: float = param(0.27, "settings", "rear toes aim this far behind the face [m]")
+    rear_foothold_follow: float = param(0.0, "settings", "the foothold moves this fraction of how far the body is "
+                                        "ahead of rear_foothold_body_m behind the edge (0: fixed to the edge) [-]")
+    rear_foothold_body_m: float = param(0.24, "settings", "the body's x behind the edge where the foothold is "
+                                        "rear_foothold_m behind it [m]")
+    rear_angle_min_rad: float = param(-0.3, "settings")
+    rear_angle_max_rad: float = param(0.6, "settings")
+    rear_tuck_r_m: float = param(0.12, "settings")
+    rear_reach_r_m: float = param(0.22, "settings", "rear leg extension limit reaching for the foothold [m]")
+
+    def recirculate(self, ledge: SensedLedge) -> Recirculate:
+        """The rear legs' target in flight."""
+        foothold = FootholdBehindEdge(ledge, self.rear_foothold_m, self.rear_foothold_follow, self.rear_foothold_body_m)
+        return Recirculate(foothold, (self.rear_angle_min_rad, self.rear_angle_max_rad), self.rear_tuck_r_m,
+                           self.rear_reach_r_m)
+
+
+@dataclasses.dataclass
+class LedgeLandingPostureParams:
+    """The legs' postures in the flight onto the top (the leap's A2): the rear pair tucked until
+    past the edge (:class:`TuckUntilPast`), both at the posture they land with (eq. 17's)."""
+
+    a2_rear_tuck_r_m: float = param(0.10, "settings")
+    a2_rear_tuck_angle_rad: float = param(0.0, "settings")
+    a2_rear_past_m: float = param(0.03, "settings", "rear toes this far past the edge before reaching down [m]")
+    a2_rear_land_r_m: float = param(0.20, "settings")
+    a2_rear_land_angle_rad: float = param(0.1, "settings")
+    a2_front_r_m: float = param(0.18, "settings")
+    a2_front_angle_rad: float = param(0.0, "settings")
+
+    def rear_tuck_until_past(self, ledge: SensedLedge) -> TuckUntilPast:
+        """The rear pair's target in the flight and until it has landed."""
+        return TuckUntilPast(ledge, REAR_LEGS, self.a2_rear_past_m, (self.a2_rear_tuck_r_m, self.a2_rear_tuck_angle_rad),
+                             (self.a2_rear_land_r_m, self.a2_rear_land_angle_rad))
+
+    def landing_postures(self) -> tuple[float, float, float, float]:
+        """Eq. 17's leg postures (r_f, theta_af, r_r, theta_ar) [m, rad]: the ones the pairs land with."""
+        return self.a2_front_r_m, self.a2_front_angle_rad, self.a2_rear_land_r_m, self.a2_rear_land_angle_rad
+
+
+__all__ = ["FootholdBehindEdge", "FrontOverEdgeParams", "LedgeLandingPostureParams", "OverTheEdge",
+           "RearRecirculateParams", "Recirculate", "SensedLedge", "TuckUntilPast"]
