@@ -468,6 +468,15 @@ def mode_durations(v: TrialView, modes: Sequence[str]) -> None:
             v.metrics[f"{a.lower()}_s"] = float(tb.t_s - t0)
 
 
+def exit_guards(v: TrialView, modes: Sequence[str]) -> None:
+    """The guard each mode of ``modes`` was first left on, into ``v.metrics`` as
+    ``<mode>_exit_<guard>`` = 1."""
+    for src in modes:
+        tr = v.transition(src=src)
+        if tr is not None:
+            v.metrics[f"{src.lower()}_exit_{tr.guard}"] = 1.0
+
+
 def ledge_touchdown_tick(v: TrialView, after_mode: str = "DSS") -> int | None:
     """The landing of the flight that follows ``after_mode``'s exit: the first tick anything of
     the robot touches after the COM's apex (toes leaving a ledge may brush it just after lift-off,

@@ -39,10 +39,10 @@ def test_an_empty_interval_is_refused_where_it_is_declared() -> None:
 
 def test_optional_parameters_are_none_until_set_and_none_resets_them() -> None:
     case = get_case("leap-low-box")
-    assert case.params["dsg_mu"] is None and case.params["dss0_mu"] is None
-    assert case.resolve({"dsg_mu": "0.35"})["dsg_mu"] == pytest.approx(0.35)
-    assert get_case("leap-high-box").resolve({"dsg_mu": "none"})["dsg_mu"] is None
+    assert case.params["dsg_mu_front"] is None and case.params["dss0_mu"] is None
+    assert case.resolve({"dss0_mu": "0.35"})["dss0_mu"] == pytest.approx(0.35)
+    assert get_case("leap-high-box").resolve({"dss0_mu": "none"})["dss0_mu"] is None
     with pytest.raises(BadOverride, match="not a valid float"):
-        case.resolve({"dsg_mu": "low"})
+        case.resolve({"dss0_mu": "low"})
     assert get_case("dismount-stool").make({"front_hip_limit_m": None}).behaviors[1].front_hip_limit_m == \
         pytest.approx(0.47 - 0.10 - 0.02)

@@ -29,7 +29,7 @@ from controllers.behaviors.base import DeclaredBehavior, MismatchParams, param
 from controllers.commands import FRONT_LEGS, REAR_LEGS, Posture
 from controllers.criteria import (
     Criterion, DismountLandsUpright, DismountStillWithin, EndsBehindObject, FrontHipUnderLimit,
-    NoObjectContactAfterRelease, ObjectStillOnRelease, OnlyToeTipsTouch, TrialView, mode_durations,
+    NoObjectContactAfterRelease, ObjectStillOnRelease, OnlyToeTipsTouch, TrialView, exit_guards, mode_durations,
 )
 from controllers.guards import Apex, HeldStill, HipHeight, Liftoff, PitchRate, StrokeEnd, Timeout, Touchdown, hip_limit
 from controllers.hybrid import Mode, Transition
@@ -200,10 +200,7 @@ class Dismount(DeclaredBehavior):
         the guards DSS and SSG left on."""
         record_eq14(v)
         mode_durations(v, ("PRE", "DSS", "SSG", "A", "LAND"))
-        for src in ("DSS", "SSG"):
-            tr = v.transition(src=src)
-            if tr is not None:
-                v.metrics[f"{src.lower()}_exit_{tr.guard}"] = 1.0
+        exit_guards(v, ("DSS", "SSG"))
 
     def take_over(self, prev: Any) -> None:
         """Start from the behavior before (a mount): its sensed object placement."""

@@ -28,11 +28,11 @@ from controllers.behaviors import departures
 from controllers.behaviors.base import DeclaredBehavior, param
 from controllers.behaviors.leap_geometry import ledge_metrics
 from controllers.behaviors.randomization import least_ground_friction, least_object_friction
-from controllers.behaviors.takeoff import TakeoffParams, crouch_mode, object_scene
+from controllers.behaviors.takeoff import PlacementParams, TakeoffParams, crouch_mode, object_scene
 from controllers.commands import FRONT_LEGS, REAR_LEGS
 from controllers.criteria import (
     Criterion, LedgeLandsUpright, LedgeStillWithin, ModeSequence, NoOverrun, OnlyToeTipsTouch, TakeoffInBasin,
-    ToesOnLedgeAtEnd, TrialView, saturation_by_mode,
+    ToesOnLedgeAtEnd, TrialView, exit_guards, mode_durations, saturation_by_mode,
 )
 from controllers.guards import (
     All, Basin, Energy, HeldStill, Liftoff, PairsLanded, PairsTouching, PastX, StrokeEnd, Timeout, Touchdown,
@@ -63,16 +63,18 @@ LEAP_BASIN_KEYS = {"xd": ["targets.dss_xd_target_mps", "targets.eps_x_mps"],
 
 
 @dataclasses.dataclass
-class LeapParams(TakeoffParams, FrontOverEdgeParams, RearRecirculateParams, EqualLegCrouchParams,
+class LeapParams(TakeoffParams, PlacementParams, FrontOverEdgeParams, RearRecirculateParams, EqualLegCrouchParams,
                  LedgeLandingPostureParams, LedgeStandParams):
     """Targets, gains and settings of one leap case (SI units); the DSG fields of :class:`TakeoffParams`
-    are the first leap's. Why a case sets what it does: the catalog's comments, docs/behaviors.md "Leap"."""
+    are the first leap's (``takeoff_mu``: DSG's and SSG's friction bound); the pieces' parameters are
+    declared with them (templates.ledge_flight, ledge_crouch, landing). Why a case sets what it does:
+    the catalog's comments, docs/behaviors.md "Leap"."""
 
     standoff_m: float = param(0.60, "settings", "rear toe (at the start) to the ledge's face (paper 0.45) [m]")
     start_leg_angle_rad: float = param(0.5, "settings", "all legs toe-forward at the start (world) [rad]")
     # DSG (first leap) and its guards.
     front_stroke_m: float = param(0.27, "settings", "DSG ends when a front leg is this long [m]")
-    dsg_pitch_ramp_start_s: float | None = param(None, "gains", "from this time into DSG phi* ramps (None: no ramp) [s]")
+    dsg_pitch_ramp_start_s: float | None = param(None, "gains", "from this time into DSG phi* ramps (None: none) [s]")
     dsg_pitch_ramp_radps: float = param(5.0, "gains", "the ramp's rate [rad/s]")
     ssg_ux_mps2: float = param(5.0, "targets", "eq. 15's u_x: SSG's horizontal acceleration [m/s^2]")
     energy_zdd_f_mps2: float = param(G, "targets", "eq. 15's lower bound of the front hip's vertical accel [m/s^2]")
@@ -89,8 +91,7 @@ class LeapParams(TakeoffParams, FrontOverEdgeParams, RearRecirculateParams, Equa
     dss0_timeout_s: float = param(0.3, "settings")
     # Per-mode friction bounds below the case's QP bound, where a mode's toes run at the cone.
     dss0_mu: float | None = param(None, "gains", "DSS0's friction bound at most this (None: the case's) [-]")
-    dsg_mu: float | None = param(None, "gains", "DSG's (and SSG's) friction bound at most this (None: the case's) [-]")
-    dsg_mu_front: float | None = param(None, "gains", "DSG's front toes' bound at most this (None: dsg_mu's) [-]")
+    dsg_mu_front: float | None = param(None, "gains", "DSG's front toes' bound at most this (None: takeoff_mu's) [-]")
     # DSS (second leap).
     dss_phi_offset_rad: float = param(-0.2, "targets", "phi* = phi at DSS onset + this (paper -0.2) [rad]")
     dss_pitch_rate_radps: float = param(0.0, "targets", "phi* moves at this rate through DSS (< 0: nose-down) [rad/s]")
@@ -103,10 +104,6 @@ class LeapParams(TakeoffParams, FrontOverEdgeParams, RearRecirculateParams, Equa
     a2_timeout_s: float = param(0.8, "settings")
     a2_min_flight_s: float = param(0.06, "settings", "A2's touchdown counts after this long [s]")
     landing_timeout_s: float = param(2.5, "settings")
-    sense_error_m: float = param(0.005, "randomization", "+- error of the sensed ledge placement", bounds=(0.0, 0.05))
-    rand_object_dx_m: float = param(0.02, "randomization")
-    rand_friction_lo: float = param(0.4, "randomization", bounds=(0.0, 3.0), lo_open=True)
-    rand_friction_hi: float = param(0.8, "randomization", bounds=(0.0, 3.0), lo_open=True)
 
 
 class Leap(DeclaredBehavior):
@@ -142,33 +139,36 @@ class Leap(DeclaredBehavior):
         mu_g, mu_l = self.friction_bounds()
         on_ledge = (mu_l, mu_g)  # (front, rear): front toes on the top, rear on the floor
         dss0_mu = on_ledge if p.dss0_mu is None else (min(mu_l, p.dss0_mu), min(mu_g, p.dss0_mu))
-        mu_dsg = mu_g if p.dsg_mu is None else min(mu_g, p.dsg_mu)
+        mu_dsg = mu_g if p.takeoff_mu is None else min(mu_g, p.takeoff_mu)
         dsg_mu = mu_dsg if p.dsg_mu_front is None else (min(mu_dsg, p.dsg_mu_front), mu_dsg)
         dsg = PitchRampFT(p.phi_target_rad, p.xd_target_mps, p.zdd_target_mps2, p.ft_gains(), p.dsg_pitch_ramp_radps,
-                          p.dsg_pitch_ramp_start_s, mu=dsg_mu)
+                          p.dsg_pitch_ramp_start_s, mu=dsg_mu, kz=p.takeoff_kz,
+                          fx_cone=mu_dsg if p.takeoff_fx_cone else None)
         self.dss = PitchRampFT(p.dss_phi_offset_rad, p.dss_xd_target_mps, p.dss_zdd_target_mps2, p.ft_gains(),
                                p.dss_pitch_rate_radps, from_entry=True, mu=on_ledge)
         self.energy = Energy(l1, self.l0_m(), p.ssg_ux_mps2, p.energy_zdd_f_mps2)  # guard (15)
-        front, rear, rear_a2 = p.over_the_edge(ledge, p.front_stroke_m), p.recirculate(ledge), p.rear_tuck_until_past(ledge)
+        front, rear = p.over_the_edge(ledge, p.front_stroke_m), p.recirculate(ledge)
+        rear_a2 = p.rear_tuck_until_past(ledge)
         self.regions = (front.region,)
         rear_a1 = AimToes(REAR_LEGS, rear, unless_landed=False)
         front_tuck = HoldPosture(FRONT_LEGS, p.front_tuck_r_m, p.front_tuck_angle_rad)
         ssg = [RearPush(p.ssg_ux_mps2, mu_dsg), front_tuck] if p.ssg_push else [rear_a1, front_tuck]
         eq17 = TouchdownEq17(lambda k: p.landing_postures(), l1)
         front_a2 = HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad)
-        land = [*p.ledge_stand(l1, mu_l), HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad, unless_landed=True),
-                AimToes(REAR_LEGS, rear_a2)]
+        front_landed = HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad, unless_landed=True)
+        land = [*p.ledge_stand(l1, mu_l), front_landed, AimToes(REAR_LEGS, rear_a2)]
         modes = [
             crouch_mode(),
-            Mode("DSG", "(1,1)", [dsg], description="energy injection, FT (eq. 4); guard (15) or the front stroke's end"),
+            Mode("DSG", "(1,1)", [dsg], description="energy injection, FT (eq. 4); guard (15) or the stroke's end"),
             Mode("SSG", "(1,0)", ssg, description="rear stance, pushing the front hip over the edge" if p.ssg_push
                  else "departure: rear stance without the push, the rear legs recirculating, until they leave"),
             Mode("A1", "(0,0)", [AimToes(FRONT_LEGS, front, on_reset=front.region.enter, unless_landed=False), rear_a1],
                  description="first flight: front toes over the edge, rear recirculated"),
             Mode("TD1", "(1,2)", [Carry(p.carry_share, on_ledge), AimToes(FRONT_LEGS, front), AimToes(REAR_LEGS, rear)],
                  description="departure (added): first pair down carries half the weight until the other lands"),
-            Mode("DSS0", "(1,2)", [p.equal_leg_crouch(dss0_mu)], description="departure (added): 0.1 s crouch before DSS"),
-            Mode("DSS", "(1,2)", [self.dss], description="pitch-stable double-stance leap, FT, phi* from the onset pitch"),
+            Mode("DSS0", "(1,2)", [p.equal_leg_crouch(dss0_mu)],
+                 description="departure (added): 0.1 s crouch before DSS"),
+            Mode("DSS", "(1,2)", [self.dss], description="pitch-stable double-stance leap, FT, phi* from onset pitch"),
             Mode("A2", "(0,0)", [front_a2, AimToes(REAR_LEGS, rear_a2, unless_landed=False)],
                  description="second flight onto the ledge"),
             Mode("LAND", "(2,2)", land, description="landing on the ledge"),
@@ -230,13 +230,8 @@ class Leap(DeclaredBehavior):
         m, l1 = v.metrics, self.ledge.top_m
         for mode, frac in saturation_by_mode(v, self.system.mode_names).items():
             m[f"saturation_frac.{mode}"] = frac
-        leave_dsg = v.transition(src="DSG")
-        if leave_dsg is not None:
-            m["dsg_exit_energy_guard"] = float(leave_dsg.guard == "G_energy")
-        ssg = [tr for tr in v.transitions if tr.src == "SSG"]
-        if ssg:
-            m["ssg_s"] = float(ssg[0].t_s - v.transition(dst="SSG").t_s)
-            m["ssg_exit_past_x"] = float(ssg[0].guard == "G_past_x")
+        mode_durations(v, ("SSG", "A1"))
+        exit_guards(v, ("DSG", "SSG"))
         m["energy_required_jpkg"] = float(self.energy.required)
         record_eq17(v)
         m.update(ledge_metrics(v, self.spec.near_edge_x_m, l1))

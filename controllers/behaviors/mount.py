@@ -35,7 +35,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from controllers.behaviors.base import DeclaredBehavior, param
-from controllers.behaviors.takeoff import BASIN_KEYS, TakeoffParams, object_scene, takeoff_fragment
+from controllers.behaviors.takeoff import BASIN_KEYS, PlacementParams, TakeoffParams, object_scene, takeoff_fragment
 from controllers.commands import FRONT_LEGS, REAR_LEGS, pair_mid
 from controllers.criteria import (
     Criterion, ObjectUndisturbed, OnlyToeTipsTouch, RollUpright, TakeoffInBasin, TrialView, first, object_shift,
@@ -61,7 +61,7 @@ CRITERION_KEYS = {"max_object_shift_m": "object_undisturbed", "max_object_turn_r
 
 
 @dataclasses.dataclass
-class MountParams(TakeoffParams):
+class MountParams(TakeoffParams, PlacementParams):
     """Targets and settings of one mount case (SI units)."""
 
     # The standoff L0 (front hip at the start to the object's centre) follows from the object:
@@ -110,13 +110,7 @@ class MountParams(TakeoffParams):
     grasp_timeout_s: float = param(3.0, "settings", "DSS without a held grasp ends here (judged a failure)")
     flight_timeout_s: float = param(0.8, "settings")
     landing_timeout_s: float = param(1.0, "settings")
-    sense_error_m: float = param(0.005, "randomization", "+- error of the sensed object placement (drawn per trial)",
-                                 bounds=(0.0, 0.05))
-    # --randomize placement: per-trial draws (uniform) of the world; the controller senses the
-    # placement (with sense_error_m), never the friction or the mass.
-    rand_object_dx_m: float = param(0.02, "randomization")
-    rand_friction_lo: float = param(0.4, "randomization", bounds=(0.0, 3.0), lo_open=True)
-    rand_friction_hi: float = param(0.8, "randomization", bounds=(0.0, 3.0), lo_open=True)
+    # --randomize placement (PlacementParams): the movable object's mass scale too.
     rand_mass_frac: float = param(0.2, "randomization", bounds=(0.0, 0.9))
 
 

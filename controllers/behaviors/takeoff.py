@@ -83,6 +83,19 @@ class TakeoffParams(MismatchParams):
         return self.eps_phi_rad, self.eps_x_mps, self.eps_z_mps
 
 
+@dataclasses.dataclass
+class PlacementParams:
+    """An object behavior's sensing error and ``--randomize placement``'s draws (uniform, per
+    trial; :func:`object_scene`): the controller senses the placement (with ``sense_error_m``),
+    never the friction or the mass."""
+
+    sense_error_m: float = param(0.005, "randomization", "+- error of the sensed object placement (drawn per trial)",
+                                 bounds=(0.0, 0.05))
+    rand_object_dx_m: float = param(0.02, "randomization")
+    rand_friction_lo: float = param(0.4, "randomization", bounds=(0.0, 3.0), lo_open=True)
+    rand_friction_hi: float = param(0.8, "randomization", bounds=(0.0, 3.0), lo_open=True)
+
+
 #: Where plots find the basin's targets and half-widths in a trial's params.
 BASIN_KEYS = {"phi": ["targets.phi_target_rad", "targets.eps_phi_rad"],
               "xd": ["targets.xd_target_mps", "targets.eps_x_mps"],

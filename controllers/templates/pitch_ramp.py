@@ -14,11 +14,13 @@ class PitchRampFT(FloatingTorso):
     """FT toward (phi*, xd_mps, zdd_mps2) [rad, m/s, m/s^2]: phi* is ``phi_rad`` (with
     ``from_entry``: the pitch at the mode's entry plus ``phi_rad``) and from ``start_s`` into the
     mode moves at ``rate_radps`` (``start_s`` None: it stays). :attr:`phi_now` is the phi* of the
-    latest tick (what guard (5) and the criteria judge the basin with)."""
+    latest tick (what guard (5) and the criteria judge the basin with). ``mu``, ``kz`` and
+    ``fx_cone``: :class:`FloatingTorso`'s."""
 
     def __init__(self, phi_rad: float, xd_mps: float, zdd_mps2: float, gains: FTGains, rate_radps: float = 0.0,
-                 start_s: float | None = 0.0, from_entry: bool = False, mu=None) -> None:
-        super().__init__(self._targets, gains, mu=mu)
+                 start_s: float | None = 0.0, from_entry: bool = False, mu=None, kz: float = 0.0,
+                 fx_cone: float | None = None) -> None:
+        super().__init__(self._targets, gains, mu=mu, kz=kz, fx_cone=fx_cone)
         self.phi_rad, self.xd_mps, self.zdd_mps2 = phi_rad, xd_mps, zdd_mps2
         self.rate_radps, self.start_s, self.from_entry = rate_radps, start_s, from_entry
         self.phi_start = self.phi_now = phi_rad

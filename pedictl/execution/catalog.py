@@ -290,7 +290,7 @@ CASES: dict[str, Case] = {
         _leap("leap-high-box", "two sequential leaps onto the high box (L1 0.32 m): DSG 1.0 m/s, DSS (1.1, 2.0) m/s",
               "high_box", xd_target_mps=1.0, zd_target_mps=2.6, phi_target_rad=0.2, zdd_target_mps2=26.0, mu=0.4,
               standoff_m=0.67, crouch_extension_m=0.10, dsg_pitch_ramp_start_s=0.07, dsg_pitch_ramp_radps=5.0,
-              dsg_mu=0.37, dsg_mu_front=0.35, ssg_push=False, front_land_dx_m=0.12, front_hover_until_rear=True,
+              takeoff_mu=0.37, dsg_mu_front=0.35, ssg_push=False, front_land_dx_m=0.12, front_hover_until_rear=True,
               rear_reach_r_m=0.26, rear_foothold_m=0.26, rear_foothold_follow=1.0, rear_foothold_body_m=0.24,
               carry_share=0.6,
               handover_aim_zd_mps=-0.05,
