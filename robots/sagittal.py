@@ -117,6 +117,17 @@ class SagittalState:
         """Rear leg angle in the world frame [rad]."""
         return self.theta_r + self.phi
 
+    def toe_xd(self, li: int, qd: list[float]) -> float:
+        """World fore-aft velocity of leg ``li``'s toe [m/s] from the body's velocity and the
+        encoders' rates ``qd`` [rad/s] (the leg's polar state refreshed by :meth:`update`): the
+        hip's velocity plus r_dot sin(theta_a) + r cos(theta_a) theta_a_dot. No position is
+        differenced, so noise on the position estimate does not enter it."""
+        _, hs, ka, kb = _LEGS[li]
+        qda, qdb = qd[ka], qd[kb]
+        hip_xd = self.hip_velocity(li in FRONT_LEGS)[0]
+        th_ad = hs * (qda - qdb) + self.phid
+        return hip_xd + self.dr[li] * 0.5 * (qda + qdb) * self.sin_a[li] + self.r[li] * self.cos_a[li] * th_ad
+
     def hip(self, front: bool, d: float = C.HIP_X_M) -> tuple[float, float]:
         """World (x, z) of the front or rear hip [m]: (x, z) +- d (cos phi, sin phi)."""
         s = d if front else -d

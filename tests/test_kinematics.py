@@ -185,3 +185,30 @@ def test_truth_com_equals_pybullets_mass_weighted_links() -> None:
         b.close()
     assert err[:3].max() < 1e-7, err
     assert err[3:].max() < 1e-6, err
+
+
+@pytest.mark.parametrize("li", [0, 1, 2, 3])
+def test_toe_velocity_from_the_encoders_is_the_derivative_of_the_toes_position(li: int) -> None:
+    """SagittalState.toe_xd (the cage hold's D term) against a central difference of the toe's x,
+    hip + r sin(theta_a), with body, pitch and motors moving at the given rates."""
+    from robots.backend import Observation
+    from robots.sagittal import SagittalState
+
+    rng = np.random.default_rng(li)
+    q0 = [float(v) for v in rng.uniform(1.2, 2.2, 8)]
+    qd = [float(v) for v in rng.uniform(-3.0, 3.0, 8)]
+    x0, xd, phi0, phid = 0.1, 0.4, 0.2, -1.5
+
+    def state(t: float) -> SagittalState:
+        o = Observation()
+        o.q = [a + b * t for a, b in zip(q0, qd)]
+        o.qd = list(qd)
+        o.x, o.xd, o.phi, o.phid = x0 + xd * t, xd, phi0 + phid * t, phid
+        return SagittalState().update(o)
+
+    def toe_x(t: float) -> float:
+        s = state(t)
+        return s.hip(li in (0, 2))[0] + s.r[li] * s.sin_a[li]
+
+    h = 1e-6
+    assert state(0.0).toe_xd(li, qd) == pytest.approx((toe_x(h) - toe_x(-h)) / (2 * h), rel=1e-5, abs=1e-7)

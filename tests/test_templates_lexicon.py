@@ -85,6 +85,22 @@ def test_cage_hold_pushes_back_against_the_objects_drift() -> None:
     assert 0 < fx <= 8.0  # the force on the object (-fx) pulls it back; clipped
 
 
+def test_cage_hold_damps_the_toes_velocity_from_the_encoders_not_its_position_noise() -> None:
+    """The D term is kd times the toe's velocity from the body and the encoders (toe_xd): a
+    position jump of 1 mm in one tick (estimate noise) moves only the P term, by kp * 1 mm."""
+    hold = CageHold(300.0, 30.0, 100.0)
+    k = tick()
+    k.s.update(k.o)
+    hold.reset(k)
+    hold.command(k)
+    k.o.toe_pos[0][0] += 0.001
+    assert hold.command(k).toe_fx[0] == pytest.approx(300.0 * 0.001)
+    k.s.xd = 0.1  # the body (and a toe stuck to the object) moving forward at 0.1 m/s
+    k.o.toe_pos[0][0] -= 0.001
+    assert k.s.toe_xd(0, k.o.qd) == pytest.approx(0.1)
+    assert hold.command(k).toe_fx[0] == pytest.approx(30.0 * 0.1)
+
+
 def test_pinned_toe_push_is_eq9_on_each_rear_toe() -> None:
     """The FSH template's open-loop push (the dismount's SSG): each rear toe carries half of eq. 9's
     (-u_x, u_x / mu), the front toes nothing."""

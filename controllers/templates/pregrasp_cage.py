@@ -137,39 +137,37 @@ class PGCApproach:
 class CageHold:
     """The cage hold: a toe on a rolling object sticks to it, so its world motion is the
     object's; a fore-aft P-D on each toe's motion [N/m, N*s/m, clipped to max_n N], added at the
-    toe after the QP (which gave it vertical force only), stops the object."""
+    toe after the QP (which gave it vertical force only), stops the object. The D term reads the
+    toe's velocity from the body's velocity and the encoders' rates
+    (:meth:`robots.sagittal.SagittalState.toe_xd`): differencing the toe's position at 1 kHz made
+    1 mm of position-estimate noise into ~1.4 m/s of velocity noise, and at kd 30 N*s/m a force
+    noise at the clip that rocked the object (``--randomize lab``: 28 of 60 mounts failed the
+    grasp's stillness; docs/experiments/mount-lab-noise.md)."""
 
     name = "cage_hold"
 
     def __init__(self, kp: float, kd: float, max_n: float, legs: tuple[int, ...] = (0, 2)) -> None:
         self.kp, self.kd, self.max_n, self.legs = kp, kd, max_n, legs
         self._x0: dict[int, float] = {}
-        self._prev: dict[int, float] = {}
-        self._t: float | None = None
 
     def reset(self, k) -> None:
-        self._x0, self._prev, self._t = {}, {}, None
+        self._x0 = {}
 
     def command(self, k):
-
         if self.kp <= 0.0 and self.kd <= 0.0:
             return Command()
-        dt = k.t - self._t if self._t is not None else 0.0
         out = {}
-        x0, prev, toes = self._x0, self._prev, k.o.toe_pos
+        x0, toes, s, qd = self._x0, k.o.toe_pos, k.s, k.o.qd
         kp, kd, cap = self.kp, self.kd, self.max_n
         for li in self.legs:
             x = toes[li][0]
             if li not in x0:
-                x0[li] = prev[li] = x
-            v = (x - prev[li]) / dt if dt > 0 else 0.0
-            prev[li] = x
+                x0[li] = x
             # max(-cap, min(cap, f)), written out (the same picks, NaN included).
-            f = -kp * (x - x0[li]) - kd * v
+            f = -kp * (x - x0[li]) - kd * s.toe_xd(li, qd)
             f = f if f < cap else cap
             f_obj = f if f > -cap else -cap
             out[li] = -f_obj  # the force on the robot at the toe pushes the object back
-        self._t = k.t
         return Command(toe_fx=out)
 
 
