@@ -241,13 +241,17 @@ CASES: dict[str, Case] = {
         # The hop's DSG margin (friction bound 0.3, F_x within it, z_ddot* closed on zd) and a stiffer
         # landing height P-D (200/s^2, 25/s: with 10 % weaker motors the body sagged onto the rim):
         # under motors 0.9, ground 0.45 and 4 ticks 5/5 against 0/5 (tuning seed 402, pybullet; the
-        # DSG alone 1/5), docs/experiments/emulator-mismatch.md. Not on the pitched mounts: their
-        # front shins then touch the object (mount-stool-pitch 1/5, mount-cart 0/5 nominal).
+        # DSG alone 1/5), docs/experiments/emulator-mismatch.md. The pitched mounts take a margin of
+        # their own (below): with this one their front shins touched the object (mount-stool-pitch
+        # 1/5, mount-cart 0/5 nominal).
         _mount("mount-stool-level", "leap the front toes into the stool's basin, (0.65 m/s, 1.5 m/s, 0)",
                "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.0,
                takeoff_mu=0.3, takeoff_fx_cone=True, takeoff_kz=30.0, land_kz=200.0, land_dz=25.0),
+        # The pitched mounts' DSG margin (z_ddot* closed on zd, a lower friction bound; F_x not clamped):
+        # found with pedictl tune under --randomize lab (stool: study seed 1540, cart: 1520; 12
+        # candidates x 10 trials each), docs/experiments/mount-lab-noise.md.
         _mount("mount-stool-pitch", "leap into the stool's basin, (0.65 m/s, 1.5 m/s, +0.2 rad)",
-               "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.2),
+               "stool", xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.2, takeoff_kz=30.0, takeoff_mu=0.4),
         _mount("mount-cart", "leap over the low cart's lip onto its shelf, (0.65 m/s, 1.6 m/s, +0.2 rad)",
                # Lip 0.185 m ahead of the front hip: with the cart's 0.30 m half-length, L0 = 0.485 m.
                # With the take-off handed over at the basin's centre the body travels faster:
@@ -256,8 +260,10 @@ CASES: dict[str, Case] = {
                # z_ddot* = 14: at 13 one randomized take-off in 20 ran out of stroke before guard (5).
                # The toes aim 4.5 cm inside the 5.5 cm lip (2.5 cm on the stool's 2 cm rim): the
                # shank's lower links then clear the lip's inner edge on landing.
+               # DSG's margin: kz 40 /s, friction bound 0.34 (with the level mount's F_x clamp and 0.3
+               # the front shins touched the lip: 0/5 nominal).
                "low_cart", xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2, zdd_target_mps2=14.0,
-               approach_gap_m=0.185, cage_inset_m=0.045),
+               approach_gap_m=0.185, cage_inset_m=0.045, takeoff_kz=40.0, takeoff_mu=0.34),
         # Leap (section 4.3, Fig. 5): departures from the paper's numbers are documented in
         # docs/behaviors.md ("Leap") and recorded with every trial (params.departures).
         # QP friction bound 0.4: the least friction --randomize draws (0.4-0.8), so nominal and
