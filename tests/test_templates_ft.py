@@ -123,10 +123,12 @@ def test_the_hops_declare_the_take_off_margin(case: str, mu: float) -> None:
     assert (ft.mu, ft.fx_cone, ft.kz) == (mu, mu, 30.0)
 
 
-@pytest.mark.parametrize("case", ["mount-stool-pitch", "mount-cart"])
-def test_the_pitched_mounts_take_off_is_eq4_as_written(case: str) -> None:
+@pytest.mark.parametrize("case, mu, kz", [("mount-stool-pitch", 0.4, 30.0), ("mount-cart", 0.34, 40.0)])
+def test_the_pitched_mounts_declare_a_margin_without_the_fx_clamp(case: str, mu: float, kz: float) -> None:
+    """Their own friction bound and z_ddot* feedback (pedictl tune under lab); F_x not clamped to
+    the cone (with the clamp their front shins touched the object)."""
     ft = _dsg_template(case)
-    assert (ft.mu, ft.fx_cone, ft.kz) == (None, None, 0.0)
+    assert (ft.mu, ft.fx_cone, ft.kz) == (mu, None, kz)
 
 
 def test_the_level_mount_declares_the_hops_margin() -> None:
