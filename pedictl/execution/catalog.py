@@ -159,10 +159,11 @@ _MOUNT_FOR = {
     # (docs/experiments/dismount-robustness.md).
     "stool": dict(xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.0, takeoff_mu=0.3,
                   takeoff_fx_cone=True, takeoff_kz=30.0, land_kz=200.0, land_dz=25.0),
-    # mount-cart's, its DSG margin included: dismount-high-cart --randomize lab 12/20 -> 17/20 on
-    # tuning seed 1580 (the mount segment 12/20 -> 18/20; docs/experiments/mount-lab-noise.md).
+    # mount-cart's targets without its DSG margin: with it, --randomize lab went 12/20 -> 17/20 on
+    # tuning seed 1580, but placement went 19/20 -> 15/20 on the campaign tests' seed 0 (each cart
+    # task); not adopted until a paired fresh-seed campaign decides (docs/experiments/mount-lab-noise.md).
     "cart": dict(xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2, zdd_target_mps2=14.0,
-                 approach_gap_m=0.185, cage_inset_m=0.045, takeoff_kz=40.0, takeoff_mu=0.34),
+                 approach_gap_m=0.185, cage_inset_m=0.045),
 }
 
 
