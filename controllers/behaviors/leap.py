@@ -230,7 +230,8 @@ class Leap(DeclaredBehavior):
         m, l1 = v.metrics, self.ledge.top_m
         for mode, frac in saturation_by_mode(v, self.system.mode_names).items():
             m[f"saturation_frac.{mode}"] = frac
-        mode_durations(v, ("SSG", "A1"))
+        if v.transition(dst="SSG") is not None:  # mode_durations would time a skipped SSG from the start
+            mode_durations(v, ("SSG", "A1"))
         exit_guards(v, ("DSG", "SSG"))
         m["energy_required_jpkg"] = float(self.energy.required)
         record_eq17(v)

@@ -184,7 +184,8 @@ class LedgeLandingPostureParams:
     def rear_tuck_until_past(self, ledge: SensedLedge) -> TuckUntilPast:
         """The rear pair's target in the flight and until it has landed."""
         tuck = (self.a2_rear_tuck_r_m, self.a2_rear_tuck_angle_rad)
-        return TuckUntilPast(ledge, REAR_LEGS, self.a2_rear_past_m, tuck, (self.a2_rear_land_r_m, self.a2_rear_land_angle_rad))
+        land = (self.a2_rear_land_r_m, self.a2_rear_land_angle_rad)
+        return TuckUntilPast(ledge, REAR_LEGS, self.a2_rear_past_m, tuck, land)
 
     def landing_postures(self) -> tuple[float, float, float, float]:
         """Eq. 17's leg postures (r_f, theta_af, r_r, theta_ar) [m, rad]: the ones the pairs land with."""
