@@ -12,9 +12,10 @@ from controllers.commands import FRONT_LEGS, REAR_LEGS
 from controllers.hybrid import Tick
 from controllers.templates.aim import AimToes, world_angle_to
 from controllers.templates.floating_torso import FTGains
-from controllers.templates.ledge_crouch import EqualLegCrouch, equal_leg_pose
+from controllers.templates.ledge_crouch import EqualLegCrouch, EqualLegCrouchParams, equal_leg_pose
 from controllers.templates.ledge_flight import FootholdBehindEdge, OverTheEdge, Recirculate, SensedLedge, TuckUntilPast
-from controllers.templates.pitch_ramp import PitchRampFT
+from controllers.templates.pitch_ramp import PitchRampFT, PitchStableLeapParams
+from controllers.templates.slot_hopper import RearPushParams
 from robots.backend import Observation
 from robots.minitaur import constants as C
 from robots.sagittal import SagittalState
@@ -119,3 +120,17 @@ def test_pitch_ramp_ft_from_a_fixed_value_or_the_entry_pitch() -> None:
     k.t_mode = 0.1
     assert dss.command(k).stance.mu == (0.4, 0.4) and dss.phi_now == pytest.approx(0.3)
     assert dss.phi_at(0.1, entry_phi_rad=0.5) == pytest.approx(0.3)
+
+
+def test_the_leap_blocks_build_their_templates_from_their_own_parameters() -> None:
+    k = tick(phi=0.5)
+    dss = PitchStableLeapParams(dss_phi_offset_rad=-0.1, dss_pitch_rate_radps=-1.0,
+                                dss_zdd_target_mps2=18.0).pitch_stable_leap(FTGains(), mu=(0.4, 0.3))
+    dss.reset(k)  # from the onset pitch 0.5
+    k.t_mode = 0.1
+    assert dss.targets(k) == pytest.approx((0.3, 0.9, 18.0)) and dss.command(k).stance.mu == (0.4, 0.3)
+    # DSS0's bound: the case's (front, rear) unless dss0_mu is lower.
+    assert EqualLegCrouchParams().equal_leg_crouch((0.5, 0.3)).mu == (0.5, 0.3)
+    assert EqualLegCrouchParams(dss0_mu=0.4).equal_leg_crouch((0.5, 0.3)).mu == (0.4, 0.3)
+    push = RearPushParams(ssg_ux_mps2=4.0).rear_push(0.35)
+    assert (push.u_x, push.mu) == (4.0, 0.35)

@@ -46,8 +46,8 @@ from controllers.templates.ledge_flight import (
     FrontOverEdgeParams, LedgeLandingPostureParams, RearRecirculateParams, SensedLedge,
 )
 from controllers.templates.landing import Carry, LedgeStandParams
-from controllers.templates.pitch_ramp import PitchRampFT
-from controllers.templates.slot_hopper import RearPush
+from controllers.templates.pitch_ramp import PitchRampFT, PitchStableLeapParams
+from controllers.templates.slot_hopper import RearPushParams
 from controllers.templates.stance import HoldPosture
 from controllers.touchdowns import record_eq17
 from robots.backend import Scene
@@ -63,12 +63,12 @@ LEAP_BASIN_KEYS = {"xd": ["targets.dss_xd_target_mps", "targets.eps_x_mps"],
 
 
 @dataclasses.dataclass
-class LeapParams(TakeoffParams, PlacementParams, FrontOverEdgeParams, RearRecirculateParams, EqualLegCrouchParams,
-                 LedgeLandingPostureParams, LedgeStandParams):
-    """Targets, gains and settings of one leap case (SI units); the DSG fields of :class:`TakeoffParams`
-    are the first leap's (``takeoff_mu``: DSG's and SSG's friction bound); the pieces' parameters are
-    declared with them (templates.ledge_flight, ledge_crouch, landing). Why a case sets what it does:
-    the catalog's comments, docs/behaviors.md "Leap"."""
+class LeapParams(TakeoffParams, PlacementParams, RearPushParams, FrontOverEdgeParams, RearRecirculateParams,
+                 EqualLegCrouchParams, PitchStableLeapParams, LedgeLandingPostureParams, LedgeStandParams):
+    """Targets, gains and settings of one leap case (SI units). The DSG fields of :class:`TakeoffParams`
+    are the first leap's (``takeoff_mu``: DSG's and SSG's friction bound); each piece's parameters are
+    declared with it: SSG (slot_hopper), A1, TD1, A2 (ledge_flight), DSS0 (ledge_crouch), DSS
+    (pitch_ramp), LAND (landing). Why a case sets what it does: the catalog, docs/behaviors.md "Leap"."""
 
     standoff_m: float = param(0.60, "settings", "rear toe (at the start) to the ledge's face (paper 0.45) [m]")
     start_leg_angle_rad: float = param(0.5, "settings", "all legs toe-forward at the start (world) [rad]")
@@ -76,31 +76,12 @@ class LeapParams(TakeoffParams, PlacementParams, FrontOverEdgeParams, RearRecirc
     front_stroke_m: float = param(0.27, "settings", "DSG ends when a front leg is this long [m]")
     dsg_pitch_ramp_start_s: float | None = param(None, "gains", "from this time into DSG phi* ramps (None: none) [s]")
     dsg_pitch_ramp_radps: float = param(5.0, "gains", "the ramp's rate [rad/s]")
-    ssg_ux_mps2: float = param(5.0, "targets", "eq. 15's u_x: SSG's horizontal acceleration [m/s^2]")
+    dsg_mu_front: float | None = param(None, "gains", "DSG's front toes' bound at most this (None: takeoff_mu's) [-]")
     energy_zdd_f_mps2: float = param(G, "targets", "eq. 15's lower bound of the front hip's vertical accel [m/s^2]")
-    ssg_timeout_s: float = param(0.15, "settings")
-    ssg_push: bool = param(True, "settings", "SSG pushes with the rear pair (eq. 15's u_x); off: the rear legs "
-                           "recirculate as in A1 and the rear toes roll off with the pitch-up")
-    # A1 and TD1: the front toes over the edge, the rear recirculated (FrontOverEdgeParams, RearRecirculateParams).
+    # TD1 and the flights' and the landing's timeouts.
     carry_share: float = param(0.5, "gains", "the first pair down carries this share of the weight")
     a1_timeout_s: float = param(0.5, "settings")
     td1_timeout_s: float = param(0.4, "settings")
-    # DSS0 (departure): a short crouch before DSS (EqualLegCrouchParams).
-    dss0_s: float = param(0.1, "settings")
-    dss0_touch_ticks: int = param(5, "settings", "DSS0 ends once both pairs have touched this many ticks in a row")
-    dss0_timeout_s: float = param(0.3, "settings")
-    # Per-mode friction bounds below the case's QP bound, where a mode's toes run at the cone.
-    dss0_mu: float | None = param(None, "gains", "DSS0's friction bound at most this (None: the case's) [-]")
-    dsg_mu_front: float | None = param(None, "gains", "DSG's front toes' bound at most this (None: takeoff_mu's) [-]")
-    # DSS (second leap).
-    dss_phi_offset_rad: float = param(-0.2, "targets", "phi* = phi at DSS onset + this (paper -0.2) [rad]")
-    dss_pitch_rate_radps: float = param(0.0, "targets", "phi* moves at this rate through DSS (< 0: nose-down) [rad/s]")
-    dss_xd_target_mps: float = param(0.9, "targets")
-    dss_zd_target_mps: float = param(1.8, "targets")
-    dss_zdd_target_mps2: float = param(16.0, "targets")
-    dss_stroke_m: float = param(0.28, "settings")
-    dss_timeout_s: float = param(0.4, "settings")
-    # A2 (its postures: LedgeLandingPostureParams) and the landing (LedgeStandParams).
     a2_timeout_s: float = param(0.8, "settings")
     a2_min_flight_s: float = param(0.06, "settings", "A2's touchdown counts after this long [s]")
     landing_timeout_s: float = param(2.5, "settings")
@@ -138,21 +119,19 @@ class Leap(DeclaredBehavior):
         p, ledge, l1 = self.p, self.ledge, self.ledge.top_m
         mu_g, mu_l = self.friction_bounds()
         on_ledge = (mu_l, mu_g)  # (front, rear): front toes on the top, rear on the floor
-        dss0_mu = on_ledge if p.dss0_mu is None else (min(mu_l, p.dss0_mu), min(mu_g, p.dss0_mu))
         mu_dsg = mu_g if p.takeoff_mu is None else min(mu_g, p.takeoff_mu)
         dsg_mu = mu_dsg if p.dsg_mu_front is None else (min(mu_dsg, p.dsg_mu_front), mu_dsg)
         dsg = PitchRampFT(p.phi_target_rad, p.xd_target_mps, p.zdd_target_mps2, p.ft_gains(), p.dsg_pitch_ramp_radps,
                           p.dsg_pitch_ramp_start_s, mu=dsg_mu, kz=p.takeoff_kz,
                           fx_cone=mu_dsg if p.takeoff_fx_cone else None)
-        self.dss = PitchRampFT(p.dss_phi_offset_rad, p.dss_xd_target_mps, p.dss_zdd_target_mps2, p.ft_gains(),
-                               p.dss_pitch_rate_radps, from_entry=True, mu=on_ledge)
+        self.dss = p.pitch_stable_leap(p.ft_gains(), mu=on_ledge)
         self.energy = Energy(l1, self.l0_m(), p.ssg_ux_mps2, p.energy_zdd_f_mps2)  # guard (15)
         front, rear = p.over_the_edge(ledge, p.front_stroke_m), p.recirculate(ledge)
         rear_a2 = p.rear_tuck_until_past(ledge)
         self.regions = (front.region,)
         rear_a1 = AimToes(REAR_LEGS, rear, unless_landed=False)
         front_tuck = HoldPosture(FRONT_LEGS, p.front_tuck_r_m, p.front_tuck_angle_rad)
-        ssg = [RearPush(p.ssg_ux_mps2, mu_dsg), front_tuck] if p.ssg_push else [rear_a1, front_tuck]
+        ssg = [p.rear_push(mu_dsg), front_tuck] if p.ssg_push else [rear_a1, front_tuck]
         eq17 = TouchdownEq17(lambda k: p.landing_postures(), l1)
         front_a2 = HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad)
         front_landed = HoldPosture(FRONT_LEGS, p.a2_front_r_m, p.a2_front_angle_rad, unless_landed=True)
@@ -166,7 +145,7 @@ class Leap(DeclaredBehavior):
                  description="first flight: front toes over the edge, rear recirculated"),
             Mode("TD1", "(1,2)", [Carry(p.carry_share, on_ledge), AimToes(FRONT_LEGS, front), AimToes(REAR_LEGS, rear)],
                  description="departure (added): first pair down carries half the weight until the other lands"),
-            Mode("DSS0", "(1,2)", [p.equal_leg_crouch(dss0_mu)],
+            Mode("DSS0", "(1,2)", [p.equal_leg_crouch(on_ledge)],
                  description="departure (added): 0.1 s crouch before DSS"),
             Mode("DSS", "(1,2)", [self.dss], description="pitch-stable double-stance leap, FT, phi* from onset pitch"),
             Mode("A2", "(0,0)", [front_a2, AimToes(REAR_LEGS, rear_a2, unless_landed=False)],

@@ -61,9 +61,15 @@ class EqualLegCrouchParams:
                                   "and the height at which they are dss0_r_m long (else: dss0_z_m, pitch held)")
     dss0_r_m: float = param(0.13, "settings", "both pairs' extension at the end of DSS0 [m]")
     dss0_phi_max_rad: float = param(1.0, "settings", "DSS0's pitch target at most this [rad]")
+    dss0_s: float = param(0.1, "settings")
+    dss0_touch_ticks: int = param(5, "settings", "DSS0 ends once both pairs have touched this many ticks in a row")
+    dss0_timeout_s: float = param(0.3, "settings")
+    dss0_mu: float | None = param(None, "gains", "DSS0's friction bound at most this (None: the case's) [-]")
 
-    def equal_leg_crouch(self, mu: float | tuple[float, float] | None = None) -> EqualLegCrouch:
-        """The crouch, QP friction bound ``mu`` (one or (front, rear))."""
+    def equal_leg_crouch(self, mu: tuple[float, float]) -> EqualLegCrouch:
+        """The crouch; the QP's friction bound (front, rear) ``mu``, each at most ``dss0_mu``."""
+        if self.dss0_mu is not None:
+            mu = (min(mu[0], self.dss0_mu), min(mu[1], self.dss0_mu))
         return EqualLegCrouch(self.dss0_z_m, self.dss0_xd_mps, self.dss0_phi_max_rad,
                               self.dss0_r_m if self.dss0_equal_legs else None, mu=mu)
 

@@ -1,12 +1,17 @@
 """The floating-torso template (eq. 4) with its pitch target moving at a constant rate: the
 leap's DSG (phi* ramping up from a fixed value some time into the mode, so that both pairs land
 together after the first flight) and DSS (phi* from the pitch at its onset, ramping nose-down,
-so that the body flies the second flight pitching down and lands flatter).
+so that the body flies the second flight pitching down and lands flatter). The second leap's
+parameters (``dss_*``, the leap's name for the mode) are declared here in
+:class:`PitchStableLeapParams`.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 from controllers.hybrid import Tick
+from controllers.params import param
 from controllers.templates.floating_torso import FloatingTorso, FTGains
 
 
@@ -43,4 +48,23 @@ class PitchRampFT(FloatingTorso):
         return phi, self.xd_mps, self.zdd_mps2
 
 
-__all__ = ["PitchRampFT"]
+@dataclasses.dataclass
+class PitchStableLeapParams:
+    """The pitch-stable double-stance leap (the leap's DSS, eq. 17's hand-over): a
+    :class:`PitchRampFT` from the onset pitch, and where it ends."""
+
+    dss_phi_offset_rad: float = param(-0.2, "targets", "phi* = phi at DSS onset + this (paper -0.2) [rad]")
+    dss_pitch_rate_radps: float = param(0.0, "targets", "phi* moves at this rate through DSS (< 0: nose-down) [rad/s]")
+    dss_xd_target_mps: float = param(0.9, "targets")
+    dss_zd_target_mps: float = param(1.8, "targets")
+    dss_zdd_target_mps2: float = param(16.0, "targets")
+    dss_stroke_m: float = param(0.28, "settings")
+    dss_timeout_s: float = param(0.4, "settings")
+
+    def pitch_stable_leap(self, gains: FTGains, mu=None) -> PitchRampFT:
+        """DSS's FT: phi* from the onset pitch, ramping at ``dss_pitch_rate_radps``; ``mu`` one or (front, rear)."""
+        return PitchRampFT(self.dss_phi_offset_rad, self.dss_xd_target_mps, self.dss_zdd_target_mps2, gains,
+                           self.dss_pitch_rate_radps, from_entry=True, mu=mu)
+
+
+__all__ = ["PitchRampFT", "PitchStableLeapParams"]

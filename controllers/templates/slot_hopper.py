@@ -14,7 +14,8 @@ This module holds
 (c) the template as the behaviors command it, open loop in single stance on the rear pair:
     ``PinnedToePush`` (eqs. 9-10, the dismount's SSG: eq. 10's map is the driver's J^T)
     and ``RearPush`` (eq. 15's constant u_x, the leap's SSG). No behavior servoes the front hip
-    in closed loop (the servo's template command was removed for that reason).
+    in closed loop (the servo's template command was removed for that reason). The leap's SSG
+    parameters (``ssg_*``) are declared here in :class:`RearPushParams`.
 
 Conventions (DESIGN.md): x forward, z up, pitch phi positive nose-up; d is half the hip-to-hip
 length. The paper writes the hips as [x z] +- d [cos phi, sin phi] with the +- paired to r/f;
@@ -28,6 +29,7 @@ import dataclasses
 import math
 
 from controllers.commands import REAR_LEGS, Command, Stance, ToeForce, pair_mid
+from controllers.params import param
 from robots.minitaur.constants import GRAVITY_MPS2, HIP_X_M, MASS_KG, PITCH_INERTIA_KGM2
 
 __all__ = [
@@ -44,6 +46,7 @@ __all__ = [
     "ssg_toe_force",
     "PinnedToePush",
     "RearPush",
+    "RearPushParams",
 ]
 
 
@@ -291,3 +294,17 @@ class RearPush:
         fx = MASS_KG * self.u_x
         fz = fx * dz / max(dx, 0.05)  # along the toe-COM line
         return Command(stance=Stance((fx, fz, 0.0), False, True, self.mu))
+
+
+@dataclasses.dataclass
+class RearPushParams:
+    """The leap's SSG: the rear pair's push (:class:`RearPush`, eq. 15's u_x) and its timeout."""
+
+    ssg_ux_mps2: float = param(5.0, "targets", "eq. 15's u_x: SSG's horizontal acceleration [m/s^2]")
+    ssg_timeout_s: float = param(0.15, "settings")
+    ssg_push: bool = param(True, "settings", "SSG pushes with the rear pair (eq. 15's u_x); off: the rear legs "
+                           "recirculate as in A1 and the rear toes roll off with the pitch-up")
+
+    def rear_push(self, mu: float | tuple[float, float] | None = None) -> RearPush:
+        """SSG's push at ``ssg_ux_mps2``; ``mu``: the QP's friction bound."""
+        return RearPush(self.ssg_ux_mps2, mu)
