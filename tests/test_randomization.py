@@ -82,7 +82,7 @@ def test_placement_draws_what_the_former_randomize_drew(case) -> None:
         old_scene, old_draws, old_x = _former_object_scene(first.p, first.spec, first.object_x_nominal(), rng,
                                                            movable=not leap, **kw)
         assert draws == old_draws and scene == old_scene
-        sensed = first._edge_sensed - first.spec.near_edge_x_m if leap else first._obj_x_sensed
+        sensed = first.ledge.edge_x - first.spec.near_edge_x_m if leap else first._obj_x_sensed
         assert sensed == old_x
         # the backend's noise seed comes next from the same stream: unchanged too
         after = np.random.default_rng(trial_seed(7, i))

@@ -95,7 +95,6 @@ class Leap(DeclaredBehavior):
     def __init__(self, params: LeapParams, spec: Any, driver: Any = None) -> None:
         self.spec = spec
         self.ledge = SensedLedge(top_m=spec.landing_height_m)  # its edge sensed per trial (scene)
-        self._edge_sensed = 0.0
         super().__init__(params, driver)
 
     @property
@@ -221,12 +220,8 @@ class Leap(DeclaredBehavior):
                                                     start_leg_angle_rad=self.p.start_leg_angle_rad)
         if spec is not self.spec:
             self.respec(spec)
-        self._edge_sensed = x_sensed + self.spec.near_edge_x_m
+        self.ledge.edge_x = x_sensed + self.spec.near_edge_x_m  # what the templates plan with
         return scene, draws
-
-    def reset(self, obs: Any) -> None:
-        self.ledge.edge_x = self._edge_sensed
-        DeclaredBehavior.reset(self, obs)
 
     def params(self) -> dict[str, Any]:
         return {**DeclaredBehavior.params(self), "object": self.spec.to_dict(),
