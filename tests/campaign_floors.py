@@ -21,10 +21,11 @@ FRESH: dict[str, tuple[int, int]] = {
     "mount-stool-level": (50 + 54, 120),
     "mount-stool-pitch": (58 + 57, 120),
     "mount-cart": (56 + 57, 120),
-    # The dismounts: run seeds 1300 and 1301, commit d634fb1.
+    # The dismounts: run seeds 1300 and 1301, commit d634fb1; the cart tasks with their mount's DSG
+    # margin: run seeds 1591 and 1620 (docs/experiments/mount-lab-noise.md).
     "dismount-stool": (51 + 51, 120),
-    "dismount-low-cart": (58 + 53, 120),
-    "dismount-high-cart": (58 + 53, 120),
+    "dismount-low-cart": (59 + 58, 120),
+    "dismount-high-cart": (59 + 56, 120),
     "leap-low-box": (59 + 60, 120),
     "leap-high-box": (56 + 54, 120),
     # The rearrangement tasks: 20 trials on run seed 1003 (no tuning used it), commit e008482,

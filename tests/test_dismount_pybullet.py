@@ -12,9 +12,11 @@ from pybullet_helpers import backend  # noqa: F401  (the module's world: a fixtu
 from pybullet_helpers import case_trial as _trial
 
 DISMOUNT_CASES = ["dismount-stool", "dismount-low-cart", "dismount-high-cart"]
-#: Successes (both segments) reached with --randomize, 20 trials, seed 0 (docs/behaviors.md,
-#: Dismount): asserted as found (the goal was 18/20; the rear step, the front toes led back over
-#: the lip and per-leg stance in LAND took it from 15/16/16).
+#: The randomized campaign's run seed: one no setting was tuned on. Seed 0, where these tests ran
+#: before, is the seed the dismounts and the cart tasks' former mount were tuned on, so it favoured
+#: those settings (the cart tasks' mount with its DSG margin: 15/20 there, against 114/120 of
+#: either setting on paired fresh seed 1620; docs/experiments/mount-lab-noise.md).
+RANDOMIZED_SEED = 1800
 
 
 def test_low_cart_dismount_from_the_mounts_grasp(backend) -> None:
@@ -60,7 +62,7 @@ def test_five_of_five(backend, case) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("case", DISMOUNT_CASES)
 def test_randomized_twenty(backend, case) -> None:
-    recs = [_trial(backend, case, i, randomize=True) for i in range(20)]
+    recs = [_trial(backend, case, i, RANDOMIZED_SEED, randomize=True) for i in range(20)]
     n_ok = sum(r.outcome is Outcome.SUCCESS for r in recs)
     assert n_ok >= floor_for(case, 20), [r.reason for r in recs if r.outcome is not Outcome.SUCCESS]
     # Every trial that reached the dismount records its front hip's margin under guard (12)'s

@@ -143,18 +143,12 @@ def test_catalog_targets_are_the_papers() -> None:
     # object, randomize and the model mismatch are the task's (one world), without the prefix.
     tasks = {n for n in CASES if n.startswith(("dismount-", "rearrange-"))}
     shared = ("object", "randomize", *MISMATCH_FIELDS)
-    # The cart tasks' mount does not take mount-cart's DSG margin (yet): with it the cart dismounts'
-    # campaign seed fell 19 -> 15 of 20 (docs/experiments/mount-lab-noise.md).
-    cart_margin = ("takeoff_kz", "takeoff_mu")
     for n, mount in (("dismount-stool", "mount-stool-level"), ("dismount-low-cart", "mount-cart"),
                      ("dismount-high-cart", "mount-cart"), ("rearrange-stool", "mount-stool-level"),
                      ("rearrange-low-cart", "mount-cart")):
-        own = shared + (cart_margin if mount == "mount-cart" else ())
-        assert {k: CASES[n].params[f"mount.{k}"] for k in CASES[mount].params if k not in own} \
-            == {k: v for k, v in CASES[mount].params.items() if k not in own}
+        assert {k: CASES[n].params[f"mount.{k}"] for k in CASES[mount].params if k not in shared} \
+            == {k: v for k, v in CASES[mount].params.items() if k not in shared}
         assert all(k in CASES[n].params and f"mount.{k}" not in CASES[n].params for k in shared)
-        if mount == "mount-cart":
-            assert (CASES[n].params["mount.takeoff_kz"], CASES[n].params["mount.takeoff_mu"]) == (0.0, None)
     t = {n: (c.params["xd_target_mps"], c.params["zd_target_mps"], c.params["phi_target_rad"])
          for n, c in CASES.items() if n not in tasks}
     assert t["hop-level"] == (0.65, 1.5, 0.0) and t["hop-pitch"] == (0.65, 1.5, 0.2)

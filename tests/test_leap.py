@@ -357,3 +357,46 @@ def test_high_box_dsg_runs_below_the_worlds_least_friction_front_toes_lowest() -
     assert dsg_ft.mu == (pytest.approx(0.35), pytest.approx(0.37))
     low = get_case("leap-low-box").make({"randomize": True})
     assert {m.name: m for m in low.graph()[0]}["DSG"].templates[0].mu == pytest.approx(0.4)
+
+
+def test_a_box_that_is_not_the_cases_own_picks_its_setting_by_its_top(tmp_path: Path) -> None:
+    from pedictl.execution.catalog import LEAP_SETTING_BY_TOP, leap_setting_for_top
+
+    low_top = LEAP_SETTING_BY_TOP[0][0]
+    assert leap_setting_for_top(0.20) == leap_setting_for_top(low_top) == "leap-low-box"
+    assert leap_setting_for_top(low_top + 0.001) == leap_setting_for_top(0.32) == "leap-high-box"
+    low, high = get_case("leap-low-box"), get_case("leap-high-box")
+    # On its own box a case keeps its own targets, whatever the table says.
+    assert low.make().p.standoff_m == low.params["standoff_m"] and low.make().params()["setting"] == "leap-low-box"
+    # A box file 0.30 m high: the high box's targets, the run's overrides on top.
+    text = Path(__file__).parent.parent.joinpath("objects", "data", "low_box.toml").read_text()
+    box = tmp_path / "box.toml"
+    box.write_text(text.replace("height_m = 0.22", "height_m = 0.30"))
+    b = low.make({"object": str(box), "dss_zd_target_mps": 1.95})
+    assert b.params()["setting"] == "leap-high-box" and b.ledge.top_m == pytest.approx(0.30)
+    assert (b.p.standoff_m, b.p.dss_zd_target_mps) == (high.params["standoff_m"], 1.95)
+    assert b.p.dss_xd_target_mps == high.params["dss_xd_target_mps"]
+
+
+def test_a_drawn_box_picks_its_setting_before_the_start_is_drawn() -> None:
+    from pedictl.execution.catalog import leap_setting_for_top
+
+    case = get_case("leap-low-box")
+    seen = set()
+    for seed in range(12):
+        b = case.make({"randomize": "objects"})
+        scene, draws = b.scene(np.random.default_rng(seed))
+        setting = leap_setting_for_top(draws["object.box.height_m"])
+        seen.add(setting)
+        assert b.params()["setting"] == setting and b.ledge.top_m == pytest.approx(draws["object.box.height_m"])
+        want = get_case(setting).params
+        assert b.p.standoff_m == want["standoff_m"] and b.p.crouch_extension_m == want["crouch_extension_m"]
+        # The box is placed for the setting it picked: its face standoff_m ahead of the rear toes.
+        assert scene.objects[0].x_m == pytest.approx(b.object_x_nominal())
+        # The box is the stream's whichever setting it picks: the one a case without the table draws.
+        again = case.make({"randomize": "objects"})
+        again.setting_for = None
+        drawn = again.scene(np.random.default_rng(seed))[1]
+        assert {k: v for k, v in drawn.items() if k.startswith("object.")} == {
+            k: v for k, v in draws.items() if k.startswith("object.")}
+    assert seen == {"leap-low-box", "leap-high-box"}

@@ -63,11 +63,12 @@ def test_low_box_randomized_campaign(backend) -> None:
 
 @pytest.mark.slow
 def test_a_users_box_between_the_two_heights(backend) -> None:
-    """A 0.25 m box from an object file with the low box's targets: measured 5/5 on seeds 0
-    and 1 (the legs pass the corner 1.1-2.3 cm away, the chassis 3.2-3.5 cm)."""
+    """A 0.25 m box from an object file, nothing else given: its top picks the high box's targets
+    (catalog.LEAP_SETTING_BY_TOP; the height sweep gave them 19/20 at 0.24 and at 0.26 m,
+    docs/experiments/leap-targets-by-height.md)."""
     recs = [_trial(backend, "leap-low-box", i, object=MID_BOX) for i in range(5)]
-    assert [r.outcome for r in recs].count(Outcome.SUCCESS) >= 4
-    assert all(r.params["L"]["L1"] == pytest.approx(0.25) for r in recs)
+    assert [r.outcome for r in recs].count(Outcome.SUCCESS) >= 4, [r.reason for r in recs]
+    assert all(r.params["L"]["L1"] == pytest.approx(0.25) and r.params["setting"] == "leap-high-box" for r in recs)
 
 
 @pytest.mark.slow

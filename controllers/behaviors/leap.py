@@ -18,16 +18,17 @@ reason and measured effect: docs/behaviors.md, "Leap"; the departures are record
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from controllers.behaviors import departures
 from controllers.behaviors.base import DeclaredBehavior, param
 from controllers.behaviors.leap_geometry import ledge_metrics
-from controllers.behaviors.randomization import least_ground_friction, least_object_friction
+from controllers.behaviors.randomization import components, least_ground_friction, least_object_friction
 from controllers.behaviors.takeoff import PlacementParams, TakeoffParams, crouch_mode, object_scene
 from controllers.commands import FRONT_LEGS, REAR_LEGS
 from controllers.criteria import (
@@ -92,8 +93,11 @@ class Leap(DeclaredBehavior):
 
     name = "leap"
 
-    def __init__(self, params: LeapParams, spec: Any, driver: Any = None) -> None:
-        self.spec = spec
+    def __init__(self, params: LeapParams, spec: Any, driver: Any = None,
+                 setting_for: Callable[[Any], tuple[str, LeapParams]] | None = None) -> None:
+        """``setting_for(spec)``: (its name, the parameters) a box picks (the catalog's table by the
+        box's top); with it a drawn box (``--randomize objects``) picks its own setting per trial."""
+        self.spec, self.setting_for = spec, setting_for
         self.ledge = SensedLedge(top_m=spec.landing_height_m)  # its edge sensed per trial (scene)
         super().__init__(params, driver)
 
@@ -215,7 +219,17 @@ class Leap(DeclaredBehavior):
         record_eq17(v)
         m.update(ledge_metrics(v, self.spec.near_edge_x_m, l1))
 
+    def respec(self, spec: Any) -> None:
+        """Rebuild for box ``spec``, with the setting it picks (``setting_for``) if there is a table."""
+        p = self.p if self.setting_for is None else self.setting_for(spec)[1]
+        self.__init__(p, spec, self.driver if p == self.p else None, self.setting_for)  # type: ignore[misc]
+
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
+        if self.setting_for is not None and "objects" in components(self.p.randomize):
+            # The box this trial draws picks the setting before anything is drawn with it (the start,
+            # the placement): a first pass on a copy of the stream only learns the box.
+            self.respec(object_scene(self.p, self.spec, self.object_x_nominal, copy.deepcopy(rng), movable=False,
+                                     start_leg_angle_rad=self.p.start_leg_angle_rad)[3])
         scene, draws, x_sensed, spec = object_scene(self.p, self.spec, self.object_x_nominal, rng, movable=False,
                                                     start_leg_angle_rad=self.p.start_leg_angle_rad)
         if spec is not self.spec:
@@ -227,7 +241,8 @@ class Leap(DeclaredBehavior):
         return {**DeclaredBehavior.params(self), "object": self.spec.to_dict(),
                 "L": {"L0": self.l0_m(), "L1": self.ledge.top_m, "L2": self.length_m},
                 "object_x_nominal_m": self.object_x_nominal(), "takeoff_mode": "DSS", "basin_guard": "G_DSS_A2",
-                "basin_keys": LEAP_BASIN_KEYS, "departures": departures.LEAP}
+                "basin_keys": LEAP_BASIN_KEYS, "departures": departures.LEAP,
+                **({} if self.setting_for is None else {"setting": self.setting_for(self.spec)[0]})}
 
 
 __all__ = ["Leap", "LeapParams", "REQUIRED_SEQUENCE"]

@@ -7,6 +7,7 @@ fixes the behavior and its targets. Targets are the paper's (section 4) where it
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, Callable, Sequence
 
 from controllers.behaviors.base import Behavior
@@ -139,15 +140,37 @@ def _mount(name: str, description: str, object_name: str, **targets: float) -> C
     return Case(name, description, make, params, mount_module.CRITERION_KEYS, bounds_of_params(MountParams), _optional(MountParams))
 
 
+#: The setting a box's top picks when the box is not the case's own (an object file, or a box drawn
+#: by ``--randomize objects``): (the highest top [m] it is used for, the case whose targets it
+#: is). Fitted by the height sweep of docs/experiments/leap-targets-by-height.md, "The table".
+LEAP_SETTING_BY_TOP: tuple[tuple[float, str], ...] = ((0.24, "leap-low-box"), (math.inf, "leap-high-box"))
+_LEAP_TARGETS: dict[str, dict[str, Any]] = {}
+
+
+def leap_setting_for_top(top_m: float) -> str:
+    """The leap case whose targets a box with its top at ``top_m`` [m] takes (:data:`LEAP_SETTING_BY_TOP`)."""
+    return next(case for highest, case in LEAP_SETTING_BY_TOP if top_m <= highest)
+
+
 def _leap(name: str, description: str, object_name: str, **targets: Any) -> Case:
+    """A leap case: its own targets on its own box; on any other box (an object file, a drawn box)
+    the targets its top picks (:func:`leap_setting_for_top`), the run's overrides on top."""
+    _LEAP_TARGETS[name] = targets
     params = {**dataclasses.asdict(LeapParams(**targets)), "object": object_name}
 
     def make(overrides: dict[str, Any] | None = None) -> Behavior:
         from objects import load_object
 
-        merged = {**params, **(overrides or {})}
-        spec = load_object(merged.pop("object"))
-        return Leap(LeapParams(**merged), spec)
+        given = {k: v for k, v in (overrides or {}).items() if k != "object"}
+        own_top = load_object(object_name).landing_height_m
+
+        def setting_for(spec: Any) -> tuple[str, LeapParams]:
+            top = spec.landing_height_m
+            case = name if abs(top - own_top) < 1e-9 else leap_setting_for_top(top)
+            return case, LeapParams(**{**dataclasses.asdict(LeapParams(**_LEAP_TARGETS[case])), **given})
+
+        spec = load_object((overrides or {}).get("object", object_name))
+        return Leap(setting_for(spec)[1], spec, setting_for=setting_for)
 
     return Case(name, description, make, params, {}, bounds_of_params(LeapParams), _optional(LeapParams))
 
@@ -159,11 +182,11 @@ _MOUNT_FOR = {
     # (docs/experiments/dismount-robustness.md).
     "stool": dict(xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.0, takeoff_mu=0.3,
                   takeoff_fx_cone=True, takeoff_kz=30.0, land_kz=200.0, land_dz=25.0),
-    # mount-cart's targets without its DSG margin: with it, --randomize lab went 12/20 -> 17/20 on
-    # tuning seed 1580, but placement went 19/20 -> 15/20 on the campaign tests' seed 0 (each cart
-    # task); not adopted until a paired fresh-seed campaign decides (docs/experiments/mount-lab-noise.md).
+    # mount-cart's, its DSG margin included: paired on fresh seed 1620 (campaigns/cart-task-margin.toml,
+    # 60 trials a configuration) the cart dismounts gave placement 114/120 with it and 114/120
+    # without, lab 106/120 with it and 57/120 without (docs/experiments/mount-lab-noise.md).
     "cart": dict(xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2, zdd_target_mps2=14.0,
-                 approach_gap_m=0.185, cage_inset_m=0.045),
+                 approach_gap_m=0.185, cage_inset_m=0.045, takeoff_kz=40.0, takeoff_mu=0.34),
 }
 
 
