@@ -154,7 +154,8 @@ def leap_setting_for_top(top_m: float) -> str:
 
 def _leap(name: str, description: str, object_name: str, **targets: Any) -> Case:
     """A leap case: its own targets on its own box; on any other box (an object file, a drawn box)
-    the targets its top picks (:func:`leap_setting_for_top`), the run's overrides on top."""
+    the targets its top picks (:func:`leap_setting_for_top`), the run's overrides on top (those
+    that differ from this case's defaults: a run passes only those to ``make``)."""
     _LEAP_TARGETS[name] = targets
     params = {**dataclasses.asdict(LeapParams(**targets)), "object": object_name}
 
