@@ -18,18 +18,16 @@ reason and measured effect: docs/behaviors.md, "Leap"; the departures are record
 
 from __future__ import annotations
 
-import copy
 import dataclasses
-import math
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from controllers.behaviors import departures
 from controllers.behaviors.base import DeclaredBehavior, param
-from controllers.behaviors.leap_geometry import ledge_metrics
-from controllers.behaviors.randomization import components, least_ground_friction, least_object_friction
-from controllers.behaviors.takeoff import PlacementParams, TakeoffParams, crouch_mode, object_scene
+from controllers.behaviors.leap_geometry import box_x_nominal, l0_m, ledge_metrics
+from controllers.behaviors.randomization import least_ground_friction, least_object_friction
+from controllers.behaviors.takeoff import PlacementParams, TakeoffParams, behavior_object_scene, crouch_mode
 from controllers.commands import FRONT_LEGS, REAR_LEGS
 from controllers.criteria import (
     Criterion, LedgeLandsUpright, LedgeStillWithin, ModeSequence, NoOverrun, OnlyToeTipsTouch, TakeoffInBasin,
@@ -106,13 +104,8 @@ class Leap(DeclaredBehavior):
         return float(self.spec.p("box.length_m"))
 
     def object_x_nominal(self, spec: Any = None) -> float:
-        """World x of the box's centre: its face ``standoff_m`` ahead of the rear toes at the start [m]."""
-        p, spec = self.p, self.spec if spec is None else spec
-        return -C.HIP_X_M + p.crouch_extension_m * math.sin(p.start_leg_angle_rad) + p.standoff_m - spec.near_edge_x_m
-
-    def l0_m(self) -> float:
-        """Eq. 15's L0: the distance the front hip must travel to be over the edge [m]."""
-        return self.object_x_nominal() + self.spec.near_edge_x_m - C.HIP_X_M
+        """World x of the box's centre (``spec``'s, default its own) [m]: leap_geometry.box_x_nominal."""
+        return box_x_nominal(self.p, self.spec if spec is None else spec)
 
     def friction_bounds(self) -> tuple[float, float]:
         """(ground, ledge): the QP's bound ``mu`` capped by the least friction the world may have."""
@@ -128,7 +121,7 @@ class Leap(DeclaredBehavior):
                           p.dsg_pitch_ramp_start_s, mu=dsg_mu, kz=p.takeoff_kz,
                           fx_cone=mu_dsg if p.takeoff_fx_cone else None)
         self.dss = p.pitch_stable_leap(p.ft_gains(), mu=on_ledge)
-        self.energy = Energy(l1, self.l0_m(), p.ssg_ux_mps2, p.energy_zdd_f_mps2)  # guard (15)
+        self.energy = Energy(l1, l0_m(self.p, self.spec), p.ssg_ux_mps2, p.energy_zdd_f_mps2)  # guard (15)
         front, rear = p.over_the_edge(ledge, p.front_stroke_m), p.recirculate(ledge)
         rear_a2 = p.rear_tuck_until_past(ledge)
         self.regions = (front.region,)
@@ -225,21 +218,14 @@ class Leap(DeclaredBehavior):
         self.__init__(p, spec, self.driver if p == self.p else None, self.setting_for)  # type: ignore[misc]
 
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
-        if self.setting_for is not None and "objects" in components(self.p.randomize):
-            # The box this trial draws picks the setting before anything is drawn with it (the start,
-            # the placement): a first pass on a copy of the stream only learns the box.
-            self.respec(object_scene(self.p, self.spec, self.object_x_nominal, copy.deepcopy(rng), movable=False,
-                                     start_leg_angle_rad=self.p.start_leg_angle_rad)[3])
-        scene, draws, x_sensed, spec = object_scene(self.p, self.spec, self.object_x_nominal, rng, movable=False,
-                                                    start_leg_angle_rad=self.p.start_leg_angle_rad)
-        if spec is not self.spec:
-            self.respec(spec)
+        scene, draws, x_sensed = behavior_object_scene(self, rng, self.object_x_nominal, self.setting_for is not None,
+                                                       movable=False, start_leg_angle_rad=self.p.start_leg_angle_rad)
         self.ledge.edge_x = x_sensed + self.spec.near_edge_x_m  # what the templates plan with
         return scene, draws
 
     def params(self) -> dict[str, Any]:
         return {**DeclaredBehavior.params(self), "object": self.spec.to_dict(),
-                "L": {"L0": self.l0_m(), "L1": self.ledge.top_m, "L2": self.length_m},
+                "L": {"L0": l0_m(self.p, self.spec), "L1": self.ledge.top_m, "L2": self.length_m},
                 "object_x_nominal_m": self.object_x_nominal(), "takeoff_mode": "DSS", "basin_guard": "G_DSS_A2",
                 "basin_keys": LEAP_BASIN_KEYS, "departures": departures.LEAP,
                 **({} if self.setting_for is None else {"setting": self.setting_for(self.spec)[0]})}

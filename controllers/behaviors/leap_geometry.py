@@ -1,4 +1,5 @@
-"""The robot's sagittal outline against a ledge's corner: how far each link passes from it.
+"""The robot's sagittal outline against a ledge's corner: how far each link passes from it; and
+where the leap places the box (its centre, eq. 15's L0).
 
 A fixed box's near top edge (the *corner*, a line across the robot's path at (x_edge, L1)) is
 what a leap grazes: the chassis in DSS, the rear motors and legs in A2. The clearance is read
@@ -22,6 +23,7 @@ from the hip axis itself).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -151,5 +153,16 @@ def ledge_metrics(v, near_edge_x_m: float, top_m: float, last_stance: str = "DSS
     return out
 
 
-__all__ = ["MOTOR_CHANNELS", "chassis_distance", "corner_clearance", "corner_clearance_parts", "ledge_metrics",
-           "lower_link_clearance"]
+def box_x_nominal(p: Any, spec: Any) -> float:
+    """World x of box ``spec``'s centre for a leap with parameters ``p``: its face ``p.standoff_m``
+    ahead of the rear toes at the start (legs ``p.start_leg_angle_rad`` toe-forward) [m]."""
+    return -C.HIP_X_M + p.crouch_extension_m * math.sin(p.start_leg_angle_rad) + p.standoff_m - spec.near_edge_x_m
+
+
+def l0_m(p: Any, spec: Any) -> float:
+    """Eq. 15's L0: the distance the front hip must travel to be over the edge [m]."""
+    return box_x_nominal(p, spec) + spec.near_edge_x_m - C.HIP_X_M
+
+
+__all__ = ["MOTOR_CHANNELS", "box_x_nominal", "chassis_distance", "corner_clearance", "corner_clearance_parts",
+           "l0_m", "ledge_metrics", "lower_link_clearance"]

@@ -35,7 +35,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from controllers.behaviors.base import DeclaredBehavior, param
-from controllers.behaviors.takeoff import BASIN_KEYS, PlacementParams, TakeoffParams, object_scene, takeoff_fragment
+from controllers.behaviors.takeoff import (
+    BASIN_KEYS, PlacementParams, TakeoffParams, behavior_object_scene, takeoff_fragment,
+)
 from controllers.commands import FRONT_LEGS, REAR_LEGS, pair_mid
 from controllers.criteria import (
     Criterion, ObjectUndisturbed, OnlyToeTipsTouch, RollUpright, TakeoffInBasin, TrialView, first, object_shift,
@@ -280,10 +282,7 @@ class Mount(DeclaredBehavior):
 
     # -- episode ---------------------------------------------------------------------------------
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
-        scene, draws, x_sensed, spec = object_scene(self.p, self.spec, self._x_nominal_for, rng)
-        if spec is not self.spec:
-            self.respec(spec)
-        self._obj_x_sensed = x_sensed
+        scene, draws, self._obj_x_sensed = behavior_object_scene(self, rng, self._x_nominal_for)
         return scene, draws
 
     def _x_nominal_for(self, spec: Any) -> float:

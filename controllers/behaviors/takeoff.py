@@ -13,6 +13,7 @@ still inside the basin (see docs/architecture.md, the take-off hand-over, and do
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from typing import Any, Callable
 
@@ -157,6 +158,21 @@ def object_scene(p: Any, spec: Any, x_nominal: Callable[[Any], float], rng: np.r
     scene = Scene(ground_friction=ground_mu, objects=[obj], mismatch=mismatch, **start, **scene_kw)
     return scene, draws, x_m + err, spec
 
+
+
+def behavior_object_scene(b: Any, rng: np.random.Generator, x_nominal: Callable[[Any], float],
+                          pick_first: bool = False, **kw: Any) -> tuple[Scene, dict[str, float], float]:
+    """:func:`object_scene` for behavior ``b`` (its ``p`` and ``spec``), ``b.respec``-ed for a drawn
+    object. ``pick_first``: ``b``'s parameters depend on the object (a setting picked by it), so
+    under ``objects`` a first pass on a copy of the stream learns the object and ``b`` is rebuilt
+    for it before anything is drawn with its parameters (the start, the placement); the stream
+    itself is unchanged. Returns the scene, the draws and the object's sensed x [m]."""
+    if pick_first and "objects" in components(b.p.randomize):
+        b.respec(object_scene(b.p, b.spec, x_nominal, copy.deepcopy(rng), **kw)[3])
+    scene, draws, x_sensed, spec = object_scene(b.p, b.spec, x_nominal, rng, **kw)
+    if spec is not b.spec:
+        b.respec(spec)
+    return scene, draws, x_sensed
 
 class _EntryHeight:
     """The body height at the mode's entry (the crouch holds it)."""
