@@ -8,9 +8,10 @@ import pytest
 
 from controllers.anchor import leg_pd_torques
 from controllers.templates.pregrasp_cage import (
-    PGCGains, approach_point, leg_target_for_point, to_object_frame, toe_in_cage,
+    CageGeometry, PGCGains, approach_point, leg_target_for_point, to_object_frame, toe_in_cage,
 )
 from objects import load_object
+from robots.minitaur import constants as C
 from robots.minitaur import kinematics as K
 
 
@@ -51,3 +52,22 @@ def test_approach_rises_then_crosses_then_descends() -> None:
     assert approach_point(toe_x=0.30, toe_z=0.02, **args) == (0.35, 0.11)  # rise, behind the rim
     assert approach_point(toe_x=0.37, toe_z=0.105, **args) == (0.41, 0.11)  # cross at height
     assert approach_point(toe_x=0.41, toe_z=0.11, **args) == (0.41, 0.05)  # past it: descend
+
+
+def test_the_cage_point_is_set_from_the_outboard_links_face_on_a_round_basin() -> None:
+    """On the round basin the inner face is farther in away from the centre line: the face a leg
+    clears is its outboard lower link's, and the cage point is ``inset`` past it. On a straight lip
+    (the cart) the face is the same at every offset and the point does not move."""
+    geo = dict(x_outer=0.3, z_over=0.12, inset=0.025, over_margin=0.015, lead=0.05, r_min=0.12, r_max=0.27)
+    for name, moves in (("stool", True), ("low_cart", False)):
+        cage = load_object(name).cage_region()
+        on_line = CageGeometry(inner_face=cage.near_face_x, **geo)
+        outboard = CageGeometry(inner_face=cage.near_face_x, link_offset=C.LOWER_LINK_OUTBOARD_M, **geo)
+        for y in (C.HIP_Y_M, -C.HIP_Y_M):
+            assert on_line.cage_x(y) == cage.near_face_x(y) + 0.025
+            assert outboard.face_x(y) == cage.near_face_x(y + math.copysign(C.LOWER_LINK_OUTBOARD_M, y))
+            assert outboard.cage_x(y) == outboard.face_x(y) + 0.025
+            if moves:
+                assert outboard.cage_x(y) > on_line.cage_x(y) + 0.003  # about 1 cm deeper on the catalog's stool
+            else:
+                assert outboard.cage_x(y) == on_line.cage_x(y)

@@ -82,6 +82,11 @@ class MountParams(TakeoffParams, PlacementParams):
     # stool's rim 2.8 cm above the tip on landing at +0.2 rad (2 of 5); 2.5 cm clears it and
     # still lands inside the 6 cm cage.
     cage_inset_m: float = param(0.025, "targets")
+    # The rim face the cage point is set from: read at the outboard lower link's outer side, not on
+    # the toe's line. On a round basin that face is farther in, and the outboard shin met the rim
+    # first on small basins with tall rims (docs/experiments/mount-objects-rims.md).
+    cage_link_offset_m: float = param(C.LOWER_LINK_OUTBOARD_M, "settings", "the rim face is read this far either "
+                                      "side of the toe's line (0: on it, the former cage point) [m]", bounds=(0.0, 0.05))
     cage_depth_below_m: float = param(0.01, "settings", "aim below the landing surface so the leg reaches it")
     approach_lead_m: float = param(0.05, "settings", "how far ahead of its hip the toe may be while rising")
     approach_outer_margin_m: float = param(0.02, "settings", "while rising, how far short of the rim's outer face")
@@ -182,7 +187,8 @@ class Mount(DeclaredBehavior):
             x_outer=self.obj_x + self.spec.near_outer_x_m, inner_face=self._inner_face_x,
             z_over=self.spec.clear_height_m + p.over_clearance_m, inset=p.cage_inset_m,
             over_margin=p.over_margin_m, lead=p.approach_lead_m, r_min=p.front_tuck_extension_m,
-            r_max=p.front_max_extension_m, outer_margin=p.approach_outer_margin_m)
+            r_max=p.front_max_extension_m, outer_margin=p.approach_outer_margin_m,
+            link_offset=p.cage_link_offset_m)
 
     def _z_cage(self, k: Tick) -> float:
         """The cage point's height: below the landing surface, raised by the rear toes' height
@@ -213,7 +219,7 @@ class Mount(DeclaredBehavior):
         guard's hip, the rear leg at its flight posture."""
         p, s = self.p, k.s
         hx, hz = s.hip(True)
-        tx = self._inner_face_x(C.HIP_Y_M) + p.cage_inset_m
+        tx = self._geometry().cage_x(C.HIP_Y_M)
         r_f, th_f = leg_target_for_point(hx, hz, s.phi, tx, self.spec.landing_height_m,
                                          p.front_tuck_extension_m, p.front_max_extension_m)
         return r_f, th_f + s.phi, p.rear_flight_extension_m, p.rear_flight_angle_rad

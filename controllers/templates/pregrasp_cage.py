@@ -79,7 +79,12 @@ class CageGeometry:
     z_over: the height to cross it at; inset: how far inside the inner face to aim; over_margin:
     how far past the inner face before descending; lead: how far ahead of its hip the toe may
     be while rising; r_min, r_max: the leg's extension range in the approach; outer_margin: how
-    far short of the outer face the toe stays until it is at the crossing height."""
+    far short of the outer face the toe stays until it is at the crossing height.
+
+    The leg is wider than its toe: its two lower links pass either side of the toe's line, the
+    outer side of each ``link_offset`` from it, and on a round basin the face is farther in at
+    the outboard one. The face a leg must clear is the farther of the two (:meth:`face_x`);
+    ``link_offset`` 0 reads it on the toe's line."""
 
     x_outer: float
     inner_face: Callable[[float], float]
@@ -90,6 +95,18 @@ class CageGeometry:
     r_min: float
     r_max: float
     outer_margin: float = 0.02  # while rising, stay this far short of the outer face
+    link_offset: float = 0.0
+
+    def face_x(self, y: float) -> float:
+        """The inner face a leg whose toe is at lateral offset ``y`` [m] must clear: the farther
+        one of its two lower links' [m]."""
+        if self.link_offset == 0.0:
+            return self.inner_face(y)
+        return max(self.inner_face(y - self.link_offset), self.inner_face(y + self.link_offset))
+
+    def cage_x(self, y: float) -> float:
+        """The cage point's x for a toe at lateral offset ``y``: ``inset`` past :meth:`face_x` [m]."""
+        return self.face_x(y) + self.inset
 
 
 class PGCApproach:
@@ -111,9 +128,7 @@ class PGCApproach:
 
     def reset(self, k) -> None:
         g = self.geo
-        self._held = CageGeometry(x_outer=g.x_outer, inner_face=g.inner_face, z_over=g.z_over, inset=g.inset,
-                                  over_margin=g.over_margin, lead=g.lead, r_min=g.r_min, r_max=g.r_max,
-                                  outer_margin=g.outer_margin)
+        self._held = CageGeometry(**{f.name: getattr(g, f.name) for f in dataclasses.fields(CageGeometry)})
 
     def command(self, k):
 
@@ -126,9 +141,8 @@ class PGCApproach:
         out = {}
         for li in self.legs:
             toe = o.toe_pos[li]
-            x_in = g.inner_face(toe[1])
-            tx, tz = approach_point(toe[0], toe[2], hx, g.x_outer, x_in + g.over_margin, g.z_over,
-                                    x_in + g.inset, z_cage, g.lead, g.outer_margin)
+            tx, tz = approach_point(toe[0], toe[2], hx, g.x_outer, g.face_x(toe[1]) + g.over_margin, g.z_over,
+                                    g.cage_x(toe[1]), z_cage, g.lead, g.outer_margin)
             r_t, th_t = leg_target_for_point(hx, hz, s.phi, tx, tz, g.r_min, g.r_max)
             out[li] = LegPD(r_t, th_t, self.gains)
         return Command(legs=out)

@@ -18,6 +18,9 @@ GRAVITY_MPS2 = 9.81
 # --- Geometry --------------------------------------------------------------------------
 HIP_X_M = 0.21  # fore-aft distance of each hip from the base origin: d of eq. 2 / eq. 3
 HIP_Y_M = 0.0925  # lateral distance of each toe (mid of its two lower links) from the base origin
+# A leg's two lower links (1 cm wide) run HIP_Y_M -+ 0.0075 m: each one's outer side is this far
+# from the toe's line, laterally (the untilted minitaur.urdf's collision boxes).
+LOWER_LINK_OUTBOARD_M = 0.0125
 UPPER_LEG_M = 0.115  # motor axis to knee (l1)
 LOWER_LEG_M = 0.2  # knee to toe (l2)
 R_MIN_M = LOWER_LEG_M - UPPER_LEG_M  # fully folded
