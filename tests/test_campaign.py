@@ -409,6 +409,44 @@ def test_an_interrupted_campaign_resumes_every_cell(tmp_path: Path, fake_world, 
         assert sorted((t.cell, t.idx) for t in trials) == [(0, 0), (0, 1), (0, 2), (1, 3), (1, 4), (1, 5)]
 
 
+def test_a_paired_campaign_draws_the_same_seeds_in_every_cell_and_resumes_so(tmp_path: Path, fake_world,
+                                                                             monkeypatch) -> None:
+    """``paired = true``: trial j of each cell runs on the seed of trial j of the first (the
+    cells differ only by their setting); unpaired, every trial has its own. An interrupted paired
+    run resumes with the same seeds, and the run records how its seeds were derived."""
+    text = "name = 'ab'\nseed = 9\n{}[[cells]]\ncase = 'push'\ntrials = 3\nbackend = 'fake'\n" \
+           "sets = [{{}}, {{goal_m = 0.015}}]\n"
+    seeds = {}
+    for paired in (False, True):
+        f = _write(tmp_path, text.format("paired = true\n" if paired else ""))
+        db = tmp_path / f"{paired}.db"
+        real = camp.execute_task
+        calls = {"n": 0}
+
+        def interrupted_on_fifth(task):
+            calls["n"] += 1
+            if calls["n"] == 5:
+                raise KeyboardInterrupt
+            return real(task)
+
+        monkeypatch.setattr(camp, "execute_task", interrupted_on_fifth)
+        assert invoke("run", "--campaign", str(f), "--db", str(db)).exit_code == 130
+        monkeypatch.setattr(camp, "execute_task", real)
+        assert invoke("run", "--resume", "1", "--db", str(db)).exit_code == 0
+        with Store.open(db, create=False) as s:
+            trials = sorted(s.list_trials(run_id=1), key=lambda t: t.idx)
+            seeds[paired] = [(t.cell, t.seed) for t in trials]
+            assert ("paired" in s.get_run(1).config["seed_derivation"]) == paired
+    by_cell = {p: [[sd for c, sd in seeds[p] if c == k] for k in (0, 1)] for p in seeds}
+    assert by_cell[True][0] == by_cell[True][1] == by_cell[False][0]
+    assert len(set(by_cell[False][0]) | set(by_cell[False][1])) == 6
+    with pytest.raises(CampaignFileError, match="same number of trials"):
+        load_campaign(_write(tmp_path, "paired = true\n[[cells]]\ncase = 'push'\ntrials = 2\n"
+                                       "[[cells]]\ncase = 'push-far'\ntrials = 3\n"))
+    with pytest.raises(CampaignFileError, match="paired = 'yes'"):
+        load_campaign(_write(tmp_path, "paired = 'yes'\n[[cells]]\ncase = 'push'\n"))
+
+
 def test_a_wall_clock_backend_refuses_parallel_runs(tmp_path: Path, fake_world, monkeypatch) -> None:
     class Robot(campaign_fakes.InfoBackend):
         clocked = True  # one physical robot

@@ -246,7 +246,7 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
         except BadOverride as exc:
             hint = f" (give the case before --randomize: pedictl run {randomize} --randomize)" if randomize in CASES else ""
             raise BadInput(f"{exc}{hint}") from None
-    name = None
+    name, paired = None, False
     if campaign_file:
         from pedictl.execution.campaign_file import CampaignFileError, load_campaign
 
@@ -254,7 +254,7 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
             spec = load_campaign(campaign_file)
         except CampaignFileError as exc:
             raise BadInput(str(exc)) from None
-        cells, name = spec.cells, spec.name
+        cells, name, paired = spec.cells, spec.name, spec.paired
         seed = seed if _given(ctx, "seed") else spec.seed
         if not _given(ctx, "max_time_s"):
             max_time_s = spec.max_time_s if spec.max_time_given else default_max_time([c.case for c in cells])
@@ -269,7 +269,7 @@ def _parse_run(ctx: click.Context, case: str, n_trials: int, seed: int | None, d
                       backend_options=backend_options, parallel=jobs > 1 or executor != "local", db=db,
                       case=case, n_trials=n_trials, backend=backend, sets=sets, name=name,
                       campaign_file=campaign_file, resume=resume, robot=robot, yes=yes, gui=gui,
-                      min_success=min_success)
+                      min_success=min_success, paired=paired)
 
 
 def _campaign_backend(campaign_file: str, cells: list[Any], robot: str | None, yes: bool) -> str:

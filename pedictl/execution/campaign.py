@@ -11,6 +11,9 @@ leaves it ``running`` with a pid, host and heartbeat, which the store shows as `
 Trial identity: trial ``idx`` of a run with seed ``S`` uses seed ``SeedSequence([S, idx])``,
 and its key is (case, trial config hash, seed, idx); ``--resume`` runs exactly the indexes
 of a run that are not saved yet, after checking that the configuration still hashes the same.
+A *paired* run (``paired = true`` in a campaign file) seeds trial ``j`` of every cell with
+``SeedSequence([S, j])`` instead: cells that differ by a setting then draw the same worlds
+(placements, objects, lab mismatch) trial for trial, and their difference is the setting's.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from pedictl.execution.validate import MAX_SEED, MAX_TIME_S, BadParameterValue, 
 
 VERSIONED = ("pedictl", "pybullet", "numpy", "piqp", "qpsolvers", "sqlalchemy", "alembic", "click", "rich", "matplotlib")
 SEED_DERIVATION = "numpy SeedSequence([run_seed, trial_index])"
+PAIRED_SEED_DERIVATION = "numpy SeedSequence([run_seed, trial_index - cell_first_index]) (paired cells)"
 FRESH_SEED_BITS = 48  # a fresh default seed: collisions between runs are negligible
 HEARTBEAT_S = 30.0  # the writer's sign of life between trials [s] (stale after 120 s)
 
@@ -294,8 +298,8 @@ def _legacy_randomize(shown: dict[str, Any], case: Any) -> dict[str, Any]:
 
 
 def _run_config(planned: Sequence[_PlannedCell], seed: int, seed_given: bool,
-                settings: TrialSettings, backend_options: dict[str, Any], name: str | None
-                ) -> dict[str, Any]:
+                settings: TrialSettings, backend_options: dict[str, Any], name: str | None,
+                paired: bool = False) -> dict[str, Any]:
     cells = []
     for p in planned:
         cells.append({
@@ -307,8 +311,11 @@ def _run_config(planned: Sequence[_PlannedCell], seed: int, seed_given: bool,
     config: dict[str, Any] = {
         "campaign": name, "cells": cells, "n_trials": sum(p.cell.n_trials for p in planned),
         "seed": seed, "seed_given": seed_given, "trial_settings": dataclasses.asdict(settings),
-        "backend_options": {k: v for k, v in backend_options.items() if not callable(v)}, "seed_derivation": SEED_DERIVATION,
+        "backend_options": {k: v for k, v in backend_options.items() if not callable(v)},
+        "seed_derivation": PAIRED_SEED_DERIVATION if paired else SEED_DERIVATION,
     }
+    if paired:  # absent on an unpaired run: its configuration reads as before
+        config["paired"] = True
     if len(planned) == 1:  # a one-case run reads as before: case, params, overrides, backend
         p = planned[0]
         config.update(case=p.cell.case, behavior_params=p.trial_config["behavior_params"],
@@ -404,11 +411,13 @@ def prepare(
     parallel: bool = False,
     resume_from: Any | None = None,
     done: set[int] | None = None,
+    paired: bool = False,
 ) -> Plan:
     """Validate a run completely, before anything is written: cells (case, overrides with
     their range checks, backend), the object files (read once, hashed), the per-trial time
     limit, the seed (None: a fresh one). ``resume_from``: the stored RunSummary of a run to
     complete (its cells, seed and settings are taken from it; ``done`` its saved indexes).
+    ``paired``: every cell's trial j uses the seed of trial j of the first cell (module docstring).
 
     Raises :class:`CampaignError` with a one-line message."""
     settings = settings or TrialSettings()
@@ -434,6 +443,7 @@ def prepare(
         settings = TrialSettings(**cfg["trial_settings"])
         backend_options = dict(cfg.get("backend_options", {}))
         name = cfg.get("campaign")
+        paired = bool(cfg.get("paired", False))
     try:
         check_settings(settings.max_time_s, MAX_TIME_S)
     except BadParameterValue as exc:
@@ -467,7 +477,7 @@ def prepare(
                 raise CampaignError(
                     f"run {resume_from.id}: the configuration of {p.cell.case} no longer hashes "
                     f"the same (pedictl, its defaults or the backend changed); start a new run")
-    config = _run_config(planned, seed, seed_given, settings, backend_options, name)
+    config = _run_config(planned, seed, seed_given, settings, backend_options, name, paired)
 
     tasks: list[TrialTask] = []
     for ci, p in enumerate(planned):
@@ -475,7 +485,7 @@ def prepare(
         for j in range(p.cell.n_trials):
             idx = p.first_idx + j
             if idx not in done:
-                tasks.append(TrialTask(idx, ci, trial_seed(seed, idx), p.cell.case, p.changed,
+                tasks.append(TrialTask(idx, ci, trial_seed(seed, j if paired else idx), p.cell.case, p.changed,
                                        p.cell.backend, backend_options, settings, extra,
                                        p.trial_config_hash))
     return Plan(planned, tasks, config, seed, name,

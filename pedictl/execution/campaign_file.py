@@ -9,6 +9,7 @@ trials::
     seed = 2024                    # optional; default: a fresh seed, recorded with the run
     max_time_s = 6.0               # optional per-trial simulated-time limit [s]
     trials = 5                     # optional default for every cell
+    paired = true                  # optional: trial j of every cell draws the same seed (default false)
 
     [[cells]]
     cases = ["mount-stool-level", "mount-stool-pitch", "mount-cart"]   # or case = "..."
@@ -33,7 +34,7 @@ from typing import Any
 from pedictl.execution.campaign import Cell
 from pedictl.execution.validate import MAX_TIME_S
 
-TOP_KEYS = {"name", "description", "seed", "max_time_s", "trials", "cells"}
+TOP_KEYS = {"name", "description", "seed", "max_time_s", "trials", "cells", "paired"}
 CELL_KEYS = {"case", "cases", "trials", "set", "sets", "backend", "backends", "note"}
 MAX_CELL_TRIALS = 100_000
 
@@ -55,6 +56,8 @@ class CampaignSpec:
     #: Whether the file gives ``max_time_s`` (else the limit is the default, and a run takes its
     #: cases' own: :func:`pedictl.execution.catalog.default_max_time`).
     max_time_given: bool = True
+    #: Trial j of every cell draws the same seed (:func:`pedictl.execution.campaign.prepare`).
+    paired: bool = False
 
     @property
     def n_trials(self) -> int:
@@ -154,5 +157,11 @@ def load_campaign(path: str | Path, default_max_time_s: float = 6.0) -> Campaign
                                         f"{backend} is already {seen[ident]}")
             seen[ident] = f"in cells[{k}]"
             cells.append(Cell(case, n, overrides, backend))
+    paired = raw.get("paired", False)
+    if not isinstance(paired, bool):
+        raise CampaignFileError(f"{p}: paired = {paired!r} must be true or false")
+    if paired and len({c.n_trials for c in cells}) > 1:
+        raise CampaignFileError(f"{p}: paired = true needs the same number of trials in every cell "
+                                f"(they have {', '.join(str(n) for n in sorted({c.n_trials for c in cells}))})")
     return CampaignSpec(name.strip(), str(raw.get("description", "")), cells, seed,
-                        float(max_time), p, "max_time_s" in raw)
+                        float(max_time), p, "max_time_s" in raw, paired)

@@ -183,7 +183,7 @@ _MOUNT_FOR = {
     # (docs/experiments/dismount-robustness.md).
     "stool": dict(xd_target_mps=0.65, zd_target_mps=1.5, phi_target_rad=0.0, takeoff_mu=0.3,
                   takeoff_fx_cone=True, takeoff_kz=30.0, land_kz=200.0, land_dz=25.0),
-    # mount-cart's, its DSG margin included: paired on fresh seed 1620 (campaigns/cart-task-margin.toml,
+    # mount-cart's, its DSG margin included: on fresh seed 1620 (campaigns/cart-task-margin.toml,
     # 60 trials a configuration) the cart dismounts gave placement 114/120 with it and 114/120
     # without, lab 106/120 with it and 57/120 without (docs/experiments/mount-lab-noise.md).
     "cart": dict(xd_target_mps=0.65, zd_target_mps=1.6, phi_target_rad=0.2, zdd_target_mps2=14.0,

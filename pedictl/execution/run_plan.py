@@ -42,6 +42,7 @@ class RunRequest:
     yes: bool = False
     gui: bool = False
     min_success: float | None = None
+    paired: bool = False  # a campaign file's ``paired``
 
     def command_line(self, seed: int) -> str:
         """The command as it resolved on run seed ``seed`` (every option spelled out)."""
@@ -83,7 +84,7 @@ def plan_run(request: RunRequest, store: Any = None) -> RunPlan:
     if request.resume is None:
         plan = prepare(request.cells, request.seed, settings=request.settings,
                        backend_options=request.backend_options, name=request.name,
-                       parallel=request.parallel)
+                       parallel=request.parallel, paired=request.paired)
         command = request.command_line(plan.seed)
     else:
         row = store.get_run(request.resume)
