@@ -8,7 +8,7 @@ import pytest
 
 from controllers.anchor import leg_pd_torques
 from controllers.templates.pregrasp_cage import (
-    CageGeometry, PGCGains, approach_point, leg_target_for_point, to_object_frame, toe_in_cage,
+    CageGeometry, PGCGains, approach_point, leg_target_for_point, to_object_frame, toe_in_cage, within_reach,
 )
 from objects import load_object
 from robots.minitaur import constants as C
@@ -71,3 +71,17 @@ def test_the_cage_point_is_set_from_the_outboard_links_face_on_a_round_basin() -
                 assert outboard.cage_x(y) > on_line.cage_x(y) + 0.003  # about 1 cm deeper on the catalog's stool
             else:
                 assert outboard.cage_x(y) == on_line.cage_x(y)
+
+
+def test_a_cage_point_within_the_tucked_legs_reach_is_aimed_at_lower_at_its_x() -> None:
+    """A point at least ``r_min`` from the hip is kept; a nearer one keeps its x and goes down to
+    where a leg ``r_min`` long reaches it, where the ray clamp would have put the toe past it."""
+    hip, r_min = (0.44, 0.20), 0.12
+    assert within_reach(*hip, 0.47, 0.05, r_min) == 0.05  # 0.15 m away: as given
+    tz = within_reach(*hip, 0.475, 0.122, r_min)  # 0.085 m away
+    assert math.hypot(0.475 - hip[0], tz - hip[1]) == pytest.approx(r_min)
+    assert tz < 0.122
+    r, th = leg_target_for_point(*hip, 0.0, 0.475, 0.122, r_min, 0.27)  # the ray clamp
+    assert hip[0] + r * math.sin(th) > 0.475 + 0.005  # would put the toe 1.1 cm past the point
+    r, th = leg_target_for_point(*hip, 0.0, 0.475, tz, r_min, 0.27)
+    assert hip[0] + r * math.sin(th) == pytest.approx(0.475)

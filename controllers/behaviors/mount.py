@@ -87,6 +87,11 @@ class MountParams(TakeoffParams, PlacementParams):
     # first on small basins with tall rims (docs/experiments/mount-objects-rims.md).
     cage_link_offset_m: float = param(C.LOWER_LINK_OUTBOARD_M, "settings", "the rim face is read this far either "
                                       "side of the toe's line (0: on it, the former cage point) [m]", bounds=(0.0, 0.05))
+    # A cage point nearer the front hip than the tucked leg (on a high basin floor, with the point
+    # raised as high as the rear toes are) is aimed at lower, at its x: clamped along the ray to it,
+    # the toe went past it and landed past the cage (docs/experiments/mount-objects-rims.md).
+    cage_keep_x: bool = param(True, "settings", "a cage point within the tucked leg's reach is aimed at lower, "
+                              "at its x (false: the leg clamped along the ray to it, the former approach)")
     cage_depth_below_m: float = param(0.01, "settings", "aim below the landing surface so the leg reaches it")
     approach_lead_m: float = param(0.05, "settings", "how far ahead of its hip the toe may be while rising")
     approach_outer_margin_m: float = param(0.02, "settings", "while rising, how far short of the rim's outer face")
@@ -188,7 +193,7 @@ class Mount(DeclaredBehavior):
             z_over=self.spec.clear_height_m + p.over_clearance_m, inset=p.cage_inset_m,
             over_margin=p.over_margin_m, lead=p.approach_lead_m, r_min=p.front_tuck_extension_m,
             r_max=p.front_max_extension_m, outer_margin=p.approach_outer_margin_m,
-            link_offset=p.cage_link_offset_m)
+            link_offset=p.cage_link_offset_m, keep_x=p.cage_keep_x)
 
     def _z_cage(self, k: Tick) -> float:
         """The cage point's height: below the landing surface, raised by the rear toes' height

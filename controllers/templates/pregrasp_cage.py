@@ -71,6 +71,19 @@ def approach_point(toe_x: float, toe_z: float, hip_x: float, x_outer: float, x_o
     return x_cage, z_over
 
 
+def within_reach(hip_x: float, hip_z: float, tx: float, tz: float, r_min: float) -> float:
+    """The height [m] to aim the toe at so that point (tx, tz) is no nearer the hip than the
+    leg's shortest extension ``r_min``: ``tz`` itself when it is far enough; else the height,
+    below the hip, at which the leg ``r_min`` long puts the toe at ``tx`` (it exists: a nearer
+    point has |tx - hip_x| < r_min). Clamped along the ray to a point too near, the leg moves the
+    toe past ``tx``: on a high basin floor the cage point, raised with the rear toes, comes within
+    0.12 m of the hip, and the toes landed past the cage."""
+    dx, dz = tx - hip_x, tz - hip_z
+    if dx * dx + dz * dz >= r_min * r_min:
+        return tz
+    return hip_z - math.sqrt(max(0.0, r_min * r_min - dx * dx))
+
+
 @dataclasses.dataclass(frozen=True)
 class CageGeometry:
     """Where the cage is, in the world, as the controller knows it (sensed placement) [m].
@@ -84,7 +97,9 @@ class CageGeometry:
     The leg is wider than its toe: its two lower links pass either side of the toe's line, the
     outer side of each ``link_offset`` from it, and on a round basin the face is farther in at
     the outboard one. The face a leg must clear is the farther of the two (:meth:`face_x`);
-    ``link_offset`` 0 reads it on the toe's line."""
+    ``link_offset`` 0 reads it on the toe's line. ``keep_x``: a cage point nearer the hip than
+    ``r_min`` is aimed at lower, at the cage point's x (:func:`within_reach`), not reached for along
+    the ray to it."""
 
     x_outer: float
     inner_face: Callable[[float], float]
@@ -96,6 +111,7 @@ class CageGeometry:
     r_max: float
     outer_margin: float = 0.02  # while rising, stay this far short of the outer face
     link_offset: float = 0.0
+    keep_x: bool = False
 
     def face_x(self, y: float) -> float:
         """The inner face a leg whose toe is at lateral offset ``y`` [m] must clear: the farther
@@ -143,6 +159,8 @@ class PGCApproach:
             toe = o.toe_pos[li]
             tx, tz = approach_point(toe[0], toe[2], hx, g.x_outer, g.face_x(toe[1]) + g.over_margin, g.z_over,
                                     g.cage_x(toe[1]), z_cage, g.lead, g.outer_margin)
+            if g.keep_x:
+                tz = within_reach(hx, hz, tx, tz, g.r_min)
             r_t, th_t = leg_target_for_point(hx, hz, s.phi, tx, tz, g.r_min, g.r_max)
             out[li] = LegPD(r_t, th_t, self.gains)
         return Command(legs=out)
