@@ -159,7 +159,6 @@ def object_scene(p: Any, spec: Any, x_nominal: Callable[[Any], float], rng: np.r
     return scene, draws, x_m + err, spec
 
 
-
 def behavior_object_scene(b: Any, rng: np.random.Generator, x_nominal: Callable[[Any], float],
                           pick_first: bool = False, **kw: Any) -> tuple[Scene, dict[str, float], float]:
     """:func:`object_scene` for behavior ``b`` (its ``p`` and ``spec``), ``b.respec``-ed for a drawn
@@ -173,6 +172,7 @@ def behavior_object_scene(b: Any, rng: np.random.Generator, x_nominal: Callable[
     if spec is not b.spec:
         b.respec(spec)
     return scene, draws, x_sensed
+
 
 class _EntryHeight:
     """The body height at the mode's entry (the crouch holds it)."""
