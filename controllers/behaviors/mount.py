@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -92,6 +92,10 @@ class MountParams(TakeoffParams, PlacementParams):
     # the toe went past it and landed past the cage (docs/experiments/mount-objects-rims.md).
     cage_keep_x: bool = param(True, "settings", "a cage point within the tucked leg's reach is aimed at lower, "
                               "at its x (false: the leg clamped along the ray to it, the former approach)")
+    # A cart not the case's own (an object file, a drawn cart) takes the flight its clear height
+    # picks from the catalog's table (pedictl/execution/catalog.py, CART_FLIGHT_BY_CLEAR).
+    flight_by_clear_height: bool = param(True, "settings", "a cart not the case's own takes the flight its clear "
+                                         "height picks (false: the case's flight on every cart, the former)")
     cage_depth_below_m: float = param(0.01, "settings", "aim below the landing surface so the leg reaches it")
     approach_lead_m: float = param(0.05, "settings", "how far ahead of its hip the toe may be while rising")
     approach_outer_margin_m: float = param(0.02, "settings", "while rising, how far short of the rim's outer face")
@@ -164,8 +168,11 @@ class Mount(DeclaredBehavior):
 
     name = "mount"
 
-    def __init__(self, params: MountParams, spec: Any, driver: Any = None, pgc: PGCGains | None = None) -> None:
-        self.spec = spec
+    def __init__(self, params: MountParams, spec: Any, driver: Any = None, pgc: PGCGains | None = None,
+                 setting_for: Callable[[Any], tuple[str, MountParams]] | None = None) -> None:
+        """``setting_for(spec)``: (its name, the parameters) an object picks (the catalog's cart
+        flight by clear height); with it a drawn object (``--randomize objects``) picks its own."""
+        self.spec, self.setting_for = spec, setting_for
         self.pgc = pgc or PGCGains()
         self.cage = spec.cage_region()
         self.obj_x = 0.0  # the object's sensed position, which the controller plans with [m]
@@ -293,7 +300,8 @@ class Mount(DeclaredBehavior):
 
     # -- episode ---------------------------------------------------------------------------------
     def scene(self, rng: np.random.Generator) -> tuple[Scene, dict[str, float]]:
-        scene, draws, self._obj_x_sensed = behavior_object_scene(self, rng, self._x_nominal_for)
+        scene, draws, self._obj_x_sensed = behavior_object_scene(self, rng, self._x_nominal_for,
+                                                                 self.setting_for is not None)
         return scene, draws
 
     def _x_nominal_for(self, spec: Any) -> float:
@@ -302,8 +310,10 @@ class Mount(DeclaredBehavior):
 
     def respec(self, spec: Any) -> None:
         """Rebuild for object ``spec`` (a drawn geometry): everything planned from the object as
-        ``Mount(params, spec)`` plans it, as if a user's object file had given it."""
-        self.__init__(self.p, spec, self.driver, self.pgc)  # type: ignore[misc]
+        ``Mount(params, spec)`` plans it, as if a user's object file had given it, with the
+        setting it picks (``setting_for``) if there is a table."""
+        p = self.p if self.setting_for is None else self.setting_for(spec)[1]
+        self.__init__(p, spec, self.driver if p == self.p else None, self.pgc, self.setting_for)  # type: ignore[misc]
 
     def reset(self, obs: Any) -> None:
         self.obj_x = self._obj_x_sensed
@@ -312,7 +322,8 @@ class Mount(DeclaredBehavior):
     def params(self) -> dict[str, Any]:
         return {**super().params(), "object": self.spec.to_dict(), "standoff_m": self.standoff_m,
                 "L": self.spec.l_params(self.standoff_m), "object_x_nominal_m": self.object_x_nominal(),
-                "takeoff_mode": "DSG", "basin_guard": "G_DSG_A", "basin_keys": BASIN_KEYS}
+                "takeoff_mode": "DSG", "basin_guard": "G_DSG_A", "basin_keys": BASIN_KEYS,
+                **({} if self.setting_for is None else {"setting": self.setting_for(self.spec)[0]})}
 
 
 class _LazyGeometry:

@@ -127,6 +127,41 @@ def _hop(name: str, description: str, **targets: float) -> Case:
                 OBJECTLESS_PROFILES)
 
 
+#: The cart mount's flight by the cart's clear height (its lip's top above the floor) when the cart
+#: is not the catalog's (an object file, a cart drawn by ``--randomize objects``): (the highest clear
+#: height [m] it is used for, the setting's name, what it sets over the case's targets). A taller
+#: lip needs the hips higher and further on as the toes come down (the outboard lower links met the
+#: lip's inner edge) and a landing that stops the larger fall before the chassis reaches the lip.
+#: Fitted on tuning seed 1670 (docs/experiments/mount-cart-tall-lips.md, "The table").
+CART_FLIGHT_BY_CLEAR: tuple[tuple[float, str, dict[str, float]], ...] = (
+    (0.13, "case", {}),
+    (math.inf, "tall-lip", dict(zd_target_mps=1.75, zdd_target_mps2=17.0, land_kz=300.0, land_dz=35.0)),
+)
+
+
+def cart_flight_for_clear(clear_m: float) -> tuple[str, dict[str, float]]:
+    """The setting (its name, what it sets) a cart with its lip's top at ``clear_m`` [m] takes
+    (:data:`CART_FLIGHT_BY_CLEAR`)."""
+    return next((name, sets) for highest, name, sets in CART_FLIGHT_BY_CLEAR if clear_m <= highest)
+
+
+def _mount_setting_for(base: dict[str, Any], given: dict[str, Any],
+                       own_clear_m: float) -> Callable[[Any], tuple[str, MountParams]]:
+    """``setting_for(spec)`` of a mount: the case's parameters ``base`` on its own object (and on
+    anything not a cart, and with ``flight_by_clear_height`` off); on another cart the flight its
+    clear height picks
+    (:func:`cart_flight_for_clear`), with the run's own overrides ``given`` on top."""
+
+    def setting_for(spec: Any) -> tuple[str, MountParams]:
+        if (not base["flight_by_clear_height"] or spec.kind != "cart"
+                or abs(spec.clear_height_m - own_clear_m) < 1e-9):
+            return "case", MountParams(**base)
+        name, sets = cart_flight_for_clear(spec.clear_height_m)
+        return name, MountParams(**{**base, **sets, **given})
+
+    return setting_for
+
+
 def _mount(name: str, description: str, object_name: str, **targets: float) -> Case:
     params = {**dataclasses.asdict(MountParams(**targets)), "object": object_name}
 
@@ -135,7 +170,9 @@ def _mount(name: str, description: str, object_name: str, **targets: float) -> C
 
         merged = {**params, **(overrides or {})}
         spec = load_object(merged.pop("object"))
-        return Mount(MountParams(**merged), spec)
+        given = {k: v for k, v in (overrides or {}).items() if k != "object"}
+        setting_for = _mount_setting_for(merged, given, load_object(object_name).clear_height_m)
+        return Mount(setting_for(spec)[1], spec, setting_for=setting_for)
 
     return Case(name, description, make, params, mount_module.CRITERION_KEYS, bounds_of_params(MountParams), _optional(MountParams))
 
@@ -209,7 +246,10 @@ def _dismount(name: str, description: str, object_name: str, kind: str, **target
         randomize = merged.pop("randomize")
         mp = {k[len("mount."):]: merged.pop(k) for k in list(merged) if k.startswith("mount.")}
         mp.update({k: merged[k] for k in MISMATCH_FIELDS})  # the mount builds the task's world
-        mount = Mount(MountParams(**mp, randomize=randomize), spec)
+        mp["randomize"] = randomize
+        given = {k[len("mount."):]: v for k, v in (overrides or {}).items() if k.startswith("mount.")}
+        setting_for = _mount_setting_for(mp, given, load_object(object_name).clear_height_m)
+        mount = Mount(setting_for(spec)[1], spec, setting_for=setting_for)
         return Task(name, [mount, Dismount(DismountParams(**merged), spec)])
 
     return Case(name, description, make, params, mount_module.CRITERION_KEYS,
@@ -237,7 +277,10 @@ def _rearrange(name: str, description: str, object_name: str, kind: str, **dismo
         world = {k: merged[k] for k in MISMATCH_FIELDS}
         of = {prefix: {k[len(prefix) + 1:]: v for k, v in merged.items() if k.startswith(prefix + ".")}
               for prefix in parts}
-        mount = Mount(MountParams(**of["mount"], **world, randomize=merged["randomize"]), spec)
+        given = {k[len("mount."):]: v for k, v in (overrides or {}).items() if k.startswith("mount.")}
+        setting_for = _mount_setting_for({**of["mount"], **world, "randomize": merged["randomize"]}, given,
+                                         load_object(object_name).clear_height_m)
+        mount = Mount(setting_for(spec)[1], spec, setting_for=setting_for)
         return Task(name, [mount, Push(PushParams(**of["push"], **world), spec),
                            Dismount(DismountParams(**of["dismount"], **world), spec)])
 
