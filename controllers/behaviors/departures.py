@@ -18,9 +18,8 @@ DISMOUNT = {
     "LAND_per_leg": "a leg of a landed pair not touching for 20 ms holds its posture, its partner carrying the pair",
     "LAND_toe_damping": "each stance toe's fore-aft velocity damped after the QP (10 N*s/m): a lightly loaded toe "
                         "slid under the body at low friction and the robot rolled over",
-    "eq12_reading": "zd_f <= sqrt(2 a (limit - z_f)); a = hip_decel_mps2 (10 m/s^2, the carts 8.5), not eq. 11's "
-                    "-zdd_f (with eq. 11's value the stool's hip peaked at the limit; at 10 the low cart's rose over "
-                    "it from high shelves)",
+    "eq12_reading": "zd_f <= sqrt(2 a (limit - z_f)); a = hip_decel_mps2 (8.5 m/s^2, measured after the guard "
+                    "9.5-9.9), not eq. 11's -zdd_f (with eq. 11's value the stool's hip peaked at the limit)",
     "friction": "QP friction bound 0.38 and eq. 9's mu 0.4: randomized ground friction goes down to 0.4",
     "eq14_reading": "rear toe at x_hip + r sin(theta) + xd0 t, t from eq. 7 with zd0",
 }

@@ -82,7 +82,11 @@ class DismountParams(MismatchParams):
     ssg_mu: float = param(0.40, "targets", "eq. 9's conservative friction: u_z = u_x / mu")
     ssg_pitch_rate_radps: float = param(3.0, "settings", "leave SSG when phid <= -this [rad/s] (departure)")
     ssg_timeout_s: float = param(0.15, "settings")
-    hip_decel_mps2: float = param(10.0, "gains", "guard (12)'s deceleration a (eq. 11's -zdd_f is ~g: docs/behaviors.md) [m/s^2]")
+    # Guard (12)'s a: after the guard the front hip was measured decelerating at 9.5-9.9 m/s^2 on the
+    # low cart (SSG's rear push still lifts it), not eq. 11's ~g; at 10 it rose 1-14 mm over the limit
+    # from the carts' high drawn shelves and on the stool with weaker motors
+    # (docs/experiments/dismount-robustness.md, "Guard (12)").
+    hip_decel_mps2: float = param(8.5, "gains", "guard (12)'s deceleration a (docs/behaviors.md, eq. 11) [m/s^2]")
     front_rise_m: float = param(0.03, "settings", "front toes rise this far above the rim/lip top first [m]")
     front_fold_r_m: float = param(0.13, "settings", "then fold back at this extension [m]")
     # A: flight postures.

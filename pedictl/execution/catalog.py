@@ -377,20 +377,16 @@ CASES: dict[str, Case] = {
         # front-hip limits are the paper's (L2 - 0.1 m shank rise, less a margin of 2 / 1 / 7 cm).
         _dismount("dismount-stool", "mount the stool, then release it and leap back (front hip under 0.35 m)",
                   "stool", "stool", front_hip_limit_m=0.35),
-        # Guard (12)'s a on the carts: after it the front hip was measured decelerating at 9.5-9.9 m/s^2
-        # (SSG's rear push still lifts it), not eq. 11's ~g, and at 10 it rose 1-9 mm over the low cart's
-        # 0.43 m from a shelf of 0.117 m up (docs/experiments/dismount-robustness.md, "Guard (12) on high
-        # shelves"). The guard fires only there: on the catalog's carts DSS ends on the front stroke.
         _dismount("dismount-low-cart", "mount the low cart, then release it and leap back (front hip under 0.43 m)",
-                  "low_cart", "cart", front_hip_limit_m=0.43, hip_decel_mps2=8.5),
+                  "low_cart", "cart", front_hip_limit_m=0.43),
         _dismount("dismount-high-cart", "mount the high cart, then release it and leap back (front hip under 0.55 m)",
-                  "high_cart", "cart", front_hip_limit_m=0.55, hip_decel_mps2=8.5),
+                  "high_cart", "cart", front_hip_limit_m=0.55),
         # Rearrangement: the task mount -> push -> dismount; the push's gait is the
         # prototype study's fast gait (docs/experiments/rearrange.md).
         _rearrange("rearrange-stool", "mount the stool, push it 0.5 m along the heading, let it go there",
                    "stool", "stool", front_hip_limit_m=0.35),
         _rearrange("rearrange-low-cart", "mount the low cart, push it 0.5 m along the heading, let it go there",
-                   "low_cart", "cart", front_hip_limit_m=0.43, hip_decel_mps2=8.5),
+                   "low_cart", "cart", front_hip_limit_m=0.43),
     )
 }
 
