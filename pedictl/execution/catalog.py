@@ -145,12 +145,14 @@ def cart_flight_for_clear(clear_m: float) -> tuple[str, dict[str, float]]:
     return next((name, sets) for highest, name, sets in CART_FLIGHT_BY_CLEAR if clear_m <= highest)
 
 
-def _mount_setting_for(base: dict[str, Any], given: dict[str, Any],
-                       own_clear_m: float) -> Callable[[Any], tuple[str, MountParams]]:
-    """``setting_for(spec)`` of a mount: the case's parameters ``base`` on its own object (and on
-    anything not a cart, and with ``flight_by_clear_height`` off); on another cart the flight its
-    clear height picks
+def _table_mount(base: dict[str, Any], given: dict[str, Any], spec: Any, own_object: str) -> Mount:
+    """The mount of a case on object ``spec``, its ``setting_for(spec)`` the case's parameters
+    ``base`` on the case's own object ``own_object`` (and on anything not a cart, and with
+    ``flight_by_clear_height`` off); on another cart the flight its clear height picks
     (:func:`cart_flight_for_clear`), with the run's own overrides ``given`` on top."""
+    from objects import load_object
+
+    own_clear_m = load_object(own_object).clear_height_m
 
     def setting_for(spec: Any) -> tuple[str, MountParams]:
         if (not base["flight_by_clear_height"] or spec.kind != "cart"
@@ -159,7 +161,12 @@ def _mount_setting_for(base: dict[str, Any], given: dict[str, Any],
         name, sets = cart_flight_for_clear(spec.clear_height_m)
         return name, MountParams(**{**base, **sets, **given})
 
-    return setting_for
+    return Mount(setting_for(spec)[1], spec, setting_for=setting_for)
+
+
+def _given_mount_keys(overrides: dict[str, Any] | None) -> dict[str, Any]:
+    """A task's run overrides of its mount (``mount.KEY``), as the mount's own keys."""
+    return {k[len("mount."):]: v for k, v in (overrides or {}).items() if k.startswith("mount.")}
 
 
 def _mount(name: str, description: str, object_name: str, **targets: float) -> Case:
@@ -171,8 +178,7 @@ def _mount(name: str, description: str, object_name: str, **targets: float) -> C
         merged = {**params, **(overrides or {})}
         spec = load_object(merged.pop("object"))
         given = {k: v for k, v in (overrides or {}).items() if k != "object"}
-        setting_for = _mount_setting_for(merged, given, load_object(object_name).clear_height_m)
-        return Mount(setting_for(spec)[1], spec, setting_for=setting_for)
+        return _table_mount(merged, given, spec, object_name)
 
     return Case(name, description, make, params, mount_module.CRITERION_KEYS, bounds_of_params(MountParams), _optional(MountParams))
 
@@ -247,9 +253,7 @@ def _dismount(name: str, description: str, object_name: str, kind: str, **target
         mp = {k[len("mount."):]: merged.pop(k) for k in list(merged) if k.startswith("mount.")}
         mp.update({k: merged[k] for k in MISMATCH_FIELDS})  # the mount builds the task's world
         mp["randomize"] = randomize
-        given = {k[len("mount."):]: v for k, v in (overrides or {}).items() if k.startswith("mount.")}
-        setting_for = _mount_setting_for(mp, given, load_object(object_name).clear_height_m)
-        mount = Mount(setting_for(spec)[1], spec, setting_for=setting_for)
+        mount = _table_mount(mp, _given_mount_keys(overrides), spec, object_name)
         return Task(name, [mount, Dismount(DismountParams(**merged), spec)])
 
     return Case(name, description, make, params, mount_module.CRITERION_KEYS,
@@ -277,10 +281,8 @@ def _rearrange(name: str, description: str, object_name: str, kind: str, **dismo
         world = {k: merged[k] for k in MISMATCH_FIELDS}
         of = {prefix: {k[len(prefix) + 1:]: v for k, v in merged.items() if k.startswith(prefix + ".")}
               for prefix in parts}
-        given = {k[len("mount."):]: v for k, v in (overrides or {}).items() if k.startswith("mount.")}
-        setting_for = _mount_setting_for({**of["mount"], **world, "randomize": merged["randomize"]}, given,
-                                         load_object(object_name).clear_height_m)
-        mount = Mount(setting_for(spec)[1], spec, setting_for=setting_for)
+        mount = _table_mount({**of["mount"], **world, "randomize": merged["randomize"]},
+                             _given_mount_keys(overrides), spec, object_name)
         return Task(name, [mount, Push(PushParams(**of["push"], **world), spec),
                            Dismount(DismountParams(**of["dismount"], **world), spec)])
 
